@@ -1,0 +1,23 @@
+# One static library per layer; data flows physics -> pixel -> readout, scene feeds them all.
+add_library(dtof_physics STATIC
+  physics/units.cpp
+  physics/budget.cpp
+  physics/solar.cpp
+  physics/envelope.cpp
+  physics/random.cpp)
+target_include_directories(dtof_physics PUBLIC ${PROJECT_SOURCE_DIR}/models)
+target_link_libraries(dtof_physics PUBLIC Boost::headers fmt::fmt)
+
+add_library(dtof_scene STATIC
+  scene/scene.cpp)
+target_link_libraries(dtof_scene PUBLIC dtof_physics PRIVATE tomlplusplus::tomlplusplus)
+target_compile_definitions(dtof_scene PRIVATE
+  DTOFSIM_DATA_DIR="${PROJECT_SOURCE_DIR}/stimuli")
+
+add_library(dtof_pixel STATIC
+  pixel/spad.cpp
+  pixel/photon_source.cpp
+  pixel/tdc.cpp
+  pixel/modules.cpp
+  pixel/trace.cpp)
+target_link_libraries(dtof_pixel PUBLIC dtof_physics PkgConfig::SystemC)

@@ -1,0 +1,29 @@
+// Normalised laser power envelope: a probability density over time relative to
+// the envelope origin (the peak for the analytic shapes, t = 0 of a CSV file).
+// Echo photons are sampled exactly through its inverse CDF.
+#pragma once
+
+#include <vector>
+
+#include "scene/scene.hpp"
+
+namespace dtof::phys {
+
+class Envelope {
+ public:
+  explicit Envelope(const scene::Pulse& pulse);
+
+  double cdf(double t) const;       // P(T <= t)
+  double quantile(double p) const;  // inverse of cdf, p in (0, 1)
+  double mean_s() const { return mean_; }
+  double sigma_s() const { return sigma_; }  // standard deviation of the shape
+
+ private:
+  scene::PulseShape shape_;
+  double width_ = 0;  // gaussian: sigma; rectangular: full width
+  // File shape: piecewise-linear density on knots t_, cumulative area at knots.
+  std::vector<double> t_, p_, cum_;
+  double mean_ = 0, sigma_ = 0;
+};
+
+}  // namespace dtof::phys

@@ -1,0 +1,76 @@
+#include "physics/random.hpp"
+
+#include <cmath>
+
+namespace dtof::rng {
+
+std::uint64_t hash_words(std::initializer_list<std::uint64_t> words) {
+  std::uint64_t h = 0x6A09E667F3BCC908ULL;
+  for (std::uint64_t w : words) {
+    std::uint64_t x = h ^ w;
+    h = splitmix64(x);
+  }
+  return h;
+}
+
+Rng::Rng(std::uint64_t key) {
+  for (auto& s : s_) s = splitmix64(key);
+}
+
+static inline std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
+
+std::uint64_t Rng::next() {
+  const std::uint64_t result = rotl(s_[1] * 5, 7) * 9;
+  const std::uint64_t t = s_[1] << 17;
+  s_[2] ^= s_[0];
+  s_[3] ^= s_[1];
+  s_[1] ^= s_[2];
+  s_[0] ^= s_[3];
+  s_[2] ^= t;
+  s_[3] = rotl(s_[3], 45);
+  return result;
+}
+
+double Rng::uniform() { return (static_cast<double>(next() >> 11) + 1.0) * 0x1.0p-53; }
+
+double Rng::exponential() { return -std::log(uniform()); }
+
+double Rng::normal() {
+  // Marsaglia polar method.
+  for (;;) {
+    const double u = 2.0 * uniform() - 1.0, v = 2.0 * uniform() - 1.0;
+    const double s = u * u + v * v;
+    if (s > 0.0 && s < 1.0) return u * std::sqrt(-2.0 * std::log(s) / s);
+  }
+}
+
+std::uint64_t Rng::poisson(double mean) {
+  if (!(mean > 0.0)) return 0;
+  if (mean < 12.0) {
+    // Inversion by sequential search: exact, cheap for small means.
+    double p = std::exp(-mean), cdf = p, u = uniform();
+    std::uint64_t k = 0;
+    while (u > cdf && p > 0.0) {
+      ++k;
+      p *= mean / static_cast<double>(k);
+      cdf += p;
+    }
+    return k;
+  }
+  // PTRS: transformed rejection with squeeze (Hoermann 1993), exact for mean >= 10.
+  const double slam = std::sqrt(mean), loglam = std::log(mean);
+  const double b = 0.931 + 2.53 * slam, a = -0.059 + 0.02483 * b;
+  const double invalpha = 1.1239 + 1.1328 / (b - 3.4), vr = 0.9277 - 3.6224 / (b - 2.0);
+  for (;;) {
+    const double u = uniform() - 0.5, v = uniform();
+    const double us = 0.5 - std::fabs(u);
+    const double k = std::floor((2.0 * a / us + b) * u + mean + 0.43);
+    if (us >= 0.07 && v <= vr) return static_cast<std::uint64_t>(k);
+    if (k < 0.0 || (us < 0.013 && v > us)) continue;
+    if (std::log(v) + std::log(invalpha) - std::log(a / (us * us) + b) <=
+        -mean + k * loglam - std::lgamma(k + 1.0))
+      return static_cast<std::uint64_t>(k);
+  }
+}
+
+}  // namespace dtof::rng

@@ -1,0 +1,67 @@
+#include "pixel/photon_source.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace dtof::pixel {
+
+void PoissonStream::reset(double rate, std::uint64_t key) {
+  rate_ = rate;
+  key_ = key;
+  slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
+  slot_ = -1;
+  points_.clear();
+}
+
+void PoissonStream::load_slot(std::int64_t slot) {
+  rng::Rng rng(rng::hash_words({key_, static_cast<std::uint64_t>(slot)}));
+  const double start = static_cast<double>(slot) * slot_len_;
+  points_.resize(rng.poisson(kPointsPerSlot));
+  for (double& p : points_) p = start + slot_len_ * (1.0 - rng.uniform());  // in [start, end)
+  std::sort(points_.begin(), points_.end());
+  slot_ = slot;
+}
+
+double PoissonStream::next_after(double x, double limit) {
+  if (!(rate_ > 0)) return kNever;
+  std::int64_t slot = x < 0 ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
+  for (; static_cast<double>(slot) * slot_len_ < limit; ++slot) {
+    if (slot != slot_) load_slot(slot);
+    const auto it = std::upper_bound(points_.begin(), points_.end(), x);
+    if (it != points_.end()) return *it < limit ? *it : kNever;
+  }
+  return kNever;
+}
+
+double EchoStream::next_after(double t, double limit) {
+  const double n = cfg_.detections_per_pulse;
+  if (!(n > 0)) return kNever;
+  double u = n * env_->cdf(t - cfg_.delay_s);
+  for (;;) {
+    u = unit_.next_after(u, n);
+    if (u == kNever) return kNever;
+    const double arrival = cfg_.delay_s + env_->quantile(u / n);
+    if (arrival >= limit) return kNever;
+    if (arrival > t) return arrival;  // else rounding put it at or before t: take the next
+  }
+}
+
+void PhotonStream::reset(const rng::StreamKey& shot_key) {
+  rng::StreamKey k = shot_key;
+  k.purpose = rng::Purpose::background;
+  background_.reset(cfg_.background_rate_hz, k.hash());
+  k.purpose = rng::Purpose::echo;
+  echo_.reset(k.hash());
+}
+
+double PhotonStream::next_after(double t, double limit) {
+  return std::min(background_.next_after(t, limit), echo_.next_after(t, limit));
+}
+
+std::vector<double> PhotonStream::all_before(double limit) {
+  std::vector<double> out;
+  for (double t = next_after(0.0, limit); t != kNever; t = next_after(t, limit)) out.push_back(t);
+  return out;
+}
+
+}  // namespace dtof::pixel

@@ -1,0 +1,84 @@
+// Photon source kernel: the stream of avalanche-capable photons that reaches one
+// SPAD in one shot, as the superposition of background (homogeneous Poisson) and
+// laser echo (inhomogeneous Poisson: the envelope delayed by the time of flight).
+//
+// The streams are random access: next_after(t) returns the first photon after t
+// without generating the photons before it, so photons that arrive while a SPAD
+// is dead cost no work, yet every caller (pin level, shot level, a tracer)
+// sees the same photons. PDP thinning is applied here (a thinned Poisson process
+// is Poisson): photons that could never fire the SPAD are never generated.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "physics/envelope.hpp"
+#include "physics/random.hpp"
+
+namespace dtof::pixel {
+
+inline constexpr double kNever = std::numeric_limits<double>::infinity();
+
+// Homogeneous Poisson process on [0, inf) of a given rate (points per unit of its
+// coordinate). The axis is cut into slots holding kPointsPerSlot points on
+// average; each slot is drawn from its own hashed stream, so any slot can be
+// generated alone.
+class PoissonStream {
+ public:
+  static constexpr double kPointsPerSlot = 4.0;
+  PoissonStream() = default;
+  PoissonStream(double rate, std::uint64_t key) { reset(rate, key); }
+  void reset(double rate, std::uint64_t key);
+  // First point strictly after x and before limit, or kNever.
+  double next_after(double x, double limit);
+
+ private:
+  void load_slot(std::int64_t slot);
+  double rate_ = 0, slot_len_ = 0;
+  std::uint64_t key_ = 0;
+  std::int64_t slot_ = -1;
+  std::vector<double> points_;
+};
+
+struct EchoConfig {
+  double detections_per_pulse = 0;  // mean avalanche-capable echo photons at this SPAD
+  double delay_s = 0;               // time of flight
+};
+
+// The echo: a unit-rate Poisson process in "cumulative intensity" u in
+// [0, detections_per_pulse), mapped to time through the envelope's quantile.
+class EchoStream {
+ public:
+  EchoStream(const phys::Envelope& envelope, EchoConfig config) : env_(&envelope), cfg_(config) {}
+  void reset(std::uint64_t key) { unit_.reset(1.0, key); }
+  double next_after(double t, double limit);
+
+ private:
+  const phys::Envelope* env_;
+  EchoConfig cfg_;
+  PoissonStream unit_;
+};
+
+struct PhotonSourceConfig {
+  double background_rate_hz = 0;  // avalanche-capable background photons at one SPAD
+  EchoConfig echo;
+};
+
+// One SPAD's photons in one shot: background merged with the echo.
+class PhotonStream {
+ public:
+  PhotonStream(const phys::Envelope& envelope, PhotonSourceConfig config)
+      : cfg_(config), echo_(envelope, config.echo) {}
+  void reset(const rng::StreamKey& shot_key);
+  double next_after(double t, double limit);
+  // Every photon in (0, limit): for traces and pin-level stimulus.
+  std::vector<double> all_before(double limit);
+
+ private:
+  PhotonSourceConfig cfg_;
+  PoissonStream background_;
+  EchoStream echo_;
+};
+
+}  // namespace dtof::pixel

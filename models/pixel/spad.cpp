@@ -1,0 +1,98 @@
+#include "pixel/spad.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace dtof::pixel {
+
+SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
+  if (!(cfg_.dead_time_s >= 0)) throw std::invalid_argument("spad: dead_time_s must be >= 0");
+  if (!(cfg_.dcr_hz >= 0)) throw std::invalid_argument("spad: dcr_hz must be >= 0");
+  if (!(cfg_.stationary_rate_hz >= 0))
+    throw std::invalid_argument("spad: stationary_rate_hz must be >= 0");
+}
+
+void SpadKernel::start_window(const rng::StreamKey& shot_key) {
+  rng::StreamKey k = shot_key;
+  k.purpose = rng::Purpose::dark;
+  dark_.reset(cfg_.dcr_hz, k.hash());
+  k.purpose = rng::Purpose::spad_state;
+  rng::Rng rng(k.hash());
+  const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
+  dead_until_ = 0;
+  if (!(lambda > 0) || !(tau > 0)) return;
+  if (cfg_.quenching == scene::Quenching::active) {
+    // Renewal intervals tau + Exp(lambda): a random instant falls in a dead time
+    // with probability lambda tau / (1 + lambda tau), uniformly within it.
+    const double p_dead = lambda * tau / (1.0 + lambda * tau);
+    if (rng.uniform() <= p_dead) dead_until_ = tau * (1.0 - rng.uniform());
+  } else {
+    // Paralysable: dead iff the last event (backward recurrence ~ Exp(lambda))
+    // came less than tau ago; then dead until that event plus tau.
+    const double age = rng.exponential() / lambda;
+    if (age < tau) dead_until_ = tau - age;
+  }
+}
+
+bool SpadKernel::push(double t) {
+  const bool fires = t >= dead_until_;
+  if (fires || cfg_.quenching == scene::Quenching::passive) dead_until_ = t + cfg_.dead_time_s;
+  return fires;
+}
+
+void SpadKernel::run_window(PhotonStream& photons, double window_s, std::vector<double>& out) {
+  auto next_event = [&](double x) {
+    return std::min(photons.next_after(x, window_s), dark_.next_after(x, window_s));
+  };
+  if (cfg_.quenching == scene::Quenching::active) {
+    // Nothing that arrives while dead matters: jump straight to the recharge.
+    for (double t = next_event(std::max(0.0, dead_until_)); t != kNever;
+         t = next_event(dead_until_)) {
+      out.push_back(t);
+      dead_until_ = t + cfg_.dead_time_s;
+    }
+  } else {
+    // Every event while dead extends the dead time.
+    for (double t = next_event(0.0); t != kNever; t = next_event(t))
+      if (push(t)) out.push_back(t);
+  }
+}
+
+double dead_time_output_rate(scene::Quenching q, double lambda, double tau) {
+  return q == scene::Quenching::active ? lambda / (1.0 + lambda * tau)
+                                       : lambda * std::exp(-lambda * tau);
+}
+
+FirstDetectionDistribution::FirstDetectionDistribution(scene::Quenching q, double lambda,
+                                                       double tau, double t_max)
+    : q_(q), lambda_(lambda), tau_(tau) {
+  if (q_ == scene::Quenching::active) return;
+  const double c = lambda * std::exp(-lambda * tau);
+  const std::size_t per_tau = 4000;
+  h_ = tau / static_cast<double>(per_tau);
+  const std::size_t n = static_cast<std::size_t>(std::ceil(t_max / h_)) + 2;
+  survival_.resize(n + 1);
+  for (std::size_t i = 0; i <= n; ++i) {
+    if (i <= per_tau) {
+      survival_[i] = 1.0 - c * static_cast<double>(i) * h_;
+    } else {  // trapezoid on the delayed term S(t - tau)
+      const std::size_t j = i - per_tau;
+      survival_[i] = survival_[i - 1] - c * h_ * 0.5 * (survival_[j - 1] + survival_[j]);
+    }
+  }
+}
+
+double FirstDetectionDistribution::cdf(double t) const {
+  if (t <= 0) return 0.0;
+  if (q_ == scene::Quenching::active) {
+    if (t <= tau_) return lambda_ * t / (1.0 + lambda_ * tau_);
+    return 1.0 + std::expm1(-lambda_ * (t - tau_)) / (1.0 + lambda_ * tau_);
+  }
+  const double x = t / h_;
+  const std::size_t i = std::min(static_cast<std::size_t>(x), survival_.size() - 2);
+  const double f = x - static_cast<double>(i);
+  return 1.0 - (survival_[i] + f * (survival_[i + 1] - survival_[i]));
+}
+
+}  // namespace dtof::pixel

@@ -1,0 +1,73 @@
+// SPAD kernel: dead time with active (non-paralysable) or passive (paralysable)
+// quenching, dark counts, and an exact stationary state at the window start.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "physics/random.hpp"
+#include "pixel/photon_source.hpp"
+#include "scene/scene.hpp"
+
+namespace dtof::pixel {
+
+struct SpadConfig {
+  double dead_time_s = 0;
+  scene::Quenching quenching = scene::Quenching::active;
+  double dcr_hz = 0;
+  // Rate of avalanche-capable events outside the echo (background + dark): sets
+  // the free-running state at the window start.
+  double stationary_rate_hz = 0;
+};
+
+class SpadKernel {
+ public:
+  explicit SpadKernel(SpadConfig config);
+  const SpadConfig& config() const { return cfg_; }
+
+  // New observation window: draws the state the asynchronously running SPAD is
+  // in at t = 0 from the stationary distribution, and the shot's dark counts.
+  void start_window(const rng::StreamKey& shot_key);
+
+  // Pin level: one avalanche-capable event (photon or dark count) at t, in time
+  // order. Returns true if it fires the SPAD.
+  bool push(double t);
+
+  // Shot level: every detection in (0, window_s), photons taken from `photons`
+  // and dark counts from the SPAD's own stream, appended to `out`. Photons that
+  // reach an active-quenched SPAD while it is dead are skipped, not generated.
+  void run_window(PhotonStream& photons, double window_s, std::vector<double>& out);
+
+  // The next dark count after t (for pin-level stimulus and traces).
+  double next_dark_after(double t, double limit) { return dark_.next_after(t, limit); }
+
+  // Until when the SPAD is dead (<= 0 means alive at the window start).
+  double dead_until() const { return dead_until_; }
+
+ private:
+  SpadConfig cfg_;
+  PoissonStream dark_;
+  double dead_until_ = 0;
+};
+
+// Stationary (forward-recurrence) distribution of the first detection after an
+// arbitrary instant, for Poisson input of rate lambda and dead time tau:
+// active  f(t) = lambda/(1+lambda tau) on [0, tau], then times exp(-lambda (t - tau));
+// passive f(t) = c = lambda e^{-lambda tau} on [0, tau], then c S(t - tau), with S
+// the survival of f (a delay equation, integrated by the method of steps).
+class FirstDetectionDistribution {
+ public:
+  FirstDetectionDistribution(scene::Quenching q, double lambda, double tau, double t_max);
+  double cdf(double t) const;
+  double probability(double a, double b) const { return cdf(b) - cdf(a); }
+
+ private:
+  scene::Quenching q_;
+  double lambda_, tau_, h_ = 0;
+  std::vector<double> survival_;  // passive: S on a grid of step h_
+};
+
+// Mean output rate of a dead-time process fed with Poisson events of rate lambda.
+double dead_time_output_rate(scene::Quenching q, double lambda, double tau);
+
+}  // namespace dtof::pixel

@@ -1,0 +1,595 @@
+#include "scene/scene.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <deque>
+#include <filesystem>
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+#include <fstream>
+#include <limits>
+#include <string_view>
+#include <toml++/toml.h>
+
+#include "physics/units.hpp"
+
+namespace dtof::scene {
+namespace {
+
+namespace fs = std::filesystem;
+using phys::Dimension;
+
+// ---------------------------------------------------------------- schema ----
+
+enum class Kind { quantity, integer, choice, path };
+
+struct Value {
+  double x = 0;       // quantity, SI
+  std::int64_t i = 0; // integer, or index of a choice
+  std::string s;      // choice name, resolved path
+};
+using V = const Value&;
+using Setter = void (*)(Scene&, V);
+
+// Keys of one group with different `alt` exclude each other; the group text is the hint.
+constexpr const char* kPulse = "a pulse is either a shape with a fwhm or a file";
+constexpr const char* kBackground =
+    "give at most one of background.irradiance, background.rate and background.solar";
+
+struct Key {
+  const char* name;
+  Kind kind;
+  Dimension dim;     // quantity
+  const char* spec;  // quantity, integer: interval "(0 m, 1e6 m]"; choice: "a|b" in enum order
+  const char* def;   // default, written like a --set value; nullptr: absent unless given
+  Setter set;
+  const char* group = nullptr;
+  int alt = 0;
+  const char* needs = nullptr;  // only valid (and defaulted) together with this key
+};
+
+using D = Dimension;
+constexpr Kind Qty = Kind::quantity, Int = Kind::integer, Choice = Kind::choice, Path = Kind::path;
+constexpr D N = D::dimensionless;  // for keys that are not quantities
+
+const std::vector<Key>& schema() {
+  static const std::vector<Key> keys = {
+      {"emitter.wavelength", Qty, D::length, "[100 nm, 20 um]", "405 nm",
+       [](Scene& s, V v) { s.emitter.wavelength_m = v.x; }},
+      {"emitter.pulse_energy", Qty, D::energy, "(0 J, 1 J]", "6.2 pJ",
+       [](Scene& s, V v) { s.emitter.pulse_energy_j = v.x; }},
+      {"emitter.pulse.shape", Choice, N, "gaussian|rectangular", "gaussian",
+       [](Scene& s, V v) { s.emitter.pulse.shape = static_cast<PulseShape>(v.i); }, kPulse, 0},
+      {"emitter.pulse.fwhm", Qty, D::time, "(0 s, 1 us]", "250 ps",
+       [](Scene& s, V v) { s.emitter.pulse.fwhm_s = v.x; }, kPulse, 0},
+      {"emitter.pulse.file", Path, N, "", nullptr,
+       [](Scene& s, V v) { s.emitter.pulse.shape = PulseShape::file; s.emitter.pulse.file = v.s; },
+       kPulse, 1},
+      {"emitter.divergence", Qty, D::angle, "(0 deg, 180 deg)", "1.7 deg",
+       [](Scene& s, V v) { s.emitter.divergence_rad = v.x; }},
+      {"emitter.spot", Choice, N, "circular|square", "circular",
+       [](Scene& s, V v) { s.emitter.spot = static_cast<SpotShape>(v.i); }},
+      {"emitter.repetition_period", Qty, D::time, "(0 s, )", "10 us",
+       [](Scene& s, V v) { s.emitter.repetition_period_s = v.x; }},
+      {"optics.focal_length", Qty, D::length, "(0 m, )", "6 mm",
+       [](Scene& s, V v) { s.optics.focal_length_m = v.x; }},
+      {"optics.aperture_diameter", Qty, D::length, "(0 m, )", "5 mm",
+       [](Scene& s, V v) { s.optics.aperture_diameter_m = v.x; }},
+      {"optics.transmittance", Qty, N, "[0, 1]", "66 %",
+       [](Scene& s, V v) { s.optics.transmittance = v.x; }},
+      // No default: it follows emitter.wavelength (see load_scene).
+      {"optics.filter_center", Qty, D::length, "[100 nm, 20 um]", nullptr,
+       [](Scene& s, V v) { s.optics.filter_center_m = v.x; }},
+      {"optics.filter_fwhm", Qty, D::length, "(0 m, )", "10 nm",
+       [](Scene& s, V v) { s.optics.filter_fwhm_m = v.x; }},
+      {"target.distance", Qty, D::length, "(0 m, 1e6 m]", "1.9 m",
+       [](Scene& s, V v) { s.target.distance_m = v.x; }},
+      {"target.reflectivity", Qty, N, "[0, 1]", "75 %",
+       [](Scene& s, V v) { s.target.reflectivity = v.x; }},
+      {"background.irradiance", Qty, D::irradiance, "[0 W/m^2, )", nullptr,
+       [](Scene& s, V v) {
+         s.background.kind = BackgroundKind::irradiance;
+         s.background.irradiance_w_m2 = v.x;
+       },
+       kBackground, 0},
+      {"background.rate", Qty, D::frequency, "[0 Hz, )", nullptr,
+       [](Scene& s, V v) {
+         s.background.kind = BackgroundKind::rate;
+         s.background.rate_hz = v.x;
+       },
+       kBackground, 1},
+      {"background.solar", Choice, N, "extraterrestrial|global|direct", nullptr,
+       [](Scene& s, V v) {
+         s.background.kind = BackgroundKind::solar;
+         s.background.solar = static_cast<SolarColumn>(v.i);
+       },
+       kBackground, 2},
+      {"background.solar_scale", Qty, N, "[0, )", "1",
+       [](Scene& s, V v) { s.background.solar_scale = v.x; }, kBackground, 2, "background.solar"},
+      {"background.spectrum", Path, N, "", DTOFSIM_DATA_DIR "/spectra/astm_g173.csv",
+       [](Scene& s, V v) { s.background.spectrum_file = v.s; }, kBackground, 2, "background.solar"},
+      {"pixel.area", Qty, D::area, "(0 m^2, )", "3600 um^2",
+       [](Scene& s, V v) { s.pixel.area_m2 = v.x; }},
+      {"pixel.fill_factor", Qty, N, "(0, 1]", "26.5 %",
+       [](Scene& s, V v) { s.pixel.fill_factor = v.x; }},
+      {"pixel.spads", Int, N, "[1, 4096]", "8",
+       [](Scene& s, V v) { s.pixel.spads = static_cast<int>(v.i); }},
+      {"pixel.pdp", Qty, N, "[0, 1]", "25 %",
+       [](Scene& s, V v) { s.pixel.pdp = v.x; }},
+      {"pixel.dcr", Qty, D::frequency, "[0 Hz, )", "6.8 kHz",
+       [](Scene& s, V v) { s.pixel.dcr_hz = v.x; }},
+      {"pixel.dead_time", Qty, D::time, "[0 s, 1 ms]", "15 ns",
+       [](Scene& s, V v) { s.pixel.dead_time_s = v.x; }},
+      {"pixel.quenching", Choice, N, "active|passive", "active",
+       [](Scene& s, V v) { s.pixel.quenching = static_cast<Quenching>(v.i); }},
+      {"tdc.lsb", Qty, D::time, "[1 fs, 1 us]", "250 ps",
+       [](Scene& s, V v) { s.tdc.lsb_s = v.x; }},
+      {"tdc.bits", Int, N, "[1, 24]", "8",
+       [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
+      {"tdc.jitter_fwhm", Qty, D::time, "[0 s, 1 ms]", "0 s",
+       [](Scene& s, V v) { s.tdc.jitter_fwhm_s = v.x; }},
+      {"acquisition.shots", Int, N, "[1, 1e12]", "1000",
+       [](Scene& s, V v) { s.acquisition.shots = static_cast<std::uint64_t>(v.i); }},
+      {"acquisition.measurements", Int, N, "[1, )", "1",
+       [](Scene& s, V v) { s.acquisition.measurements = static_cast<std::uint64_t>(v.i); }},
+      {"acquisition.seed", Int, N, "[0, )", "1",
+       [](Scene& s, V v) { s.acquisition.seed = static_cast<std::uint64_t>(v.i); }},
+  };
+  return keys;
+}
+
+const Key* find_key(std::string_view name) {
+  for (const Key& k : schema())
+    if (name == k.name) return &k;
+  return nullptr;
+}
+
+// Every proper prefix of a key: "emitter", "emitter.pulse", ...
+const std::vector<std::string>& tables() {
+  static const std::vector<std::string> t = [] {
+    std::vector<std::string> out;
+    for (const Key& k : schema()) {
+      const std::string name = k.name;
+      for (auto dot = name.find('.'); dot != std::string::npos; dot = name.find('.', dot + 1))
+        if (std::find(out.begin(), out.end(), name.substr(0, dot)) == out.end())
+          out.push_back(name.substr(0, dot));
+    }
+    return out;
+  }();
+  return t;
+}
+
+bool is_table(const std::string& name) {
+  return std::find(tables().begin(), tables().end(), name) != tables().end();
+}
+
+// ---------------------------------------------------------------- helpers ---
+
+std::string trim(std::string_view s) {
+  const auto b = s.find_first_not_of(" \t\r\n");
+  if (b == std::string_view::npos) return "";
+  return std::string(s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1));
+}
+
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] != b[j - 1])});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string_view leaf(std::string_view name) {
+  const auto dot = name.rfind('.');
+  return dot == std::string_view::npos ? name : name.substr(dot + 1);
+}
+
+// Closest candidate, or "" if none is plausibly meant. The same last component
+// in another table ("distance" -> "target.distance") counts as close.
+std::string nearest(const std::string& name, const std::vector<std::string>& candidates) {
+  std::string best;
+  std::size_t best_d = std::max<std::size_t>(1, (leaf(name).size() + 2) / 3) + 1;
+  for (const std::string& c : candidates) {
+    std::size_t d = edit_distance(name, c);
+    if (leaf(c) == leaf(name)) d = std::min<std::size_t>(d, 1);
+    if (d < best_d) best = c, best_d = d;
+  }
+  return best;
+}
+
+std::string unknown(const std::string& name, bool as_table) {
+  std::vector<std::string> keys;
+  for (const Key& k : schema()) keys.push_back(k.name);
+  const std::string guess = nearest(name, as_table ? tables() : keys);
+  std::string msg = fmt::format("unknown {} '{}'", as_table ? "table" : "key", name);
+  if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
+  const auto dot = name.rfind('.');
+  const std::string section = dot == std::string::npos ? "" : name.substr(0, dot);
+  std::vector<std::string> valid;
+  for (const std::string& k : is_table(section) ? keys : tables())
+    if (!is_table(section) ? k.find('.') == std::string::npos
+                           : k.compare(0, section.size() + 1, section + ".") == 0)
+      valid.push_back(k);
+  return msg + fmt::format(" (valid: {})", fmt::join(valid, ", "));
+}
+
+// A value as the user wrote it, for messages: 'text', 3, 2.5, true.
+std::string shown(const toml::node& n) {
+  if (auto s = n.as_string()) return "'" + s->get() + "'";
+  if (auto i = n.as_integer()) return std::to_string(i->get());
+  if (auto b = n.as_boolean()) return b->get() ? "true" : "false";
+  if (auto f = n.as_floating_point()) {
+    std::string t = fmt::format("{}", f->get());
+    if (t.find_first_of(".en") == std::string::npos) t += ".0";  // 8.0 is not the integer 8
+    return t;
+  }
+  return "";
+}
+
+// Type and value: "a string '8'", "a floating-point number 2.5", "a table".
+std::string described(const toml::node& n) {
+  static const std::map<toml::node_type, const char*> names = {
+      {toml::node_type::string, "a string"},
+      {toml::node_type::integer, "an integer"},
+      {toml::node_type::floating_point, "a floating-point number"},
+      {toml::node_type::boolean, "a boolean"},
+      {toml::node_type::table, "a table"},
+      {toml::node_type::array, "an array"},
+      {toml::node_type::date, "a date"},
+      {toml::node_type::time, "a time"},
+      {toml::node_type::date_time, "a date-time"}};
+  const std::string value = shown(n);
+  return names.at(n.type()) + (value.empty() ? "" : " " + value);
+}
+
+// Where a value came from.
+struct Origin {
+  std::string file;
+  int line = 0;
+  bool from_set = false;    // --set: relative paths resolve against the working directory
+  bool is_default = false;
+};
+
+[[noreturn]] void fail(const Origin& o, const std::string& key, const std::string& reason) {
+  throw SceneError(o.file, o.line, key, reason);
+}
+
+struct Bound {
+  bool present = false, open = false;
+  double value = 0;
+  std::string text;
+};
+
+// "(0 s, 1 us]" -> its two bounds; an empty side is unbounded.
+std::pair<Bound, Bound> interval(std::string_view spec) {
+  const auto comma = spec.find(',');
+  Bound lo, hi;
+  lo.text = trim(spec.substr(1, comma - 1));
+  hi.text = trim(spec.substr(comma + 1, spec.size() - comma - 2));
+  lo.open = spec.front() == '(';
+  hi.open = spec.back() == ')';
+  for (Bound* b : {&lo, &hi})
+    if ((b->present = !b->text.empty())) b->value = phys::parse_quantity_or_number(b->text).value_si;
+  return {lo, hi};
+}
+
+// Empty if x is inside spec, else "> 0 m and <= 1e6 m".
+std::string outside(double x, std::string_view spec) {
+  const auto [lo, hi] = interval(spec);
+  const bool ok = (!lo.present || (lo.open ? x > lo.value : x >= lo.value)) &&
+                  (!hi.present || (hi.open ? x < hi.value : x <= hi.value));
+  if (ok) return "";
+  std::string r;
+  if (lo.present) r = (lo.open ? "> " : ">= ") + lo.text;
+  if (hi.present) r += (r.empty() ? "" : " and ") + std::string(hi.open ? "< " : "<= ") + hi.text;
+  return r;
+}
+
+std::vector<std::string> choices(std::string_view spec) {
+  std::vector<std::string> out;
+  for (std::size_t b = 0;;) {
+    const auto e = spec.find('|', b);
+    out.emplace_back(spec.substr(b, e - b));
+    if (e == std::string_view::npos) return out;
+    b = e + 1;
+  }
+}
+
+// Empty if the file can be read, else why not.
+std::string unreadable(const fs::path& p) {
+  std::error_code ec;
+  if (!fs::exists(p, ec)) return "file not found: '" + p.string() + "'";
+  if (fs::is_directory(p, ec)) return "is a directory: '" + p.string() + "'";
+  if (!std::ifstream(p)) return "cannot read file: '" + p.string() + "'";
+  return "";
+}
+
+Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path& base) {
+  const auto bad = [&](const std::string& reason) { fail(o, k.name, reason); };
+  Value v;
+  switch (k.kind) {
+    case Kind::quantity: {
+      const std::string expected = fmt::format("expected {} such as {}", phys::dimension_name(k.dim),
+                                               phys::dimension_example(k.dim));
+      if (n.is_integer() || n.is_floating_point()) {
+        v.x = n.is_integer() ? static_cast<double>(n.as_integer()->get()) : n.as_floating_point()->get();
+        if (!std::isfinite(v.x)) bad("not a finite number: " + shown(n));
+        if (k.dim != D::dimensionless) bad("missing unit in " + shown(n) + "; " + expected);
+      } else if (auto s = n.as_string()) {
+        phys::Quantity q{};
+        try {
+          q = k.dim == D::dimensionless ? phys::parse_quantity_or_number(s->get())
+                                        : phys::parse_quantity(s->get());
+        } catch (const phys::UnitError& e) {
+          bad(e.what() + ("; " + expected));
+        }
+        if (q.dim != k.dim) bad(fmt::format("{}, got {} {}", expected, phys::dimension_name(q.dim), shown(n)));
+        v.x = q.value_si;
+      } else {
+        bad(expected + ", got " + described(n));
+      }
+      if (auto range = outside(v.x, k.spec); !range.empty())
+        bad("must be " + range + ", got " + shown(n));
+      return v;
+    }
+    case Kind::integer: {
+      if (!n.is_integer()) bad("expected an integer, got " + described(n));
+      v.i = n.as_integer()->get();
+      if (auto range = outside(static_cast<double>(v.i), k.spec); !range.empty())
+        bad("must be an integer " + range + ", got " + shown(n));
+      return v;
+    }
+    case Kind::choice: {
+      const auto names = choices(k.spec);
+      const std::string list = "'" + fmt::format("{}", fmt::join(names, "', '")) + "'";
+      if (!n.is_string()) bad("expected one of " + list + ", got " + described(n));
+      v.s = n.as_string()->get();
+      const auto it = std::find(names.begin(), names.end(), v.s);
+      if (it == names.end()) bad("must be one of " + list + ", got " + shown(n));
+      v.i = it - names.begin();
+      return v;
+    }
+    case Kind::path: {
+      if (!n.is_string()) bad("expected a file path string, got " + described(n));
+      if (n.as_string()->get().empty()) bad("empty file path");
+      const fs::path p = (base / n.as_string()->get()).lexically_normal();
+      if (auto why = unreadable(p); !why.empty()) bad(why);
+      v.s = p.string();
+      return v;
+    }
+  }
+  return v;
+}
+
+std::string canonical(const Key& k, const Value& v) {
+  switch (k.kind) {
+    case Kind::quantity: return phys::format_quantity(v.x, k.dim);
+    case Kind::integer: return std::to_string(v.i);
+    case Kind::choice:
+    case Kind::path: return v.s;
+  }
+  return "";
+}
+
+// A --set value or a default: TOML value text, else the raw text as a string.
+toml::table value_table(const std::string& text) {
+  try {
+    toml::table t = toml::parse("v = " + text);
+    if (t.size() == 1 && t.contains("v")) return t;
+  } catch (const toml::parse_error&) {
+  }
+  toml::table t;
+  t.insert("v", text);
+  return t;
+}
+
+struct Entry {
+  const toml::node* node;
+  Origin origin;
+};
+using Entries = std::map<std::string, Entry>;
+
+int line_of(const toml::key& k, const toml::node& n) {
+  const auto line = k.source().begin.line ? k.source().begin.line : n.source().begin.line;
+  return static_cast<int>(line);
+}
+
+// Flattens a table into dotted keys, rejecting keys and tables not in the schema.
+void collect(const toml::table& t, const std::string& prefix, const Origin& where, Entries& out) {
+  for (auto&& [k, node] : t) {
+    const std::string name = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    Origin o = where;
+    if (!o.from_set) o.line = line_of(k, node);
+    if (find_key(name)) {
+      out[name] = {&node, o};
+    } else if (is_table(name)) {
+      if (!node.is_table()) fail(o, name, "expected a table, got " + described(node));
+      collect(*node.as_table(), name, o, out);
+    } else {
+      fail(o, "", unknown(name, node.is_table()));
+    }
+  }
+}
+
+bool conflicts(const Key& a, const Key& b) {
+  return a.group && b.group && std::string_view(a.group) == b.group && a.alt != b.alt;
+}
+
+// Strict number of a CSV field; "" or why not.
+std::string csv_number(const std::string& field, double& x) {
+  const char* b = field.data() + (field.size() > 1 && field[0] == '+');
+  const auto [end, ec] = std::from_chars(b, field.data() + field.size(), x);
+  if (ec != std::errc() || end != field.data() + field.size() || field.empty())
+    return "not a number: '" + field + "'";
+  if (!std::isfinite(x)) return "not a finite number: '" + field + "'";
+  return "";
+}
+
+// The CSV of emitter.pulse.file: optional header, then "time_s, power" rows.
+void read_envelope(Pulse& pulse) {
+  const auto bad = [&](int line, const std::string& reason) {
+    throw SceneError(pulse.file, line, "emitter.pulse.file", reason);
+  };
+  std::ifstream in(pulse.file);
+  std::string text;
+  int lineno = 0;
+  bool first = true;
+  while (std::getline(in, text)) {
+    ++lineno;
+    const std::string row = trim(text);
+    if (row.empty() || row[0] == '#') continue;
+    std::vector<std::string> cols;
+    for (std::size_t b = 0;;) {
+      const auto e = row.find(',', b);
+      cols.push_back(trim(std::string_view(row).substr(b, e - b)));
+      if (e == std::string::npos) break;
+      b = e + 1;
+    }
+    double t = 0, p = 0;
+    const bool header = first && !csv_number(cols[0], t).empty();
+    first = false;
+    if (header) continue;
+    if (cols.size() != 2) bad(lineno, fmt::format("expected 2 columns (time in s, power), got {}", cols.size()));
+    if (auto why = csv_number(cols[0], t); !why.empty()) bad(lineno, why);
+    if (auto why = csv_number(cols[1], p); !why.empty()) bad(lineno, why);
+    if (!pulse.file_time_s.empty() && !(t > pulse.file_time_s.back()))
+      bad(lineno, fmt::format("time must be strictly increasing, got {} s after {} s", t,
+                              pulse.file_time_s.back()));
+    if (p < 0) bad(lineno, fmt::format("power must be >= 0, got {}", p));
+    pulse.file_time_s.push_back(t);
+    pulse.file_power.push_back(p);
+  }
+  const std::size_t n = pulse.file_time_s.size();
+  if (n < 2) bad(0, fmt::format("need at least 2 rows (time in s, power), got {}", n));
+  double area = 0;
+  for (std::size_t i = 1; i < n; ++i)
+    area += 0.5 * (pulse.file_time_s[i] - pulse.file_time_s[i - 1]) * (pulse.file_power[i] + pulse.file_power[i - 1]);
+  if (!(area > 0)) bad(0, "zero total power (the envelope has no area)");
+}
+
+std::string where(const std::string& file, int line, const std::string& key, const std::string& reason) {
+  return file + (line > 0 ? ":" + std::to_string(line) : "") + ": " + (key.empty() ? "" : key + ": ") + reason;
+}
+
+}  // namespace
+
+SceneError::SceneError(std::string file_, int line_, std::string key_, std::string reason_)
+    : std::runtime_error(where(file_, line_, key_, reason_)),
+      file(std::move(file_)),
+      key(std::move(key_)),
+      reason(std::move(reason_)),
+      line(line_) {}
+
+Override parse_override(const std::string& arg) {
+  const auto eq = arg.find('=');
+  if (eq == std::string::npos) throw SceneError("--set", 0, "", "expected KEY=VALUE, got '" + arg + "'");
+  Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1))};
+  if (o.key.empty()) throw SceneError("--set", 0, "", "missing KEY in '" + arg + "' (expected KEY=VALUE)");
+  return o;
+}
+
+std::vector<std::string> schema_keys() {
+  std::vector<std::string> out;
+  for (const Key& k : schema()) out.push_back(k.name);
+  return out;
+}
+
+Scene load_scene(const std::string& path, const std::vector<Override>& overrides) {
+  const Origin file_origin{path};
+  if (auto why = unreadable(path); !why.empty()) fail(file_origin, "", "cannot open the scene: " + why);
+  toml::table doc;
+  try {
+    doc = toml::parse_file(path);
+  } catch (const toml::parse_error& e) {
+    fail({path, static_cast<int>(e.source().begin.line)}, "", "TOML syntax error: " + std::string(e.description()));
+  }
+  const fs::path scene_dir = fs::path(path).parent_path();
+
+  Entries entries;
+  collect(doc, "", file_origin, entries);
+
+  // Overrides replace file values; one that picks another alternative (a pulse
+  // file instead of a shape, another background kind) drops the file's choice.
+  std::deque<toml::table> owned;  // nodes of overrides and defaults
+  const auto put = [&](const std::string& name, const Entry& e) {
+    const Key& k = *find_key(name);
+    for (auto it = entries.begin(); it != entries.end();)
+      it = conflicts(k, *find_key(it->first)) && !it->second.origin.from_set ? entries.erase(it) : ++it;
+    entries[name] = e;
+  };
+  for (const Override& ov : overrides) {
+    const Origin o{"--set", 0, true};
+    const toml::node& n = *owned.emplace_back(value_table(ov.value)).get("v");
+    if (find_key(ov.key)) {
+      put(ov.key, {&n, o});
+    } else if (is_table(ov.key)) {
+      if (!n.is_table()) fail(o, ov.key, "expected a table, got " + described(n));
+      Entries sub;
+      collect(*n.as_table(), ov.key, o, sub);
+      for (const auto& [name, e] : sub) put(name, e);
+    } else {
+      fail(o, "", unknown(ov.key, false));
+    }
+  }
+
+  for (const Key& a : schema()) {
+    const auto ea = entries.find(a.name);
+    if (ea == entries.end()) continue;
+    for (const Key& b : schema()) {
+      const auto eb = entries.find(b.name);
+      if (&b <= &a || eb == entries.end() || !conflicts(a, b)) continue;
+      const bool b_later = eb->second.origin.line >= ea->second.origin.line;
+      const auto& [blamed, other] = b_later ? std::pair(eb, &a) : std::pair(ea, &b);
+      fail(blamed->second.origin, blamed->first,
+           fmt::format("cannot be combined with {} ({})", other->name, a.group));
+    }
+    if (a.needs && !entries.count(a.needs)) fail(ea->second.origin, a.name, std::string("only valid with ") + a.needs);
+  }
+
+  for (const Key& k : schema()) {
+    if (!k.def || entries.count(k.name) || (k.needs && !entries.count(k.needs))) continue;
+    bool excluded = false;
+    for (const auto& [name, e] : entries) excluded |= conflicts(k, *find_key(name));
+    if (excluded) continue;
+    entries[k.name] = {owned.emplace_back(value_table(k.def)).get("v"), {path, 0, false, true}};
+  }
+
+  Scene scene;
+  scene.source = path;
+  for (const Key& k : schema()) {
+    const auto it = entries.find(k.name);
+    std::string& resolved = scene.resolved[k.name];
+    if (it == entries.end()) continue;
+    const Origin& o = it->second.origin;
+    const Value v = convert(k, *it->second.node, o, o.from_set ? fs::path() : scene_dir);
+    k.set(scene, v);
+    resolved = canonical(k, v);
+  }
+  if (!entries.count("optics.filter_center")) {
+    scene.optics.filter_center_m = scene.emitter.wavelength_m;
+    scene.resolved["optics.filter_center"] = scene.resolved["emitter.wavelength"];
+  }
+
+  // Every TDC code must fit in one repetition period.
+  const Entry& period = entries.at("emitter.repetition_period");
+  if (scene.emitter.repetition_period_s < scene.tdc.range_s() * (1 - 1e-12)) {
+    fail(period.origin, "emitter.repetition_period",
+         fmt::format("{} must be >= the TDC range tdc.lsb * 2^tdc.bits = {} * 2^{} = {}",
+                     period.origin.is_default ? "the default " + scene.resolved["emitter.repetition_period"]
+                                              : shown(*period.node),
+                     scene.resolved["tdc.lsb"], scene.tdc.bits,
+                     phys::format_quantity(scene.tdc.range_s(), Dimension::time)));
+  }
+  if (scene.emitter.pulse.shape == PulseShape::file) read_envelope(scene.emitter.pulse);
+  return scene;
+}
+
+}  // namespace dtof::scene

@@ -1,0 +1,123 @@
+// Typed scene: every quantity in SI units (names carry the unit), validated.
+// The scene layer is the only place that knows about TOML and unit strings.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace dtof::scene {
+
+enum class SpotShape { circular, square };
+enum class Quenching { active, passive };
+enum class PulseShape { gaussian, rectangular, file };
+enum class BackgroundKind { none, irradiance, rate, solar };
+enum class SolarColumn { extraterrestrial, global, direct };
+
+struct Pulse {
+  PulseShape shape = PulseShape::gaussian;
+  double fwhm_s = 250e-12;  // gaussian, rectangular
+  std::string file;         // shape == file: resolved path of a CSV (time, power)
+  // Envelope samples read from `file`: time [s] relative to the envelope origin,
+  // power in arbitrary units (normalised by the user of the envelope).
+  std::vector<double> file_time_s, file_power;
+};
+
+struct Emitter {
+  double wavelength_m = 405e-9;
+  double pulse_energy_j = 6.2e-12;
+  Pulse pulse;
+  double divergence_rad = 1.7 * 3.14159265358979323846 / 180.0;  // full angle
+  SpotShape spot = SpotShape::circular;
+  double repetition_period_s = 10e-6;
+};
+
+struct Optics {
+  double focal_length_m = 6e-3;
+  double aperture_diameter_m = 5e-3;
+  double transmittance = 0.66;
+  double filter_center_m = 405e-9;
+  double filter_fwhm_m = 10e-9;
+};
+
+struct Target {
+  double distance_m = 1.9;
+  double reflectivity = 0.75;
+};
+
+struct Background {
+  BackgroundKind kind = BackgroundKind::none;
+  double irradiance_w_m2 = 0.0;  // kind == irradiance: in-band power density on the target
+  double rate_hz = 0.0;          // kind == rate: detected rate per pixel (all SPADs)
+  SolarColumn solar = SolarColumn::global;  // kind == solar
+  double solar_scale = 1.0;                 // kind == solar: multiplies the spectrum
+  std::string spectrum_file;                // kind == solar: resolved path of the ASTM G173 CSV
+};
+
+struct Pixel {
+  double area_m2 = 3600e-12;
+  double fill_factor = 0.265;
+  int spads = 8;
+  double pdp = 0.25;
+  double dcr_hz = 6.8e3;  // per SPAD
+  double dead_time_s = 15e-9;
+  Quenching quenching = Quenching::active;
+};
+
+struct Tdc {
+  double lsb_s = 250e-12;
+  int bits = 8;
+  double jitter_fwhm_s = 0.0;
+  double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
+};
+
+struct Acquisition {
+  std::uint64_t shots = 1000;        // per measurement
+  std::uint64_t measurements = 1;
+  std::uint64_t seed = 1;
+};
+
+struct Scene {
+  std::string source;  // path of the scene file
+  Emitter emitter;
+  Optics optics;
+  Target target;
+  Background background;
+  Pixel pixel;
+  Tdc tdc;
+  Acquisition acquisition;
+  // Every key of the schema with its resolved value as a canonical string
+  // ("1.9 m", "0.25", "active"), defaults included: written into summary.json.
+  // Keys of an alternative not in use (background.rate when solar) map to "".
+  std::map<std::string, std::string> resolved;
+};
+
+// A scene that cannot be used. what() is "FILE:LINE: KEY: REASON" (":LINE" omitted
+// when unknown, "KEY: " omitted when empty as for unknown keys and TOML syntax
+// errors; FILE is "--set" for a command-line override).
+class SceneError : public std::runtime_error {
+ public:
+  SceneError(std::string file, int line, std::string key, std::string reason);
+  const std::string file, key, reason;
+  const int line;
+};
+
+struct Override {
+  std::string key;    // dotted, e.g. "target.distance"
+  std::string value;  // TOML value text, e.g. "\"1.0 m\"" or 1000; a bare string is accepted
+};
+
+// Parses KEY=VALUE of a --set argument; throws SceneError on a malformed one.
+Override parse_override(const std::string& arg);
+
+// Loads, applies the overrides and validates. Relative file paths in the scene
+// (pulse envelope, spectrum) resolve against the scene file's directory, those
+// given by --set against the working directory.
+Scene load_scene(const std::string& path, const std::vector<Override>& overrides = {});
+
+// The dotted keys of the schema in schema order (the keys of Scene::resolved).
+std::vector<std::string> schema_keys();
+
+}  // namespace dtof::scene

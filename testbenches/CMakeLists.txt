@@ -1,0 +1,12 @@
+# The pixel testbench (elaboration + run) as a library, so tests can link it, and
+# the one command-line program that dispatches to it.
+add_library(dtof_testbench STATIC
+  pixel_tb.cpp
+  report.cpp
+  cli.cpp)
+target_include_directories(dtof_testbench PUBLIC ${PROJECT_SOURCE_DIR}/testbenches)
+target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel nlohmann_json::nlohmann_json)
+target_compile_definitions(dtof_testbench PRIVATE DTOFSIM_VERSION="${PROJECT_VERSION}")
+
+add_executable(dtofsim main.cpp)
+target_link_libraries(dtofsim PRIVATE dtof_testbench)

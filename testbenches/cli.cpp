@@ -1,0 +1,142 @@
+#include "cli.hpp"
+
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <systemc>
+#include <vector>
+
+#include "report.hpp"
+
+namespace dtof::tb {
+
+namespace {
+
+constexpr const char* kUsage =
+    "usage: dtofsim budget SCENE [--set KEY=VALUE]... [--json]\n"
+    "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--vcd FILE] [--vcd-shots N]\n"
+    "       dtofsim --help | --version\n"
+    "\n"
+    "  budget   optical power budget of one pixel (seed Eq. 1-10)\n"
+    "  run      Monte Carlo of the pixel; writes DIR/summary.json and DIR/histogram.csv\n"
+    "  --set    override a scene key, e.g. --set target.distance=\"1.0 m\"\n"
+    "  --out    output directory (default: out)\n"
+    "  --vcd    write a VCD of the first --vcd-shots shots (default 1)\n";
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct Args {
+  std::string command, scene;
+  std::vector<scene::Override> overrides;
+  bool json = false;
+  std::string out_dir = "out";
+  RunOptions run;
+};
+
+Args parse_args(int argc, char** argv) {
+  Args a;
+  std::vector<std::string> v(argv + 1, argv + argc);
+  if (v.empty()) throw UsageError("no command given");
+  a.command = v[0];
+  if (a.command != "budget" && a.command != "run")
+    throw UsageError(fmt::format("unknown command '{}'", a.command));
+  auto value = [&](std::size_t& i) -> const std::string& {
+    if (i + 1 >= v.size()) throw UsageError(fmt::format("{} needs a value", v[i]));
+    return v[++i];
+  };
+  for (std::size_t i = 1; i < v.size(); ++i) {
+    const std::string& x = v[i];
+    if (x == "--set") {
+      a.overrides.push_back(scene::parse_override(value(i)));
+    } else if (x.rfind("--set=", 0) == 0) {
+      a.overrides.push_back(scene::parse_override(x.substr(6)));
+    } else if (x == "--json" && a.command == "budget") {
+      a.json = true;
+    } else if (x == "--out" && a.command == "run") {
+      a.out_dir = value(i);
+    } else if (x == "--vcd" && a.command == "run") {
+      a.run.vcd_path = value(i);
+    } else if (x == "--vcd-shots" && a.command == "run") {
+      const std::string& n = value(i);
+      try {
+        std::size_t used = 0;
+        const long long k = std::stoll(n, &used);
+        if (used != n.size() || k < 1) throw std::invalid_argument(n);
+        a.run.vcd_shots = static_cast<std::uint64_t>(k);
+      } catch (const std::exception&) {
+        throw UsageError(fmt::format("--vcd-shots needs a positive integer, got '{}'", n));
+      }
+    } else if (!x.empty() && x[0] == '-') {
+      throw UsageError(fmt::format("unknown option '{}' for '{}'", x, a.command));
+    } else if (a.scene.empty()) {
+      a.scene = x;
+    } else {
+      throw UsageError(fmt::format("unexpected argument '{}'", x));
+    }
+  }
+  if (a.scene.empty()) throw UsageError("no scene file given");
+  return a;
+}
+
+int budget(const Args& a) {
+  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  const phys::Budget b = phys::compute_budget(s);
+  if (a.json)
+    std::fputs((budget_json(b).dump(2) + "\n").c_str(), stdout);
+  else
+    std::fputs(budget_text(b).c_str(), stdout);
+  return 0;
+}
+
+int run(const Args& a) {
+  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  std::filesystem::create_directories(a.out_dir);
+  if (!a.run.vcd_path.empty()) {
+    const auto parent = std::filesystem::path(a.run.vcd_path).parent_path();
+    if (!parent.empty()) std::filesystem::create_directories(parent);
+  }
+  const RunResult r = run_pixel(s, a.run);
+  const std::string dir = a.out_dir + "/";
+  write_file_atomic(dir + "histogram.csv", histogram_csv(r));
+  write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
+  std::fputs(summary_text(s, r).c_str(), stdout);
+  std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,
+                         a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path)
+                 .c_str(),
+             stdout);
+  return 0;
+}
+
+}  // namespace
+
+int run_cli(int argc, char** argv) {
+  try {
+    if (argc >= 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
+      std::fputs(kUsage, stdout);
+      return 0;
+    }
+    if (argc >= 2 && std::string(argv[1]) == "--version") {
+      std::fputs("dtofsim " DTOFSIM_VERSION "\n", stdout);
+      return 0;
+    }
+    const Args a = parse_args(argc, argv);
+    return a.command == "budget" ? budget(a) : run(a);
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "dtofsim: error: %s\n%s", e.what(), kUsage);
+    return 2;
+  } catch (const scene::SceneError& e) {
+    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "dtofsim: internal error: %s\n", e.what());
+    return 1;
+  }
+}
+
+}  // namespace dtof::tb

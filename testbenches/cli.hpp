@@ -1,0 +1,9 @@
+// The dtofsim command line: `dtofsim budget|run SCENE [options]`.
+#pragma once
+
+namespace dtof::tb {
+
+// Exit codes: 0 success, 2 bad input (usage or scene), 1 internal failure.
+int run_cli(int argc, char** argv);
+
+}  // namespace dtof::tb

@@ -1,0 +1,107 @@
+#include "report.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+namespace dtof::tb {
+
+namespace {
+
+nlohmann::json estimate(const Estimate& e) { return {{"value", e.value}, {"stderr", e.stderr}}; }
+
+std::string pm(const Estimate& e, const char* unit) {
+  return fmt::format("{:.6g} +- {:.2g} {}", e.value, e.stderr, unit);
+}
+
+}  // namespace
+
+nlohmann::json budget_json(const phys::Budget& b) {
+  return {{"photon_energy_j", b.photon_energy_j},
+          {"tof_s", b.tof_s},
+          {"f_number", b.f_number},
+          {"signal_energy_per_pulse_j", b.signal_energy_per_pulse_j},
+          {"signal_photons_per_pulse", b.signal_photons_per_pulse},
+          {"signal_detections_per_pulse", b.signal_detections_per_pulse},
+          {"background_power_w", b.background_power_w},
+          {"background_photon_rate_hz", b.background_photon_rate_hz},
+          {"background_detection_rate_hz", b.background_detection_rate_hz},
+          {"dark_count_rate_hz", b.dark_count_rate_hz}};
+}
+
+nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
+  nlohmann::json j;
+  j["dtofsim_version"] = DTOFSIM_VERSION;
+  j["seed"] = s.acquisition.seed;
+  j["shots"] = r.shots;
+  j["events"] = r.events;
+  j["runtime_s"] = r.runtime_s;
+  j["observation_window_s"] = r.window_s;
+  j["detected_fraction"] = estimate(r.detected_fraction);
+  j["rates_hz"] = {{"photons", estimate(r.photon_rate_hz)},
+                   {"spad_detections", estimate(r.spad_detection_rate_hz)},
+                   {"triggers", estimate(r.trigger_rate_hz)}};
+  j["counts"] = {{"tdc_codes", r.tdc_codes},
+                 {"tdc_overflows", r.tdc_overflows},
+                 {"tdc_underflows", r.tdc_underflows},
+                 {"no_stop", r.no_stop}};
+  j["budget"] = budget_json(r.budget);
+  j["scene"] = s.resolved;
+  return j;
+}
+
+std::string histogram_csv(const RunResult& r) {
+  std::string out = "code,count\n";
+  for (std::size_t i = 0; i < r.histogram.size(); ++i) out += fmt::format("{},{}\n", i, r.histogram[i]);
+  return out;
+}
+
+std::string budget_text(const phys::Budget& b) {
+  return fmt::format(
+      "photon energy            {:.6g} J\n"
+      "time of flight           {:.6g} s\n"
+      "signal photons / pulse   {:.6g}  (on the SPAD-active area)\n"
+      "signal detections/pulse  {:.6g}  (times PDP)\n"
+      "background photons       {:.6g} /s  (pixel)\n"
+      "background detections    {:.6g} /s  (pixel, before dead time)\n"
+      "dark counts              {:.6g} /s  (pixel)\n",
+      b.photon_energy_j, b.tof_s, b.signal_photons_per_pulse, b.signal_detections_per_pulse,
+      b.background_photon_rate_hz, b.background_detection_rate_hz, b.dark_count_rate_hz);
+}
+
+std::string summary_text(const scene::Scene& s, const RunResult& r) {
+  const auto peak = std::max_element(r.histogram.begin(), r.histogram.end());
+  return fmt::format(
+      "scene            {}\n"
+      "shots            {} ({} x {}), seed {}\n"
+      "detected fraction {}\n"
+      "photons          {}\n"
+      "SPAD detections  {}\n"
+      "triggers         {}\n"
+      "TDC              {} codes, {} overflows, {} underflows, {} without stop\n"
+      "histogram peak   code {} ({} counts); time of flight {:.4g} ns = code {:.1f}\n"
+      "run time         {:.3f} s for {} events\n",
+      s.source, r.shots, s.acquisition.measurements, s.acquisition.shots, s.acquisition.seed,
+      pm(r.detected_fraction, ""), pm(r.photon_rate_hz, "/s"), pm(r.spad_detection_rate_hz, "/s"),
+      pm(r.trigger_rate_hz, "/s"), r.tdc_codes, r.tdc_overflows, r.tdc_underflows, r.no_stop,
+      peak - r.histogram.begin(), r.histogram.empty() ? 0 : *peak, r.budget.tof_s * 1e9,
+      r.budget.tof_s / s.tdc.lsb_s, r.runtime_s, r.events);
+}
+
+void write_file_atomic(const std::string& path, const std::string& content) {
+  const std::string tmp = path + ".partial";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw std::runtime_error("cannot write " + tmp);
+    out << content;
+    out.flush();
+    if (!out) throw std::runtime_error("error while writing " + tmp);
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+}  // namespace dtof::tb

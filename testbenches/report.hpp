@@ -1,0 +1,21 @@
+// What a run writes: summary.json, histogram.csv and the human summary.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "pixel_tb.hpp"
+
+namespace dtof::tb {
+
+nlohmann::json budget_json(const phys::Budget& budget);
+nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result);
+std::string histogram_csv(const RunResult& result);
+std::string budget_text(const phys::Budget& budget);
+std::string summary_text(const scene::Scene& scene, const RunResult& result);
+
+// Writes through a temporary file in the same directory and renames it, so a
+// reader never sees a half-written output.
+void write_file_atomic(const std::string& path, const std::string& content);
+
+}  // namespace dtof::tb

@@ -1,0 +1,29 @@
+include(GoogleTest)
+
+# dtof_test(NAME SOURCES... ): one GoogleTest executable; ctest runs every TEST
+# in its own process (SystemC elaborates once per process).
+function(dtof_test name)
+  add_executable(${name} ${ARGN})
+  # gtest_main first: libsystemc also defines main().
+  target_link_libraries(${name} PRIVATE GTest::gtest_main dtof_testbench Boost::headers)
+  target_compile_definitions(${name} PRIVATE
+    DTOFSIM_EXE="$<TARGET_FILE:dtofsim>"
+    DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(${name} dtofsim)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+add_library(dtof_cli_test STATIC cli.cpp)
+target_include_directories(dtof_cli_test PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(dtof_cli_test PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
+
+dtof_test(test_units test_units.cpp)
+dtof_test(test_streams test_streams.cpp)
+dtof_test(test_spad test_spad.cpp)
+dtof_test(test_scene_errors test_scene_errors.cpp)
+dtof_test(test_budget test_budget.cpp)
+dtof_test(test_pixel_run test_pixel_run.cpp)
+dtof_test(test_vcd test_vcd.cpp)
+foreach(t test_scene_errors test_budget test_pixel_run test_vcd)
+  target_link_libraries(${t} PRIVATE dtof_cli_test)
+endforeach()

@@ -1,0 +1,20 @@
+// Runs the dtofsim executable from tests and provides per-process temp files.
+#pragma once
+
+#include <string>
+#include <vector>
+
+struct CliResult {
+  int exit_code;  // 128 + signal number if the process was killed
+  std::string out, err;
+};
+
+// Runs DTOFSIM_EXE with args (no shell, so no quoting issues); waits for it.
+CliResult run_cli(const std::vector<std::string>& args);
+
+// Writes text to NAME (may contain '/') under a temp dir private to this
+// process, removed at exit unless DTOFSIM_KEEP_TEMP is set; returns the path.
+std::string write_temp_file(const std::string& name, const std::string& text);
+
+// The temp dir of this process.
+std::string temp_dir();

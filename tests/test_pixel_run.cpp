@@ -1,0 +1,86 @@
+// Whole-pixel Monte Carlo through `dtofsim run`, against closed-form limits.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "pixel/spad.hpp"
+
+namespace {
+
+const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+
+nlohmann::json run_summary(const std::string& tag, std::vector<std::string> extra) {
+  const std::string dir = write_temp_file(tag + "/.keep", "");
+  std::vector<std::string> args{"run", kScene, "--out", dir.substr(0, dir.rfind('/'))};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(dir.substr(0, dir.rfind('/')) + "/summary.json");
+  return nlohmann::json::parse(in);
+}
+
+std::vector<std::string> set(std::initializer_list<std::string> kv) {
+  std::vector<std::string> out;
+  for (const auto& x : kv) {
+    out.push_back("--set");
+    out.push_back(x);
+  }
+  return out;
+}
+
+TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
+  for (const char* z : {"0.5 m", "1.0 m", "1.9 m"}) {
+    SCOPED_TRACE(z);
+    const auto s = run_summary(std::string("det_") + z[0] + z[2],
+                               set({std::string("target.distance=") + z,
+                                    "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
+                                    "acquisition.shots=100000", "acquisition.measurements=1"}));
+    const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
+    const double p = s["detected_fraction"]["value"].get<double>();
+    const double se = s["detected_fraction"]["stderr"].get<double>();
+    ASSERT_GT(se, 0);
+    EXPECT_NEAR(p, -std::expm1(-n), 3 * se) << "n = " << n;
+  }
+}
+
+// Pure background on one SPAD: the mean output rate over the window equals the
+// dead-time formula from t = 0 on, because the window opens on the stationary state.
+void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
+  const double tau = 15e-9;
+  for (double x : {0.01, 0.1, 1.0, 10.0, 100.0}) {
+    SCOPED_TRACE(std::string(quenching) + " lambda*tau = " + std::to_string(x));
+    const double lambda = x / tau;
+    const auto s = run_summary(
+        std::string("dt_") + quenching + std::to_string(static_cast<int>(x * 100)),
+        set({"pixel.spads=1", "pixel.dcr=0 Hz", "pixel.quenching=" + std::string(quenching),
+             "background.irradiance=0 W/m^2", "emitter.pulse_energy=1e-30 J",
+             "acquisition.shots=50000", "acquisition.measurements=1",
+             "background.rate=" + std::to_string(lambda) + " Hz"}));
+    const double expected = dtof::pixel::dead_time_output_rate(q, lambda, tau);
+    const double rate = s["rates_hz"]["spad_detections"]["value"].get<double>();
+    const double se = s["rates_hz"]["spad_detections"]["stderr"].get<double>();
+    const double window = s["observation_window_s"].get<double>();
+    if (expected * window * 50000 < 1e-3) {
+      EXPECT_EQ(rate, 0.0);  // fully paralysed: no detection is the only outcome
+    } else {
+      ASSERT_GT(se, 0);
+      EXPECT_NEAR(rate, expected, 3 * se);
+    }
+  }
+}
+
+TEST(PixelRun, ActiveDeadTimeRate) { check_dead_time_rate("active", dtof::scene::Quenching::active); }
+TEST(PixelRun, PassiveDeadTimeRate) { check_dead_time_rate("passive", dtof::scene::Quenching::passive); }
+
+TEST(PixelRun, SameSeedSameOutputs) {
+  const auto a = run_summary("seed_a", set({"acquisition.measurements=3"}));
+  const auto b = run_summary("seed_b", set({"acquisition.measurements=3"}));
+  EXPECT_EQ(a["rates_hz"], b["rates_hz"]);
+  EXPECT_EQ(a["detected_fraction"], b["detected_fraction"]);
+  EXPECT_EQ(a["events"], b["events"]);
+}
+
+}  // namespace

@@ -1,0 +1,137 @@
+// SPAD kernel: exact dead-time behaviour and the stationary state at the window
+// start, against the analytic forward-recurrence distribution.
+#include <gtest/gtest.h>
+
+#include <boost/math/distributions/chi_squared.hpp>
+#include <vector>
+
+#include "pixel/spad.hpp"
+
+namespace {
+
+using dtof::pixel::FirstDetectionDistribution;
+using dtof::pixel::PhotonSourceConfig;
+using dtof::pixel::PhotonStream;
+using dtof::pixel::SpadConfig;
+using dtof::pixel::SpadKernel;
+using dtof::scene::Quenching;
+
+const dtof::phys::Envelope kNoEcho{dtof::scene::Pulse{}};
+
+TEST(Spad, ActiveIgnoresEventsWhileDead) {
+  SpadKernel spad(SpadConfig{10e-9, Quenching::active, 0, 0});
+  spad.start_window({});
+  EXPECT_TRUE(spad.push(1e-9));
+  EXPECT_FALSE(spad.push(5e-9));   // dead until 11 ns; does not extend
+  EXPECT_TRUE(spad.push(11.5e-9));
+}
+
+TEST(Spad, PassiveEventsWhileDeadExtendTheDeadTime) {
+  SpadKernel spad(SpadConfig{10e-9, Quenching::passive, 0, 0});
+  spad.start_window({});
+  EXPECT_TRUE(spad.push(1e-9));
+  EXPECT_FALSE(spad.push(5e-9));    // now dead until 15 ns
+  EXPECT_FALSE(spad.push(11.5e-9)); // would have fired with active quenching
+  EXPECT_TRUE(spad.push(22e-9));
+}
+
+TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
+  for (Quenching q : {Quenching::active, Quenching::passive}) {
+    const double tau = 15e-9, rate = 2e8, window = 200e-9;
+    PhotonSourceConfig src;
+    src.background_rate_hz = rate;
+    for (std::uint64_t shot = 0; shot < 200; ++shot) {
+      dtof::rng::StreamKey key{7, 0, 0, shot};
+      PhotonStream photons(kNoEcho, src);
+      photons.reset(key);
+      SpadKernel a(SpadConfig{tau, q, 1e7, rate + 1e7}), b(a.config());
+      a.start_window(key);
+      b.start_window(key);
+      std::vector<double> shot_level, pin_level;
+      a.run_window(photons, window, shot_level);
+      // Pin level: every photon and dark count in time order.
+      std::vector<double> events = photons.all_before(window);
+      for (double t = b.next_dark_after(0, window); t != dtof::pixel::kNever;
+           t = b.next_dark_after(t, window))
+        events.push_back(t);
+      std::sort(events.begin(), events.end());
+      for (double t : events)
+        if (b.push(t)) pin_level.push_back(t);
+      ASSERT_EQ(shot_level, pin_level) << "shot " << shot;
+    }
+  }
+}
+
+// Chi-square of the first detection after the window start against the
+// forward-recurrence distribution; bins of equal expected probability.
+void check_forward_recurrence(Quenching q, double lambda_tau) {
+  const double tau = 15e-9, lambda = lambda_tau / tau;
+  const double window = tau + 6.0 / lambda + 2 * tau;  // overflow bin beyond
+  const FirstDetectionDistribution dist(q, lambda, tau, window);
+  const int bins = 40;
+  std::vector<double> edges{0.0};
+  // Equal-probability edges by bisection on the CDF, restricted to the window.
+  const double p_in = dist.cdf(window);
+  for (int i = 1; i < bins; ++i) {
+    const double target = p_in * i / bins;
+    double lo = 0, hi = window;
+    for (int it = 0; it < 200; ++it) ((dist.cdf(0.5 * (lo + hi)) < target) ? lo : hi) = 0.5 * (lo + hi);
+    edges.push_back(0.5 * (lo + hi));
+  }
+  edges.push_back(window);
+  const int n = 100000;
+  std::vector<double> observed(bins + 1, 0.0);
+  PhotonSourceConfig src;
+  src.background_rate_hz = lambda;
+  PhotonStream photons(kNoEcho, src);
+  SpadKernel spad(SpadConfig{tau, q, 0, lambda});
+  std::vector<double> det;
+  for (int shot = 0; shot < n; ++shot) {
+    dtof::rng::StreamKey key{20201205, 0, 0, static_cast<std::uint64_t>(shot)};
+    photons.reset(key);
+    spad.start_window(key);
+    det.clear();
+    spad.run_window(photons, window, det);
+    if (det.empty()) {
+      observed[bins] += 1;
+    } else {
+      const auto it = std::upper_bound(edges.begin(), edges.end(), det.front());
+      observed[static_cast<std::size_t>(it - edges.begin() - 1)] += 1;
+    }
+  }
+  double chi2 = 0;
+  for (int i = 0; i <= bins; ++i) {
+    const double expected = n * (i < bins ? dist.probability(edges[i], edges[i + 1]) : 1.0 - p_in);
+    ASSERT_GT(expected, 5.0);
+    chi2 += (observed[i] - expected) * (observed[i] - expected) / expected;
+  }
+  const double p_value =
+      boost::math::cdf(boost::math::complement(boost::math::chi_squared(bins), chi2));
+  EXPECT_GT(p_value, 1e-3) << "chi2 " << chi2 << " for " << bins << " dof";
+}
+
+TEST(Spad, ForwardRecurrenceActive) {
+  for (double x : {0.1, 1.0, 10.0}) {
+    SCOPED_TRACE(x);
+    check_forward_recurrence(Quenching::active, x);
+  }
+}
+
+TEST(Spad, ForwardRecurrencePassive) {
+  for (double x : {0.1, 1.0, 10.0}) {
+    SCOPED_TRACE(x);
+    check_forward_recurrence(Quenching::passive, x);
+  }
+}
+
+TEST(Spad, ForwardRecurrenceDetectsAWrongStartState) {
+  // The test must be able to fail: a SPAD that is always alive at the window
+  // start (synchronous recharge) is rejected at lambda tau = 1.
+  const double tau = 15e-9, lambda = 1.0 / tau;
+  const FirstDetectionDistribution dist(Quenching::active, lambda, tau, 10 * tau);
+  // P(first detection before tau): stationary 1/2, always-alive 1 - e^-1 = 0.632.
+  EXPECT_NEAR(dist.cdf(tau), 0.5, 1e-12);
+  EXPECT_GT(1 - std::exp(-1.0) - dist.cdf(tau), 0.1);
+}
+
+}  // namespace

@@ -1,0 +1,72 @@
+// The VCD of a run: GTKWave's vcd2fst accepts it, and the TDC code it shows is
+// the one the histogram got.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+
+#include "cli.hpp"
+
+namespace {
+
+const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+
+std::string read(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// Last value of the VCD variable `name` inside scope `scope`, as an integer.
+long long last_value(const std::string& vcd, const std::string& scope, const std::string& name) {
+  std::istringstream in(vcd);
+  std::string tok, id, current_scope;
+  while (in >> tok) {
+    if (tok == "$scope") {
+      in >> tok >> current_scope;
+    } else if (tok == "$var") {
+      std::string type, width, code, ref;
+      in >> type >> width >> code >> ref;
+      if (current_scope == scope && ref == name) id = code;
+    } else if (tok == "$enddefinitions") {
+      break;
+    }
+  }
+  EXPECT_FALSE(id.empty()) << scope << "." << name << " not declared";
+  long long value = -1;
+  std::string bits;
+  while (in >> tok) {
+    if (tok[0] == 'b') {
+      std::string code;
+      in >> code;
+      if (code == id) value = std::stoll(tok.substr(1), nullptr, 2);
+    }
+  }
+  return value;
+}
+
+TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
+  const std::string dir = write_temp_file("vcd/.keep", "");
+  const std::string out = dir.substr(0, dir.rfind('/'));
+  const std::string vcd = out + "/pixel.vcd";
+  const CliResult r = run_cli({"run", kScene, "--out", out, "--vcd", vcd, "--vcd-shots", "1",
+                               "--set", "acquisition.shots=1", "--set",
+                               "acquisition.measurements=1"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  ASSERT_EQ(std::system(("vcd2fst " + vcd + " " + out + "/pixel.fst >/dev/null 2>&1").c_str()), 0);
+
+  std::istringstream hist(read(out + "/histogram.csv"));
+  std::string line;
+  std::getline(hist, line);
+  long long code = -1;
+  while (std::getline(hist, line)) {
+    const auto comma = line.find(',');
+    if (std::stoll(line.substr(comma + 1)) > 0) code = std::stoll(line.substr(0, comma));
+  }
+  ASSERT_GE(code, 0) << "the traced shot had no TDC code; the background should make one certain";
+  EXPECT_EQ(last_value(read(vcd), "tdc", "code"), code);
+}
+
+}  // namespace
