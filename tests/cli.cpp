@@ -1,16 +1,16 @@
 #include "cli.hpp"
 
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
-#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
-#include <spawn.h>
 #include <sstream>
 #include <stdexcept>
-#include <sys/wait.h>
-#include <unistd.h>
 
 extern char** environ;
 
@@ -20,7 +20,8 @@ std::string temp_dir() {
   static const std::string dir = [] {
     const char* base = std::getenv("TMPDIR");
     std::string tmpl = std::string(base && *base ? base : "/tmp") + "/dtofsim_test_XXXXXX";
-    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp: " + std::string(std::strerror(errno)));
+    if (!mkdtemp(tmpl.data()))
+      throw std::runtime_error("mkdtemp: " + std::string(std::strerror(errno)));
     static std::string removed = tmpl;  // atexit takes no arguments
     if (!std::getenv("DTOFSIM_KEEP_TEMP"))
       std::atexit([] {
@@ -58,8 +59,10 @@ CliResult run_cli(const std::vector<std::string>& args) {
   // stdout and stderr go to files: no pipes to drain concurrently.
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                   0644);
+  posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                   0644);
   std::vector<std::string> argv_s{DTOFSIM_EXE};
   argv_s.insert(argv_s.end(), args.begin(), args.end());
   std::vector<char*> argv;
@@ -69,7 +72,8 @@ CliResult run_cli(const std::vector<std::string>& args) {
   pid_t pid = 0;
   const int rc = posix_spawn(&pid, DTOFSIM_EXE, &actions, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
-  if (rc != 0) throw std::runtime_error("cannot run " DTOFSIM_EXE ": " + std::string(std::strerror(rc)));
+  if (rc != 0)
+    throw std::runtime_error("cannot run " DTOFSIM_EXE ": " + std::string(std::strerror(rc)));
   int status = 0;
   while (waitpid(pid, &status, 0) < 0)
     if (errno != EINTR) throw std::runtime_error("waitpid: " + std::string(std::strerror(errno)));

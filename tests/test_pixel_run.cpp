@@ -13,12 +13,12 @@ namespace {
 const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
 nlohmann::json run_summary(const std::string& tag, std::vector<std::string> extra) {
-  const std::string dir = write_temp_file(tag + "/.keep", "");
-  std::vector<std::string> args{"run", kScene, "--out", dir.substr(0, dir.rfind('/'))};
+  const std::string dir = temp_dir() + "/" + tag;
+  std::vector<std::string> args{"run", kScene, "--out", dir};
   args.insert(args.end(), extra.begin(), extra.end());
   const CliResult r = run_cli(args);
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  std::ifstream in(dir.substr(0, dir.rfind('/')) + "/summary.json");
+  std::ifstream in(dir + "/summary.json");
   return nlohmann::json::parse(in);
 }
 

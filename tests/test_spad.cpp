@@ -66,7 +66,10 @@ TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
 // forward-recurrence distribution; bins of equal expected probability.
 void check_forward_recurrence(Quenching q, double lambda_tau) {
   const double tau = 15e-9, lambda = lambda_tau / tau;
-  const double window = tau + 6.0 / lambda + 2 * tau;  // overflow bin beyond
+  // An overflow bin beyond the window. A paralysed SPAD rarely fires: its window
+  // is longer so the flat part and the delay-equation tail both get counts.
+  const bool paralysed = q == Quenching::passive && lambda_tau > 3;
+  const double window = tau + 5.0 / lambda + (paralysed ? 40 * tau : 0.0);
   const FirstDetectionDistribution dist(q, lambda, tau, window);
   const int bins = 40;
   std::vector<double> edges{0.0};

@@ -2,13 +2,22 @@
 // independence of the photons from the order in which they are asked for.
 #include <gtest/gtest.h>
 
-#include <boost/math/distributions/kolmogorov_smirnov.hpp>
+#include <algorithm>
 #include <cmath>
 
 #include "physics/random.hpp"
 #include "pixel/photon_source.hpp"
 
 namespace {
+
+// Asymptotic p-value of the one-sample Kolmogorov-Smirnov statistic D for n
+// samples (Stephens' small-n correction; Boost 1.74 has no KS distribution).
+double ks_p_value(double d, double n) {
+  const double x = (std::sqrt(n) + 0.12 + 0.11 / std::sqrt(n)) * d;
+  double p = 0;
+  for (int k = 1; k <= 100; ++k) p += 2 * ((k % 2) ? 1 : -1) * std::exp(-2.0 * k * k * x * x);
+  return std::clamp(p, 0.0, 1.0);
+}
 
 using dtof::pixel::kNever;
 using dtof::pixel::PhotonSourceConfig;
@@ -72,8 +81,7 @@ TEST(Streams, EchoTimesFollowTheEnvelope) {
     const double f = env.cdf(t[i] - 12.5e-9);
     d = std::max({d, f - i / n, (i + 1) / n - f});
   }
-  const double p_value = boost::math::cdf(
-      boost::math::complement(boost::math::kolmogorov_smirnov_distribution<>(n), d));
+  const double p_value = ks_p_value(d, n);
   EXPECT_GT(p_value, 1e-3) << "D = " << d;
 }
 

@@ -48,8 +48,7 @@ long long last_value(const std::string& vcd, const std::string& scope, const std
 }
 
 TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
-  const std::string dir = write_temp_file("vcd/.keep", "");
-  const std::string out = dir.substr(0, dir.rfind('/'));
+  const std::string out = temp_dir() + "/vcd";
   const std::string vcd = out + "/pixel.vcd";
   const CliResult r = run_cli({"run", kScene, "--out", out, "--vcd", vcd, "--vcd-shots", "1",
                                "--set", "acquisition.shots=1", "--set",

@@ -115,8 +115,8 @@ Quantity parse(const std::string& raw, bool allow_bare) {
   }
 
   const std::size_t sign_skip = text[0] == '+' ? 1 : 0;
-  const std::string normalized = text.substr(sign_skip, mantissa_end - sign_skip) + "e" +
-                                 std::to_string(exponent + unit_exp);
+  const std::string normalized =
+      text.substr(sign_skip, mantissa_end - sign_skip) + "e" + std::to_string(exponent + unit_exp);
   double value = 0;
   const auto [end, ec] =
       std::from_chars(normalized.data(), normalized.data() + normalized.size(), value);

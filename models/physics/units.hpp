@@ -6,7 +6,17 @@
 
 namespace dtof::phys {
 
-enum class Dimension { length, area, time, energy, power, angle, frequency, irradiance, dimensionless };
+enum class Dimension {
+  length,
+  area,
+  time,
+  energy,
+  power,
+  angle,
+  frequency,
+  irradiance,
+  dimensionless
+};
 
 struct Quantity {
   double value_si;

@@ -69,7 +69,8 @@ FirstDetectionDistribution::FirstDetectionDistribution(scene::Quenching q, doubl
     : q_(q), lambda_(lambda), tau_(tau) {
   if (q_ == scene::Quenching::active) return;
   const double c = lambda * std::exp(-lambda * tau);
-  const std::size_t per_tau = 4000;
+  // Grid of at most ~4000 steps per dead time and ~4e6 in all (trapezoid error ~h^2).
+  const auto per_tau = static_cast<std::size_t>(std::clamp(4e6 * tau / t_max, 64.0, 4000.0));
   h_ = tau / static_cast<double>(per_tau);
   const std::size_t n = static_cast<std::size_t>(std::ceil(t_max / h_)) + 2;
   survival_.resize(n + 1);
@@ -87,7 +88,7 @@ double FirstDetectionDistribution::cdf(double t) const {
   if (t <= 0) return 0.0;
   if (q_ == scene::Quenching::active) {
     if (t <= tau_) return lambda_ * t / (1.0 + lambda_ * tau_);
-    return 1.0 + std::expm1(-lambda_ * (t - tau_)) / (1.0 + lambda_ * tau_);
+    return (lambda_ * tau_ - std::expm1(-lambda_ * (t - tau_))) / (1.0 + lambda_ * tau_);
   }
   const double x = t / h_;
   const std::size_t i = std::min(static_cast<std::size_t>(x), survival_.size() - 2);

@@ -8,7 +8,6 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <fstream>
-#include <limits>
 #include <string_view>
 #include <toml++/toml.h>
 
@@ -25,9 +24,9 @@ using phys::Dimension;
 enum class Kind { quantity, integer, choice, path };
 
 struct Value {
-  double x = 0;       // quantity, SI
-  std::int64_t i = 0; // integer, or index of a choice
-  std::string s;      // choice name, resolved path
+  double x = 0;        // quantity, SI
+  std::int64_t i = 0;  // integer, or index of a choice
+  std::string s;       // choice name, resolved path
 };
 using V = const Value&;
 using Setter = void (*)(Scene&, V);
@@ -64,7 +63,10 @@ const std::vector<Key>& schema() {
       {"emitter.pulse.fwhm", Qty, D::time, "(0 s, 1 us]", "250 ps",
        [](Scene& s, V v) { s.emitter.pulse.fwhm_s = v.x; }, kPulse, 0},
       {"emitter.pulse.file", Path, N, "", nullptr,
-       [](Scene& s, V v) { s.emitter.pulse.shape = PulseShape::file; s.emitter.pulse.file = v.s; },
+       [](Scene& s, V v) {
+         s.emitter.pulse.shape = PulseShape::file;
+         s.emitter.pulse.file = v.s;
+       },
        kPulse, 1},
       {"emitter.divergence", Qty, D::angle, "(0 deg, 180 deg)", "1.7 deg",
        [](Scene& s, V v) { s.emitter.divergence_rad = v.x; }},
@@ -115,16 +117,14 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.pixel.fill_factor = v.x; }},
       {"pixel.spads", Int, N, "[1, 4096]", "8",
        [](Scene& s, V v) { s.pixel.spads = static_cast<int>(v.i); }},
-      {"pixel.pdp", Qty, N, "[0, 1]", "25 %",
-       [](Scene& s, V v) { s.pixel.pdp = v.x; }},
+      {"pixel.pdp", Qty, N, "[0, 1]", "25 %", [](Scene& s, V v) { s.pixel.pdp = v.x; }},
       {"pixel.dcr", Qty, D::frequency, "[0 Hz, )", "6.8 kHz",
        [](Scene& s, V v) { s.pixel.dcr_hz = v.x; }},
       {"pixel.dead_time", Qty, D::time, "[0 s, 1 ms]", "15 ns",
        [](Scene& s, V v) { s.pixel.dead_time_s = v.x; }},
       {"pixel.quenching", Choice, N, "active|passive", "active",
        [](Scene& s, V v) { s.pixel.quenching = static_cast<Quenching>(v.i); }},
-      {"tdc.lsb", Qty, D::time, "[1 fs, 1 us]", "250 ps",
-       [](Scene& s, V v) { s.tdc.lsb_s = v.x; }},
+      {"tdc.lsb", Qty, D::time, "[1 fs, 1 us]", "250 ps", [](Scene& s, V v) { s.tdc.lsb_s = v.x; }},
       {"tdc.bits", Int, N, "[1, 24]", "8",
        [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
       {"tdc.jitter_fwhm", Qty, D::time, "[0 s, 1 ms]", "0 s",
@@ -211,12 +211,13 @@ std::string unknown(const std::string& name, bool as_table) {
   const std::string guess = nearest(name, as_table ? tables() : keys);
   std::string msg = fmt::format("unknown {} '{}'", as_table ? "table" : "key", name);
   if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
+  // No close match: list the keys of its table, or the top-level tables.
   const auto dot = name.rfind('.');
   const std::string section = dot == std::string::npos ? "" : name.substr(0, dot);
+  const bool in_table = is_table(section);
   std::vector<std::string> valid;
-  for (const std::string& k : is_table(section) ? keys : tables())
-    if (!is_table(section) ? k.find('.') == std::string::npos
-                           : k.compare(0, section.size() + 1, section + ".") == 0)
+  for (const std::string& k : in_table ? keys : tables())
+    if (in_table ? k.rfind(section + ".", 0) == 0 : k.find('.') == std::string::npos)
       valid.push_back(k);
   return msg + fmt::format(" (valid: {})", fmt::join(valid, ", "));
 }
@@ -254,7 +255,7 @@ std::string described(const toml::node& n) {
 struct Origin {
   std::string file;
   int line = 0;
-  bool from_set = false;    // --set: relative paths resolve against the working directory
+  bool from_set = false;  // --set: relative paths resolve against the working directory
   bool is_default = false;
 };
 
@@ -277,7 +278,8 @@ std::pair<Bound, Bound> interval(std::string_view spec) {
   lo.open = spec.front() == '(';
   hi.open = spec.back() == ')';
   for (Bound* b : {&lo, &hi})
-    if ((b->present = !b->text.empty())) b->value = phys::parse_quantity_or_number(b->text).value_si;
+    if ((b->present = !b->text.empty()))
+      b->value = phys::parse_quantity_or_number(b->text).value_si;
   return {lo, hi};
 }
 
@@ -317,10 +319,11 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
   Value v;
   switch (k.kind) {
     case Kind::quantity: {
-      const std::string expected = fmt::format("expected {} such as {}", phys::dimension_name(k.dim),
-                                               phys::dimension_example(k.dim));
+      const std::string expected = fmt::format(
+          "expected {} such as {}", phys::dimension_name(k.dim), phys::dimension_example(k.dim));
       if (n.is_integer() || n.is_floating_point()) {
-        v.x = n.is_integer() ? static_cast<double>(n.as_integer()->get()) : n.as_floating_point()->get();
+        v.x = n.is_integer() ? static_cast<double>(n.as_integer()->get())
+                             : n.as_floating_point()->get();
         if (!std::isfinite(v.x)) bad("not a finite number: " + shown(n));
         if (k.dim != D::dimensionless) bad("missing unit in " + shown(n) + "; " + expected);
       } else if (auto s = n.as_string()) {
@@ -331,7 +334,8 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
         } catch (const phys::UnitError& e) {
           bad(e.what() + ("; " + expected));
         }
-        if (q.dim != k.dim) bad(fmt::format("{}, got {} {}", expected, phys::dimension_name(q.dim), shown(n)));
+        if (q.dim != k.dim)
+          bad(fmt::format("{}, got {} {}", expected, phys::dimension_name(q.dim), shown(n)));
         v.x = q.value_si;
       } else {
         bad(expected + ", got " + described(n));
@@ -405,7 +409,8 @@ int line_of(const toml::key& k, const toml::node& n) {
 // Flattens a table into dotted keys, rejecting keys and tables not in the schema.
 void collect(const toml::table& t, const std::string& prefix, const Origin& where, Entries& out) {
   for (auto&& [k, node] : t) {
-    const std::string name = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    const std::string name =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
     Origin o = where;
     if (!o.from_set) o.line = line_of(k, node);
     if (find_key(name)) {
@@ -457,7 +462,8 @@ void read_envelope(Pulse& pulse) {
     const bool header = first && !csv_number(cols[0], t).empty();
     first = false;
     if (header) continue;
-    if (cols.size() != 2) bad(lineno, fmt::format("expected 2 columns (time in s, power), got {}", cols.size()));
+    if (cols.size() != 2)
+      bad(lineno, fmt::format("expected 2 columns (time in s, power), got {}", cols.size()));
     if (auto why = csv_number(cols[0], t); !why.empty()) bad(lineno, why);
     if (auto why = csv_number(cols[1], p); !why.empty()) bad(lineno, why);
     if (!pulse.file_time_s.empty() && !(t > pulse.file_time_s.back()))
@@ -471,12 +477,15 @@ void read_envelope(Pulse& pulse) {
   if (n < 2) bad(0, fmt::format("need at least 2 rows (time in s, power), got {}", n));
   double area = 0;
   for (std::size_t i = 1; i < n; ++i)
-    area += 0.5 * (pulse.file_time_s[i] - pulse.file_time_s[i - 1]) * (pulse.file_power[i] + pulse.file_power[i - 1]);
+    area += 0.5 * (pulse.file_time_s[i] - pulse.file_time_s[i - 1]) *
+            (pulse.file_power[i] + pulse.file_power[i - 1]);
   if (!(area > 0)) bad(0, "zero total power (the envelope has no area)");
 }
 
-std::string where(const std::string& file, int line, const std::string& key, const std::string& reason) {
-  return file + (line > 0 ? ":" + std::to_string(line) : "") + ": " + (key.empty() ? "" : key + ": ") + reason;
+std::string where(const std::string& file, int line, const std::string& key,
+                  const std::string& reason) {
+  return file + (line > 0 ? ":" + std::to_string(line) : "") + ": " +
+         (key.empty() ? "" : key + ": ") + reason;
 }
 
 }  // namespace
@@ -490,9 +499,11 @@ SceneError::SceneError(std::string file_, int line_, std::string key_, std::stri
 
 Override parse_override(const std::string& arg) {
   const auto eq = arg.find('=');
-  if (eq == std::string::npos) throw SceneError("--set", 0, "", "expected KEY=VALUE, got '" + arg + "'");
+  if (eq == std::string::npos)
+    throw SceneError("--set", 0, "", "expected KEY=VALUE, got '" + arg + "'");
   Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1))};
-  if (o.key.empty()) throw SceneError("--set", 0, "", "missing KEY in '" + arg + "' (expected KEY=VALUE)");
+  if (o.key.empty())
+    throw SceneError("--set", 0, "", "missing KEY in '" + arg + "' (expected KEY=VALUE)");
   return o;
 }
 
@@ -504,40 +515,43 @@ std::vector<std::string> schema_keys() {
 
 Scene load_scene(const std::string& path, const std::vector<Override>& overrides) {
   const Origin file_origin{path};
-  if (auto why = unreadable(path); !why.empty()) fail(file_origin, "", "cannot open the scene: " + why);
+  if (auto why = unreadable(path); !why.empty())
+    fail(file_origin, "", "cannot open the scene: " + why);
   toml::table doc;
   try {
     doc = toml::parse_file(path);
   } catch (const toml::parse_error& e) {
-    fail({path, static_cast<int>(e.source().begin.line)}, "", "TOML syntax error: " + std::string(e.description()));
+    fail({path, static_cast<int>(e.source().begin.line)}, "",
+         "TOML syntax error: " + std::string(e.description()));
   }
   const fs::path scene_dir = fs::path(path).parent_path();
 
   Entries entries;
   collect(doc, "", file_origin, entries);
 
-  // Overrides replace file values; one that picks another alternative (a pulse
-  // file instead of a shape, another background kind) drops the file's choice.
+  // Overrides apply in order and the last one wins: one that picks another
+  // alternative (a pulse file instead of a shape, another background kind)
+  // drops the values of the alternative chosen before.
   std::deque<toml::table> owned;  // nodes of overrides and defaults
-  const auto put = [&](const std::string& name, const Entry& e) {
-    const Key& k = *find_key(name);
-    for (auto it = entries.begin(); it != entries.end();)
-      it = conflicts(k, *find_key(it->first)) && !it->second.origin.from_set ? entries.erase(it) : ++it;
-    entries[name] = e;
+  const auto put = [&](const Entries& given) {
+    for (const auto& [name, e] : given)
+      for (auto it = entries.begin(); it != entries.end();)
+        it = conflicts(*find_key(name), *find_key(it->first)) ? entries.erase(it) : ++it;
+    for (const auto& [name, e] : given) entries[name] = e;  // conflicts within are caught below
   };
   for (const Override& ov : overrides) {
     const Origin o{"--set", 0, true};
     const toml::node& n = *owned.emplace_back(value_table(ov.value)).get("v");
+    Entries given;
     if (find_key(ov.key)) {
-      put(ov.key, {&n, o});
+      given[ov.key] = {&n, o};
     } else if (is_table(ov.key)) {
       if (!n.is_table()) fail(o, ov.key, "expected a table, got " + described(n));
-      Entries sub;
-      collect(*n.as_table(), ov.key, o, sub);
-      for (const auto& [name, e] : sub) put(name, e);
+      collect(*n.as_table(), ov.key, o, given);
     } else {
       fail(o, "", unknown(ov.key, false));
     }
+    put(given);
   }
 
   for (const Key& a : schema()) {
@@ -551,7 +565,8 @@ Scene load_scene(const std::string& path, const std::vector<Override>& overrides
       fail(blamed->second.origin, blamed->first,
            fmt::format("cannot be combined with {} ({})", other->name, a.group));
     }
-    if (a.needs && !entries.count(a.needs)) fail(ea->second.origin, a.name, std::string("only valid with ") + a.needs);
+    if (a.needs && !entries.count(a.needs))
+      fail(ea->second.origin, a.name, std::string("only valid with ") + a.needs);
   }
 
   for (const Key& k : schema()) {
@@ -583,8 +598,9 @@ Scene load_scene(const std::string& path, const std::vector<Override>& overrides
   if (scene.emitter.repetition_period_s < scene.tdc.range_s() * (1 - 1e-12)) {
     fail(period.origin, "emitter.repetition_period",
          fmt::format("{} must be >= the TDC range tdc.lsb * 2^tdc.bits = {} * 2^{} = {}",
-                     period.origin.is_default ? "the default " + scene.resolved["emitter.repetition_period"]
-                                              : shown(*period.node),
+                     period.origin.is_default
+                         ? "the default " + scene.resolved["emitter.repetition_period"]
+                         : shown(*period.node),
                      scene.resolved["tdc.lsb"], scene.tdc.bits,
                      phys::format_quantity(scene.tdc.range_s(), Dimension::time)));
   }

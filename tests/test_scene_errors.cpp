@@ -1,0 +1,318 @@
+// Malformed scenes: each must be rejected with exit code 2 and a message naming
+// file, line, key and reason. The same table is checked against load_scene
+// directly and through `dtofsim budget`.
+#include <gtest/gtest.h>
+
+#include <ostream>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "cli.hpp"
+#include "scene/scene.hpp"
+
+namespace {
+
+struct Case {
+  const char* name;
+  const char* scene;              // text of scene.toml; nullptr: the scene file does not exist
+  std::vector<std::string> args;  // after the scene path: "--set", "K=V", ...
+  // Start of the message. "scene.toml" / "env.csv" stand for the files in the
+  // case's dir; "{dir}" is that dir; "--set" messages are taken as they are.
+  const char* expected;
+  std::vector<std::pair<std::string, std::string>> files = {};  // extra files next to the scene
+};
+
+// gtest prints the parameter into test names and failures: the case name suffices.
+void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
+
+const char* kEnvHeader = "time_s,power\n";
+
+// clang-format off
+const std::vector<Case> kCases = {
+    // --- units
+    {"missing_unit", "[target]\ndistance = \"1.9\"\n", {},
+     "scene.toml:2: target.distance: missing unit in '1.9'; expected a length such as \"1.9 m\""},
+    {"missing_unit_bare_number", "[emitter]\npulse_energy = 6.2\n", {},
+     "scene.toml:2: emitter.pulse_energy: missing unit in 6.2; expected an energy such as \"6.2 pJ\""},
+    {"unknown_unit", "[tdc]\nlsb = \"250 pz\"\n", {},
+     "scene.toml:2: tdc.lsb: unknown unit 'pz' in '250 pz'; expected a time such as \"250 ps\""},
+    {"unknown_unit_fraction", "[pixel]\npdp = \"50 pct\"\n", {},
+     "scene.toml:2: pixel.pdp: unknown unit 'pct' in '50 pct'; expected a number such as 0.25 or \"25 %\""},
+    {"not_a_number", "[target]\ndistance = \"far m\"\n", {},
+     "scene.toml:2: target.distance: not a number: 'far m'"},
+    {"empty_string", "[target]\ndistance = \"\"\n", {},
+     "scene.toml:2: target.distance: empty value; expected a length such as \"1.9 m\""},
+    {"nan_string", "[target]\ndistance = \"nan m\"\n", {},
+     "scene.toml:2: target.distance: not a finite number: 'nan m'"},
+    {"inf_string", "[pixel]\ndcr = \"inf Hz\"\n", {},
+     "scene.toml:2: pixel.dcr: not a finite number: 'inf Hz'"},
+    {"inf_toml_float", "[pixel]\npdp = inf\n", {},
+     "scene.toml:2: pixel.pdp: not a finite number: inf"},
+    {"huge_exponent", "[target]\ndistance = \"1e400 m\"\n", {},
+     "scene.toml:2: target.distance: number out of range: '1e400 m'"},
+    // --- wrong dimension
+    {"length_given_time", "[target]\ndistance = \"5 ns\"\n", {},
+     "scene.toml:2: target.distance: expected a length such as \"1.9 m\", got a time '5 ns'"},
+    {"time_given_length", "[emitter]\nrepetition_period = \"10 m\"\n", {},
+     "scene.toml:2: emitter.repetition_period: expected a time such as \"250 ps\", got a length '10 m'"},
+    {"area_given_length", "[pixel]\narea = \"60 um\"\n", {},
+     "scene.toml:2: pixel.area: expected an area such as \"3600 um^2\", got a length '60 um'"},
+    {"irradiance_given_power", "[background]\nirradiance = \"6.9 W\"\n", {},
+     "scene.toml:2: background.irradiance: expected an irradiance such as \"6.9 W/m^2\", got a power '6.9 W'"},
+    {"frequency_given_energy", "[pixel]\ndcr = \"6.8 kJ\"\n", {},
+     "scene.toml:2: pixel.dcr: expected a frequency such as \"6.8 kHz\", got an energy '6.8 kJ'"},
+    {"fraction_given_length", "[pixel]\npdp = \"25 m\"\n", {},
+     "scene.toml:2: pixel.pdp: expected a number such as 0.25 or \"25 %\", got a length '25 m'"},
+    {"length_given_percent", "[target]\ndistance = \"50 %\"\n", {},
+     "scene.toml:2: target.distance: expected a length such as \"1.9 m\", got a number '50 %'"},
+    {"angle_given_length", "[emitter]\ndivergence = \"2 mm\"\n", {},
+     "scene.toml:2: emitter.divergence: expected an angle such as \"1.7 deg\", got a length '2 mm'"},
+    // --- out of range
+    {"wavelength_too_short", "[emitter]\nwavelength = \"50 nm\"\n", {},
+     "scene.toml:2: emitter.wavelength: must be >= 100 nm and <= 20 um, got '50 nm'"},
+    {"pulse_energy_too_big", "[emitter]\npulse_energy = \"2 J\"\n", {},
+     "scene.toml:2: emitter.pulse_energy: must be > 0 J and <= 1 J, got '2 J'"},
+    {"pulse_energy_zero", "[emitter]\npulse_energy = \"0 pJ\"\n", {},
+     "scene.toml:2: emitter.pulse_energy: must be > 0 J and <= 1 J, got '0 pJ'"},
+    {"fwhm_zero", "[emitter]\npulse = { fwhm = \"0 s\" }\n", {},
+     "scene.toml:2: emitter.pulse.fwhm: must be > 0 s and <= 1 us, got '0 s'"},
+    {"divergence_180", "[emitter]\ndivergence = \"180 deg\"\n", {},
+     "scene.toml:2: emitter.divergence: must be > 0 deg and < 180 deg, got '180 deg'"},
+    {"negative_distance", "[target]\ndistance = \"-1 m\"\n", {},
+     "scene.toml:2: target.distance: must be > 0 m and <= 1e6 m, got '-1 m'"},
+    {"distance_too_far", "[target]\ndistance = \"2000 km\"\n", {},
+     "scene.toml:2: target.distance: must be > 0 m and <= 1e6 m, got '2000 km'"},
+    {"reflectivity_150_percent", "[target]\nreflectivity = \"150 %\"\n", {},
+     "scene.toml:2: target.reflectivity: must be >= 0 and <= 1, got '150 %'"},
+    {"pdp_above_one", "[pixel]\npdp = 1.2\n", {},
+     "scene.toml:2: pixel.pdp: must be >= 0 and <= 1, got 1.2"},
+    {"fill_factor_zero", "[pixel]\nfill_factor = 0\n", {},
+     "scene.toml:2: pixel.fill_factor: must be > 0 and <= 1, got 0"},
+    {"transmittance_negative", "[optics]\ntransmittance = \"-5 %\"\n", {},
+     "scene.toml:2: optics.transmittance: must be >= 0 and <= 1, got '-5 %'"},
+    {"filter_center_too_long", "[optics]\nfilter_center = \"30 um\"\n", {},
+     "scene.toml:2: optics.filter_center: must be >= 100 nm and <= 20 um, got '30 um'"},
+    {"focal_length_zero", "[optics]\nfocal_length = \"0 mm\"\n", {},
+     "scene.toml:2: optics.focal_length: must be > 0 m, got '0 mm'"},
+    {"dead_time_too_long", "[pixel]\ndead_time = \"2 ms\"\n", {},
+     "scene.toml:2: pixel.dead_time: must be >= 0 s and <= 1 ms, got '2 ms'"},
+    {"negative_dcr", "[pixel]\ndcr = \"-1 Hz\"\n", {},
+     "scene.toml:2: pixel.dcr: must be >= 0 Hz, got '-1 Hz'"},
+    {"negative_rate", "[background]\nrate = \"-1 MHz\"\n", {},
+     "scene.toml:2: background.rate: must be >= 0 Hz, got '-1 MHz'"},
+    {"tdc_lsb_too_small", "[tdc]\nlsb = \"0.1 fs\"\n", {},
+     "scene.toml:2: tdc.lsb: must be >= 1 fs and <= 1 us, got '0.1 fs'"},
+    {"negative_solar_scale", "[background]\nsolar = \"global\"\nsolar_scale = -1\n", {},
+     "scene.toml:3: background.solar_scale: must be >= 0, got -1"},
+    // --- integers
+    {"spads_zero", "[pixel]\nspads = 0\n", {},
+     "scene.toml:2: pixel.spads: must be an integer >= 1 and <= 4096, got 0"},
+    {"spads_too_many", "[pixel]\nspads = 5000\n", {},
+     "scene.toml:2: pixel.spads: must be an integer >= 1 and <= 4096, got 5000"},
+    {"spads_float", "[pixel]\nspads = 2.5\n", {},
+     "scene.toml:2: pixel.spads: expected an integer, got a floating-point number 2.5"},
+    {"spads_string", "[pixel]\nspads = \"8\"\n", {},
+     "scene.toml:2: pixel.spads: expected an integer, got a string '8'"},
+    {"bits_zero", "[tdc]\nbits = 0\n", {},
+     "scene.toml:2: tdc.bits: must be an integer >= 1 and <= 24, got 0"},
+    {"bits_25", "[tdc]\nbits = 25\n", {},
+     "scene.toml:2: tdc.bits: must be an integer >= 1 and <= 24, got 25"},
+    {"shots_zero", "[acquisition]\nshots = 0\n", {},
+     "scene.toml:2: acquisition.shots: must be an integer >= 1 and <= 1e12, got 0"},
+    {"shots_too_many", "[acquisition]\nshots = 1_000_000_000_001\n", {},
+     "scene.toml:2: acquisition.shots: must be an integer >= 1 and <= 1e12, got 1000000000001"},
+    {"shots_float", "[acquisition]\nshots = 1e3\n", {},
+     "scene.toml:2: acquisition.shots: expected an integer, got a floating-point number 1000.0"},
+    {"seed_negative", "[acquisition]\nseed = -1\n", {},
+     "scene.toml:2: acquisition.seed: must be an integer >= 0, got -1"},
+    {"measurements_bool", "[acquisition]\nmeasurements = true\n", {},
+     "scene.toml:2: acquisition.measurements: expected an integer, got a boolean true"},
+    // --- types and enums
+    {"quantity_bool", "[target]\ndistance = true\n", {},
+     "scene.toml:2: target.distance: expected a length such as \"1.9 m\", got a boolean true"},
+    {"quantity_table", "[target]\ndistance = { value = 1 }\n", {},
+     "scene.toml:2: target.distance: expected a length such as \"1.9 m\", got a table"},
+    {"quenching_not_allowed", "[pixel]\nquenching = \"fast\"\n", {},
+     "scene.toml:2: pixel.quenching: must be one of 'active', 'passive', got 'fast'"},
+    {"spot_wrong_type", "[emitter]\nspot = 1\n", {},
+     "scene.toml:2: emitter.spot: expected one of 'circular', 'square', got an integer 1"},
+    {"pulse_shape_not_allowed", "[emitter]\npulse = { shape = \"triangular\" }\n", {},
+     "scene.toml:2: emitter.pulse.shape: must be one of 'gaussian', 'rectangular', got 'triangular'"},
+    {"solar_column_not_allowed", "[background]\nsolar = \"diffuse\"\n", {},
+     "scene.toml:2: background.solar: must be one of 'extraterrestrial', 'global', 'direct', got 'diffuse'"},
+    {"pulse_not_a_table", "[emitter]\npulse = \"gaussian\"\n", {},
+     "scene.toml:2: emitter.pulse: expected a table, got a string 'gaussian'"},
+    {"section_not_a_table", "target = 3\n", {},
+     "scene.toml:1: target: expected a table, got an integer 3"},
+    {"array_of_tables", "[[pixel]]\nspads = 4\n", {},
+     "scene.toml:1: pixel: expected a table, got an array"},
+    {"path_wrong_type", "[emitter]\npulse = { file = 3 }\n", {},
+     "scene.toml:2: emitter.pulse.file: expected a file path string, got an integer 3"},
+    {"path_empty", "[emitter]\npulse = { file = \"\" }\n", {},
+     "scene.toml:2: emitter.pulse.file: empty file path"},
+    // --- unknown keys and tables
+    {"unknown_key", "[target]\ndistanse = \"1 m\"\n", {},
+     "scene.toml:2: unknown key 'target.distanse' (did you mean 'target.distance'?)"},
+    {"key_in_wrong_table", "[optics]\n\ndistance = \"1 m\"\n", {},
+     "scene.toml:3: unknown key 'optics.distance' (did you mean 'target.distance'?)"},
+    {"unknown_top_level_key", "distance = \"1 m\"\n", {},
+     "scene.toml:1: unknown key 'distance' (did you mean 'target.distance'?)"},
+    {"unknown_key_no_suggestion", "[pixel]\nfoo = 1\n", {},
+     "scene.toml:2: unknown key 'pixel.foo' (valid: pixel.area, pixel.fill_factor, pixel.spads,"},
+    {"unknown_table", "[targt]\ndistance = \"1 m\"\n", {},
+     "scene.toml:1: unknown table 'targt' (did you mean 'target'?)"},
+    {"unknown_subtable", "[emitter.pulse.extra]\n", {},
+     "scene.toml:1: unknown table 'emitter.pulse.extra' (valid: emitter.pulse.shape,"},
+    // --- combinations
+    {"two_background_kinds", "[background]\nirradiance = \"1 W/m^2\"\nrate = \"1 MHz\"\n", {},
+     "scene.toml:3: background.rate: cannot be combined with background.irradiance (give at most one of "
+     "background.irradiance, background.rate and background.solar)"},
+    {"solar_scale_with_rate", "[background]\nsolar_scale = 2\nrate = \"1 MHz\"\n", {},
+     "scene.toml:3: background.rate: cannot be combined with background.solar_scale"},
+    {"solar_scale_without_solar", "[background]\nsolar_scale = 2\n", {},
+     "scene.toml:2: background.solar_scale: only valid with background.solar"},
+    {"pulse_file_and_shape", "[emitter]\npulse = { shape = \"gaussian\", file = \"env.csv\" }\n", {},
+     "scene.toml:2: emitter.pulse.file: cannot be combined with emitter.pulse.shape (a pulse is either a "
+     "shape with a fwhm or a file)"},
+    {"repetition_period_below_tdc_range", "[emitter]\nrepetition_period = \"50 ns\"\n", {},
+     "scene.toml:2: emitter.repetition_period: '50 ns' must be >= the TDC range tdc.lsb * 2^tdc.bits = "
+     "2.5e-10 s * 2^8 = 6.4e-08 s"},
+    {"default_period_below_tdc_range", "[tdc]\nbits = 16\n", {},
+     "scene.toml: emitter.repetition_period: the default 1e-05 s must be >= the TDC range tdc.lsb * "
+     "2^tdc.bits = 2.5e-10 s * 2^16 = 1.6384e-05 s"},
+    // --- files
+    {"missing_envelope", "[emitter]\npulse = { file = \"nope.csv\" }\n", {},
+     "scene.toml:2: emitter.pulse.file: file not found: '{dir}/nope.csv'"},
+    {"envelope_not_increasing", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv:4: emitter.pulse.file: time must be strictly increasing, got 1e-10 s after 1e-10 s",
+     {{"env.csv", std::string(kEnvHeader) + "0,0\n1e-10,1\n1e-10,0\n"}}},
+    {"envelope_negative_power", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv:3: emitter.pulse.file: power must be >= 0, got -1",
+     {{"env.csv", std::string(kEnvHeader) + "0,0\n1e-10,-1\n2e-10,0\n"}}},
+    {"envelope_zero_total", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv: emitter.pulse.file: zero total power (the envelope has no area)",
+     {{"env.csv", "0,0\n1e-10,0\n2e-10,0\n"}}},
+    {"envelope_bad_number", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv:3: emitter.pulse.file: not a number: 'abc'",
+     {{"env.csv", std::string(kEnvHeader) + "0,0\n1e-10,abc\n2e-10,0\n"}}},
+    {"envelope_nan", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv:2: emitter.pulse.file: not a finite number: 'nan'",
+     {{"env.csv", "0,0\nnan,1\n2e-10,0\n"}}},
+    {"envelope_three_columns", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv:2: emitter.pulse.file: expected 2 columns (time in s, power), got 3",
+     {{"env.csv", std::string(kEnvHeader) + "0,0,1\n"}}},
+    {"envelope_one_row", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv: emitter.pulse.file: need at least 2 rows (time in s, power), got 1",
+     {{"env.csv", std::string(kEnvHeader) + "0,1\n"}}},
+    {"missing_spectrum", "[background]\nsolar = \"global\"\nspectrum = \"nope.csv\"\n", {},
+     "scene.toml:3: background.spectrum: file not found: '{dir}/nope.csv'"},
+    {"spectrum_is_directory", "[background]\nsolar = \"global\"\nspectrum = \"sub\"\n", {},
+     "scene.toml:3: background.spectrum: is a directory: '{dir}/sub'",
+     {{"sub/keep", ""}}},
+    {"missing_scene_file", nullptr, {},
+     "{dir}/scene.toml: cannot open the scene: file not found: '{dir}/scene.toml'"},
+    // --- TOML syntax
+    {"toml_syntax_error", "[target]\ndistance = \n", {},
+     "scene.toml:2: TOML syntax error: "},
+    {"toml_unterminated_string", "\n[target]\ndistance = \"1 m\n", {},
+     "scene.toml:3: TOML syntax error: "},
+    {"toml_duplicate_key", "[target]\ndistance = \"1 m\"\ndistance = \"2 m\"\n", {},
+     "scene.toml:3: TOML syntax error: "},
+    {"toml_integer_overflow", "[acquisition]\nshots = 99999999999999999999\n", {},
+     "scene.toml:2: TOML syntax error: "},
+    // --- --set
+    {"set_without_equals", "", {"--set", "target.distance"},
+     "--set: expected KEY=VALUE, got 'target.distance'"},
+    {"set_without_key", "", {"--set", "=1 m"},
+     "--set: missing KEY in '=1 m' (expected KEY=VALUE)"},
+    {"set_unknown_key", "", {"--set", "target.distanse=1 m"},
+     "--set: unknown key 'target.distanse' (did you mean 'target.distance'?)"},
+    {"set_wrong_dimension", "", {"--set", "target.distance=5 ns"},
+     "--set: target.distance: expected a length such as \"1.9 m\", got a time '5 ns'"},
+    {"set_quoted_wrong_dimension", "", {"--set", "target.distance=\"5 ns\""},
+     "--set: target.distance: expected a length such as \"1.9 m\", got a time '5 ns'"},
+    {"set_out_of_range", "", {"--set", "pixel.spads=0"},
+     "--set: pixel.spads: must be an integer >= 1 and <= 4096, got 0"},
+    {"set_nan", "", {"--set", "target.distance=nan m"},
+     "--set: target.distance: not a finite number: 'nan m'"},
+    {"set_table_with_two_pulse_kinds", "",
+     {"--set", "emitter.pulse={ shape = \"gaussian\", file = \"x.csv\" }"},
+     "--set: emitter.pulse.file: cannot be combined with emitter.pulse.shape"},
+    {"set_table_with_unknown_key", "", {"--set", "emitter.pulse={ shap = \"gaussian\" }"},
+     "--set: unknown key 'emitter.pulse.shap' (did you mean 'emitter.pulse.shape'?)"},
+    {"set_overrides_valid_file_value", "[tdc]\nbits = 8\n", {"--set", "tdc.bits=30"},
+     "--set: tdc.bits: must be an integer >= 1 and <= 24, got 30"},
+};
+// clang-format on
+
+std::string replace_all(std::string s, const std::string& from, const std::string& to) {
+  for (auto p = s.find(from); p != std::string::npos; p = s.find(from, p + to.size()))
+    s.replace(p, from.size(), to);
+  return s;
+}
+
+class SceneErrors : public ::testing::TestWithParam<Case> {
+ protected:
+  // Writes the case's files; returns the scene path.
+  std::string prepare() {
+    const Case& c = GetParam();
+    for (const auto& [name, text] : c.files)
+      write_temp_file(std::string(c.name) + "/" + name, text);
+    const std::string path = temp_dir() + "/" + c.name + "/scene.toml";
+    if (c.scene) write_temp_file(std::string(c.name) + "/scene.toml", c.scene);
+    return path;
+  }
+  // The message start, with the case's dir filled in.
+  std::string expected() const {
+    const Case& c = GetParam();
+    const std::string dir = temp_dir() + "/" + c.name;
+    const std::string e = c.expected;
+    return replace_all(e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 ? e : "{dir}/" + e,
+                       "{dir}", dir);
+  }
+};
+
+TEST_P(SceneErrors, LoadSceneThrows) {
+  const std::string path = prepare();
+  const std::vector<std::string>& args = GetParam().args;
+  try {
+    std::vector<dtof::scene::Override> overrides;
+    for (std::size_t i = 0; i + 1 < args.size(); i += 2) {
+      ASSERT_EQ(args[i], "--set");
+      overrides.push_back(dtof::scene::parse_override(args[i + 1]));
+    }
+    dtof::scene::load_scene(path, overrides);
+    FAIL() << "no SceneError; expected: " << expected();
+  } catch (const dtof::scene::SceneError& e) {
+    EXPECT_EQ(std::string(e.what()).substr(0, expected().size()), expected())
+        << "full message: " << e.what();
+  }
+}
+
+TEST_P(SceneErrors, CliExitsWith2) {
+  std::vector<std::string> args{"budget", prepare()};
+  args.insert(args.end(), GetParam().args.begin(), GetParam().args.end());
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("dtofsim: error: " + expected()), std::string::npos) << "stderr: " << r.err;
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, SceneErrors, ::testing::ValuesIn(kCases),
+                         [](const ::testing::TestParamInfo<Case>& info) {
+                           return std::string(info.param.name);
+                         });
+
+// The cases are distinct, and a scene with none of their faults is accepted.
+TEST(SceneErrorsTable, NamesAreUniqueAndBaseSceneLoads) {
+  std::set<std::string> names;
+  for (const Case& c : kCases) EXPECT_TRUE(names.insert(c.name).second) << c.name;
+  EXPECT_GE(kCases.size(), 40u);
+  const std::string path = write_temp_file("base/scene.toml", "");
+  EXPECT_NO_THROW(dtof::scene::load_scene(path));
+  const CliResult r = run_cli({"budget", path});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+}
+
+}  // namespace

@@ -1,0 +1,535 @@
+// Quantity parsing/formatting and loading of valid scenes (defaults, overrides).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "physics/constants.hpp"
+#include "physics/units.hpp"
+#include "scene/scene.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using dtof::phys::Dimension;
+using dtof::phys::format_quantity;
+using dtof::phys::parse_quantity;
+using dtof::phys::parse_quantity_or_number;
+using dtof::phys::UnitError;
+using namespace dtof::scene;
+
+// ---------------------------------------------------------------- units -----
+
+struct Good {
+  const char* text;
+  double si;
+  Dimension dim;
+};
+
+TEST(ParseQuantity, AcceptsUnitsAndPrefixes) {
+  const std::vector<Good> cases = {
+      {"250 ps", 2.5e-10, Dimension::time},
+      {"6.2 pJ", 6.2e-12, Dimension::energy},
+      {"1.7 deg", 1.7 * dtof::phys::kPi / 180.0, Dimension::angle},
+      {"3600 um^2", 3.6e-9, Dimension::area},
+      {"6.9 W/m^2", 6.9, Dimension::irradiance},
+      {"3 mW/m^2", 3e-3, Dimension::irradiance},
+      {"1 kW/m^2", 1e3, Dimension::irradiance},
+      {"6.8 kHz", 6800, Dimension::frequency},
+      {"90 MHz", 9e7, Dimension::frequency},
+      {"9e7 /s", 9e7, Dimension::frequency},
+      {"9e7/s", 9e7, Dimension::frequency},
+      {"250 cps", 250, Dimension::frequency},
+      {"5 kcps", 5e3, Dimension::frequency},
+      {"1e-3 rad", 1e-3, Dimension::angle},
+      {"2 mrad", 2e-3, Dimension::angle},
+      {"26.5 %", 0.265, Dimension::dimensionless},
+      {"1.9 m", 1.9, Dimension::length},
+      {"1.9m", 1.9, Dimension::length},
+      {"  1.9 m  ", 1.9, Dimension::length},
+      {"405 nm", 405e-9, Dimension::length},
+      {"5 um", 5e-6, Dimension::length},
+      {"5 \xC2\xB5m", 5e-6, Dimension::length},  // micro sign
+      {"5 \xCE\xBCm", 5e-6, Dimension::length},  // Greek mu
+      {"6 mm", 6e-3, Dimension::length},
+      {"3 cm", 3e-2, Dimension::length},
+      {"2 km", 2e3, Dimension::length},
+      {"1 cm^2", 1e-4, Dimension::area},
+      {"2 mm^2", 2e-6, Dimension::area},
+      {"1 fs", 1e-15, Dimension::time},
+      {"15 ns", 15e-9, Dimension::time},
+      {"10 us", 10e-6, Dimension::time},
+      {"1 ms", 1e-3, Dimension::time},
+      {"3 s", 3, Dimension::time},
+      {"1 W", 1, Dimension::power},
+      {"10 GW", 1e10, Dimension::power},
+      {"4 THz", 4e12, Dimension::frequency},
+      {"+2 ns", 2e-9, Dimension::time},
+      {"-3 m", -3, Dimension::length},
+      {".5 m", 0.5, Dimension::length},
+      {"5. m", 5, Dimension::length},
+      {"1E3 m", 1e3, Dimension::length},
+      {"1.5e+2 ns", 1.5e-7, Dimension::time},
+      {"0 s", 0, Dimension::time},
+  };
+  for (const Good& c : cases) {
+    SCOPED_TRACE(c.text);
+    const auto q = parse_quantity(c.text);
+    EXPECT_EQ(q.value_si, c.si);  // exact: number and prefix are converted with one rounding
+    EXPECT_EQ(q.dim, c.dim);
+  }
+}
+
+TEST(ParseQuantity, RejectsWithReason) {
+  const std::vector<std::pair<const char*, const char*>> cases = {
+      {"", "empty value"},
+      {"   ", "empty value"},
+      {"1.9", "missing unit in '1.9'"},
+      {"3 pz", "unknown unit 'pz' in '3 pz'"},
+      {"1.9 m m", "unknown unit 'm m' in '1.9 m m'"},
+      {"2 hz", "unknown unit 'hz' in '2 hz'"},
+      {"1 W / m^2", "unknown unit 'W / m^2' in '1 W / m^2'"},
+      {"5 %%", "unknown unit '%%' in '5 %%'"},
+      {"abc m", "not a number: 'abc m'"},
+      {"e5 m", "not a number: 'e5 m'"},
+      {"- 5 m", "not a number: '- 5 m'"},
+      {"m", "not a number: 'm'"},
+      {"nan m", "not a finite number: 'nan m'"},
+      {"-inf s", "not a finite number: '-inf s'"},
+      {"1e400 m", "number out of range: '1e400 m'"},
+      {"1e308 km", "number out of range: '1e308 km'"},
+      {"1e99999999999999 m", "number out of range: '1e99999999999999 m'"},
+  };
+  for (const auto& [text, reason] : cases) {
+    SCOPED_TRACE(text);
+    try {
+      parse_quantity(text);
+      ADD_FAILURE() << "accepted";
+    } catch (const UnitError& e) {
+      EXPECT_EQ(std::string(e.what()), reason);
+    }
+  }
+  EXPECT_THROW(parse_quantity("x"), std::runtime_error);  // UnitError is a runtime_error
+}
+
+TEST(ParseQuantity, BareNumberOnlyWhenAllowed) {
+  const auto q = parse_quantity_or_number("0.25");
+  EXPECT_EQ(q.value_si, 0.25);
+  EXPECT_EQ(q.dim, Dimension::dimensionless);
+  EXPECT_EQ(parse_quantity_or_number("25 %").value_si, 0.25);
+  EXPECT_EQ(parse_quantity_or_number("2 ns").dim, Dimension::time);
+  EXPECT_THROW(parse_quantity("0.25"), UnitError);
+}
+
+TEST(FormatQuantity, CanonicalSiText) {
+  EXPECT_EQ(format_quantity(1.9, Dimension::length), "1.9 m");
+  EXPECT_EQ(format_quantity(2.5e-10, Dimension::time), "2.5e-10 s");
+  EXPECT_EQ(format_quantity(0.25, Dimension::dimensionless), "0.25");
+  EXPECT_EQ(format_quantity(3.6e-9, Dimension::area), "3.6e-09 m^2");
+  EXPECT_EQ(format_quantity(6800, Dimension::frequency), "6800 Hz");
+  EXPECT_EQ(format_quantity(6.9, Dimension::irradiance), "6.9 W/m^2");
+  EXPECT_EQ(format_quantity(6.2e-12, Dimension::energy), "6.2e-12 J");
+  EXPECT_EQ(format_quantity(0.01, Dimension::power), "0.01 W");
+  EXPECT_EQ(format_quantity(1e-3, Dimension::angle), "0.001 rad");
+}
+
+TEST(FormatQuantity, RoundTripsExactly) {
+  const double values[] = {0.1 + 0.2,
+                           1.0 / 3.0,
+                           1e-300,
+                           4.9e-324,
+                           1.7976931348623157e308,
+                           dtof::phys::kPi / 180,
+                           -2.5e-10,
+                           0.0,
+                           123456789.123456789};
+  const Dimension dims[] = {Dimension::length,    Dimension::area,       Dimension::time,
+                            Dimension::energy,    Dimension::power,      Dimension::angle,
+                            Dimension::frequency, Dimension::irradiance, Dimension::dimensionless};
+  for (Dimension d : dims)
+    for (double v : values) {
+      const std::string text = format_quantity(v, d);
+      SCOPED_TRACE(text);
+      const auto q = parse_quantity_or_number(text);
+      EXPECT_EQ(q.value_si, v);
+      EXPECT_EQ(q.dim, d);
+    }
+}
+
+TEST(Dimensions, NamesAndExamples) {
+  EXPECT_STREQ(dtof::phys::dimension_name(Dimension::length), "a length");
+  EXPECT_STREQ(dtof::phys::dimension_name(Dimension::area), "an area");
+  EXPECT_STREQ(dtof::phys::dimension_name(Dimension::time), "a time");
+  EXPECT_STREQ(dtof::phys::dimension_name(Dimension::dimensionless), "a number");
+  // Every example in the messages parses to its own dimension.
+  for (int i = 0; i <= static_cast<int>(Dimension::dimensionless); ++i) {
+    const auto d = static_cast<Dimension>(i);
+    std::string ex = dtof::phys::dimension_example(d);
+    ex = ex.substr(ex.find('"') + 1);
+    ex = ex.substr(0, ex.find('"'));
+    SCOPED_TRACE(ex);
+    EXPECT_EQ(parse_quantity(ex).dim, d);
+  }
+}
+
+// ---------------------------------------------------------------- scenes ----
+
+// A directory private to this test process.
+std::string temp_dir() {
+  static const std::string dir = [] {
+    std::string tmpl = (fs::temp_directory_path() / "dtofsim_units_XXXXXX").string();
+    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
+    static std::string removed = tmpl;
+    std::atexit([] {
+      std::error_code ec;
+      fs::remove_all(removed, ec);
+    });
+    return tmpl;
+  }();
+  return dir;
+}
+
+std::string write(const std::string& name, const std::string& text) {
+  const fs::path p = fs::path(temp_dir()) / name;
+  fs::create_directories(p.parent_path());
+  std::ofstream(p, std::ios::binary) << text;
+  return p.string();
+}
+
+std::vector<Override> sets(const std::vector<std::string>& args) {
+  std::vector<Override> out;
+  for (const std::string& a : args) out.push_back(parse_override(a));
+  return out;
+}
+
+TEST(SceneError, MessageFormat) {
+  const SceneError e("s.toml", 3, "target.distance", "must be > 0 m");
+  EXPECT_STREQ(e.what(), "s.toml:3: target.distance: must be > 0 m");
+  EXPECT_EQ(e.file, "s.toml");
+  EXPECT_EQ(e.line, 3);
+  EXPECT_EQ(e.key, "target.distance");
+  EXPECT_EQ(e.reason, "must be > 0 m");
+  EXPECT_STREQ(SceneError("s.toml", 0, "k", "r").what(), "s.toml: k: r");
+  EXPECT_STREQ(SceneError("--set", 0, "k", "r").what(), "--set: k: r");
+  EXPECT_STREQ(SceneError("s.toml", 7, "", "r").what(), "s.toml:7: r");
+}
+
+TEST(ParseOverride, SplitsAtFirstEquals) {
+  const Override o = parse_override(" target.distance = \"1 m\" ");
+  EXPECT_EQ(o.key, "target.distance");
+  EXPECT_EQ(o.value, "\"1 m\"");
+  EXPECT_EQ(parse_override("a.b=x=y").value, "x=y");
+  EXPECT_EQ(parse_override("a.b=").value, "");
+  EXPECT_THROW(parse_override("target.distance"), SceneError);
+  EXPECT_THROW(parse_override("=3"), SceneError);
+}
+
+TEST(LoadScene, EmptySceneGivesTheDefaults) {
+  const std::string path = write("empty.toml", "");
+  const Scene s = load_scene(path);
+  const Scene d;  // the struct defaults must agree with the schema defaults
+  EXPECT_EQ(s.source, path);
+  EXPECT_EQ(s.emitter.wavelength_m, d.emitter.wavelength_m);
+  EXPECT_EQ(s.emitter.pulse_energy_j, d.emitter.pulse_energy_j);
+  EXPECT_EQ(s.emitter.pulse.shape, PulseShape::gaussian);
+  EXPECT_EQ(s.emitter.pulse.fwhm_s, d.emitter.pulse.fwhm_s);
+  EXPECT_EQ(s.emitter.divergence_rad, d.emitter.divergence_rad);
+  EXPECT_EQ(s.emitter.spot, SpotShape::circular);
+  EXPECT_EQ(s.emitter.repetition_period_s, d.emitter.repetition_period_s);
+  EXPECT_EQ(s.optics.focal_length_m, d.optics.focal_length_m);
+  EXPECT_EQ(s.optics.aperture_diameter_m, d.optics.aperture_diameter_m);
+  EXPECT_EQ(s.optics.transmittance, d.optics.transmittance);
+  EXPECT_EQ(s.optics.filter_center_m, d.optics.filter_center_m);
+  EXPECT_EQ(s.optics.filter_fwhm_m, d.optics.filter_fwhm_m);
+  EXPECT_EQ(s.target.distance_m, d.target.distance_m);
+  EXPECT_EQ(s.target.reflectivity, d.target.reflectivity);
+  EXPECT_EQ(s.background.kind, BackgroundKind::none);
+  EXPECT_EQ(s.pixel.area_m2, d.pixel.area_m2);
+  EXPECT_EQ(s.pixel.fill_factor, d.pixel.fill_factor);
+  EXPECT_EQ(s.pixel.spads, d.pixel.spads);
+  EXPECT_EQ(s.pixel.pdp, d.pixel.pdp);
+  EXPECT_EQ(s.pixel.dcr_hz, d.pixel.dcr_hz);
+  EXPECT_EQ(s.pixel.dead_time_s, d.pixel.dead_time_s);
+  EXPECT_EQ(s.pixel.quenching, Quenching::active);
+  EXPECT_EQ(s.tdc.lsb_s, d.tdc.lsb_s);
+  EXPECT_EQ(s.tdc.bits, d.tdc.bits);
+  EXPECT_EQ(s.tdc.jitter_fwhm_s, d.tdc.jitter_fwhm_s);
+  EXPECT_EQ(s.acquisition.shots, d.acquisition.shots);
+  EXPECT_EQ(s.acquisition.measurements, d.acquisition.measurements);
+  EXPECT_EQ(s.acquisition.seed, d.acquisition.seed);
+
+  // Every schema key is resolved, defaults included.
+  const auto keys = schema_keys();
+  EXPECT_EQ(s.resolved.size(), keys.size());
+  for (const std::string& k : keys) EXPECT_EQ(s.resolved.count(k), 1u) << k;
+  EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");
+  EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "2.5e-10 s");
+  EXPECT_EQ(s.resolved.at("emitter.pulse.shape"), "gaussian");
+  EXPECT_EQ(s.resolved.at("emitter.pulse.file"), "");
+  EXPECT_EQ(s.resolved.at("optics.transmittance"), "0.66");
+  EXPECT_EQ(s.resolved.at("optics.filter_center"), "4.05e-07 m");
+  EXPECT_EQ(s.resolved.at("pixel.dcr"), "6800 Hz");
+  EXPECT_EQ(s.resolved.at("pixel.quenching"), "active");
+  EXPECT_EQ(s.resolved.at("pixel.spads"), "8");
+  EXPECT_EQ(s.resolved.at("background.rate"), "");
+  EXPECT_EQ(s.resolved.at("background.solar_scale"), "");
+}
+
+TEST(LoadScene, ReadsEveryKey) {
+  const std::string path = write("full/scene.toml", R"(
+[emitter]
+wavelength = "905 nm"
+pulse_energy = "10 nJ"
+pulse = { shape = "rectangular", fwhm = "1 ns" }
+divergence = "2 mrad"
+spot = "square"
+repetition_period = "1 us"
+
+[optics]
+focal_length = "8 mm"
+aperture_diameter = "4 mm"
+transmittance = 0.9
+filter_center = "910 nm"
+filter_fwhm = "20 nm"
+
+[target]
+distance = "25 m"
+reflectivity = "10 %"
+
+[background]
+irradiance = "50 mW/m^2"
+
+[pixel]
+area = "25 um^2"
+fill_factor = 1
+spads = 16
+pdp = "5.5 %"
+dcr = "100 cps"
+dead_time = "0 s"
+quenching = "passive"
+
+[tdc]
+lsb = "50 ps"
+bits = 12
+jitter_fwhm = "80 ps"
+
+[acquisition]
+shots = 1_000_000
+measurements = 3
+seed = 42
+)");
+  const Scene s = load_scene(path);
+  EXPECT_EQ(s.emitter.wavelength_m, 905e-9);
+  EXPECT_EQ(s.emitter.pulse_energy_j, 10e-9);
+  EXPECT_EQ(s.emitter.pulse.shape, PulseShape::rectangular);
+  EXPECT_EQ(s.emitter.pulse.fwhm_s, 1e-9);
+  EXPECT_EQ(s.emitter.divergence_rad, 2e-3);
+  EXPECT_EQ(s.emitter.spot, SpotShape::square);
+  EXPECT_EQ(s.emitter.repetition_period_s, 1e-6);
+  EXPECT_EQ(s.optics.focal_length_m, 8e-3);
+  EXPECT_EQ(s.optics.aperture_diameter_m, 4e-3);
+  EXPECT_EQ(s.optics.transmittance, 0.9);
+  EXPECT_EQ(s.optics.filter_center_m, 910e-9);
+  EXPECT_EQ(s.optics.filter_fwhm_m, 20e-9);
+  EXPECT_EQ(s.target.distance_m, 25);
+  EXPECT_EQ(s.target.reflectivity, 0.1);
+  EXPECT_EQ(s.background.kind, BackgroundKind::irradiance);
+  EXPECT_EQ(s.background.irradiance_w_m2, 50e-3);
+  EXPECT_EQ(s.pixel.area_m2, 25e-12);
+  EXPECT_EQ(s.pixel.fill_factor, 1.0);
+  EXPECT_EQ(s.pixel.spads, 16);
+  EXPECT_EQ(s.pixel.pdp, 0.055);
+  EXPECT_EQ(s.pixel.dcr_hz, 100);
+  EXPECT_EQ(s.pixel.dead_time_s, 0);
+  EXPECT_EQ(s.pixel.quenching, Quenching::passive);
+  EXPECT_EQ(s.tdc.lsb_s, 50e-12);
+  EXPECT_EQ(s.tdc.bits, 12);
+  EXPECT_EQ(s.tdc.jitter_fwhm_s, 80e-12);
+  EXPECT_EQ(s.acquisition.shots, 1000000u);
+  EXPECT_EQ(s.acquisition.measurements, 3u);
+  EXPECT_EQ(s.acquisition.seed, 42u);
+  EXPECT_EQ(s.resolved.at("background.irradiance"), "0.05 W/m^2");
+  EXPECT_EQ(s.resolved.at("background.rate"), "");
+  EXPECT_EQ(s.resolved.at("emitter.spot"), "square");
+}
+
+TEST(LoadScene, BoundsAreInclusiveWhereStated) {
+  const std::string path = write("bounds.toml", R"(
+emitter.wavelength = "20 um"
+optics.filter_center = "100 nm"
+target.distance = "1e6 m"
+target.reflectivity = "100 %"
+pixel.pdp = 1
+pixel.spads = 4096
+pixel.dead_time = "1 ms"
+tdc.lsb = "1 fs"
+tdc.bits = 24
+emitter.repetition_period = "16.777216 ns"
+acquisition.shots = 1_000_000_000_000
+acquisition.seed = 0
+)");
+  const Scene s = load_scene(path);
+  EXPECT_EQ(s.tdc.range_s(), 1e-15 * 16777216);
+  EXPECT_EQ(s.acquisition.shots, 1000000000000u);
+}
+
+TEST(LoadScene, RepetitionPeriodMayEqualTheTdcRange) {
+  const std::string path = write("period.toml", "emitter.repetition_period = \"64 ns\"\n");
+  EXPECT_NO_THROW(load_scene(path));
+}
+
+TEST(LoadScene, FilterCenterFollowsTheWavelength) {
+  const Scene s = load_scene(write("filter.toml", "[emitter]\nwavelength = \"940 nm\"\n"));
+  EXPECT_EQ(s.optics.filter_center_m, 940e-9);
+  EXPECT_EQ(s.resolved.at("optics.filter_center"), "9.4e-07 m");
+}
+
+TEST(LoadScene, FractionsAcceptNumbersAndPercent) {
+  for (const char* v : {"0.5", "\"50 %\"", "\"0.5\"", "\"50%\""}) {
+    SCOPED_TRACE(v);
+    const Scene s = load_scene(write("fraction.toml", std::string("[pixel]\npdp = ") + v + "\n"));
+    EXPECT_EQ(s.pixel.pdp, 0.5);
+    EXPECT_EQ(s.resolved.at("pixel.pdp"), "0.5");
+  }
+}
+
+TEST(LoadScene, PulseEnvelopeFromCsvRelativeToTheScene) {
+  write("env/pulses/laser.csv",
+        "# measured\r\ntime_s, power_mW\r\n-1e-10, 0\r\n0, 2.5\r\n\r\n2e-10, 0\r\n");
+  const std::string path =
+      write("env/scene.toml", "[emitter]\npulse = { file = \"pulses/laser.csv\" }\n");
+  const Scene s = load_scene(path);
+  EXPECT_EQ(s.emitter.pulse.shape, PulseShape::file);
+  EXPECT_EQ(s.emitter.pulse.file, temp_dir() + "/env/pulses/laser.csv");
+  EXPECT_EQ(s.emitter.pulse.file_time_s, (std::vector<double>{-1e-10, 0, 2e-10}));
+  EXPECT_EQ(s.emitter.pulse.file_power, (std::vector<double>{0, 2.5, 0}));
+  EXPECT_EQ(s.resolved.at("emitter.pulse.file"), temp_dir() + "/env/pulses/laser.csv");
+  EXPECT_EQ(s.resolved.at("emitter.pulse.shape"), "");
+  EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "");
+}
+
+TEST(LoadScene, SolarBackgroundWithDefaultAndRelativeSpectrum) {
+  Scene s = load_scene(write("solar1.toml", "[background]\nsolar = \"direct\"\n"));
+  EXPECT_EQ(s.background.kind, BackgroundKind::solar);
+  EXPECT_EQ(s.background.solar, SolarColumn::direct);
+  EXPECT_EQ(s.background.solar_scale, 1.0);
+  EXPECT_EQ(s.background.spectrum_file, DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv");
+  EXPECT_EQ(s.resolved.at("background.solar"), "direct");
+  EXPECT_EQ(s.resolved.at("background.solar_scale"), "1");
+  EXPECT_EQ(s.resolved.at("background.spectrum"),
+            DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv");
+
+  write("solar2/my.csv", "x\n");  // only its existence is checked here
+  s = load_scene(write(
+      "solar2/scene.toml",
+      "[background]\nsolar = \"extraterrestrial\"\nsolar_scale = 0.5\nspectrum = \"my.csv\"\n"));
+  EXPECT_EQ(s.background.solar, SolarColumn::extraterrestrial);
+  EXPECT_EQ(s.background.solar_scale, 0.5);
+  EXPECT_EQ(s.background.spectrum_file, temp_dir() + "/solar2/my.csv");
+}
+
+TEST(LoadScene, RateBackground) {
+  const Scene s = load_scene(write("rate.toml", "background.rate = \"9e7 /s\"\n"));
+  EXPECT_EQ(s.background.kind, BackgroundKind::rate);
+  EXPECT_EQ(s.background.rate_hz, 9e7);
+  EXPECT_EQ(s.resolved.at("background.rate"), "90000000 Hz");
+}
+
+TEST(LoadScene, OverridesWinOverTheFile) {
+  const std::string path = write("over.toml", "[target]\ndistance = \"3 m\"\n[pixel]\nspads = 4\n");
+  const Scene s =
+      load_scene(path, sets({"target.distance=\"1.0 m\"", "pixel.spads=32", "pixel.pdp=50 %",
+                             "pixel.quenching=passive", "emitter.pulse.fwhm=1 ns"}));
+  EXPECT_EQ(s.target.distance_m, 1.0);
+  EXPECT_EQ(s.pixel.spads, 32);
+  EXPECT_EQ(s.pixel.pdp, 0.5);
+  EXPECT_EQ(s.pixel.quenching, Quenching::passive);
+  EXPECT_EQ(s.emitter.pulse.fwhm_s, 1e-9);
+  // The shell may strip the quotes: the bare text is taken as a string.
+  EXPECT_EQ(load_scene(path, sets({"target.distance=1.0 m"})).target.distance_m, 1.0);
+  // The last --set of a key wins.
+  EXPECT_EQ(load_scene(path, sets({"pixel.spads=2", "pixel.spads=3"})).pixel.spads, 3);
+}
+
+TEST(LoadScene, OverrideMaySwitchAnAlternative) {
+  write("alt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
+  const std::string path =
+      write("alt/scene.toml",
+            "[emitter]\npulse = { file = \"env.csv\" }\n[background]\nirradiance = \"1 W/m^2\"\n");
+  const Scene s =
+      load_scene(path, sets({"emitter.pulse.shape=rectangular", "background.rate=1 MHz"}));
+  EXPECT_EQ(s.emitter.pulse.shape, PulseShape::rectangular);
+  EXPECT_EQ(s.emitter.pulse.fwhm_s, 250e-12);
+  EXPECT_EQ(s.resolved.at("emitter.pulse.file"), "");
+  EXPECT_EQ(s.background.kind, BackgroundKind::rate);
+  EXPECT_EQ(s.background.rate_hz, 1e6);
+  EXPECT_EQ(s.resolved.at("background.irradiance"), "");
+
+  // Among overrides, too, the last alternative wins.
+  const Scene v =
+      load_scene(path, sets({"background.rate=1 MHz", "background.irradiance=2 W/m^2"}));
+  EXPECT_EQ(v.background.kind, BackgroundKind::irradiance);
+  EXPECT_EQ(v.background.irradiance_w_m2, 2.0);
+
+  // A whole table may be given; paths from --set are relative to the working directory.
+  const Scene t = load_scene(write("alt/plain.toml", ""),
+                             sets({"emitter.pulse={ file = \"" + temp_dir() + "/alt/env.csv\" }",
+                                   "background.solar=global"}));
+  EXPECT_EQ(t.emitter.pulse.shape, PulseShape::file);
+  EXPECT_EQ(t.emitter.pulse.file_time_s.size(), 3u);
+  EXPECT_EQ(t.background.kind, BackgroundKind::solar);
+
+  const fs::path cwd = fs::current_path();
+  fs::current_path(temp_dir() + "/alt");
+  const Scene u = load_scene(temp_dir() + "/alt/plain.toml", sets({"emitter.pulse.file=env.csv"}));
+  fs::current_path(cwd);
+  EXPECT_EQ(u.emitter.pulse.file, "env.csv");
+}
+
+// The resolved strings are valid --set values that reproduce the scene.
+TEST(LoadScene, ResolvedValuesRoundTripThroughSet) {
+  write("rt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
+  const Scene a = load_scene(write("rt/scene.toml", R"(
+emitter.wavelength = "850 nm"
+emitter.divergence = "1.7 deg"
+emitter.pulse.file = "env.csv"
+background.solar = "global"
+background.solar_scale = "30 %"
+pixel.fill_factor = "26.5 %"
+pixel.quenching = "passive"
+tdc.bits = 10
+)"));
+  std::vector<Override> all;
+  for (const auto& [k, v] : a.resolved)
+    if (!v.empty()) all.push_back(parse_override(k + "=" + v));
+  const Scene b = load_scene(write("rt/empty.toml", ""), all);
+  EXPECT_EQ(a.resolved, b.resolved);
+  EXPECT_EQ(a.emitter.divergence_rad, b.emitter.divergence_rad);
+  EXPECT_EQ(a.pixel.fill_factor, b.pixel.fill_factor);
+}
+
+TEST(LoadScene, ErrorsNameFileLineAndKey) {
+  const std::string path = write("err.toml", "[target]\n\ndistance = \"1.9\"\n");
+  try {
+    load_scene(path);
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.file, path);
+    EXPECT_EQ(e.line, 3);
+    EXPECT_EQ(e.key, "target.distance");
+    EXPECT_EQ(e.reason, "missing unit in '1.9'; expected a length such as \"1.9 m\"");
+  }
+  try {
+    load_scene(write("ok.toml", ""), sets({"tdc.bits=0"}));
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.file, "--set");
+    EXPECT_EQ(e.line, 0);
+    EXPECT_EQ(e.key, "tdc.bits");
+  }
+}
+
+}  // namespace
