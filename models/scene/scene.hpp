@@ -66,10 +66,27 @@ struct Pixel {
   Quenching quenching = Quenching::active;
 };
 
+struct OrTree {
+  double pulse_width_s = 1e-12;  // monostable pulse per SPAD firing
+  double min_pulse_s = 0, min_gap_s = 0;  // bandwidth limit
+  std::vector<double> skew_s;    // per input; fewer entries than SPADs: the rest 0
+};
+
+enum class Timestamp { first, last };
+
+struct Coincidence {
+  int photons = 1;  // N; 1 = no coincidence block
+  double window_s = 2.3e-9;
+  Timestamp timestamp = Timestamp::first;
+};
+
 struct Tdc {
   double lsb_s = 250e-12;
   int bits = 8;
   double jitter_fwhm_s = 0.0;
+  double dnl_even_odd = 0.0;  // even codes are (1 + x) LSB wide, odd codes (1 - x) LSB
+  std::string dnl_file, inl_file;     // resolved paths of per-code tables (code, value in LSB)
+  std::vector<double> dnl_lsb, inl_lsb;  // read from those files: one value per code
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
 
@@ -86,6 +103,8 @@ struct Scene {
   Target target;
   Background background;
   Pixel pixel;
+  OrTree or_tree;
+  Coincidence coincidence;
   Tdc tdc;
   Acquisition acquisition;
   // Every key of the schema with its resolved value as a canonical string
@@ -116,6 +135,12 @@ Override parse_override(const std::string& arg);
 // (pulse envelope, spectrum) resolve against the scene file's directory, those
 // given by --set against the working directory.
 Scene load_scene(const std::string& path, const std::vector<Override>& overrides = {});
+
+// As load_scene, for scene text already in memory (the one code path: load_scene
+// reads the file and calls this). `name` stands for the file in messages and
+// Scene::source; relative paths in the text resolve against its directory.
+Scene load_scene_text(const std::string& text, const std::string& name,
+                      const std::vector<Override>& overrides = {});
 
 // The dotted keys of the schema in schema order (the keys of Scene::resolved).
 std::vector<std::string> schema_keys();

@@ -1,0 +1,66 @@
+// OR-tree kernel: each SPAD firing becomes a monostable pulse of width
+// pulse_width (delayed by the input's skew); the tree outputs the OR. Pulses that
+// overlap merge (a lost count). The bandwidth limit: a gap shorter than min_gap
+// cannot pass (the pulses around it merge), then a pulse shorter than min_pulse
+// cannot pass (it is suppressed). Deciding both takes min_pulse + min_gap, so the
+// output lags the ideal OR by that latency; decisions are causal, which is what
+// lets the pin-level module use this same kernel edge by edge.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace dtof::pixel {
+
+struct OrTreeConfig {
+  double pulse_width_s = 1e-12;
+  double min_pulse_s = 0;
+  double min_gap_s = 0;
+  std::vector<double> skew_s;  // per input, >= 0; missing inputs have none
+  double latency_s() const { return min_pulse_s + min_gap_s; }
+  double skew(int input) const {
+    return input < static_cast<int>(skew_s.size()) ? skew_s[static_cast<std::size_t>(input)] : 0.0;
+  }
+};
+
+struct Edge {
+  double t;
+  bool rising;
+};
+
+// inputs = pulses + merged + suppressed: every input that is not an output
+// pulse of its own is a lost count.
+struct OrTreeCounts {
+  std::uint64_t inputs = 0, pulses = 0;
+  std::uint64_t merged = 0;      // inputs absorbed into another input's output pulse
+  std::uint64_t suppressed = 0;  // inputs of pulses too short to pass
+};
+
+class OrTreeKernel {
+ public:
+  explicit OrTreeKernel(OrTreeConfig config);
+  const OrTreeConfig& config() const { return cfg_; }
+  void reset();
+
+  // A monostable pulse starting at s (already skewed; s non-decreasing).
+  // Appends the output edges that became certain; all at or after s.
+  void push(double s, std::vector<Edge>& out);
+  // Time passes to `now` with no input: closes the open pulse once its gap is
+  // long enough. Call before every push, and at deadline().
+  void advance(double now, std::vector<Edge>& out);
+  // When the open pulse will be closed if no input comes (kNever if none).
+  double deadline() const;
+  void flush(std::vector<Edge>& out);  // end of the window: close what is open
+
+  const OrTreeCounts& counts() const { return counts_; }
+
+ private:
+  void close(std::vector<Edge>& out);
+  OrTreeConfig cfg_;
+  bool open_ = false, rise_emitted_ = false;
+  double start_ = 0, end_ = 0;  // the open (merged) ideal pulse [start_, end_)
+  std::uint64_t members_ = 0;   // inputs in the open pulse
+  OrTreeCounts counts_;
+};
+
+}  // namespace dtof::pixel
