@@ -10,6 +10,10 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(DTOFSIM_TESTS "Build the GoogleTest suite" ON)
+option(DTOFSIM_FUZZ "Build the libFuzzer targets (clang++ only; see docs/robustness.md)" OFF)
+# Debian's libtomlplusplus is a prebuilt shared library; header-only mode compiles
+# the TOML parser into dtof_scene, so sanitizers and the fuzzer instrument it too.
+option(DTOFSIM_TOML_HEADER_ONLY "Compile toml++ into dtof_scene instead of linking it" OFF)
 
 # Debian's libsystemc-dev ships pkg-config metadata only, built for C++17.
 find_package(PkgConfig REQUIRED)
@@ -28,4 +32,7 @@ if(DTOFSIM_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(DTOFSIM_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

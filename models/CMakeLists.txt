@@ -10,7 +10,12 @@ target_link_libraries(dtof_physics PUBLIC Boost::headers fmt::fmt)
 
 add_library(dtof_scene STATIC
   scene/scene.cpp)
-target_link_libraries(dtof_scene PUBLIC dtof_physics PRIVATE tomlplusplus::tomlplusplus)
+target_link_libraries(dtof_scene PUBLIC dtof_physics)
+if(DTOFSIM_TOML_HEADER_ONLY)
+  target_compile_definitions(dtof_scene PRIVATE TOML_HEADER_ONLY=1)
+else()
+  target_link_libraries(dtof_scene PRIVATE tomlplusplus::tomlplusplus)
+endif()
 target_compile_definitions(dtof_scene PRIVATE
   DTOFSIM_DATA_DIR="${PROJECT_SOURCE_DIR}/stimuli")
 
@@ -18,6 +23,16 @@ add_library(dtof_pixel STATIC
   pixel/spad.cpp
   pixel/photon_source.cpp
   pixel/tdc.cpp
+  pixel/or_tree.cpp
+  pixel/coincidence.cpp
   pixel/modules.cpp
+  pixel/pin.cpp
   pixel/trace.cpp)
 target_link_libraries(dtof_pixel PUBLIC dtof_physics PkgConfig::SystemC)
+
+add_library(dtof_readout STATIC
+  readout/estimators.cpp
+  readout/pileup.cpp
+  readout/assessment.cpp
+  readout/readout.cpp)
+target_link_libraries(dtof_readout PUBLIC dtof_physics)

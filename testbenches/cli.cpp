@@ -18,14 +18,18 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: dtofsim budget SCENE [--set KEY=VALUE]... [--json]\n"
-    "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--vcd FILE] [--vcd-shots N]\n"
+    "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--level shot|pin]\n"
+    "                   [--vcd FILE] [--vcd-shots N] [--shot-log FILE]\n"
     "       dtofsim --help | --version\n"
     "\n"
     "  budget   optical power budget of one pixel (seed Eq. 1-10)\n"
     "  run      Monte Carlo of the pixel; writes DIR/summary.json and DIR/histogram.csv\n"
     "  --set    override a scene key, e.g. --set target.distance=\"1.0 m\"\n"
     "  --out    output directory (default: out)\n"
-    "  --vcd    write a VCD of the first --vcd-shots shots (default 1)\n";
+    "  --level  shot (default: one transaction per shot, fast) or pin (sc_signal\n"
+    "           ports, one activation per edge); both give identical TDC codes\n"
+    "  --vcd    write a VCD of the first --vcd-shots shots (default 1; pin level: all)\n"
+    "  --shot-log  write FILE.csv: every shot's TDC result\n";
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -60,6 +64,13 @@ Args parse_args(int argc, char** argv) {
       a.json = true;
     } else if (x == "--out" && a.command == "run") {
       a.out_dir = value(i);
+    } else if (x == "--level" && a.command == "run") {
+      const std::string& level = value(i);
+      if (level != "shot" && level != "pin")
+        throw UsageError(fmt::format("--level must be 'shot' or 'pin', got '{}'", level));
+      a.run.level = level == "pin" ? Level::pin : Level::shot;
+    } else if (x == "--shot-log" && a.command == "run") {
+      a.run.shot_log_path = value(i);
     } else if (x == "--vcd" && a.command == "run") {
       a.run.vcd_path = value(i);
     } else if (x == "--vcd-shots" && a.command == "run") {

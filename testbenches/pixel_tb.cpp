@@ -3,12 +3,15 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <fmt/format.h>
+#include <fstream>
 #include <memory>
 #include <systemc>
 
 #include "physics/constants.hpp"
 #include "physics/envelope.hpp"
 #include "pixel/modules.hpp"
+#include "pixel/pin.hpp"
 #include "pixel/trace.hpp"
 
 namespace dtof::tb {
@@ -20,9 +23,213 @@ namespace {
 // SystemC time is 64 bits of the 1 fs resolution.
 constexpr double kMaxSimulatedSeconds = 18000.0;
 
+// Every block's configuration, derived once from the scene.
+struct PixelConfigs {
+  PixelConfigs(const scene::Scene& s, const phys::Budget& b)
+      : envelope(s.emitter.pulse),
+        tdc{s.tdc.lsb_s, s.tdc.bits, s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma, {}} {
+    spads = s.pixel.spads;
+    window_s = tdc.range_s();
+    if (!s.tdc.dnl_lsb.empty()) tdc.edges_lsb = edges_from_dnl(s.tdc.dnl_lsb);
+    else if (!s.tdc.inl_lsb.empty()) tdc.edges_lsb = edges_from_inl(s.tdc.inl_lsb);
+    else if (s.tdc.dnl_even_odd != 0) tdc.edges_lsb = edges_from_even_odd(tdc.codes(), s.tdc.dnl_even_odd);
+
+    source.background_rate_hz = b.background_detection_rate_hz / spads;
+    source.echo.detections_per_pulse = b.signal_detections_per_pulse / spads;
+    source.echo.delay_s = b.tof_s;
+    const double echo_in_window = envelope.cdf(window_s - b.tof_s) - envelope.cdf(-b.tof_s);
+    mean_impinging =
+        b.background_photon_rate_hz * window_s + b.signal_photons_per_pulse * echo_in_window;
+
+    spad.dead_time_s = s.pixel.dead_time_s;
+    spad.quenching = s.pixel.quenching;
+    spad.dcr_hz = s.pixel.dcr_hz;
+    spad.stationary_rate_hz = b.spad_event_rate_hz();
+
+    or_tree.pulse_width_s = s.or_tree.pulse_width_s;
+    or_tree.min_pulse_s = s.or_tree.min_pulse_s;
+    or_tree.min_gap_s = s.or_tree.min_gap_s;
+    or_tree.skew_s = s.or_tree.skew_s;
+
+    coincidence.photons = s.coincidence.photons;
+    coincidence.window_s = s.coincidence.window_s;
+    coincidence.timestamp =
+        s.coincidence.timestamp == scene::Timestamp::first ? Timestamp::first : Timestamp::last;
+
+    sequencer.repetition_period_s = s.emitter.repetition_period_s;
+    sequencer.laser_width_s = std::max(1e-12, phys::kFwhmPerSigma * envelope.sigma_s());
+    sequencer.shots_per_measurement = s.acquisition.shots;
+    sequencer.measurements = s.acquisition.measurements;
+    sequencer.spads = spads;
+    sequencer.run_key.seed = s.acquisition.seed;
+  }
+  bool has_coincidence() const { return coincidence.photons > 1; }
+  // How long after the window a shot can still be busy (pulses falling, the
+  // OR-tree deciding): the next shot must not start before.
+  double settling_s() const {
+    double skew = 0;
+    for (double x : or_tree.skew_s) skew = std::max(skew, x);
+    return std::max({skew + or_tree.pulse_width_s + or_tree.latency_s(), spad.dead_time_s,
+                     sequencer.laser_width_s}) + 1e-12;
+  }
+
+  phys::Envelope envelope;
+  int spads = 1;
+  double window_s = 0, mean_impinging = 0;
+  PhotonSourceConfig source;
+  SpadConfig spad;
+  OrTreeConfig or_tree;
+  CoincidenceConfig coincidence;
+  TdcConfig tdc;
+  SequencerConfig sequencer;
+};
+
+// Writes one CSV row per shot: what the TDC saw. Through a temporary file.
+class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
+ public:
+  ShotLog(sc_core::sc_module_name name, std::string path)
+      : sc_module(name), path_(std::move(path)), out_(path_ + ".partial") {
+    if (!out_) throw std::runtime_error("cannot write " + path_ + ".partial");
+    out_ << "shot,measurement,result,code,measured_s\n";
+  }
+  void put(const ShotDone& in) override {
+    static const char* kinds[] = {"no_stop", "code", "overflow", "underflow"};
+    const TdcSample& t = in.counts->tdc;
+    out_ << fmt::format("{},{},{},{},{:.17g}\n", in.shot->index, in.shot->measurement,
+                        kinds[static_cast<int>(t.kind)], t.code,
+                        t.kind == TdcSample::Kind::no_stop ? 0.0 : t.measured_s);
+  }
+  void commit() {
+    out_.close();
+    std::filesystem::rename(path_ + ".partial", path_);
+  }
+
+ private:
+  std::string path_;
+  std::ofstream out_;
+};
+
+// The blocks of one level; only what the scene needs is elaborated.
+struct ShotLevelPixel {
+  ShotLevelPixel(const PixelConfigs& c, Sequencer& seq)
+      : source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging),
+        spad("spad", static_cast<std::size_t>(c.spads),
+             [&](const char* name, std::size_t) { return new SpadModule(name, c.spad, c.window_s); }),
+        or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
+    seq.out(source);
+    for (int i = 0; i < c.spads; ++i) {
+      source.out[i](spad[i]);
+      spad[i].out(or_tree);
+    }
+    if (c.has_coincidence()) {
+      coincidence = std::make_unique<CoincidenceModule>("coincidence", c.coincidence);
+      or_tree.out(*coincidence);
+      coincidence->out(tdc);
+    } else {
+      or_tree.out(tdc);
+    }
+  }
+  void trace(const PixelConfigs& c, const RunOptions& opt, Sequencer& seq, const std::string& file) {
+    TracerConfig tc;
+    tc.vcd_path = file;
+    tc.shots = opt.vcd_shots;
+    tc.spads = c.spads;
+    tc.laser_width_s = c.sequencer.laser_width_s;
+    tc.spad_pulse_s = std::max(1e-12, c.spad.dead_time_s);
+    tc.tdc_pulse_s = c.tdc.lsb_s;
+    tc.coincidence = c.has_coincidence();
+    tracer = std::make_unique<Tracer>("tracer", tc, c.window_s);
+    seq.out(*tracer);
+    for (int i = 0; i < c.spads; ++i) {
+      source.out[i](*tracer);
+      spad[i].out(*tracer);
+    }
+    or_tree.out(*tracer);
+    if (coincidence) coincidence->out(*tracer);
+    tdc.out(*tracer);
+  }
+  PhotonSourceModule source;
+  sc_core::sc_vector<SpadModule> spad;
+  OrTreeModule or_tree;
+  std::unique_ptr<CoincidenceModule> coincidence;
+  TdcModule tdc;
+  std::unique_ptr<Tracer> tracer;
+};
+
+struct PinLevelPixel {
+  PinLevelPixel(const PixelConfigs& c, Sequencer& seq)
+      : photon_line("photon_line", static_cast<std::size_t>(c.spads)),
+        spad_out("spad_out", static_cast<std::size_t>(c.spads)),
+        source("photon_source", seq.current(), c.envelope, c.source, c.spads, c.mean_impinging,
+               c.window_s),
+        spad("spad", static_cast<std::size_t>(c.spads),
+             [&](const char* name, std::size_t i) {
+               return new PinSpad(name, seq.current(), static_cast<int>(i), c.spad, c.window_s);
+             }),
+        or_tree("or_tree", seq.current(), c.or_tree, c.spads), tdc("tdc", seq.current(), c.tdc) {
+    source.laser(seq.laser);
+    for (std::size_t i = 0; i < spad.size(); ++i) {
+      source.photon[i](photon_line[i]);
+      spad[i].laser(seq.laser);
+      spad[i].photon(photon_line[i]);
+      spad[i].out(spad_out[i]);
+      or_tree.in[i](spad_out[i]);
+    }
+    or_tree.laser(seq.laser);
+    or_tree.out(or_out);
+    tdc.laser(seq.laser);
+    tdc.code(code);
+    if (c.has_coincidence()) {
+      coincidence = std::make_unique<PinCoincidence>("coincidence", seq.current(), c.coincidence);
+      coincidence->laser(seq.laser);
+      coincidence->in(or_out);
+      coincidence->trigger(trigger);
+      coincidence->stamp(stamp);
+      coincidence->count(count);
+      tdc.stop(trigger);
+      tdc.stamp(stamp);
+    } else {
+      tdc.stop(or_out);
+    }
+  }
+  // The real signals, under the names the shot-level tracer uses.
+  void trace(sc_core::sc_trace_file* f, Sequencer& seq) {
+    sc_core::sc_trace(f, seq.laser, "pixel.laser");
+    sc_core::sc_trace(f, seq.laser, "pixel.tdc.start");
+    sc_core::sc_trace(f, code, "pixel.tdc.code");
+    sc_core::sc_trace(f, or_out, "pixel.or_tree.out");
+    for (std::size_t i = 0; i < spad.size(); ++i) {
+      sc_core::sc_trace(f, photon_line[i], fmt::format("pixel.photons.photon_{}", i));
+      sc_core::sc_trace(f, spad_out[i], fmt::format("pixel.spads.spad_{}", i));
+    }
+    if (coincidence) {
+      sc_core::sc_trace(f, count, "pixel.coincidence.count");
+      sc_core::sc_trace(f, trigger, "pixel.coincidence.trigger");
+      sc_core::sc_trace(f, trigger, "pixel.tdc.stop");
+    } else {
+      sc_core::sc_trace(f, or_out, "pixel.tdc.stop");
+    }
+  }
+  // A block may drive a line from more than one of its processes (a SPAD rises
+  // on a photon and falls on its recharge).
+  template <class T>
+  using line = sc_core::sc_signal<T, sc_core::SC_MANY_WRITERS>;
+  sc_core::sc_vector<line<bool>> photon_line, spad_out;
+  line<bool> or_out{"or_out"}, trigger{"trigger"};
+  line<double> stamp{"stamp"};
+  line<int> count{"count"}, code{"code"};
+  PinPhotonSource source;
+  sc_core::sc_vector<PinSpad> spad;
+  PinOrTree or_tree;
+  std::unique_ptr<PinCoincidence> coincidence;
+  PinTdc tdc;
+};
+
 Estimate rate_of(const CountStat& per_shot, double window_s) {
   return {per_shot.mean() / window_s, per_shot.stderr_mean() / window_s};
 }
+
+std::uint64_t total(const CountStat& c) { return static_cast<std::uint64_t>(c.sum); }
 
 }  // namespace
 
@@ -30,96 +237,85 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   const auto wall_start = std::chrono::steady_clock::now();
   RunResult r;
   r.budget = phys::compute_budget(s);
-  const phys::Budget& b = r.budget;
-  const int spads = s.pixel.spads;
-  const TdcConfig tdc_cfg{s.tdc.lsb_s, s.tdc.bits, s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma};
-  r.window_s = tdc_cfg.range_s();
-  r.shots = s.acquisition.shots * s.acquisition.measurements;
-  if (static_cast<double>(r.shots) * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
+  PixelConfigs cfg(s, r.budget);
+  cfg.sequencer.stop_flag = opt.stop_flag;
+  r.window_s = cfg.window_s;
+  r.or_tree_latency_s = cfg.or_tree.latency_s();
+  const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
+  if (s.emitter.repetition_period_s < cfg.window_s + cfg.settling_s())
+    throw scene::SceneError(
+        s.source, 0, "emitter.repetition_period",
+        fmt::format("{} s is shorter than the observation window ({} s) plus the time the pixel "
+                    "needs to settle after it ({} s: dead time, OR-tree pulses and skews)",
+                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s()));
+  if (static_cast<double>(planned) * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
     throw scene::SceneError(s.source, 0, "acquisition.shots",
                             "shots x measurements x emitter.repetition_period exceeds the "
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
-  const phys::Envelope envelope(s.emitter.pulse);
-  PhotonSourceConfig per_spad;
-  per_spad.background_rate_hz = b.background_detection_rate_hz / spads;
-  per_spad.echo.detections_per_pulse = b.signal_detections_per_pulse / spads;
-  per_spad.echo.delay_s = b.tof_s;
-  const double echo_in_window = envelope.cdf(r.window_s - b.tof_s) - envelope.cdf(-b.tof_s);
-  const double mean_impinging =
-      b.background_photon_rate_hz * r.window_s + b.signal_photons_per_pulse * echo_in_window;
-  SpadConfig spad_cfg;
-  spad_cfg.dead_time_s = s.pixel.dead_time_s;
-  spad_cfg.quenching = s.pixel.quenching;
-  spad_cfg.dcr_hz = s.pixel.dcr_hz;
-  spad_cfg.stationary_rate_hz = b.spad_event_rate_hz();
-
-  SequencerConfig seq_cfg;
-  seq_cfg.repetition_period_s = s.emitter.repetition_period_s;
-  seq_cfg.shots_per_measurement = s.acquisition.shots;
-  seq_cfg.measurements = s.acquisition.measurements;
-  seq_cfg.run_key.seed = s.acquisition.seed;
-
-  Sequencer sequencer("sequencer", seq_cfg);
-  PhotonSourceModule source("photon_source", envelope, per_spad, spads, mean_impinging);
-  sc_core::sc_vector<SpadModule> spad("spad", static_cast<std::size_t>(spads),
-                                      [&](const char* name, std::size_t) {
-                                        return new SpadModule(name, spad_cfg, r.window_s);
-                                      });
-  CombinerModule combiner("combiner", spads);
-  TdcModule tdc("tdc", tdc_cfg);
-  HistogrammerModule histogrammer("histogrammer", tdc_cfg.codes());
-
-  sequencer.out(source);
-  for (int i = 0; i < spads; ++i) {
-    source.out[i](spad[i]);
-    spad[i].out(combiner);
+  Sequencer sequencer("sequencer", cfg.sequencer);
+  HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes());
+  sequencer.done(histogrammer);
+  std::unique_ptr<ShotLog> shot_log;
+  if (!opt.shot_log_path.empty()) {
+    shot_log = std::make_unique<ShotLog>("shot_log", opt.shot_log_path);
+    sequencer.done(*shot_log);
   }
-  combiner.out(tdc);
-  tdc.out(histogrammer);
 
-  std::unique_ptr<Tracer> tracer;
-  const std::string vcd_tmp = opt.vcd_path + ".partial";
-  if (!opt.vcd_path.empty()) {
-    TracerConfig tc;
-    tc.vcd_path = vcd_tmp;  // SystemC appends ".vcd"
-    tc.shots = opt.vcd_shots;
-    tc.spads = spads;
-    tc.laser_width_s = std::max(1e-12, phys::kFwhmPerSigma * envelope.sigma_s());
-    tc.spad_pulse_s = std::max(1e-12, s.pixel.dead_time_s);
-    tc.tdc_pulse_s = s.tdc.lsb_s;
-    tracer = std::make_unique<Tracer>("tracer", tc, r.window_s);
-    sequencer.out(*tracer);
-    for (int i = 0; i < spads; ++i) {
-      source.out[i](*tracer);
-      spad[i].out(*tracer);
+  const std::string vcd_tmp = opt.vcd_path + ".partial";  // SystemC appends ".vcd"
+  std::unique_ptr<ShotLevelPixel> shot_pixel;
+  std::unique_ptr<PinLevelPixel> pin_pixel;
+  sc_core::sc_trace_file* pin_trace = nullptr;
+  if (opt.level == Level::shot) {
+    shot_pixel = std::make_unique<ShotLevelPixel>(cfg, sequencer);
+    if (!opt.vcd_path.empty()) shot_pixel->trace(cfg, opt, sequencer, vcd_tmp);
+  } else {
+    pin_pixel = std::make_unique<PinLevelPixel>(cfg, sequencer);
+    if (!opt.vcd_path.empty()) {
+      pin_trace = sc_core::sc_create_vcd_trace_file(vcd_tmp.c_str());
+      pin_trace->set_time_unit(1, sc_core::SC_FS);
+      pin_pixel->trace(pin_trace, sequencer);
     }
-    combiner.out(*tracer);
-    tdc.out(*tracer);
   }
 
   sc_core::sc_start();
-  tracer.reset();  // closes the VCD
-  if (!opt.vcd_path.empty()) std::filesystem::rename(vcd_tmp + ".vcd", opt.vcd_path);
 
-  r.detected_fraction = {tdc.stopped.mean(), tdc.stopped.stderr_mean()};
-  r.photon_rate_hz = rate_of(source.photons, r.window_s);
+  if (shot_pixel) shot_pixel->tracer.reset();  // closes its VCD
+  if (pin_trace) sc_core::sc_close_vcd_trace_file(pin_trace);
+  r.shots = sequencer.shots_done();
+  r.interrupted = r.shots < planned;
+  if (r.interrupted) {  // leave nothing behind
+    std::filesystem::remove(vcd_tmp + ".vcd");
+    if (shot_log) std::filesystem::remove(opt.shot_log_path + ".partial");
+  } else {
+    if (!opt.vcd_path.empty()) std::filesystem::rename(vcd_tmp + ".vcd", opt.vcd_path);
+    if (shot_log) shot_log->commit();
+  }
+
+  const HistogrammerModule& h = histogrammer;
+  r.detected_fraction = {h.stopped.mean(), h.stopped.stderr_mean()};
+  r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
-  std::uint64_t detections = 0;
-  for (const auto& m : spad) {
-    det_mean += m.detections.mean();
-    det_var += m.detections.stderr_mean() * m.detections.stderr_mean();
-    detections += static_cast<std::uint64_t>(m.detections.sum);
+  for (const auto& d : h.detections) {
+    det_mean += d.mean();
+    det_var += d.stderr_mean() * d.stderr_mean();
+    r.spad_detections += total(d);
   }
   r.spad_detection_rate_hz = {det_mean / r.window_s, std::sqrt(det_var) / r.window_s};
-  r.trigger_rate_hz = rate_of(combiner.triggers, r.window_s);
-  r.tdc_overflows = tdc.overflows;
-  r.tdc_underflows = tdc.underflows;
-  r.histogram = histogrammer.total();
+  r.or_tree_pulse_rate_hz = rate_of(h.or_pulses, r.window_s);
+  r.or_tree_lost_rate_hz = rate_of(h.or_lost, r.window_s);
+  r.trigger_rate_hz = rate_of(h.triggers, r.window_s);
+  r.or_tree_pulses = total(h.or_pulses);
+  r.or_tree_merged = total(h.or_merged);
+  r.or_tree_suppressed = total(h.or_suppressed);
+  r.triggers = total(h.triggers);
+  r.tdc_overflows = h.overflows;
+  r.tdc_underflows = h.underflows;
+  r.histogram = h.total();
   for (auto c : r.histogram) r.tdc_codes += c;
-  const auto stops = static_cast<std::uint64_t>(tdc.stopped.sum);
+  const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;
-  r.events = detections + static_cast<std::uint64_t>(combiner.triggers.sum) + stops;
+  r.events = r.spad_detections + r.or_tree_pulses + r.triggers + stops;
   r.runtime_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   return r;

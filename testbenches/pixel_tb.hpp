@@ -2,6 +2,7 @@
 // acquisition.measurements laser shots at shot level.
 #pragma once
 
+#include <csignal>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -11,9 +12,14 @@
 
 namespace dtof::tb {
 
+enum class Level { shot, pin };
+
 struct RunOptions {
+  Level level = Level::shot;
   std::string vcd_path;  // empty: no tracing is elaborated
-  std::uint64_t vcd_shots = 1;
+  std::uint64_t vcd_shots = 1;  // shot level; pin level traces every shot
+  std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
+  const volatile std::sig_atomic_t* stop_flag = nullptr;  // set: stop at the next shot
 };
 
 struct Estimate {
@@ -24,10 +30,16 @@ struct RunResult {
   phys::Budget budget;
   double window_s = 0;  // observation window = TDC range
   std::uint64_t shots = 0, events = 0;
+  bool interrupted = false;  // stopped by stop_flag after `shots` shots
   double runtime_s = 0;
   Estimate detected_fraction;  // shots with a TDC stop
-  Estimate photon_rate_hz, spad_detection_rate_hz, trigger_rate_hz;  // pixel totals
+  // Pixel totals over the observation window, stage by stage.
+  Estimate photon_rate_hz, spad_detection_rate_hz, or_tree_pulse_rate_hz, or_tree_lost_rate_hz,
+      trigger_rate_hz;
+  std::uint64_t spad_detections = 0, or_tree_pulses = 0, or_tree_merged = 0,
+                or_tree_suppressed = 0, triggers = 0;
   std::uint64_t tdc_codes = 0, tdc_overflows = 0, tdc_underflows = 0, no_stop = 0;
+  double or_tree_latency_s = 0;  // constant delay of the OR-tree's output
   std::vector<std::uint64_t> histogram;  // counts per TDC code, all measurements
 };
 

@@ -42,10 +42,18 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
   j["runtime_s"] = r.runtime_s;
   j["observation_window_s"] = r.window_s;
   j["detected_fraction"] = estimate(r.detected_fraction);
+  j["or_tree_latency_s"] = r.or_tree_latency_s;
   j["rates_hz"] = {{"photons", estimate(r.photon_rate_hz)},
                    {"spad_detections", estimate(r.spad_detection_rate_hz)},
+                   {"or_tree_pulses", estimate(r.or_tree_pulse_rate_hz)},
+                   {"or_tree_lost", estimate(r.or_tree_lost_rate_hz)},
                    {"triggers", estimate(r.trigger_rate_hz)}};
-  j["counts"] = {{"tdc_codes", r.tdc_codes},
+  j["counts"] = {{"spad_detections", r.spad_detections},
+                 {"or_tree_pulses", r.or_tree_pulses},
+                 {"or_tree_merged", r.or_tree_merged},
+                 {"or_tree_suppressed", r.or_tree_suppressed},
+                 {"triggers", r.triggers},
+                 {"tdc_codes", r.tdc_codes},
                  {"tdc_overflows", r.tdc_overflows},
                  {"tdc_underflows", r.tdc_underflows},
                  {"no_stop", r.no_stop}};
@@ -81,12 +89,14 @@ std::string summary_text(const scene::Scene& s, const RunResult& r) {
       "detected fraction {}\n"
       "photons          {}\n"
       "SPAD detections  {}\n"
+      "OR-tree pulses   {}  ({} merged, {} suppressed in all)\n"
       "triggers         {}\n"
       "TDC              {} codes, {} overflows, {} underflows, {} without stop\n"
       "histogram peak   code {} ({} counts); time of flight {:.4g} ns = code {:.1f}\n"
       "run time         {:.3f} s for {} events\n",
       s.source, r.shots, s.acquisition.measurements, s.acquisition.shots, s.acquisition.seed,
       pm(r.detected_fraction, ""), pm(r.photon_rate_hz, "/s"), pm(r.spad_detection_rate_hz, "/s"),
+      pm(r.or_tree_pulse_rate_hz, "/s"), r.or_tree_merged, r.or_tree_suppressed,
       pm(r.trigger_rate_hz, "/s"), r.tdc_codes, r.tdc_overflows, r.tdc_underflows, r.no_stop,
       peak - r.histogram.begin(), r.histogram.empty() ? 0 : *peak, r.budget.tof_s * 1e9,
       r.budget.tof_s / s.tdc.lsb_s, r.runtime_s, r.events);

@@ -24,4 +24,10 @@ bool CoincidenceKernel::push(double t, double* stamp) {
   return true;
 }
 
+int CoincidenceKernel::in_window() const {
+  int n = 0;
+  for (double e : recent_) n += recent_.back() - e <= cfg_.window_s;
+  return n;
+}
+
 }  // namespace dtof::pixel

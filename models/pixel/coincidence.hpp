@@ -28,6 +28,8 @@ class CoincidenceKernel {
   // A rising edge at t (non-decreasing). Returns true and sets *stamp if it fires.
   bool push(double t, double* stamp);
   std::uint64_t triggers() const { return triggers_; }
+  // Edges of the last N within the window that ends at the last edge.
+  int in_window() const;
 
  private:
   CoincidenceConfig cfg_;

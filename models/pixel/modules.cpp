@@ -2,24 +2,45 @@
 
 #include <algorithm>
 
+#include "pixel/timegrid.hpp"
+
 namespace dtof::pixel {
+
+std::uint64_t impinging_photons(const ShotInfo& shot, double mean) {
+  rng::StreamKey k = shot.key;
+  k.purpose = rng::Purpose::photon_count;
+  return rng::Rng(k.hash()).poisson(mean);
+}
 
 Sequencer::Sequencer(sc_core::sc_module_name name, SequencerConfig config)
     : sc_module(name), cfg_(config) {
   SC_HAS_PROCESS(Sequencer);
   SC_METHOD(fire);  // first activation at t = 0, then one timed wake-up per shot
+  SC_METHOD(laser_off);
+  sensitive << laser_off_;
+  dont_initialize();
+  shot_.counts = &counts_;
 }
 
 void Sequencer::fire() {
+  // Everything of the previous shot is over: commit it.
+  if (next_ > committed_) {
+    put_all(done, ShotDone{&shot_, &counts_});
+    ++committed_;
+  }
   const std::uint64_t total = cfg_.shots_per_measurement * cfg_.measurements;
-  if (next_ >= total) return;
+  if (next_ >= total || (cfg_.stop_flag && *cfg_.stop_flag)) return;
   shot_.index = next_;
   shot_.measurement = next_ / cfg_.shots_per_measurement;
   shot_.key = cfg_.run_key;
   shot_.key.shot = next_;
+  counts_ = ShotCounts{};
+  counts_.detections.assign(static_cast<std::size_t>(cfg_.spads), 0);
   ++next_;
+  laser.write(true);
+  laser_off_.notify(sc_core::sc_time(cfg_.laser_width_s, sc_core::SC_SEC));
   put_all(out, shot_);
-  if (next_ < total) next_trigger(sc_core::sc_time(cfg_.repetition_period_s, sc_core::SC_SEC));
+  next_trigger(sc_core::sc_time(cfg_.repetition_period_s, sc_core::SC_SEC));
 }
 
 PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name,
@@ -31,11 +52,9 @@ PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name,
       mean_impinging_(mean_impinging_per_shot) {}
 
 void PhotonSourceModule::put(const ShotInfo& shot) {
-  rng::StreamKey k = shot.key;
-  k.purpose = rng::Purpose::photon_count;
-  photons.add(static_cast<double>(rng::Rng(k.hash()).poisson(mean_impinging_)));
+  shot.counts->photons = impinging_photons(shot, mean_impinging_);
   for (int i = 0; i < static_cast<int>(streams_.size()); ++i) {
-    k = shot.key;
+    rng::StreamKey k = shot.key;
     k.spad = static_cast<std::uint64_t>(i);
     streams_[i].reset(k);
     put_all(out[i], SpadPhotons{&shot, i, &streams_[i]});
@@ -51,42 +70,85 @@ void SpadModule::put(const SpadPhotons& in) {
   kernel_.start_window(k);
   times_.clear();
   kernel_.run_window(*in.photons, window_s_, times_);
-  detections.add(static_cast<double>(times_.size()));
+  in.shot->counts->detections[static_cast<std::size_t>(in.spad)] = times_.size();
   put_all(out, SpadPulses{in.shot, in.spad, &times_});
 }
 
-CombinerModule::CombinerModule(sc_core::sc_module_name name, int inputs)
-    : sc_module(name), inputs_(inputs) {}
+OrTreeModule::OrTreeModule(sc_core::sc_module_name name, OrTreeConfig config, int inputs)
+    : sc_module(name), kernel_(std::move(config)), inputs_(inputs) {}
 
-void CombinerModule::put(const SpadPulses& in) {
-  if (received_ == 0) merged_.clear();
-  const std::size_t mid = merged_.size();
-  merged_.insert(merged_.end(), in.times->begin(), in.times->end());
-  std::inplace_merge(merged_.begin(), merged_.begin() + static_cast<std::ptrdiff_t>(mid),
-                     merged_.end());
+void OrTreeModule::put(const SpadPulses& in) {
+  if (received_ == 0) starts_.clear();
+  const double skew = kernel_.config().skew(in.spad);
+  for (double t : *in.times) starts_.push_back(on_grid(t + skew));
   if (++received_ < inputs_) return;
   received_ = 0;
-  triggers.add(static_cast<double>(merged_.size()));
-  put_all(out, PixelPulses{in.shot, &merged_});
+  std::sort(starts_.begin(), starts_.end());
+  kernel_.reset();
+  edges_.clear();
+  for (double s : starts_) kernel_.push(s, edges_);
+  kernel_.flush(edges_);
+  in.shot->counts->or_tree = kernel_.counts();
+  put_all(out, OrOutput{in.shot, &edges_});
+}
+
+CoincidenceModule::CoincidenceModule(sc_core::sc_module_name name, CoincidenceConfig config)
+    : sc_module(name), kernel_(config) {}
+
+void CoincidenceModule::put(const OrOutput& in) {
+  kernel_.reset();
+  triggers_.clear();
+  counts_.clear();
+  for (const Edge& e : *in.edges) {
+    if (!e.rising) continue;
+    double stamp;
+    if (kernel_.push(e.t, &stamp)) triggers_.push_back({e.t, stamp});
+    counts_.emplace_back(e.t, kernel_.in_window());
+  }
+  in.shot->counts->triggers = kernel_.triggers();
+  put_all(out, CoincidenceOutput{in.shot, &triggers_, &counts_});
 }
 
 TdcModule::TdcModule(sc_core::sc_module_name name, TdcConfig config)
-    : sc_module(name), kernel_(config) {}
+    : sc_module(name), kernel_(std::move(config)) {}
 
-void TdcModule::put(const PixelPulses& in) {
-  const double stop = in.times->empty() ? kNever : in.times->front();
-  const TdcSample s = kernel_.convert(stop, in.shot->key);
-  stopped.add(s.kind == TdcSample::Kind::no_stop ? 0.0 : 1.0);
-  overflows += s.kind == TdcSample::Kind::overflow;
-  underflows += s.kind == TdcSample::Kind::underflow;
-  put_all(out, TdcOutput{in.shot, s});
+void TdcModule::put(const OrOutput& in) {
+  std::uint64_t rises = 0;
+  double first = kNever;
+  for (const Edge& e : *in.edges)
+    if (e.rising && rises++ == 0) first = e.t;
+  in.shot->counts->triggers = rises;
+  stop(*in.shot, first);
 }
 
-HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, std::int64_t codes)
-    : sc_module(name), total_(static_cast<std::size_t>(codes), 0) {}
+void TdcModule::put(const CoincidenceOutput& in) {
+  stop(*in.shot, in.triggers->empty() ? kNever : in.triggers->front().stamp);
+}
 
-void HistogrammerModule::put(const TdcOutput& in) {
-  if (in.sample.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(in.sample.code)];
+void TdcModule::stop(const ShotInfo& shot, double stamp) {
+  shot.counts->tdc = kernel_.convert(stamp, shot.key);
+  put_all(out, TdcOutput{&shot, shot.counts->tdc});
+}
+
+HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, int spads,
+                                       std::int64_t codes)
+    : sc_module(name), detections(static_cast<std::size_t>(spads)),
+      total_(static_cast<std::size_t>(codes), 0) {}
+
+void HistogrammerModule::put(const ShotDone& in) {
+  const ShotCounts& c = *in.counts;
+  photons.add(static_cast<double>(c.photons));
+  for (std::size_t i = 0; i < detections.size(); ++i)
+    detections[i].add(static_cast<double>(c.detections[i]));
+  or_pulses.add(static_cast<double>(c.or_tree.pulses));
+  or_merged.add(static_cast<double>(c.or_tree.merged));
+  or_suppressed.add(static_cast<double>(c.or_tree.suppressed));
+  or_lost.add(static_cast<double>(c.or_tree.merged + c.or_tree.suppressed));
+  triggers.add(static_cast<double>(c.triggers));
+  stopped.add(c.tdc.kind == TdcSample::Kind::no_stop ? 0.0 : 1.0);
+  overflows += c.tdc.kind == TdcSample::Kind::overflow;
+  underflows += c.tdc.kind == TdcSample::Kind::underflow;
+  if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
 }
 
 }  // namespace dtof::pixel

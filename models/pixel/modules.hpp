@@ -2,13 +2,17 @@
 // sequencer fires it at the laser repetition time, and each block passes its
 // result downstream by an interface method call on a multi-port. Every sink
 // bound to a port receives the result, so an observer (the tracer) is just one
-// more sink. The behaviour lives in the kernels (spad.hpp, tdc.hpp, ...).
+// more sink. The behaviour lives in the kernels (spad.hpp, or_tree.hpp, ...),
+// which the pin-level modules (pin.hpp) drive edge by edge instead.
 #pragma once
 
+#include <csignal>
 #include <systemc>
 #include <vector>
 
 #include "physics/envelope.hpp"
+#include "pixel/coincidence.hpp"
+#include "pixel/or_tree.hpp"
 #include "pixel/photon_source.hpp"
 #include "pixel/spad.hpp"
 #include "pixel/stats.hpp"
@@ -16,10 +20,21 @@
 
 namespace dtof::pixel {
 
+// What each block counted in one shot; filled as the shot runs, committed to
+// the histogrammer when the next shot starts (both levels alike).
+struct ShotCounts {
+  std::uint64_t photons = 0;               // impinging on the pixel
+  std::vector<std::uint64_t> detections;   // per SPAD
+  OrTreeCounts or_tree;
+  std::uint64_t triggers = 0;              // pulses offered to the TDC as stops
+  TdcSample tdc;
+};
+
 struct ShotInfo {
   std::uint64_t index = 0;        // global shot number in the run
   std::uint64_t measurement = 0;  // which histogram it belongs to
   rng::StreamKey key;             // seed, pixel and shot filled in
+  ShotCounts* counts = nullptr;
 };
 
 struct SpadPhotons {
@@ -34,9 +49,20 @@ struct SpadPulses {
   const std::vector<double>* times;  // detections in the window, ascending
 };
 
-struct PixelPulses {
+struct OrOutput {
   const ShotInfo* shot;
-  const std::vector<double>* times;  // pulses presented to the TDC, ascending
+  const std::vector<Edge>* edges;  // OR-tree output, in time order
+};
+
+struct Trigger {
+  double at;     // when the coincidence is recognised (its last edge)
+  double stamp;  // the time it stamps (first or last edge)
+};
+
+struct CoincidenceOutput {
+  const ShotInfo* shot;
+  const std::vector<Trigger>* triggers;
+  const std::vector<std::pair<double, int>>* counts;  // edges in the window at each edge
 };
 
 struct TdcOutput {
@@ -44,35 +70,55 @@ struct TdcOutput {
   TdcSample sample;
 };
 
+struct ShotDone {
+  const ShotInfo* shot;
+  const ShotCounts* counts;
+};
+
 template <class T>
 struct sink_if : virtual sc_core::sc_interface {
   virtual void put(const T& transaction) = 0;
 };
 
-template <class T>
-using out_port = sc_core::sc_port<sink_if<T>, 0, sc_core::SC_ONE_OR_MORE_BOUND>;
+template <class T, sc_core::sc_port_policy P = sc_core::SC_ONE_OR_MORE_BOUND>
+using out_port = sc_core::sc_port<sink_if<T>, 0, P>;
 
-template <class T>
-void put_all(out_port<T>& port, const T& transaction) {
+template <class T, sc_core::sc_port_policy P>
+void put_all(out_port<T, P>& port, const T& transaction) {
   for (int i = 0; i < port.size(); ++i) port[i]->put(transaction);
 }
 
+// Impinging photon count of one shot (exact Poisson total; see photon_source.hpp).
+std::uint64_t impinging_photons(const ShotInfo& shot, double mean);
+
 struct SequencerConfig {
   double repetition_period_s = 10e-6;
+  double laser_width_s = 250e-12;  // drawn width of the laser strobe (pin level)
   std::uint64_t shots_per_measurement = 1, measurements = 1;
+  int spads = 1;
   rng::StreamKey run_key;  // seed and pixel
+  const volatile std::sig_atomic_t* stop_flag = nullptr;  // set by a signal handler: stop at the next shot
 };
 
+// Fires the shots: at each one it commits the previous shot's counts (`done`),
+// then offers the new shot to `out` (shot level) and raises `laser` (pin level).
 class Sequencer : public sc_core::sc_module {
  public:
-  out_port<ShotInfo> out{"out"};
+  out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
+  out_port<ShotDone> done{"done"};
+  sc_core::sc_signal<bool, sc_core::SC_MANY_WRITERS> laser{"laser"};  // fire() raises, laser_off() drops
   Sequencer(sc_core::sc_module_name name, SequencerConfig config);
+  const ShotInfo& current() const { return shot_; }
+  std::uint64_t shots_done() const { return committed_; }
 
  private:
   void fire();
+  void laser_off() { laser.write(false); }
   SequencerConfig cfg_;
-  std::uint64_t next_ = 0;
+  std::uint64_t next_ = 0, committed_ = 0;
   ShotInfo shot_;
+  ShotCounts counts_;
+  sc_core::sc_event laser_off_;
 };
 
 class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
@@ -83,7 +129,6 @@ class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
   PhotonSourceModule(sc_core::sc_module_name name, const phys::Envelope& envelope,
                      PhotonSourceConfig per_spad, int spads, double mean_impinging_per_shot);
   void put(const ShotInfo& shot) override;
-  CountStat photons;  // impinging on the pixel per shot
 
  private:
   std::vector<PhotonStream> streams_;
@@ -95,7 +140,6 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
   out_port<SpadPulses> out{"out"};
   SpadModule(sc_core::sc_module_name name, SpadConfig config, double window_s);
   void put(const SpadPhotons& in) override;
-  CountStat detections;
 
  private:
   SpadKernel kernel_;
@@ -103,37 +147,56 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
   std::vector<double> times_;
 };
 
-// First-pulse combiner: the OR of the SPAD outputs as a list of edges. Stands in
-// for the OR-tree until the bandwidth-limited one lands.
-class CombinerModule : public sc_core::sc_module, public sink_if<SpadPulses> {
+class OrTreeModule : public sc_core::sc_module, public sink_if<SpadPulses> {
  public:
-  out_port<PixelPulses> out{"out"};
-  CombinerModule(sc_core::sc_module_name name, int inputs);
+  out_port<OrOutput> out{"out"};
+  OrTreeModule(sc_core::sc_module_name name, OrTreeConfig config, int inputs);
   void put(const SpadPulses& in) override;
-  CountStat triggers;
 
  private:
+  OrTreeKernel kernel_;
   int inputs_, received_ = 0;
-  std::vector<double> merged_;
+  std::vector<double> starts_;
+  std::vector<Edge> edges_;
 };
 
-class TdcModule : public sc_core::sc_module, public sink_if<PixelPulses> {
+class CoincidenceModule : public sc_core::sc_module, public sink_if<OrOutput> {
  public:
-  out_port<TdcOutput> out{"out"};
-  TdcModule(sc_core::sc_module_name name, TdcConfig config);
-  void put(const PixelPulses& in) override;
-  const TdcKernel& kernel() const { return kernel_; }
-  CountStat stopped;  // 1 if the shot had a trigger in the window
-  std::uint64_t overflows = 0, underflows = 0;
+  out_port<CoincidenceOutput> out{"out"};
+  CoincidenceModule(sc_core::sc_module_name name, CoincidenceConfig config);
+  void put(const OrOutput& in) override;
 
  private:
+  CoincidenceKernel kernel_;
+  std::vector<Trigger> triggers_;
+  std::vector<std::pair<double, int>> counts_;
+};
+
+// Stops on the first trigger of the shot: the first OR-tree rising edge when
+// there is no coincidence block, else the first coincidence.
+class TdcModule : public sc_core::sc_module,
+                  public sink_if<OrOutput>,
+                  public sink_if<CoincidenceOutput> {
+ public:
+  out_port<TdcOutput, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
+  TdcModule(sc_core::sc_module_name name, TdcConfig config);
+  void put(const OrOutput& in) override;
+  void put(const CoincidenceOutput& in) override;
+
+ private:
+  void stop(const ShotInfo& shot, double stamp);
   TdcKernel kernel_;
 };
 
-class HistogrammerModule : public sc_core::sc_module, public sink_if<TdcOutput> {
+// Per-shot statistics and the TDC histogram of the run.
+class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
  public:
-  HistogrammerModule(sc_core::sc_module_name name, std::int64_t codes);
-  void put(const TdcOutput& in) override;
+  HistogrammerModule(sc_core::sc_module_name name, int spads, std::int64_t codes);
+  void put(const ShotDone& in) override;
+
+  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
+  std::vector<CountStat> detections;  // per SPAD
+  std::uint64_t overflows = 0, underflows = 0;
   const std::vector<std::uint64_t>& total() const { return total_; }
 
  private:

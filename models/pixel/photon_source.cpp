@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "pixel/timegrid.hpp"
+
 namespace dtof::pixel {
 
 void PoissonStream::reset(double rate, std::uint64_t key) {
@@ -55,7 +57,9 @@ void PhotonStream::reset(const rng::StreamKey& shot_key) {
 }
 
 double PhotonStream::next_after(double t, double limit) {
-  return std::min(background_.next_after(t, limit), echo_.next_after(t, limit));
+  return next_on_grid(t, limit, [&](double x) {
+    return std::min(background_.next_after(x, limit), echo_.next_after(x, limit));
+  });
 }
 
 std::vector<double> PhotonStream::all_before(double limit) {

@@ -65,7 +65,7 @@ struct PhotonSourceConfig {
   EchoConfig echo;
 };
 
-// One SPAD's photons in one shot: background merged with the echo.
+// One SPAD's photons in one shot: background merged with the echo, on the 1 fs grid.
 class PhotonStream {
  public:
   PhotonStream(const phys::Envelope& envelope, PhotonSourceConfig config)

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "pixel/timegrid.hpp"
+
 namespace dtof::pixel {
 
 SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
@@ -35,6 +37,10 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   }
 }
 
+double SpadKernel::next_dark_after(double t, double limit) {
+  return next_on_grid(t, limit, [&](double x) { return dark_.next_after(x, limit); });
+}
+
 bool SpadKernel::push(double t) {
   const bool fires = t >= dead_until_;
   if (fires || cfg_.quenching == scene::Quenching::passive) dead_until_ = t + cfg_.dead_time_s;
@@ -43,12 +49,14 @@ bool SpadKernel::push(double t) {
 
 void SpadKernel::run_window(PhotonStream& photons, double window_s, std::vector<double>& out) {
   auto next_event = [&](double x) {
-    return std::min(photons.next_after(x, window_s), dark_.next_after(x, window_s));
+    return std::min(photons.next_after(x, window_s), next_dark_after(x, window_s));
   };
+  // An event exactly at the recharge fires (push: t >= dead_until), so the
+  // search starts just below it.
+  auto recharge = [&] { return std::nextafter(std::max(0.0, dead_until_), -kNever); };
   if (cfg_.quenching == scene::Quenching::active) {
     // Nothing that arrives while dead matters: jump straight to the recharge.
-    for (double t = next_event(std::max(0.0, dead_until_)); t != kNever;
-         t = next_event(dead_until_)) {
+    for (double t = next_event(recharge()); t != kNever; t = next_event(recharge())) {
       out.push_back(t);
       dead_until_ = t + cfg_.dead_time_s;
     }

@@ -39,7 +39,7 @@ class SpadKernel {
   void run_window(PhotonStream& photons, double window_s, std::vector<double>& out);
 
   // The next dark count after t (for pin-level stimulus and traces).
-  double next_dark_after(double t, double limit) { return dark_.next_after(t, limit); }
+  double next_dark_after(double t, double limit);
 
   // Until when the SPAD is dead (<= 0 means alive at the window start).
   double dead_until() const { return dead_until_; }

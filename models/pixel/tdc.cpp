@@ -1,5 +1,6 @@
 #include "pixel/tdc.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -9,6 +10,48 @@ TdcKernel::TdcKernel(TdcConfig config) : cfg_(config) {
   if (!(cfg_.lsb_s > 0)) throw std::invalid_argument("tdc: lsb_s must be > 0");
   if (cfg_.bits < 1 || cfg_.bits > 24) throw std::invalid_argument("tdc: bits must be in 1..24");
   if (!(cfg_.jitter_sigma_s >= 0)) throw std::invalid_argument("tdc: jitter_sigma_s must be >= 0");
+  const auto& e = cfg_.edges_lsb;
+  if (!e.empty()) {
+    if (static_cast<std::int64_t>(e.size()) != cfg_.codes() + 1)
+      throw std::invalid_argument("tdc: edges_lsb needs codes + 1 entries");
+    for (std::size_t i = 1; i < e.size(); ++i)
+      if (!(e[i] > e[i - 1])) throw std::invalid_argument("tdc: code edges must increase");
+  }
+}
+
+std::vector<double> edges_from_even_odd(std::int64_t codes, double dnl_even) {
+  std::vector<double> e(static_cast<std::size_t>(codes) + 1);
+  for (std::int64_t k = 0; k <= codes; ++k)
+    e[static_cast<std::size_t>(k)] = static_cast<double>(k) + (k % 2 ? dnl_even : 0.0);
+  e.back() = static_cast<double>(codes);
+  return e;
+}
+
+std::vector<double> edges_from_dnl(const std::vector<double>& dnl_lsb) {
+  double total = 0;
+  for (double d : dnl_lsb) total += 1.0 + d;
+  const double scale = static_cast<double>(dnl_lsb.size()) / total;
+  std::vector<double> e{0.0};
+  for (double d : dnl_lsb) e.push_back(e.back() + (1.0 + d) * scale);
+  e.back() = static_cast<double>(dnl_lsb.size());
+  return e;
+}
+
+std::vector<double> edges_from_inl(const std::vector<double>& inl_lsb) {
+  std::vector<double> e;
+  for (std::size_t k = 0; k < inl_lsb.size(); ++k) e.push_back(static_cast<double>(k) + inl_lsb[k]);
+  e.push_back(static_cast<double>(inl_lsb.size()));
+  return e;
+}
+
+std::int64_t TdcKernel::quantise(double t_lsb) const {
+  const auto& e = cfg_.edges_lsb;
+  if (e.empty()) {
+    const double code = std::floor(t_lsb);
+    if (code < 0) return -1;
+    return code >= static_cast<double>(cfg_.codes()) ? cfg_.codes() : static_cast<std::int64_t>(code);
+  }
+  return static_cast<std::int64_t>(std::upper_bound(e.begin(), e.end(), t_lsb) - e.begin()) - 1;
 }
 
 TdcSample TdcKernel::convert(double stop_s, const rng::StreamKey& shot_key) const {
@@ -21,14 +64,14 @@ TdcSample TdcKernel::convert(double stop_s, const rng::StreamKey& shot_key) cons
     rng::Rng rng(k.hash());
     s.measured_s += cfg_.jitter_sigma_s * rng.normal();
   }
-  const double code = std::floor(s.measured_s / cfg_.lsb_s);
+  const std::int64_t code = quantise(s.measured_s / cfg_.lsb_s);
   if (code < 0) {
     s.kind = TdcSample::Kind::underflow;
-  } else if (code >= static_cast<double>(cfg_.codes())) {
+  } else if (code >= cfg_.codes()) {
     s.kind = TdcSample::Kind::overflow;
   } else {
     s.kind = TdcSample::Kind::code;
-    s.code = static_cast<std::int64_t>(code);
+    s.code = code;
   }
   return s;
 }

@@ -1,8 +1,11 @@
 // TDC kernel: started by the laser fire, stopped by the first trigger; Gaussian
-// jitter on the stop time, then quantisation to LSB codes over 2^bits codes.
+// jitter on the stop time, then quantisation to 2^bits codes. Non-linearity is a
+// table of code edges: code k covers [edge_k, edge_k+1) LSB, from an even/odd
+// systematic, a per-code DNL table or a per-code INL table.
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "physics/random.hpp"
 
@@ -12,6 +15,7 @@ struct TdcConfig {
   double lsb_s = 250e-12;
   int bits = 8;
   double jitter_sigma_s = 0;
+  std::vector<double> edges_lsb;  // codes + 1 lower edges, ending at codes; empty: ideal
   std::int64_t codes() const { return std::int64_t{1} << bits; }
   double range_s() const { return lsb_s * static_cast<double>(codes()); }
 };
@@ -24,12 +28,20 @@ struct TdcSample {
   double measured_s = 0;  // trigger time plus jitter, before quantisation
 };
 
+// Code edges for the three ways of giving the non-linearity (LSB units). The
+// DNL table is renormalised so the codes still span the range exactly.
+std::vector<double> edges_from_even_odd(std::int64_t codes, double dnl_even);
+std::vector<double> edges_from_dnl(const std::vector<double>& dnl_lsb);
+std::vector<double> edges_from_inl(const std::vector<double>& inl_lsb);
+
 class TdcKernel {
  public:
   explicit TdcKernel(TdcConfig config);
   const TdcConfig& config() const { return cfg_; }
   // stop_s: time of the first trigger after the laser fire, or kNever.
   TdcSample convert(double stop_s, const rng::StreamKey& shot_key) const;
+  // Code of a measured time in LSB units, or -1 below the range / codes() beyond it.
+  std::int64_t quantise(double t_lsb) const;
 
  private:
   TdcConfig cfg_;

@@ -18,7 +18,11 @@ Tracer::Tracer(sc_core::sc_module_name name, TracerConfig config, double window_
   sc_core::sc_trace(file_, tdc_start_, "pixel.tdc.start");
   sc_core::sc_trace(file_, tdc_stop_, "pixel.tdc.stop");
   sc_core::sc_trace(file_, tdc_code_, "pixel.tdc.code");
-  sc_core::sc_trace(file_, pixel_out_, "pixel.pixel_out");
+  sc_core::sc_trace(file_, or_out_, "pixel.or_tree.out");
+  if (cfg_.coincidence) {
+    sc_core::sc_trace(file_, count_, "pixel.coincidence.count");
+    sc_core::sc_trace(file_, trigger_, "pixel.coincidence.trigger");
+  }
   for (int i = 0; i < cfg_.spads; ++i) {
     sc_core::sc_trace(file_, photon_[i], fmt::format("pixel.photons.photon_{}", i));
     sc_core::sc_trace(file_, spad_[i], fmt::format("pixel.spads.spad_{}", i));
@@ -60,18 +64,16 @@ void Tracer::put(const SpadPulses& in) {
   for (double t : *in.times) pulse(t, cfg_.spad_pulse_s, sig);
 }
 
-void Tracer::put(const PixelPulses& in) {
+void Tracer::put(const OrOutput& in) {
   if (!traced(in.shot)) return;
-  // OR of the SPAD pulses: merge overlapping intervals so no edge is lost.
-  double hi = -1.0;
-  for (double t : *in.times) {
-    if (t > hi) {
-      if (hi >= 0) schedule(hi, kPixelOut, 0);
-      schedule(t, kPixelOut, 1);
-    }
-    hi = std::max(hi, t + cfg_.spad_pulse_s);
-  }
-  if (hi >= 0) schedule(hi, kPixelOut, 0);
+  for (const Edge& e : *in.edges) schedule(e.t, kOrOut, e.rising);
+}
+
+void Tracer::put(const CoincidenceOutput& in) {
+  if (!traced(in.shot)) return;
+  schedule(0.0, kCount, 0);
+  for (const auto& [t, n] : *in.counts) schedule(t, kCount, n);
+  for (const Trigger& tr : *in.triggers) pulse(tr.at, 1e-12, kTrigger);
 }
 
 void Tracer::put(const TdcOutput& in) {
@@ -81,22 +83,27 @@ void Tracer::put(const TdcOutput& in) {
   if (in.sample.kind == TdcSample::Kind::code) schedule(t, kTdcCode, static_cast<int>(in.sample.code));
 }
 
+void Tracer::write(int signal, int value) {
+  switch (signal) {
+    case kLaser: laser_.write(value); break;
+    case kTdcStart: tdc_start_.write(value); break;
+    case kTdcStop: tdc_stop_.write(value); break;
+    case kOrOut: or_out_.write(value); break;
+    case kTrigger: trigger_.write(value); break;
+    case kTdcCode: tdc_code_.write(value); break;
+    case kCount: count_.write(value); break;
+    default: {
+      const int i = signal - kFirstPhoton;
+      (i < cfg_.spads ? photon_[i] : spad_[i - cfg_.spads]).write(value);
+    }
+  }
+}
+
 void Tracer::replay() {
   const sc_core::sc_time now = sc_core::sc_time_stamp();
   while (!queue_.empty() && queue_.top().at <= now) {
-    const Change c = queue_.top();
+    write(queue_.top().signal, queue_.top().value);
     queue_.pop();
-    switch (c.signal) {
-      case kLaser: laser_.write(c.value); break;
-      case kTdcStart: tdc_start_.write(c.value); break;
-      case kTdcStop: tdc_stop_.write(c.value); break;
-      case kPixelOut: pixel_out_.write(c.value); break;
-      case kTdcCode: tdc_code_.write(c.value); break;
-      default: {
-        const int i = c.signal - kFirstPhoton;
-        (i < cfg_.spads ? photon_[i] : spad_[i - cfg_.spads]).write(c.value);
-      }
-    }
   }
   if (!queue_.empty()) wake_.notify(queue_.top().at - now);
 }

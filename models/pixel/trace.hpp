@@ -18,6 +18,7 @@ struct TracerConfig {
   int spads = 1;
   double laser_width_s = 250e-12;
   double spad_pulse_s = 1e-9;    // drawn width of a SPAD output pulse (its dead time)
+  bool coincidence = false;      // trace the coincidence block
   double tdc_pulse_s = 250e-12;  // drawn width of TDC start/stop strobes
 };
 
@@ -25,7 +26,8 @@ class Tracer : public sc_core::sc_module,
                public sink_if<ShotInfo>,
                public sink_if<SpadPhotons>,
                public sink_if<SpadPulses>,
-               public sink_if<PixelPulses>,
+               public sink_if<OrOutput>,
+               public sink_if<CoincidenceOutput>,
                public sink_if<TdcOutput> {
  public:
   Tracer(sc_core::sc_module_name name, TracerConfig config, double window_s);
@@ -33,7 +35,8 @@ class Tracer : public sc_core::sc_module,
   void put(const ShotInfo& shot) override;
   void put(const SpadPhotons& in) override;
   void put(const SpadPulses& in) override;
-  void put(const PixelPulses& in) override;
+  void put(const OrOutput& in) override;
+  void put(const CoincidenceOutput& in) override;
   void put(const TdcOutput& in) override;
 
  private:
@@ -46,6 +49,7 @@ class Tracer : public sc_core::sc_module,
   };
   bool traced(const ShotInfo* shot) const { return shot->index < cfg_.shots; }
   void schedule(double t_in_shot, int signal, int value);
+  void write(int signal, int value);
   void pulse(double t, double width, int signal);
   void replay();
 
@@ -56,13 +60,12 @@ class Tracer : public sc_core::sc_module,
   std::priority_queue<Change, std::vector<Change>, std::greater<Change>> queue_;
   sc_core::sc_event wake_;
   sc_core::sc_trace_file* file_ = nullptr;
-  // Signals, indexed: laser, tdc_start, tdc_stop, pixel_out, tdc_code, then
-  // photon_i and spad_i for each SPAD.
+  // Signals, indexed by the enum below, then photon_i and spad_i for each SPAD.
   sc_core::sc_signal<bool> laser_{"laser"}, tdc_start_{"tdc_start"}, tdc_stop_{"tdc_stop"},
-      pixel_out_{"pixel_out"};
-  sc_core::sc_signal<int> tdc_code_{"tdc_code"};
+      or_out_{"or_out"}, trigger_{"trigger"};
+  sc_core::sc_signal<int> tdc_code_{"tdc_code"}, count_{"count"};
   sc_core::sc_vector<sc_core::sc_signal<bool>> photon_, spad_;
-  enum : int { kLaser, kTdcStart, kTdcStop, kPixelOut, kTdcCode, kFirstPhoton };
+  enum : int { kLaser, kTdcStart, kTdcStop, kOrOut, kTrigger, kTdcCode, kCount, kFirstPhoton };
 };
 
 }  // namespace dtof::pixel

@@ -3,15 +3,18 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <deque>
 #include <filesystem>
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <fstream>
+#include <sstream>
 #include <string_view>
-#include <toml++/toml.h>
 
 #include "physics/units.hpp"
+#include "scene/toml.hpp"
 
 namespace dtof::scene {
 namespace {
@@ -21,10 +24,11 @@ using phys::Dimension;
 
 // ---------------------------------------------------------------- schema ----
 
-enum class Kind { quantity, integer, choice, path };
+enum class Kind { quantity, quantity_list, integer, choice, path };
 
 struct Value {
   double x = 0;        // quantity, SI
+  std::vector<double> list;  // quantity_list, SI
   std::int64_t i = 0;  // integer, or index of a choice
   std::string s;       // choice name, resolved path
 };
@@ -33,6 +37,8 @@ using Setter = void (*)(Scene&, V);
 
 // Keys of one group with different `alt` exclude each other; the group text is the hint.
 constexpr const char* kPulse = "a pulse is either a shape with a fwhm or a file";
+constexpr const char* kTdcLinearity =
+    "give at most one of tdc.dnl_even_odd, tdc.dnl_file and tdc.inl_file";
 constexpr const char* kBackground =
     "give at most one of background.irradiance, background.rate and background.solar";
 
@@ -49,7 +55,7 @@ struct Key {
 };
 
 using D = Dimension;
-constexpr Kind Qty = Kind::quantity, Int = Kind::integer, Choice = Kind::choice, Path = Kind::path;
+constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer, Choice = Kind::choice, Path = Kind::path;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
 
 const std::vector<Key>& schema() {
@@ -129,6 +135,26 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
       {"tdc.jitter_fwhm", Qty, D::time, "[0 s, 1 ms]", "0 s",
        [](Scene& s, V v) { s.tdc.jitter_fwhm_s = v.x; }},
+      {"tdc.dnl_even_odd", Qty, N, "(-1, 1)", "0",
+       [](Scene& s, V v) { s.tdc.dnl_even_odd = v.x; }, kTdcLinearity, 0},
+      {"tdc.dnl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.dnl_file = v.s; },
+       kTdcLinearity, 1},
+      {"tdc.inl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.inl_file = v.s; },
+       kTdcLinearity, 2},
+      {"or_tree.pulse_width", Qty, D::time, "(0 s, 1 us]", "1 ps",
+       [](Scene& s, V v) { s.or_tree.pulse_width_s = v.x; }},
+      {"or_tree.min_pulse", Qty, D::time, "[0 s, 1 us]", "0 s",
+       [](Scene& s, V v) { s.or_tree.min_pulse_s = v.x; }},
+      {"or_tree.min_gap", Qty, D::time, "[0 s, 1 us]", "0 s",
+       [](Scene& s, V v) { s.or_tree.min_gap_s = v.x; }},
+      {"or_tree.skew", QtyList, D::time, "[0 s, 1 us]", "[]",
+       [](Scene& s, V v) { s.or_tree.skew_s = v.list; }},
+      {"coincidence.photons", Int, N, "[1, 4096]", "1",
+       [](Scene& s, V v) { s.coincidence.photons = static_cast<int>(v.i); }},
+      {"coincidence.window", Qty, D::time, "[0 s, 1 ms]", "2.3 ns",
+       [](Scene& s, V v) { s.coincidence.window_s = v.x; }},
+      {"coincidence.timestamp", Choice, N, "first|last", "first",
+       [](Scene& s, V v) { s.coincidence.timestamp = static_cast<Timestamp>(v.i); }},
       {"acquisition.shots", Int, N, "[1, 1e12]", "1000",
        [](Scene& s, V v) { s.acquisition.shots = static_cast<std::uint64_t>(v.i); }},
       {"acquisition.measurements", Int, N, "[1, )", "1",
@@ -314,6 +340,26 @@ std::string unreadable(const fs::path& p) {
   return "";
 }
 
+// Input files are read whole but bounded, so that a device ("/dev/zero") or a
+// runaway file fails with a message instead of exhausting memory. Pipes
+// (`dtofsim run <(...)`) still work.
+constexpr std::size_t kMaxFileBytes = std::size_t{64} << 20;
+
+// The file's text into `text`; empty, or why not.
+std::string read_bounded(const fs::path& p, std::string& text) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return "cannot read file: '" + p.string() + "'";
+  text.clear();
+  char buf[1 << 16];
+  while (in.read(buf, sizeof buf) || in.gcount() > 0) {
+    text.append(buf, static_cast<std::size_t>(in.gcount()));
+    if (text.size() > kMaxFileBytes)
+      return fmt::format("file larger than {} MiB: '{}'", kMaxFileBytes >> 20, p.string());
+  }
+  if (in.bad()) return "cannot read file: '" + p.string() + "'";
+  return "";
+}
+
 Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path& base) {
   const auto bad = [&](const std::string& reason) { fail(o, k.name, reason); };
   Value v;
@@ -342,6 +388,13 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
       }
       if (auto range = outside(v.x, k.spec); !range.empty())
         bad("must be " + range + ", got " + shown(n));
+      return v;
+    }
+    case Kind::quantity_list: {
+      if (!n.is_array()) bad("expected an array of quantities such as [\"0 ps\", \"20 ps\"], got " + described(n));
+      Key element = k;
+      element.kind = Kind::quantity;
+      for (const toml::node& e : *n.as_array()) v.list.push_back(convert(element, e, o, base).x);
       return v;
     }
     case Kind::integer: {
@@ -376,6 +429,11 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
 std::string canonical(const Key& k, const Value& v) {
   switch (k.kind) {
     case Kind::quantity: return phys::format_quantity(v.x, k.dim);
+    case Kind::quantity_list: {
+      std::vector<std::string> items;
+      for (double x : v.list) items.push_back("\"" + phys::format_quantity(x, k.dim) + "\"");
+      return "[" + fmt::format("{}", fmt::join(items, ", ")) + "]";
+    }
     case Kind::integer: return std::to_string(v.i);
     case Kind::choice:
     case Kind::path: return v.s;
@@ -438,48 +496,81 @@ std::string csv_number(const std::string& field, double& x) {
   return "";
 }
 
-// The CSV of emitter.pulse.file: optional header, then "time_s, power" rows.
-void read_envelope(Pulse& pulse) {
+// Numeric CSV rows of `columns` fields: '#' comments and blank lines skipped, an
+// optional header line first. Calls row(line, values); errors name file and line.
+template <class Row>
+void read_csv(const std::string& file, const char* key, std::size_t columns, const char* what,
+              Row row) {
   const auto bad = [&](int line, const std::string& reason) {
-    throw SceneError(pulse.file, line, "emitter.pulse.file", reason);
+    throw SceneError(file, line, key, reason);
   };
-  std::ifstream in(pulse.file);
-  std::string text;
+  std::string content, text;
+  if (auto why = read_bounded(file, content); !why.empty()) bad(0, why);
+  std::istringstream in(content);
   int lineno = 0;
   bool first = true;
+  std::vector<double> values(columns);
   while (std::getline(in, text)) {
     ++lineno;
-    const std::string row = trim(text);
-    if (row.empty() || row[0] == '#') continue;
+    const std::string line = trim(text);
+    if (line.empty() || line[0] == '#') continue;
     std::vector<std::string> cols;
     for (std::size_t b = 0;;) {
-      const auto e = row.find(',', b);
-      cols.push_back(trim(std::string_view(row).substr(b, e - b)));
+      const auto e = line.find(',', b);
+      cols.push_back(trim(std::string_view(line).substr(b, e - b)));
       if (e == std::string::npos) break;
       b = e + 1;
     }
-    double t = 0, p = 0;
-    const bool header = first && !csv_number(cols[0], t).empty();
+    const bool header = first && !csv_number(cols[0], values[0]).empty();
     first = false;
     if (header) continue;
-    if (cols.size() != 2)
-      bad(lineno, fmt::format("expected 2 columns (time in s, power), got {}", cols.size()));
-    if (auto why = csv_number(cols[0], t); !why.empty()) bad(lineno, why);
-    if (auto why = csv_number(cols[1], p); !why.empty()) bad(lineno, why);
-    if (!pulse.file_time_s.empty() && !(t > pulse.file_time_s.back()))
-      bad(lineno, fmt::format("time must be strictly increasing, got {} s after {} s", t,
-                              pulse.file_time_s.back()));
-    if (p < 0) bad(lineno, fmt::format("power must be >= 0, got {}", p));
-    pulse.file_time_s.push_back(t);
-    pulse.file_power.push_back(p);
+    if (cols.size() != columns)
+      bad(lineno, fmt::format("expected {} columns ({}), got {}", columns, what, cols.size()));
+    for (std::size_t c = 0; c < columns; ++c)
+      if (auto why = csv_number(cols[c], values[c]); !why.empty()) bad(lineno, why);
+    if (auto why = row(values); !why.empty()) bad(lineno, why);
   }
-  const std::size_t n = pulse.file_time_s.size();
-  if (n < 2) bad(0, fmt::format("need at least 2 rows (time in s, power), got {}", n));
+}
+
+// The CSV of emitter.pulse.file: "time_s, power" rows.
+void read_envelope(Pulse& pulse) {
+  auto& t = pulse.file_time_s;
+  auto& p = pulse.file_power;
+  read_csv(pulse.file, "emitter.pulse.file", 2, "time in s, power",
+           [&](const std::vector<double>& v) -> std::string {
+             if (!t.empty() && !(v[0] > t.back()))
+               return fmt::format("time must be strictly increasing, got {} s after {} s", v[0],
+                                  t.back());
+             if (v[1] < 0) return fmt::format("power must be >= 0, got {}", v[1]);
+             t.push_back(v[0]);
+             p.push_back(v[1]);
+             return "";
+           });
+  const auto bad = [&](const std::string& reason) {
+    throw SceneError(pulse.file, 0, "emitter.pulse.file", reason);
+  };
+  const std::size_t n = t.size();
+  if (n < 2) bad(fmt::format("need at least 2 rows (time in s, power), got {}", n));
   double area = 0;
-  for (std::size_t i = 1; i < n; ++i)
-    area += 0.5 * (pulse.file_time_s[i] - pulse.file_time_s[i - 1]) *
-            (pulse.file_power[i] + pulse.file_power[i - 1]);
-  if (!(area > 0)) bad(0, "zero total power (the envelope has no area)");
+  for (std::size_t i = 1; i < n; ++i) area += 0.5 * (t[i] - t[i - 1]) * (p[i] + p[i - 1]);
+  if (!(area > 0)) bad("zero total power (the envelope has no area)");
+}
+
+// A per-code TDC table: "code, value in LSB" for every code 0 .. codes-1 in order.
+std::vector<double> read_code_table(const std::string& file, const char* key, std::int64_t codes) {
+  std::vector<double> out;
+  read_csv(file, key, 2, "code, value in LSB", [&](const std::vector<double>& v) -> std::string {
+    if (v[0] != static_cast<double>(out.size()))
+      return fmt::format("expected code {}, got {}", out.size(), v[0]);
+    if (static_cast<std::int64_t>(out.size()) >= codes)
+      return fmt::format("more rows than the {} codes of tdc.bits", codes);
+    out.push_back(v[1]);
+    return "";
+  });
+  if (static_cast<std::int64_t>(out.size()) != codes)
+    throw SceneError(file, 0, key,
+                     fmt::format("{} rows for the {} codes of tdc.bits", out.size(), codes));
+  return out;
 }
 
 std::string where(const std::string& file, int line, const std::string& key,
@@ -489,6 +580,14 @@ std::string where(const std::string& file, int line, const std::string& key,
 }
 
 }  // namespace
+
+void detail::toml_assert_failed(const char* expr, const char* file, int line) {
+  // A precondition on the character under the parser's cursor (*cp): malformed
+  // input violates some, and the parser then reports its own error (see scene/toml.hpp).
+  if (std::string_view(expr).find("*cp") != std::string_view::npos) return;
+  std::fprintf(stderr, "%s:%d: toml++ assertion failed: %s\n", file, line, expr);
+  std::abort();
+}
 
 SceneError::SceneError(std::string file_, int line_, std::string key_, std::string reason_)
     : std::runtime_error(where(file_, line_, key_, reason_)),
@@ -514,12 +613,19 @@ std::vector<std::string> schema_keys() {
 }
 
 Scene load_scene(const std::string& path, const std::vector<Override>& overrides) {
+  std::string text;
+  std::string why = unreadable(path);
+  if (why.empty()) why = read_bounded(path, text);
+  if (!why.empty()) throw SceneError(path, 0, "", "cannot open the scene: " + why);
+  return load_scene_text(text, path, overrides);
+}
+
+Scene load_scene_text(const std::string& text, const std::string& path,
+                      const std::vector<Override>& overrides) {
   const Origin file_origin{path};
-  if (auto why = unreadable(path); !why.empty())
-    fail(file_origin, "", "cannot open the scene: " + why);
   toml::table doc;
   try {
-    doc = toml::parse_file(path);
+    doc = toml::parse(text, path);
   } catch (const toml::parse_error& e) {
     fail({path, static_cast<int>(e.source().begin.line)}, "",
          "TOML syntax error: " + std::string(e.description()));
@@ -604,7 +710,30 @@ Scene load_scene(const std::string& path, const std::vector<Override>& overrides
                      scene.resolved["tdc.lsb"], scene.tdc.bits,
                      phys::format_quantity(scene.tdc.range_s(), Dimension::time)));
   }
+  // The run length in shots must stay far from 64-bit wrap-around.
+  if (static_cast<double>(scene.acquisition.shots) *
+          static_cast<double>(scene.acquisition.measurements) > 1e12) {
+    const Entry& m = entries.at("acquisition.measurements");
+    fail(m.origin, "acquisition.measurements",
+         fmt::format("acquisition.shots x acquisition.measurements must be <= 1e12, got {} x {}",
+                     scene.acquisition.shots, scene.acquisition.measurements));
+  }
   if (scene.emitter.pulse.shape == PulseShape::file) read_envelope(scene.emitter.pulse);
+  const std::int64_t codes = std::int64_t{1} << scene.tdc.bits;
+  if (!scene.tdc.dnl_file.empty())
+    scene.tdc.dnl_lsb = read_code_table(scene.tdc.dnl_file, "tdc.dnl_file", codes);
+  if (!scene.tdc.inl_file.empty())
+    scene.tdc.inl_lsb = read_code_table(scene.tdc.inl_file, "tdc.inl_file", codes);
+  for (double dnl : scene.tdc.dnl_lsb)
+    if (!(dnl > -1))
+      fail({scene.tdc.dnl_file}, "tdc.dnl_file", fmt::format("a DNL must be > -1 LSB, got {}", dnl));
+  // N coincident photons need N SPADs.
+  if (scene.coincidence.photons > scene.pixel.spads) {
+    const Entry& n = entries.at("coincidence.photons");
+    fail(n.origin, "coincidence.photons",
+         fmt::format("N = {} coincident photons needs at least N SPADs, pixel.spads = {}",
+                     scene.coincidence.photons, scene.pixel.spads));
+  }
   return scene;
 }
 

@@ -1,0 +1,253 @@
+#define SC_INCLUDE_DYNAMIC_PROCESSES
+#include "pixel/pin.hpp"
+
+#include <cmath>
+
+#include "pixel/timegrid.hpp"
+
+namespace dtof::pixel {
+
+namespace {
+
+sc_core::sc_time seconds(double t) { return sc_core::sc_time(t, sc_core::SC_SEC); }
+
+// The first grid instant at or after t: a wake-up there sees now >= t.
+sc_core::sc_time grid_ceil(double t) {
+  double k = std::ceil(t / kGridS);
+  while (k * kGridS < t) k += 1;
+  return sc_core::sc_time(k * kGridS, sc_core::SC_SEC);
+}
+
+void notify_at(sc_core::sc_event& e, const sc_core::sc_time& when) {
+  e.cancel();
+  e.notify(when - sc_core::sc_time_stamp());
+}
+
+}  // namespace
+
+void LineScheduler::at(const sc_core::sc_time& when, int line, bool value) {
+  queue_.push(Change{when, order_++, line, value});
+  wake.notify(queue_.top().at - sc_core::sc_time_stamp());  // an earlier pending wake-up wins
+}
+
+// ----------------------------------------------------------------- source --
+
+PinPhotonSource::PinPhotonSource(sc_core::sc_module_name name, const ShotInfo& shot,
+                                 const phys::Envelope& envelope, PhotonSourceConfig per_spad,
+                                 int spads, double mean_impinging_per_shot, double window_s)
+    : sc_module(name), photon("photon", static_cast<std::size_t>(spads)), shot_(shot),
+      streams_(static_cast<std::size_t>(spads), PhotonStream(envelope, per_spad)),
+      level_(static_cast<std::size_t>(spads), false), mean_impinging_(mean_impinging_per_shot),
+      window_s_(window_s) {
+  SC_HAS_PROCESS(PinPhotonSource);
+  SC_METHOD(on_laser);
+  sensitive << laser.pos();
+  dont_initialize();
+  SC_METHOD(on_due);
+  sensitive << lines_.wake;
+  dont_initialize();
+}
+
+void PinPhotonSource::on_laser() {
+  shot_.counts->photons = impinging_photons(shot_, mean_impinging_);
+  const sc_core::sc_time t0 = sc_core::sc_time_stamp();
+  for (std::size_t i = 0; i < streams_.size(); ++i) {
+    rng::StreamKey k = shot_.key;
+    k.spad = i;
+    streams_[i].reset(k);
+    for (double t : streams_[i].all_before(window_s_)) {
+      level_[i] = !level_[i];
+      lines_.at(t0 + seconds(t), static_cast<int>(i), level_[i]);
+    }
+  }
+}
+
+void PinPhotonSource::on_due() {
+  lines_.due([&](int line, bool v) { photon[static_cast<std::size_t>(line)].write(v); });
+}
+
+// ------------------------------------------------------------------- SPAD --
+
+PinSpad::PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index,
+                 SpadConfig config, double window_s)
+    : sc_module(name), shot_(shot), index_(index), kernel_(config), window_s_(window_s) {
+  SC_HAS_PROCESS(PinSpad);
+  SC_METHOD(on_laser);
+  sensitive << laser.pos();
+  dont_initialize();
+  SC_METHOD(on_photon);
+  sensitive << photon;  // a toggle is a photon
+  dont_initialize();
+  SC_METHOD(on_dark);
+  sensitive << dark_;
+  dont_initialize();
+  SC_METHOD(on_recharged);
+  sensitive << recharged_;
+  dont_initialize();
+}
+
+void PinSpad::on_laser() {
+  t0_ = sc_core::sc_time_stamp();
+  rng::StreamKey k = shot_.key;
+  k.spad = static_cast<std::uint64_t>(index_);
+  kernel_.start_window(k);
+  next_dark_ = kernel_.next_dark_after(0.0, window_s_);
+  dark_.cancel();
+  if (next_dark_ != kNever) dark_.notify(seconds(next_dark_));
+}
+
+void PinSpad::on_dark() {
+  const double t = next_dark_;
+  event(t);
+  next_dark_ = kernel_.next_dark_after(t, window_s_);
+  if (next_dark_ != kNever) notify_at(dark_, t0_ + seconds(next_dark_));
+}
+
+void PinSpad::event(double t) {
+  const double dead_before = kernel_.dead_until();
+  if (kernel_.push(t)) {
+    ++shot_.counts->detections[static_cast<std::size_t>(index_)];
+    out.write(true);
+  }
+  if (kernel_.dead_until() != dead_before)
+    notify_at(recharged_, t0_ + seconds(std::max(t, kernel_.dead_until())));
+}
+
+// ---------------------------------------------------------------- OR-tree --
+
+PinOrTree::PinOrTree(sc_core::sc_module_name name, const ShotInfo& shot, OrTreeConfig config,
+                     int inputs)
+    : sc_module(name), in("in", static_cast<std::size_t>(inputs)), shot_(shot),
+      kernel_(std::move(config)) {
+  SC_HAS_PROCESS(PinOrTree);
+  SC_METHOD(on_laser);
+  sensitive << laser.pos();
+  dont_initialize();
+  for (int i = 0; i < inputs; ++i) {
+    sc_core::sc_spawn_options opt;
+    opt.spawn_method();
+    opt.set_sensitivity(&in[static_cast<std::size_t>(i)].pos());
+    opt.dont_initialize();
+    sc_core::sc_spawn([this, i] { on_input(i); }, sc_core::sc_gen_unique_name("input"), &opt);
+  }
+  SC_METHOD(on_skewed);
+  sensitive << skewed_due_;
+  dont_initialize();
+  SC_METHOD(on_deadline);
+  sensitive << deadline_;
+  dont_initialize();
+  sc_core::sc_spawn_options opt;
+  opt.spawn_method();
+  opt.set_sensitivity(&lines_.wake);
+  opt.dont_initialize();
+  sc_core::sc_spawn([this] { lines_.due([this](int, bool v) { out.write(v); }); }, "output", &opt);
+}
+
+void PinOrTree::on_laser() {
+  t0_ = sc_core::sc_time_stamp();
+  kernel_.reset();
+  skewed_ = {};
+  deadline_.cancel();
+  shot_.counts->or_tree = kernel_.counts();
+}
+
+void PinOrTree::on_input(int i) {
+  const double skew = kernel_.config().skew(i);
+  const double s = on_grid(now() + skew);
+  if (skew == 0) {
+    edges_.clear();
+    kernel_.push(s, edges_);
+    after(edges_);
+  } else {  // a delay line: the edge reaches the tree later
+    skewed_.push(s);
+    notify_at(skewed_due_, t0_ + seconds(skewed_.top()));
+  }
+}
+
+void PinOrTree::on_skewed() {
+  edges_.clear();
+  while (!skewed_.empty() && skewed_.top() <= now()) {
+    kernel_.push(skewed_.top(), edges_);
+    skewed_.pop();
+  }
+  if (!skewed_.empty()) notify_at(skewed_due_, t0_ + seconds(skewed_.top()));
+  after(edges_);
+}
+
+void PinOrTree::on_deadline() {
+  edges_.clear();
+  kernel_.advance(now(), edges_);
+  after(edges_);
+}
+
+void PinOrTree::after(const std::vector<Edge>& edges) {
+  for (const Edge& e : edges) lines_.at(t0_ + seconds(e.t), 0, e.rising);
+  shot_.counts->or_tree = kernel_.counts();
+  if (kernel_.deadline() != kNever) notify_at(deadline_, t0_ + grid_ceil(kernel_.deadline()));
+}
+
+// ------------------------------------------------------------ coincidence --
+
+PinCoincidence::PinCoincidence(sc_core::sc_module_name name, const ShotInfo& shot,
+                               CoincidenceConfig config)
+    : sc_module(name), shot_(shot), kernel_(config) {
+  SC_HAS_PROCESS(PinCoincidence);
+  SC_METHOD(on_laser);
+  sensitive << laser.pos();
+  dont_initialize();
+  SC_METHOD(on_edge);
+  sensitive << in.pos();
+  dont_initialize();
+  sc_core::sc_spawn_options opt;
+  opt.spawn_method();
+  opt.set_sensitivity(&lines_.wake);
+  opt.dont_initialize();
+  sc_core::sc_spawn([this] { lines_.due([this](int, bool v) { trigger.write(v); }); }, "strobe",
+                    &opt);
+}
+
+void PinCoincidence::on_laser() {
+  t0_ = sc_core::sc_time_stamp();
+  kernel_.reset();
+  count.write(0);
+}
+
+void PinCoincidence::on_edge() {
+  double st;
+  if (kernel_.push((sc_core::sc_time_stamp() - t0_).to_seconds(), &st)) {
+    stamp.write(st);
+    trigger.write(true);
+    lines_.at(sc_core::sc_time_stamp() + sc_core::sc_time(1, sc_core::SC_PS), 0, false);
+  }
+  count.write(kernel_.in_window());
+  shot_.counts->triggers = kernel_.triggers();
+}
+
+// -------------------------------------------------------------------- TDC --
+
+PinTdc::PinTdc(sc_core::sc_module_name name, const ShotInfo& shot, TdcConfig config)
+    : sc_module(name), shot_(shot), kernel_(std::move(config)) {
+  SC_HAS_PROCESS(PinTdc);
+  SC_METHOD(on_laser);
+  sensitive << laser.pos();
+  dont_initialize();
+  SC_METHOD(on_stop);
+  sensitive << stop.pos();
+  dont_initialize();
+}
+
+void PinTdc::on_laser() {
+  t0_ = sc_core::sc_time_stamp();
+  armed_ = true;
+}
+
+void PinTdc::on_stop() {
+  if (stamp.size() == 0) ++shot_.counts->triggers;  // no coincidence: every OR pulse offers a stop
+  if (!armed_) return;
+  armed_ = false;
+  const double t = stamp.size() ? stamp->read() : (sc_core::sc_time_stamp() - t0_).to_seconds();
+  shot_.counts->tdc = kernel_.convert(t, shot_.key);
+  if (shot_.counts->tdc.kind == TdcSample::Kind::code) code.write(static_cast<int>(shot_.counts->tdc.code));
+}
+
+}  // namespace dtof::pixel

@@ -1,0 +1,145 @@
+// Pin-level SystemC modules: the same kernels as the shot level, driven edge by
+// edge through sc_signal<bool> ports with timed notifications (no clocks). For
+// waveform inspection and small runs; `dtofsim run --level pin`. Photons are
+// toggles of a SPAD's photon line (one activation per photon); every other line
+// carries pulses. All shots are framed by the sequencer's laser line.
+#pragma once
+
+#include <queue>
+#include <systemc>
+#include <vector>
+
+#include "pixel/modules.hpp"
+
+namespace dtof::pixel {
+
+// Timed writes of one module's output lines, replayed in time order.
+class LineScheduler {
+ public:
+  void at(const sc_core::sc_time& when, int line, bool value);
+  template <class Write>
+  void due(Write write);  // applies the changes due now; re-arms the wake-up
+  sc_core::sc_event wake;
+
+ private:
+  struct Change {
+    sc_core::sc_time at;
+    std::uint64_t order;
+    int line;
+    bool value;
+    bool operator>(const Change& o) const { return at != o.at ? at > o.at : order > o.order; }
+  };
+  std::priority_queue<Change, std::vector<Change>, std::greater<Change>> queue_;
+  std::uint64_t order_ = 0;
+};
+
+class PinPhotonSource : public sc_core::sc_module {
+ public:
+  sc_core::sc_in<bool> laser{"laser"};
+  sc_core::sc_vector<sc_core::sc_out<bool>> photon;  // toggles, one line per SPAD
+  PinPhotonSource(sc_core::sc_module_name name, const ShotInfo& shot,
+                  const phys::Envelope& envelope, PhotonSourceConfig per_spad, int spads,
+                  double mean_impinging_per_shot, double window_s);
+
+ private:
+  void on_laser();
+  void on_due();
+  const ShotInfo& shot_;
+  std::vector<PhotonStream> streams_;
+  std::vector<bool> level_;
+  double mean_impinging_, window_s_;
+  LineScheduler lines_;
+};
+
+class PinSpad : public sc_core::sc_module {
+ public:
+  sc_core::sc_in<bool> laser{"laser"}, photon{"photon"};
+  sc_core::sc_out<bool> out{"out"};  // high while the SPAD is dead
+  PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index, SpadConfig config,
+          double window_s);
+
+ private:
+  void on_laser();
+  void on_photon() { event(now()); }
+  void on_dark();
+  void on_recharged() { out.write(false); }
+  void event(double t);
+  double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
+  const ShotInfo& shot_;
+  int index_;
+  SpadKernel kernel_;
+  double window_s_, next_dark_ = kNever;
+  sc_core::sc_time t0_;
+  sc_core::sc_event dark_, recharged_;
+};
+
+class PinOrTree : public sc_core::sc_module {
+ public:
+  sc_core::sc_in<bool> laser{"laser"};
+  sc_core::sc_vector<sc_core::sc_in<bool>> in;
+  sc_core::sc_out<bool> out{"out"};
+  PinOrTree(sc_core::sc_module_name name, const ShotInfo& shot, OrTreeConfig config, int inputs);
+
+ private:
+  void on_laser();
+  void on_input(int i);
+  void on_skewed();
+  void on_deadline();
+  void after(const std::vector<Edge>& edges);
+  double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
+  const ShotInfo& shot_;
+  OrTreeKernel kernel_;
+  sc_core::sc_time t0_;
+  std::priority_queue<double, std::vector<double>, std::greater<double>> skewed_;
+  sc_core::sc_event skewed_due_, deadline_;
+  std::vector<Edge> edges_;
+  LineScheduler lines_;
+};
+
+class PinCoincidence : public sc_core::sc_module {
+ public:
+  sc_core::sc_in<bool> laser{"laser"}, in{"in"};
+  sc_core::sc_out<bool> trigger{"trigger"};
+  sc_core::sc_out<double> stamp{"stamp"};  // time stamp of the last trigger, s after the laser
+  sc_core::sc_out<int> count{"count"};     // edges within the window at the last edge
+  PinCoincidence(sc_core::sc_module_name name, const ShotInfo& shot, CoincidenceConfig config);
+
+ private:
+  void on_laser();
+  void on_edge();
+  const ShotInfo& shot_;
+  CoincidenceKernel kernel_;
+  sc_core::sc_time t0_;
+  LineScheduler lines_;
+};
+
+// Stops on the first rising edge of `stop` after the laser; its time is `stamp`
+// if bound (coincidence), else the edge's own time.
+class PinTdc : public sc_core::sc_module {
+ public:
+  sc_core::sc_in<bool> laser{"laser"}, stop{"stop"};
+  sc_core::sc_port<sc_core::sc_signal_in_if<double>, 1, sc_core::SC_ZERO_OR_MORE_BOUND> stamp{
+      "stamp"};
+  sc_core::sc_out<int> code{"code"};
+  PinTdc(sc_core::sc_module_name name, const ShotInfo& shot, TdcConfig config);
+
+ private:
+  void on_laser();
+  void on_stop();
+  const ShotInfo& shot_;
+  TdcKernel kernel_;
+  sc_core::sc_time t0_;
+  bool armed_ = false;
+};
+
+template <class Write>
+void LineScheduler::due(Write write) {
+  const sc_core::sc_time now = sc_core::sc_time_stamp();
+  while (!queue_.empty() && queue_.top().at <= now) {
+    write(queue_.top().line, queue_.top().value);
+    queue_.pop();
+  }
+  if (!queue_.empty()) wake.notify(queue_.top().at - now);
+}
+
+}  // namespace dtof::pixel

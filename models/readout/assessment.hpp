@@ -1,0 +1,59 @@
+// Performance over M measurements: mean distance, precision, accuracy, detected
+// and correct fractions (with ground truth, and blind as in the seed's Section
+// 4.3), each with its Monte Carlo uncertainty. See docs/readout.md.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+namespace dtof::readout {
+
+// c t / 2 minus the calibration offset.
+double distance_m(double tof_s, double calibration_offset_m);
+
+struct Figure {
+  double value = 0, stderr = 0;
+};
+
+// count / total with the binomial standard error and the Wilson score interval
+// at z = 1 (68.3 %, comparable to +- stderr but never empty at 0 or 1).
+struct Fraction {
+  std::uint64_t count = 0, total = 0;
+  double value = 0, stderr = 0, low = 0, high = 0;
+};
+Fraction make_fraction(std::uint64_t count, std::uint64_t total);
+
+struct AssessmentConfig {
+  double required_precision_m = 0;  // sigma of the requirement; > 0
+  std::optional<double> truth_m;    // ground truth, if known
+  double blind_bin_width_m = 0;     // 0: required_precision_m / 2
+};
+void validate(const AssessmentConfig& config);  // throws std::invalid_argument
+
+struct Assessment {
+  std::uint64_t measurements = 0;
+  Fraction detected_fraction;  // measurements with an estimate
+  // Over the detected measurements; 0 +- 0 when there are fewer than 2 (1 for the mean).
+  Figure mean_m, precision_m;
+  std::optional<Figure> accuracy_m;                // mean - truth
+  std::optional<Fraction> correct_fraction_truth;  // |d - truth| <= 3 required sigma, of all M
+  Fraction correct_fraction_blind;                 // seed Section 4.3, of all M
+};
+
+// distances_m: one entry per measurement, nullopt where the estimator gave none.
+Assessment assess(const std::vector<std::optional<double>>& distances_m, const AssessmentConfig& config);
+
+// The blind correct count alone (seed Section 4.3, Fig. 9-10), over the detected distances.
+std::uint64_t blind_correct_count(const std::vector<double>& distances_m, const AssessmentConfig& config);
+
+// stderr / |value| of a figure: "detected_fraction", "mean_distance", "precision",
+// "accuracy", "correct_fraction_truth", "correct_fraction_blind". Fractions use
+// the wider side of the Wilson interval, so a fraction of 0 or 1 from few
+// measurements is not reported as exact. +infinity when the value is 0 (nothing
+// relative to measure: keep adding measurements). Throws std::invalid_argument
+// for an unknown name or a truth figure without ground truth.
+double relative_stderr(const Assessment& a, std::string_view figure);
+
+}  // namespace dtof::readout

@@ -1,0 +1,69 @@
+// Time-of-flight estimators on one measurement: a TDC histogram of many shots
+// (code k covers [k lsb, (k+1) lsb)) and, optionally, the measured time of each
+// histogrammed shot. Every estimator returns seconds, or nullopt when there is
+// nothing to estimate from; never NaN. See docs/readout.md.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+namespace dtof::readout {
+
+// Counts per TDC code as doubles, so a pile-up-corrected histogram fits too.
+struct Histogram {
+  std::vector<double> counts;
+  double lsb_s = 0;
+  double range_s() const { return lsb_s * static_cast<double>(counts.size()); }
+};
+
+Histogram to_histogram(const std::vector<std::uint64_t>& counts, double lsb_s);
+
+struct EstimatorConfig {
+  double laser_sigma_s = 0;   // rms width of the echo pulse
+  double jitter_sigma_s = 0;  // rms timing jitter (TDC and set-up)
+  double window_sigmas = 4;   // half-width of the centroid / timestamp window, in echo sigmas
+};
+
+// Throws std::invalid_argument naming the field.
+void validate(const EstimatorConfig& config);
+
+// Expected rms width of an echo in the histogram: laser, jitter and quantisation.
+double echo_sigma_s(const EstimatorConfig& config, double lsb_s);
+// W: the window is the peak bin +- W bins; W = ceil(window_sigmas * echo sigma / lsb).
+std::int64_t window_half_width_bins(const EstimatorConfig& config, double lsb_s);
+
+// Index of the highest bin (the first one on a tie), nullopt if no bin is > 0.
+std::optional<std::size_t> peak_bin(const std::vector<double>& counts);
+
+// Centre of the highest bin; the mean of their centres if several bins tie.
+std::optional<double> estimate_peak(const Histogram& h);
+// Background (mean of the bins outside the window) subtracted, centroid over the
+// window around the peak bin.
+std::optional<double> estimate_centroid(const Histogram& h, const EstimatorConfig& config);
+// Maximum of the cross-correlation with a Gaussian of echo_sigma_s, refined by a
+// parabola through the maximum and its two neighbours.
+std::optional<double> estimate_matched_filter(const Histogram& h, const EstimatorConfig& config);
+// Mean of the measured times inside the window around the histogram's peak bin,
+// with the background estimated from the times outside the window subtracted.
+// times_s: the measured times of the histogrammed shots (times outside
+// [0, h.range_s()) are ignored).
+std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s, const Histogram& h,
+                                              const EstimatorConfig& config);
+
+enum class Estimator { peak, centroid, matched_filter, mean_timestamp, all };
+
+std::string_view estimator_name(Estimator e);
+// "peak", "centroid", "matched_filter", "mean_timestamp", "all"; throws
+// std::invalid_argument listing the valid names.
+Estimator parse_estimator(std::string_view name);
+// The estimators `e` stands for: all four for Estimator::all, else {e}.
+std::vector<Estimator> expand(Estimator e);
+
+// One estimator (not `all`: throws std::invalid_argument) on one measurement.
+std::optional<double> estimate_tof_s(Estimator e, const Histogram& h, const std::vector<double>& times_s,
+                                     const EstimatorConfig& config);
+
+}  // namespace dtof::readout

@@ -1,0 +1,31 @@
+// The readout of one measurement, as the run calls it: histogram -> (pile-up
+// correction) -> estimators -> distances.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+#include "readout/estimators.hpp"
+
+namespace dtof::readout {
+
+// One measurement as the histogrammer delivers it.
+struct Measurement {
+  std::vector<std::uint64_t> counts;  // first-event histogram, counts per TDC code
+  double lsb_s = 0;
+  std::uint64_t shots = 0;      // all laser shots, with or without a stop in range
+  std::vector<double> times_s;  // measured time of each histogrammed shot; may be empty
+};
+
+struct ReadoutConfig {
+  EstimatorConfig estimator;
+  bool pileup_correction = false;  // Coates-correct the histogram before estimating
+  double calibration_offset_m = 0;
+};
+
+// One distance per estimator of expand(e), in that order; nullopt where an
+// estimator has no estimate. The histogram is converted (and corrected) once.
+std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e, const ReadoutConfig& config);
+
+}  // namespace dtof::readout

@@ -1,0 +1,495 @@
+// Readout layer: distance estimators on synthetic histograms, Coates pile-up
+// correction, performance assessment and the uncertainty of every figure.
+// Fixed seeds; statistical tolerances are k standard errors of theory.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <optional>
+#include <vector>
+
+#include "physics/constants.hpp"
+#include "physics/random.hpp"
+#include "readout/assessment.hpp"
+#include "readout/estimators.hpp"
+#include "readout/pileup.hpp"
+#include "readout/readout.hpp"
+
+namespace {
+
+using namespace dtof::readout;
+using dtof::rng::Rng;
+
+// ------------------------------------------------------------- helpers -----
+
+// Table 1 of the seed: 250 ps LSB, 8 bits, 250 ps FWHM pulse, 1500 ps FWHM jitter.
+constexpr double kLsb = 250e-12;
+constexpr std::size_t kBins = 256;
+const double kLaserSigma = 250e-12 / dtof::phys::kFwhmPerSigma;
+const double kJitterSigma = 1500e-12 / dtof::phys::kFwhmPerSigma;
+
+EstimatorConfig table1_config() {
+  EstimatorConfig c;
+  c.laser_sigma_s = kLaserSigma;
+  c.jitter_sigma_s = kJitterSigma;
+  return c;
+}
+
+// One synthetic measurement: times of all histogrammed events and their histogram.
+struct Synthetic {
+  std::vector<double> times_s;
+  Histogram histogram{std::vector<double>(kBins, 0.0), kLsb};
+  void add(double t) {
+    if (!(t >= 0 && t < histogram.range_s())) return;  // out of range: not histogrammed
+    times_s.push_back(t);
+    histogram.counts[static_cast<std::size_t>(t / kLsb)] += 1;
+  }
+};
+
+// `echoes` Gaussian echo times around tof (laser and jitter) plus Poisson
+// background of `background_per_bin` per bin, uniform; no pile-up.
+Synthetic synthetic(Rng& rng, double tof_s, std::uint64_t echoes, double background_per_bin) {
+  Synthetic s;
+  for (std::uint64_t i = 0; i < echoes; ++i)
+    s.add(tof_s + kLaserSigma * rng.normal() + kJitterSigma * rng.normal());
+  const std::uint64_t nb = rng.poisson(background_per_bin * kBins);
+  for (std::uint64_t i = 0; i < nb; ++i) s.add(rng.uniform() * s.histogram.range_s());
+  return s;
+}
+
+// Times replaced by the centres of their TDC codes (what a TDC alone reports).
+std::vector<double> bin_centres(const std::vector<double>& times_s) {
+  std::vector<double> out;
+  for (double t : times_s) out.push_back((std::floor(t / kLsb) + 0.5) * kLsb);
+  return out;
+}
+
+// Sample mean and standard deviation with the standard errors of a Gaussian
+// sample, computed here independently of the library under test.
+struct Sample {
+  std::vector<double> x;
+  double mean() const {
+    double s = 0;
+    for (double v : x) s += v;
+    return s / static_cast<double>(x.size());
+  }
+  double sd() const {
+    const double m = mean();
+    double s = 0;
+    for (double v : x) s += (v - m) * (v - m);
+    return std::sqrt(s / static_cast<double>(x.size() - 1));
+  }
+  double se_mean() const { return sd() / std::sqrt(static_cast<double>(x.size())); }
+  double se_sd() const { return sd() / std::sqrt(2.0 * static_cast<double>(x.size() - 1)); }
+};
+
+// -------------------------------------------------------------- names ------
+
+TEST(Estimators, NamesRoundTripAndAllExpandsToEach) {
+  for (Estimator e : expand(Estimator::all)) EXPECT_EQ(parse_estimator(estimator_name(e)), e);
+  EXPECT_EQ(parse_estimator("all"), Estimator::all);
+  EXPECT_EQ(expand(Estimator::all).size(), 4u);
+  EXPECT_EQ(expand(Estimator::centroid), std::vector<Estimator>{Estimator::centroid});
+  EXPECT_THROW(parse_estimator("median"), std::invalid_argument);
+  const Histogram h{{0, 1, 0}, kLsb};
+  EXPECT_THROW(estimate_tof_s(Estimator::all, h, {}, table1_config()), std::invalid_argument);
+}
+
+TEST(Estimators, RejectsBadConfig) {
+  const Histogram h{{0, 1, 0}, kLsb};
+  EstimatorConfig c = table1_config();
+  c.window_sigmas = 0;
+  EXPECT_THROW(estimate_centroid(h, c), std::invalid_argument);
+  c = table1_config();
+  c.jitter_sigma_s = -1;
+  EXPECT_THROW(estimate_matched_filter(h, c), std::invalid_argument);
+  EXPECT_THROW(estimate_peak(Histogram{{0, 1, 0}, 0.0}), std::invalid_argument);
+}
+
+// ------------------------------------------------------- unbiasedness ------
+
+// Each estimator over many synthetic measurements (echo + uniform background):
+// the mean estimate agrees with the true time of flight within 3 standard errors.
+// The truth sits 0.3 LSB into a bin, except for the peak, whose estimate is a bin
+// centre and so is biased by the truth's offset from it (zero only on average).
+void check_unbiased(Estimator e, double tof_s) {
+  SCOPED_TRACE(std::string(estimator_name(e)));
+  Rng rng(0x5EED0000 + static_cast<std::uint64_t>(e));
+  Sample est;
+  for (int m = 0; m < 1000; ++m) {
+    const Synthetic s = synthetic(rng, tof_s, rng.poisson(200), 0.5);
+    const auto t = estimate_tof_s(e, s.histogram, s.times_s, table1_config());
+    ASSERT_TRUE(t.has_value());
+    est.x.push_back(*t);
+  }
+  std::printf("%-15s mean - truth = %+.3f ps +- %.3f ps, sd %.2f ps\n", std::string(estimator_name(e)).c_str(),
+              (est.mean() - tof_s) * 1e12, est.se_mean() * 1e12, est.sd() * 1e12);
+  EXPECT_NEAR(est.mean(), tof_s, 3 * est.se_mean());
+}
+
+TEST(Estimators, PeakIsUnbiasedForATruthAtABinCentre) { check_unbiased(Estimator::peak, 80.5 * kLsb); }
+TEST(Estimators, CentroidIsUnbiased) { check_unbiased(Estimator::centroid, 80.3 * kLsb); }
+TEST(Estimators, MatchedFilterIsUnbiased) { check_unbiased(Estimator::matched_filter, 80.3 * kLsb); }
+TEST(Estimators, MeanTimestampIsUnbiased) { check_unbiased(Estimator::mean_timestamp, 80.3 * kLsb); }
+
+// Noise-free echo (the exact expected histogram): the parabolic refinement of the
+// matched filter lands within 0.005 LSB of the truth at any sub-bin position. For
+// an echo sigma of 2.6 LSB the parabola's error on the Gaussian correlation peak
+// is at most 0.0035 LSB (docs/readout.md).
+TEST(Estimators, MatchedFilterRefinesBelowOneBin) {
+  const EstimatorConfig c = table1_config();
+  const double sigma = std::sqrt(kLaserSigma * kLaserSigma + kJitterSigma * kJitterSigma);
+  for (double offset = 0; offset < 1.0; offset += 0.1) {
+    const double tof = (80 + offset) * kLsb;
+    Histogram h{std::vector<double>(kBins, 0.0), kLsb};
+    for (std::size_t k = 0; k < kBins; ++k) {
+      const auto cdf = [&](double t) { return 0.5 * std::erfc(-(t - tof) / (sigma * std::sqrt(2.0))); };
+      h.counts[k] = 1000 * (cdf((k + 1.0) * kLsb) - cdf(k * kLsb));
+    }
+    EXPECT_NEAR(*estimate_matched_filter(h, c), tof, 0.005 * kLsb) << "offset " << offset;
+  }
+}
+
+// ----------------------------------------------------------- precision -----
+
+// No background, exactly n detections per measurement: the centroid and the mean
+// of the timestamps have the spread of a mean of n single shots. The default
+// window of +- 4 echo sigmas cuts 6e-5 of the shots: no visible narrowing.
+void check_precision(Estimator e, bool quantised_times, double single_shot_sigma) {
+  SCOPED_TRACE(std::string(estimator_name(e)) + (quantised_times ? " (bin centres)" : ""));
+  const std::uint64_t n = 200;
+  Rng rng(0xC0FFEE + static_cast<std::uint64_t>(e) * 2 + quantised_times);
+  Sample est;
+  for (int m = 0; m < 2000; ++m) {
+    const Synthetic s = synthetic(rng, 80.3 * kLsb, n, 0.0);
+    const auto times = quantised_times ? bin_centres(s.times_s) : s.times_s;
+    est.x.push_back(*estimate_tof_s(e, s.histogram, times, table1_config()));
+  }
+  const double expected = single_shot_sigma / std::sqrt(static_cast<double>(n));
+  std::printf("%-15s%s sd = %.3f ps +- %.3f ps, theory %.3f ps\n", std::string(estimator_name(e)).c_str(),
+              quantised_times ? " (codes)" : "        ", est.sd() * 1e12, est.se_sd() * 1e12, expected * 1e12);
+  EXPECT_NEAR(est.sd(), expected, 3 * est.se_sd());
+}
+
+TEST(Estimators, CentroidPrecisionIsTheSingleShotSpreadOverRootN) {
+  check_precision(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb));
+}
+TEST(Estimators, MeanTimestampPrecisionIsTheSingleShotSpreadOverRootN) {
+  // Of TDC codes: laser, jitter and quantisation; of the unquantised times: no LSB term.
+  check_precision(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb));
+  check_precision(Estimator::mean_timestamp, false,
+                  std::sqrt(kLaserSigma * kLaserSigma + kJitterSigma * kJitterSigma));
+}
+
+// Fed the centres of the codes, the mean of the timestamps is the centroid.
+TEST(Estimators, MeanTimestampOfCodeCentresEqualsTheCentroid) {
+  Rng rng(11);
+  for (int m = 0; m < 20; ++m) {
+    const Synthetic s = synthetic(rng, 80.3 * kLsb, 100, 0.5);
+    const double c = *estimate_centroid(s.histogram, table1_config());
+    EXPECT_NEAR(*estimate_mean_timestamp(bin_centres(s.times_s), s.histogram, table1_config()), c,
+                1e-9 * c);
+  }
+}
+
+// ---------------------------------------------------------- edge cases -----
+
+TEST(Estimators, EmptyHistogramHasNoEstimate) {
+  for (const Histogram& h : {Histogram{{}, kLsb}, Histogram{std::vector<double>(kBins, 0.0), kLsb}})
+    for (Estimator e : expand(Estimator::all))
+      EXPECT_FALSE(estimate_tof_s(e, h, {}, table1_config()).has_value()) << estimator_name(e);
+}
+
+TEST(Estimators, AllCountsInOneBinGiveItsCentre) {
+  for (std::size_t k : {std::size_t{0}, std::size_t{100}, kBins - 1}) {
+    Histogram h{std::vector<double>(kBins, 0.0), kLsb};
+    h.counts[k] = 50;
+    const std::vector<double> times(50, (k + 0.5) * kLsb);
+    for (Estimator e : expand(Estimator::all))
+      EXPECT_NEAR(*estimate_tof_s(e, h, times, table1_config()), (k + 0.5) * kLsb, 1e-12 * kLsb * (k + 1.0))
+          << estimator_name(e) << " bin " << k;
+  }
+}
+
+TEST(Estimators, BackgroundOnlyNeverGivesNaN) {
+  Rng rng(3);
+  for (int m = 0; m < 200; ++m) {
+    const Synthetic s = synthetic(rng, 0, 0, 0.05 * (m % 10));
+    for (Estimator e : expand(Estimator::all)) {
+      const auto t = estimate_tof_s(e, s.histogram, s.times_s, table1_config());
+      if (t) {
+        EXPECT_TRUE(std::isfinite(*t)) << estimator_name(e);
+      }
+    }
+  }
+}
+
+// --------------------------------------------------------------- Coates ----
+
+// First-event histogram under strong pile-up: per shot, Poisson(5) echo
+// detections with a Gaussian spread and a uniform background of 0.5 detections
+// per window; the TDC keeps the first. The raw histogram is skewed early; the
+// Coates-corrected one is not. No jitter after the first-event selection: that
+// would smear the first-event law and the correction would no longer be exact.
+TEST(Coates, CorrectsTheEarlyBiasOfStrongPileUp) {
+  const double tof = 80.5 * kLsb, sigma = 2 * kLsb, per_pulse = 5, background = 0.5;
+  const std::uint64_t shots = 20000;
+  const int measurements = 100;
+  EstimatorConfig c;
+  c.laser_sigma_s = sigma;
+  Rng rng(0xC0A7E5);
+  std::vector<Estimator> estimators{Estimator::peak, Estimator::centroid, Estimator::matched_filter};
+  std::vector<Sample> raw(estimators.size()), corrected(estimators.size());
+  for (int m = 0; m < measurements; ++m) {
+    Histogram h{std::vector<double>(kBins, 0.0), kLsb};
+    for (std::uint64_t s = 0; s < shots; ++s) {
+      double first = rng.exponential() / background * h.range_s();
+      for (std::uint64_t i = rng.poisson(per_pulse); i > 0; --i) first = std::fmin(first, tof + sigma * rng.normal());
+      if (first >= 0 && first < h.range_s()) h.counts[static_cast<std::size_t>(first / kLsb)] += 1;
+    }
+    const Histogram fixed = coates_correct(h, shots);
+    for (std::size_t i = 0; i < estimators.size(); ++i) {
+      raw[i].x.push_back(*estimate_tof_s(estimators[i], h, {}, c));
+      corrected[i].x.push_back(*estimate_tof_s(estimators[i], fixed, {}, c));
+    }
+  }
+  for (std::size_t i = 0; i < estimators.size(); ++i) {
+    SCOPED_TRACE(std::string(estimator_name(estimators[i])));
+    const double raw_bias = raw[i].mean() - tof, fixed_bias = corrected[i].mean() - tof;
+    std::printf("%-15s raw %+8.2f ps +- %.2f ps, corrected %+8.2f ps +- %.2f ps\n",
+                std::string(estimator_name(estimators[i])).c_str(), raw_bias * 1e12, raw[i].se_mean() * 1e12,
+                fixed_bias * 1e12, corrected[i].se_mean() * 1e12);
+    EXPECT_LT(raw_bias, -5 * raw[i].se_mean());
+    // + rounding: the peak can be the same bin in every measurement (zero spread).
+    EXPECT_NEAR(fixed_bias, 0, 3 * corrected[i].se_mean() + 1e-9 * kLsb);
+  }
+}
+
+// Without pile-up (a tiny rate) the correction changes nothing beyond O(p^2).
+TEST(Coates, LeavesALowRateHistogramAlone) {
+  Histogram h{{1, 0, 3, 2, 0}, kLsb};
+  const Histogram fixed = coates_correct(h, 1000000);
+  ASSERT_EQ(fixed.counts.size(), h.counts.size());
+  for (std::size_t k = 0; k < h.counts.size(); ++k) EXPECT_NEAR(fixed.counts[k], h.counts[k], 1e-4);
+}
+
+TEST(Coates, FormulaOnAHandExample) {
+  // 10 shots: 4 stop in bin 0, 3 in bin 1, 0 in bin 2, 3 in bin 3 (= all remaining).
+  const Histogram fixed = coates_correct(Histogram{{4, 3, 0, 3, 0, 0}, kLsb}, 10);
+  ASSERT_EQ(fixed.counts.size(), 4u);  // after bin 3 no shot is left: bins dropped
+  EXPECT_DOUBLE_EQ(fixed.counts[0], -10 * std::log1p(-0.4));
+  EXPECT_DOUBLE_EQ(fixed.counts[1], -10 * std::log1p(-0.5));
+  EXPECT_DOUBLE_EQ(fixed.counts[2], 0.0);
+  EXPECT_DOUBLE_EQ(fixed.counts[3], 10 * std::log(2.0 * 3));  // p = 1 - 1 / (2 D)
+}
+
+TEST(Coates, ZeroShotsAndBadInput) {
+  EXPECT_TRUE(coates_correct(Histogram{{0, 0, 0}, kLsb}, 0).counts.empty());
+  EXPECT_FALSE(estimate_centroid(coates_correct(Histogram{{0, 0}, kLsb}, 0), table1_config()).has_value());
+  EXPECT_THROW(coates_correct(Histogram{{2, 1}, kLsb}, 2), std::invalid_argument);
+  const Histogram all_in_one = coates_correct(Histogram{{0, 5, 0}, kLsb}, 5);
+  for (double x : all_in_one.counts) EXPECT_TRUE(std::isfinite(x));
+}
+
+// ------------------------------------------------------------- readout -----
+
+TEST(Readout, DistancesOfOneMeasurementPerEstimator) {
+  Measurement m{std::vector<std::uint64_t>(kBins, 0), kLsb, 100, {}};
+  m.counts[100] = 40;
+  m.counts[101] = 20;
+  m.times_s.assign(40, 100.5 * kLsb);
+  m.times_s.insert(m.times_s.end(), 20, 101.5 * kLsb);
+  ReadoutConfig c{table1_config(), false, 0.1};
+  const auto d = distances_m(m, Estimator::all, c);
+  ASSERT_EQ(d.size(), 4u);
+  const Histogram h = to_histogram(m.counts, kLsb);
+  for (std::size_t i = 0; i < d.size(); ++i) {
+    const Estimator e = expand(Estimator::all)[i];
+    EXPECT_DOUBLE_EQ(*d[i], distance_m(*estimate_tof_s(e, h, m.times_s, c.estimator), 0.1)) << estimator_name(e);
+  }
+  // With the correction, the estimators see the corrected histogram.
+  c.pileup_correction = true;
+  EXPECT_DOUBLE_EQ(*distances_m(m, Estimator::centroid, c).at(0),
+                   distance_m(*estimate_centroid(coates_correct(h, 100), c.estimator), 0.1));
+  EXPECT_FALSE(distances_m(Measurement{{}, kLsb, 0, {}}, Estimator::peak, c).at(0).has_value());
+}
+
+// ---------------------------------------------------------- assessment -----
+
+TEST(Assessment, DistanceIsHalfTheLightPathMinusTheOffset) {
+  EXPECT_DOUBLE_EQ(distance_m(2e-9, 0.0), 0.299792458);
+  EXPECT_DOUBLE_EQ(distance_m(2e-9, 0.1), 0.299792458 - 0.1);
+}
+
+// Gaussian population of distances: every figure agrees with the population
+// value within 3 of its own reported standard errors.
+TEST(Assessment, FiguresOfAGaussianPopulation) {
+  const double truth = 1.5, sigma_r = 0.01, sd = 0.015, bias = 0.002;
+  AssessmentConfig c{sigma_r, truth};
+  Rng rng(21);
+  std::vector<std::optional<double>> d;
+  const int m = 5000;
+  for (int i = 0; i < m; ++i) d.push_back(i % 10 == 9 ? std::nullopt : std::optional(truth + bias + sd * rng.normal()));
+  const Assessment a = assess(d, c);
+  EXPECT_EQ(a.measurements, 5000u);
+  EXPECT_NEAR(a.detected_fraction.value, 0.9, 1e-12);
+  EXPECT_NEAR(a.mean_m.value, truth + bias, 3 * a.mean_m.stderr);
+  EXPECT_NEAR(a.precision_m.value, sd, 3 * a.precision_m.stderr);
+  EXPECT_NEAR(a.accuracy_m->value, bias, 3 * a.accuracy_m->stderr);
+  // P(|x - truth| <= 3 sigma_r) for x ~ N(truth + bias, sd), times the detected 0.9.
+  const double p = 0.9 * 0.5 * (std::erf((3 * sigma_r - bias) / (sd * std::sqrt(2.0))) +
+                                std::erf((3 * sigma_r + bias) / (sd * std::sqrt(2.0))));
+  EXPECT_NEAR(a.correct_fraction_truth->value, p, 3 * a.correct_fraction_truth->stderr);
+}
+
+// The reported standard errors are the spread of the figures over 1000
+// independent repetitions of M measurements (within 3 standard errors of that
+// spread). `outliers`: a tenth of the measurements has 5 times the spread
+// (kurtosis 16), where sigma / sqrt(2 (M - 1)) is far too small for the precision.
+struct Spreads {
+  Sample mean, precision, truth_fraction, blind_fraction;                  // the figures
+  Sample se_mean, se_precision, se_truth, se_blind, se_precision_normal;  // their reported errors
+};
+
+Spreads repeat_assessment(bool outliers, int m, std::uint64_t seed) {
+  const double sigma_r = 0.01;
+  const AssessmentConfig c{sigma_r, 0.0};
+  Rng rng(seed);
+  Spreads s;
+  for (int r = 0; r < 1000; ++r) {
+    std::vector<std::optional<double>> d;
+    for (int i = 0; i < m; ++i) {
+      const double scale = outliers && rng.uniform() < 0.1 ? 5.0 : 1.0;
+      d.push_back(1.5 * sigma_r * scale * rng.normal());
+    }
+    const Assessment a = assess(d, c);
+    s.mean.x.push_back(a.mean_m.value);
+    s.precision.x.push_back(a.precision_m.value);
+    s.truth_fraction.x.push_back(a.correct_fraction_truth->value);
+    s.blind_fraction.x.push_back(a.correct_fraction_blind.value);
+    s.se_mean.x.push_back(a.mean_m.stderr);
+    s.se_precision.x.push_back(a.precision_m.stderr);
+    s.se_truth.x.push_back(a.correct_fraction_truth->stderr);
+    s.se_blind.x.push_back(a.correct_fraction_blind.stderr);
+    s.se_precision_normal.x.push_back(a.precision_m.value / std::sqrt(2.0 * (m - 1)));
+  }
+  return s;
+}
+
+void expect_stderr_is_spread(const char* name, const Sample& values, const Sample& reported) {
+  std::printf("%-24s spread %.5g +- %.2g, mean reported stderr %.5g\n", name, values.sd(), values.se_sd(),
+              reported.mean());
+  EXPECT_NEAR(reported.mean(), values.sd(), 3 * values.se_sd()) << name;
+}
+
+TEST(Assessment, ReportedStderrsAreTheSpreadOverRepetitions) {
+  const Spreads s = repeat_assessment(false, 200, 32);
+  expect_stderr_is_spread("mean", s.mean, s.se_mean);
+  expect_stderr_is_spread("precision", s.precision, s.se_precision);
+  expect_stderr_is_spread("correct_fraction_truth", s.truth_fraction, s.se_truth);
+  expect_stderr_is_spread("correct_fraction_blind", s.blind_fraction, s.se_blind);
+}
+
+// The fourth-moment stderr of the precision is an estimate from one sample; with
+// heavy tails it runs low at small M (measured: 0.93 of the spread at M = 200,
+// 0.75 at M = 50, docs/readout.md), hence M = 1000 here.
+TEST(Assessment, PrecisionStderrHoldsForHeavyTails) {
+  const Spreads s = repeat_assessment(true, 1000, 33);
+  expect_stderr_is_spread("mean", s.mean, s.se_mean);
+  expect_stderr_is_spread("precision", s.precision, s.se_precision);
+  std::printf("%-24s mean sigma / sqrt(2 (M - 1)) %.5g\n", "", s.se_precision_normal.mean());
+  EXPECT_LT(s.se_precision_normal.mean(), s.precision.sd() - 5 * s.precision.se_sd());
+}
+
+// Correct fraction: blind and ground truth agree where the blind method's
+// assumption holds (one bell around the truth) and differ where it does not.
+struct Fractions {
+  Fraction truth, blind;
+  double combined_stderr() const { return std::hypot(truth.stderr, blind.stderr); }
+};
+
+template <class Draw>
+Fractions fractions_of(Draw draw, std::uint64_t seed) {
+  const double sigma_r = 0.01;
+  Rng rng(seed);
+  std::vector<std::optional<double>> d;
+  for (int i = 0; i < 20000; ++i) d.push_back(2.0 + draw(rng, sigma_r));
+  const Assessment a = assess(d, AssessmentConfig{sigma_r, 2.0});
+  const Fractions f{*a.correct_fraction_truth, a.correct_fraction_blind};
+  std::printf("truth %.4f +- %.4f, blind %.4f +- %.4f\n", f.truth.value, f.truth.stderr, f.blind.value,
+              f.blind.stderr);
+  return f;
+}
+
+TEST(Assessment, BlindAgreesWithTruthOnAGaussianPopulation) {
+  const Fractions f = fractions_of([](Rng& rng, double s) { return 1.5 * s * rng.normal(); }, 41);
+  EXPECT_NEAR(f.blind.value, f.truth.value, 3 * f.combined_stderr());
+}
+
+TEST(Assessment, BlindDiffersWithOneSidedOutliers) {
+  // Half the measurements: exponential outliers of scale 3 sigma, all late. They
+  // pull the blind centroid late, and the blind window counts them as correct.
+  const Fractions f = fractions_of(
+      [](Rng& rng, double s) { return rng.uniform() < 0.5 ? s * rng.normal() : 3 * s * rng.exponential(); }, 42);
+  EXPECT_GT(f.blind.value - f.truth.value, 5 * f.combined_stderr());
+}
+
+TEST(Assessment, BlindLocksOntoTheLargerModeOfABimodalPopulation) {
+  // 40 % at the truth, 60 % on a ghost 20 sigma away: the blind method counts the ghost.
+  const Fractions f = fractions_of(
+      [](Rng& rng, double s) { return (rng.uniform() < 0.4 ? 0.0 : 20 * s) + s * rng.normal(); }, 43);
+  EXPECT_NEAR(f.truth.value, 0.4, 3 * f.truth.stderr);
+  EXPECT_NEAR(f.blind.value, 0.6, 3 * f.blind.stderr);
+}
+
+TEST(Assessment, EdgeCasesGiveNoNaN) {
+  const AssessmentConfig c{0.01, 1.0};
+  const auto finite = [](const Assessment& a) {
+    for (double x : {a.detected_fraction.value, a.detected_fraction.stderr, a.detected_fraction.low,
+                     a.detected_fraction.high, a.mean_m.value, a.mean_m.stderr, a.precision_m.value,
+                     a.precision_m.stderr, a.accuracy_m->value, a.accuracy_m->stderr,
+                     a.correct_fraction_truth->value, a.correct_fraction_blind.value})
+      EXPECT_TRUE(std::isfinite(x));
+  };
+  finite(assess({}, c));
+  finite(assess({std::nullopt, std::nullopt}, c));
+  const Assessment one = assess({1.001}, c);
+  finite(one);
+  EXPECT_DOUBLE_EQ(one.mean_m.value, 1.001);
+  EXPECT_EQ(one.precision_m.value, 0.0);  // undefined for one measurement: 0 +- 0
+  EXPECT_EQ(one.precision_m.stderr, 0.0);
+  EXPECT_EQ(relative_stderr(one, "precision"), std::numeric_limits<double>::infinity());
+  EXPECT_EQ(one.correct_fraction_blind.count, 1u);
+  finite(assess({1.0, 1.0, 1.0}, c));  // zero spread
+}
+
+TEST(Assessment, RelativeStderrOfNamedFigures) {
+  std::vector<std::optional<double>> d;
+  Rng rng(5);
+  for (int i = 0; i < 400; ++i) d.push_back(1.0 + 0.01 * rng.normal());
+  const Assessment a = assess(d, AssessmentConfig{0.01, 1.0});
+  EXPECT_DOUBLE_EQ(relative_stderr(a, "mean_distance"), a.mean_m.stderr / a.mean_m.value);
+  EXPECT_DOUBLE_EQ(relative_stderr(a, "precision"), a.precision_m.stderr / a.precision_m.value);
+  // All detected: the binomial stderr is 0, the Wilson interval is not.
+  EXPECT_EQ(a.detected_fraction.stderr, 0.0);
+  EXPECT_GT(relative_stderr(a, "detected_fraction"), 0.0);
+  EXPECT_LT(relative_stderr(a, "detected_fraction"), 0.01);
+  for (const char* name : {"accuracy", "correct_fraction_truth", "correct_fraction_blind"})
+    EXPECT_TRUE(std::isfinite(relative_stderr(a, name))) << name;
+  EXPECT_THROW(relative_stderr(a, "speed"), std::invalid_argument);
+  EXPECT_THROW(relative_stderr(assess(d, AssessmentConfig{0.01, std::nullopt}), "accuracy"), std::invalid_argument);
+}
+
+TEST(Assessment, WilsonIntervalAtTheEnds) {
+  const Fraction none = make_fraction(0, 10), all = make_fraction(10, 10), empty = make_fraction(0, 0);
+  EXPECT_EQ(none.low, 0.0);
+  EXPECT_NEAR(none.high, 1.0 / 11.0, 1e-12);  // z = 1: z^2 / (M + z^2)
+  EXPECT_NEAR(all.low, 10.0 / 11.0, 1e-12);
+  EXPECT_NEAR(all.high, 1.0, 1e-12);
+  EXPECT_EQ(empty.low, 0.0);
+  EXPECT_EQ(empty.high, 1.0);
+  EXPECT_THROW(assess({1.0}, AssessmentConfig{0.0, std::nullopt}), std::invalid_argument);
+}
+
+}  // namespace
