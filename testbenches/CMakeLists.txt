@@ -3,6 +3,7 @@
 add_library(dtof_testbench STATIC
   pixel_tb.cpp
   report.cpp
+  gtkw.cpp
   cli.cpp)
 target_include_directories(dtof_testbench PUBLIC ${PROJECT_SOURCE_DIR}/testbenches)
 target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel nlohmann_json::nlohmann_json)

@@ -10,6 +10,7 @@
 #include <systemc>
 #include <vector>
 
+#include "gtkw.hpp"
 #include "report.hpp"
 
 namespace dtof::tb {
@@ -114,11 +115,16 @@ int run(const Args& a) {
   }
   const RunResult r = run_pixel(s, a.run);
   const std::string dir = a.out_dir + "/";
+  if (!a.run.vcd_path.empty()) {
+    const std::filesystem::path vcd(a.run.vcd_path);
+    GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
+    write_file_atomic(std::filesystem::path(vcd).replace_extension(".gtkw").string(), gtkw_text(g));
+  }
   write_file_atomic(dir + "histogram.csv", histogram_csv(r));
   write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
   std::fputs(summary_text(s, r).c_str(), stdout);
   std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,
-                         a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path)
+                         a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path + " (+ .gtkw)")
                  .c_str(),
              stdout);
   return 0;

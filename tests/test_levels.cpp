@@ -1,0 +1,83 @@
+// Pin level and shot level run the same kernels; at the same seed they must give
+// the same TDC result for every shot, whatever the pixel configuration.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "cli.hpp"
+
+namespace {
+
+const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+
+struct Config {
+  const char* name;
+  std::vector<std::string> sets;
+};
+
+std::string read(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::string shot_log(const Config& c, const char* level) {
+  const std::string dir = temp_dir() + "/" + c.name + "_" + level;
+  std::vector<std::string> args{"run", kScene, "--level", level, "--out", dir, "--shot-log",
+                                dir + "/shots.csv", "--set", "acquisition.shots=2500", "--set",
+                                "acquisition.measurements=4"};
+  for (const auto& s : c.sets) {
+    args.push_back("--set");
+    args.push_back(s);
+  }
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return read(dir + "/shots.csv");
+}
+
+class Levels : public ::testing::TestWithParam<Config> {};
+
+TEST_P(Levels, IdenticalTdcResultForEveryShot) {
+  const std::string shot = shot_log(GetParam(), "shot"), pin = shot_log(GetParam(), "pin");
+  ASSERT_EQ(std::count(shot.begin(), shot.end(), '\n'), 10001);  // header + 10^4 shots
+  std::size_t codes = 0;
+  for (auto p = shot.find(",code,"); p != std::string::npos; p = shot.find(",code,", p + 1)) ++codes;
+  EXPECT_GT(codes, 1000u) << "too few TDC codes to compare";
+  EXPECT_TRUE(shot == pin) << "pin and shot level differ";
+}
+
+const std::vector<std::string> kOrTree = {"or_tree.pulse_width=500 ps", "or_tree.min_pulse=150 ps",
+                                          "or_tree.min_gap=100 ps"};
+
+std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Configs, Levels,
+    ::testing::Values(
+        Config{"n1_background_jitter", with(kOrTree, {})},
+        Config{"n1_no_background_dnl",
+               {"background.irradiance=0 W/m^2", "target.distance=0.4 m", "tdc.jitter_fwhm=0 s",
+                "tdc.dnl_even_odd=0.1"}},
+        Config{"n2_background_dnl_jitter", with(kOrTree, {"coincidence.photons=2",
+                                                          "tdc.dnl_even_odd=0.08"})},
+        Config{"n3_passive_skew",
+               with(kOrTree, {"coincidence.photons=3", "coincidence.window=5 ns",
+                              "background.irradiance=20 W/m^2", "pixel.quenching=passive",
+                              "or_tree.skew=[\"0 ps\", \"40 ps\", \"80 ps\", \"120 ps\"]"})},
+        Config{"n4_last",
+               with(kOrTree, {"coincidence.photons=4", "coincidence.window=8 ns",
+                              "coincidence.timestamp=last", "background.irradiance=20 W/m^2"})},
+        Config{"n2_no_background_close",
+               {"background.irradiance=0 W/m^2", "target.distance=0.3 m", "coincidence.photons=2",
+                "or_tree.pulse_width=50 ps", "coincidence.window=1 ns"}},
+        Config{"n1_suppressing_tree",
+               {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps", "or_tree.min_gap=1 ns",
+                "background.irradiance=30 W/m^2"}}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+}  // namespace
