@@ -1,0 +1,263 @@
+// Coincidence kernel (pure C++, no SystemC): exact rolling-window behaviour,
+// an independent brute-force reference, and the analytic trigger count for
+// Poisson edges. Fixed seeds; statistical tolerances are 3 standard errors of
+// the sample mean.
+#include <gtest/gtest.h>
+
+#include <boost/math/special_functions/gamma.hpp>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <stdexcept>
+#include <vector>
+
+#include "physics/random.hpp"
+#include "pixel/coincidence.hpp"
+
+namespace {
+
+using dtof::pixel::CoincidenceConfig;
+using dtof::pixel::CoincidenceKernel;
+using dtof::pixel::Timestamp;
+using dtof::rng::Rng;
+
+constexpr double ns = 1e-9;
+
+CoincidenceKernel make(int photons, double window, Timestamp ts = Timestamp::first) {
+  CoincidenceConfig c;
+  c.photons = photons;
+  c.window_s = window;
+  c.timestamp = ts;
+  return CoincidenceKernel(c);
+}
+
+// ------------------------------------------------------------ exact -----
+
+TEST(Coincidence, PairFiresWithinTheWindowNotBeyond) {
+  {
+    auto k = make(2, 1 * ns);
+    double stamp = -1;
+    EXPECT_FALSE(k.push(0.0, &stamp));
+    EXPECT_TRUE(k.push(0.9 * ns, &stamp));
+    EXPECT_EQ(stamp, 0.0);
+    EXPECT_EQ(k.triggers(), 1u);
+  }
+  {  // exactly the window apart: fires (the window is closed at its far end)
+    auto k = make(2, 1 * ns);
+    double stamp = -1;
+    EXPECT_FALSE(k.push(0.0, &stamp));
+    EXPECT_TRUE(k.push(1 * ns, &stamp));
+    EXPECT_EQ(stamp, 0.0);
+  }
+  {  // 1 fs beyond the window: does not fire
+    auto k = make(2, 1 * ns);
+    double stamp = -1;
+    EXPECT_FALSE(k.push(0.0, &stamp));
+    EXPECT_FALSE(k.push(1 * ns + 1e-15, &stamp));
+    EXPECT_EQ(stamp, -1);  // untouched when it does not fire
+    EXPECT_EQ(k.triggers(), 0u);
+  }
+  {  // the first edge of the window never fires alone
+    auto k = make(2, 1 * ns);
+    double stamp;
+    EXPECT_FALSE(k.push(5 * ns, &stamp));
+    EXPECT_FALSE(k.push(7 * ns, &stamp));
+    EXPECT_TRUE(k.push(7.5 * ns, &stamp));
+    EXPECT_EQ(stamp, 7 * ns);
+  }
+}
+
+TEST(Coincidence, TimestampFirstOrLast) {
+  for (Timestamp ts : {Timestamp::first, Timestamp::last}) {
+    auto k = make(3, 1 * ns, ts);
+    double stamp = -1;
+    EXPECT_FALSE(k.push(1.0 * ns, &stamp));
+    EXPECT_FALSE(k.push(1.3 * ns, &stamp));
+    EXPECT_TRUE(k.push(1.8 * ns, &stamp));
+    EXPECT_EQ(stamp, ts == Timestamp::first ? 1.0 * ns : 1.8 * ns);
+  }
+}
+
+TEST(Coincidence, RollingWindowFiresOnEveryCompletingEdge) {
+  for (int n : {2, 3, 4}) {
+    auto first = make(n, 1 * ns, Timestamp::first), last = make(n, 1 * ns, Timestamp::last);
+    std::vector<double> sf, sl;
+    // N + 1 edges 0.1 ns apart: the N-th and the (N+1)-th complete N in 1 ns.
+    for (int i = 0; i <= n; ++i) {
+      const double t = 0.1 * ns * i;
+      double a, b;
+      const bool fa = first.push(t, &a), fb = last.push(t, &b);
+      EXPECT_EQ(fa, i >= n - 1) << "N " << n << " edge " << i;
+      EXPECT_EQ(fa, fb);
+      if (fa) sf.push_back(a), sl.push_back(b);
+    }
+    EXPECT_EQ(first.triggers(), 2u) << "N " << n;
+    ASSERT_EQ(sf.size(), 2u);
+    EXPECT_EQ(sf[0], 0.0);
+    EXPECT_EQ(sf[1], 0.1 * ns * 1);
+    EXPECT_EQ(sl[0], 0.1 * ns * (n - 1));
+    EXPECT_EQ(sl[1], 0.1 * ns * n);
+  }
+}
+
+TEST(Coincidence, ResetEmptiesTheWindow) {
+  auto k = make(2, 1 * ns);
+  double stamp;
+  k.push(0.0, &stamp);
+  EXPECT_TRUE(k.push(0.5 * ns, &stamp));
+  EXPECT_EQ(k.triggers(), 1u);
+  k.reset();
+  EXPECT_EQ(k.triggers(), 0u);
+  EXPECT_EQ(k.in_window(), 0);
+  // A new window: 0.6 ns is close to 0.5 ns of the old one but must not fire.
+  EXPECT_FALSE(k.push(0.6 * ns, &stamp));
+  EXPECT_EQ(k.in_window(), 1);
+  EXPECT_TRUE(k.push(0.7 * ns, &stamp));
+  EXPECT_EQ(stamp, 0.6 * ns);
+}
+
+TEST(Coincidence, InWindow) {
+  auto k = make(3, 1 * ns);
+  double stamp;
+  EXPECT_EQ(k.in_window(), 0);
+  k.push(0.0, &stamp);
+  EXPECT_EQ(k.in_window(), 1);
+  k.push(0.5 * ns, &stamp);
+  EXPECT_EQ(k.in_window(), 2);
+  k.push(2.0 * ns, &stamp);  // 0 and 0.5 ns are more than 1 ns earlier
+  EXPECT_EQ(k.in_window(), 1);
+  k.push(2.5 * ns, &stamp);
+  EXPECT_EQ(k.in_window(), 2);
+  EXPECT_TRUE(k.push(2.6 * ns, &stamp));
+  EXPECT_EQ(k.in_window(), 3);
+  k.push(2.7 * ns, &stamp);  // at most N are kept
+  EXPECT_EQ(k.in_window(), 3);
+}
+
+TEST(Coincidence, RejectsBadConfig) {
+  EXPECT_THROW(make(1, 1 * ns), std::invalid_argument);
+  EXPECT_THROW(make(2, -1 * ns), std::invalid_argument);
+  EXPECT_NO_THROW(make(2, 0));
+}
+
+// ---------------------------------------------------- random, analytic -----
+
+// Poisson edges of rate lambda in [0, W), sorted.
+std::vector<double> poisson_edges(Rng& rng, double lambda, double window) {
+  std::vector<double> t;
+  for (double x = rng.exponential() / lambda; x < window; x += rng.exponential() / lambda) t.push_back(x);
+  return t;
+}
+
+// Independent reference: an edge fires iff at least N - 1 earlier edges of the
+// window lie no more than T before it (plain double loop, no rolling buffer).
+std::vector<bool> brute_force_fires(const std::vector<double>& t, int n, double window) {
+  std::vector<bool> fires(t.size(), false);
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    int earlier = 0;
+    for (std::size_t j = 0; j < i; ++j)
+      if (t[i] - t[j] <= window) ++earlier;
+    fires[i] = earlier >= n - 1;
+  }
+  return fires;
+}
+
+// P(Poisson(mu) >= k).
+double poisson_at_least(double mu, int k) {
+  if (k <= 0) return 1.0;
+  if (mu <= 0) return 0.0;
+  return boost::math::gamma_p(static_cast<double>(k), mu);
+}
+
+// E[triggers per window] = int_0^W lambda P(Poisson(lambda min(t, T)) >= N - 1) dt,
+// the part on [0, T] by composite Simpson, the rest in closed form.
+double expected_triggers(double lambda, double T, double W, int n) {
+  const int m = 4000;  // even
+  const double h = T / m;
+  double s = 0;
+  for (int i = 0; i <= m; ++i) {
+    const double w = (i == 0 || i == m) ? 1 : (i % 2 ? 4 : 2);
+    s += w * poisson_at_least(lambda * i * h, n - 1);
+  }
+  return lambda * (s * h / 3 + (W - T) * poisson_at_least(lambda * T, n - 1));
+}
+
+double expected_triggers_pair(double lambda, double T, double W) {
+  const double p = 1 - std::exp(-lambda * T);
+  return lambda * (T - p / lambda + (W - T) * p);
+}
+
+struct Moments {
+  double n = 0, sum = 0, sum2 = 0;
+  void add(double x) { n += 1; sum += x; sum2 += x * x; }
+  double mean() const { return sum / n; }
+  double se() const {
+    const double m = mean();
+    return std::sqrt(std::max(0.0, sum2 / n - m * m) / (n - 1));
+  }
+};
+
+TEST(Coincidence, NumericIntegralMatchesPairClosedForm) {
+  for (double x : {0.01, 0.1, 1.0, 5.0}) {
+    const double T = 1 * ns, W = 20 * ns, lambda = x / T;
+    EXPECT_NEAR(expected_triggers(lambda, T, W, 2), expected_triggers_pair(lambda, T, W),
+                1e-9 * expected_triggers_pair(lambda, T, W));
+  }
+}
+
+// Runs `windows` windows, checks the kernel against the brute-force reference
+// edge by edge, and returns the moments of the triggers per window.
+Moments run_windows(int n, double lambda, double T, double W, int windows, std::uint64_t seed, bool reference) {
+  auto k = make(n, T);
+  Rng rng(dtof::rng::hash_words({0xC01C, seed, static_cast<std::uint64_t>(n)}));
+  Moments m;
+  for (int w = 0; w < windows; ++w) {
+    const auto t = poisson_edges(rng, lambda, W);
+    k.reset();
+    std::vector<bool> fired(t.size());
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      double stamp;
+      fired[i] = k.push(t[i], &stamp);
+    }
+    if (reference) {
+      const auto ref = brute_force_fires(t, n, T);
+      std::uint64_t ref_count = 0;
+      for (bool f : ref) ref_count += f;
+      EXPECT_EQ(k.triggers(), ref_count) << "N " << n << " window " << w;
+      EXPECT_EQ(fired, ref) << "N " << n << " window " << w;
+      if (k.triggers() != ref_count || fired != ref) return m;
+    }
+    m.add(static_cast<double>(k.triggers()));
+  }
+  return m;
+}
+
+TEST(Coincidence, PoissonPairTriggersMatchClosedForm) {
+  const double T = 1 * ns, W = 20 * ns;
+  for (double x : {0.01, 0.1, 1.0, 5.0}) {
+    const double lambda = x / T;
+    const Moments m = run_windows(2, lambda, T, W, 100000, static_cast<std::uint64_t>(x * 1000), false);
+    const double e = expected_triggers_pair(lambda, T, W);
+    std::printf("N 2 lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", x, m.mean(), m.se(), e,
+                (m.mean() - e) / m.se());
+    EXPECT_NEAR(m.mean(), e, 3 * m.se()) << "lambda*T " << x;
+  }
+}
+
+TEST(Coincidence, ThreeAndFourAgainstBruteForceAndIntegral) {
+  const double T = 1 * ns, W = 20 * ns;
+  for (int n : {3, 4}) {
+    for (double x : {0.1, 1.0, 5.0}) {
+      const double lambda = x / T;
+      // Exact, window by window and edge by edge, against the reference.
+      const Moments m = run_windows(n, lambda, T, W, 40000, 1000 + static_cast<std::uint64_t>(x * 1000), true);
+      ASSERT_EQ(m.n, 40000) << "N " << n << " lambda*T " << x;
+      const double e = expected_triggers(lambda, T, W, n);
+      std::printf("N %d lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", n, x, m.mean(), m.se(),
+                  e, (m.mean() - e) / m.se());
+      EXPECT_NEAR(m.mean(), e, 3 * m.se()) << "N " << n << " lambda*T " << x;
+    }
+  }
+}
+
+}  // namespace
