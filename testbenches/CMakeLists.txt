@@ -4,9 +4,10 @@ add_library(dtof_testbench STATIC
   pixel_tb.cpp
   report.cpp
   gtkw.cpp
+  readout_tb.cpp
   cli.cpp)
 target_include_directories(dtof_testbench PUBLIC ${PROJECT_SOURCE_DIR}/testbenches)
-target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel nlohmann_json::nlohmann_json)
+target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel dtof_readout nlohmann_json::nlohmann_json)
 target_compile_definitions(dtof_testbench PRIVATE DTOFSIM_VERSION="${PROJECT_VERSION}")
 
 add_executable(dtofsim main.cpp)

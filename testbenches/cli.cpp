@@ -2,7 +2,12 @@
 
 #include <fmt/format.h>
 
+#include <signal.h>
+
+#include <csignal>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <optional>
 #include <stdexcept>
@@ -21,6 +26,7 @@ constexpr const char* kUsage =
     "usage: dtofsim budget SCENE [--set KEY=VALUE]... [--json]\n"
     "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--level shot|pin]\n"
     "                   [--vcd FILE] [--vcd-shots N] [--shot-log FILE]\n"
+    "                   [--target-rel-error X [--figure NAME]]\n"
     "       dtofsim --help | --version\n"
     "\n"
     "  budget   optical power budget of one pixel (seed Eq. 1-10)\n"
@@ -30,7 +36,11 @@ constexpr const char* kUsage =
     "  --level  shot (default: one transaction per shot, fast) or pin (sc_signal\n"
     "           ports, one activation per edge); both give identical TDC codes\n"
     "  --vcd    write a VCD of the first --vcd-shots shots (default 1; pin level: all)\n"
-    "  --shot-log  write FILE.csv: every shot's TDC result\n";
+    "  --shot-log  write FILE.csv: every shot's TDC result\n"
+    "  --target-rel-error  add measurements (up to acquisition.measurements) until the\n"
+    "           relative standard error of --figure (default precision_m; also\n"
+    "           distance_m, accuracy_m, correct_fraction, correct_fraction_blind,\n"
+    "           detected_fraction) is at most X for every estimator\n";
 
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -70,6 +80,19 @@ Args parse_args(int argc, char** argv) {
       if (level != "shot" && level != "pin")
         throw UsageError(fmt::format("--level must be 'shot' or 'pin', got '{}'", level));
       a.run.level = level == "pin" ? Level::pin : Level::shot;
+    } else if (x == "--target-rel-error" && a.command == "run") {
+      const std::string& t = value(i);
+      char* end = nullptr;
+      const double x_rel = std::strtod(t.c_str(), &end);
+      if (end == t.c_str() || *end || !(x_rel > 0) || !std::isfinite(x_rel))
+        throw UsageError(fmt::format("--target-rel-error needs a number > 0, got '{}'", t));
+      a.run.convergence.rel_error = x_rel;
+    } else if (x == "--figure" && a.command == "run") {
+      const std::string& f = value(i);
+      bool known = false;
+      for (const auto& [name, unused] : figure_names()) known |= name == f;
+      if (!known) throw UsageError(fmt::format("unknown --figure '{}'", f));
+      a.run.convergence.figure = f;
     } else if (x == "--shot-log" && a.command == "run") {
       a.run.shot_log_path = value(i);
     } else if (x == "--vcd" && a.command == "run") {
@@ -106,21 +129,99 @@ int budget(const Args& a) {
   return 0;
 }
 
+// SIGINT/SIGTERM during `run`: the handler only records the signal; the
+// Sequencer checks it once per shot and ends the simulation, and run() then
+// writes nothing. The handler resets itself, so a second signal kills at once.
+volatile std::sig_atomic_t g_signal = 0;
+
+extern "C" void on_signal(int sig) { g_signal = sig; }
+
+struct SignalGuard {
+  struct sigaction old_int {}, old_term {};
+  SignalGuard() {
+    g_signal = 0;
+    struct sigaction sa {};
+    sa.sa_handler = on_signal;
+    sa.sa_flags = SA_RESTART | SA_RESETHAND;  // no EINTR in our I/O
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, &old_int);
+    sigaction(SIGTERM, &sa, &old_term);
+  }
+  ~SignalGuard() {
+    sigaction(SIGINT, &old_int, nullptr);
+    sigaction(SIGTERM, &old_term, nullptr);
+  }
+};
+
+// Holds SIGINT/SIGTERM back while the outputs are written, so that a run
+// leaves either all of them or none; a held signal then finds the run done.
+struct SignalBlock {
+  sigset_t old{};
+  SignalBlock() {
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    sigprocmask(SIG_BLOCK, &set, &old);
+  }
+  ~SignalBlock() { sigprocmask(SIG_SETMASK, &old, nullptr); }
+};
+
+// The temporary files a run may leave when it stops early or fails.
+void remove_partials(const Args& a, const std::string& dir) {
+  std::vector<std::string> paths{dir + "histogram.csv.partial", dir + "summary.json.partial"};
+  if (!a.run.vcd_path.empty()) {
+    paths.push_back(a.run.vcd_path + ".partial.vcd");  // SystemC appends ".vcd"
+    paths.push_back(std::filesystem::path(a.run.vcd_path).replace_extension(".gtkw").string() +
+                    ".partial");
+  }
+  if (!a.run.shot_log_path.empty()) paths.push_back(a.run.shot_log_path + ".partial");
+  for (const std::string& p : paths) {
+    std::error_code ec;  // best effort: we are already on an error path
+    std::filesystem::remove(p, ec);
+  }
+}
+
+int run_outputs(const Args& a);
+
 int run(const Args& a) {
+  try {
+    return run_outputs(a);
+  } catch (...) {
+    remove_partials(a, a.out_dir + "/");
+    throw;
+  }
+}
+
+int run_outputs(const Args& a) {
+  const SignalGuard signals;
+  RunOptions opt = a.run;
+  opt.stop_flag = &g_signal;
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
   std::filesystem::create_directories(a.out_dir);
   if (!a.run.vcd_path.empty()) {
     const auto parent = std::filesystem::path(a.run.vcd_path).parent_path();
     if (!parent.empty()) std::filesystem::create_directories(parent);
   }
-  const RunResult r = run_pixel(s, a.run);
+  const RunResult r = run_pixel(s, opt);
   const std::string dir = a.out_dir + "/";
+  const SignalBlock hold;
+  if (r.interrupted || g_signal) {
+    remove_partials(a, dir);
+    const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
+    std::fprintf(stderr, "dtofsim: interrupted after %llu of %llu shots; no outputs written\n",
+                 static_cast<unsigned long long>(r.shots),
+                 static_cast<unsigned long long>(planned));
+    return 128 + (g_signal ? static_cast<int>(g_signal) : SIGINT);
+  }
   if (!a.run.vcd_path.empty()) {
     const std::filesystem::path vcd(a.run.vcd_path);
     GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
     write_file_atomic(std::filesystem::path(vcd).replace_extension(".gtkw").string(), gtkw_text(g));
   }
   write_file_atomic(dir + "histogram.csv", histogram_csv(r));
+  write_file_atomic(dir + "measurements.csv", r.measurements_csv);
+  if (a.run.convergence.rel_error > 0) write_file_atomic(dir + "convergence.csv", r.convergence_csv);
   write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
   std::fputs(summary_text(s, r).c_str(), stdout);
   std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,

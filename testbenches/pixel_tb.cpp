@@ -238,7 +238,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   RunResult r;
   r.budget = phys::compute_budget(s);
   PixelConfigs cfg(s, r.budget);
-  cfg.sequencer.stop_flag = opt.stop_flag;
   r.window_s = cfg.window_s;
   r.or_tree_latency_s = cfg.or_tree.latency_s();
   const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
@@ -253,8 +252,17 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "shots x measurements x emitter.repetition_period exceeds the "
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
+  ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
+                        cfg.or_tree.latency_s(), opt.convergence);
+  const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
+  cfg.sequencer.should_stop = [&] { return interrupted() || readout.converged(); };
   Sequencer sequencer("sequencer", cfg.sequencer);
-  HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes());
+  HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes(), s.acquisition.shots);
+  histogrammer.measurement_done = [&](const MeasurementDone& m) {
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+    readout.add(m, (m.index + 1) * m.shots, elapsed);
+  };
   sequencer.done(histogrammer);
   std::unique_ptr<ShotLog> shot_log;
   if (!opt.shot_log_path.empty()) {
@@ -283,7 +291,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   if (shot_pixel) shot_pixel->tracer.reset();  // closes its VCD
   if (pin_trace) sc_core::sc_close_vcd_trace_file(pin_trace);
   r.shots = sequencer.shots_done();
-  r.interrupted = r.shots < planned;
+  r.interrupted = interrupted() && r.shots < planned;
   if (r.interrupted) {  // leave nothing behind
     std::filesystem::remove(vcd_tmp + ".vcd");
     if (shot_log) std::filesystem::remove(opt.shot_log_path + ".partial");
@@ -312,6 +320,11 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.tdc_overflows = h.overflows;
   r.tdc_underflows = h.underflows;
   r.histogram = h.total();
+  r.measurements = r.shots / s.acquisition.shots;
+  r.readout = readout.results();
+  r.measurements_csv = readout.measurements_csv();
+  r.convergence_csv = readout.convergence_csv();
+  r.converged = readout.converged();
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;

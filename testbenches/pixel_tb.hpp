@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "physics/budget.hpp"
+#include "readout_tb.hpp"
 #include "scene/scene.hpp"
 
 namespace dtof::tb {
@@ -20,6 +21,7 @@ struct RunOptions {
   std::uint64_t vcd_shots = 1;  // shot level; pin level traces every shot
   std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
   const volatile std::sig_atomic_t* stop_flag = nullptr;  // set: stop at the next shot
+  ConvergenceTarget convergence;  // keep adding measurements until reached
 };
 
 struct Estimate {
@@ -41,6 +43,10 @@ struct RunResult {
   std::uint64_t tdc_codes = 0, tdc_overflows = 0, tdc_underflows = 0, no_stop = 0;
   double or_tree_latency_s = 0;  // constant delay of the OR-tree's output
   std::vector<std::uint64_t> histogram;  // counts per TDC code, all measurements
+  std::uint64_t measurements = 0;
+  std::vector<EstimatorResult> readout;  // per estimator
+  std::string measurements_csv, convergence_csv;  // convergence: only with a target
+  bool converged = false;
 };
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);

@@ -20,6 +20,25 @@ std::string pm(const Estimate& e, const char* unit) {
 
 }  // namespace
 
+nlohmann::json fraction(const readout::Fraction& f) {
+  return {{"value", f.value}, {"stderr", f.stderr}, {"interval_68", {f.low, f.high}},
+          {"count", f.count}, {"of", f.total}};
+}
+
+nlohmann::json assessment_json(const readout::Assessment& a) {
+  auto fig = [](const readout::Figure& f) -> nlohmann::json {
+    return {{"value", f.value}, {"stderr", f.stderr}};
+  };
+  nlohmann::json j = {{"measurements", a.measurements},
+                      {"detected_fraction", fraction(a.detected_fraction)},
+                      {"distance_m", fig(a.mean_m)},
+                      {"precision_m", fig(a.precision_m)},
+                      {"correct_fraction_blind", fraction(a.correct_fraction_blind)}};
+  if (a.accuracy_m) j["accuracy_m"] = fig(*a.accuracy_m);
+  if (a.correct_fraction_truth) j["correct_fraction"] = fraction(*a.correct_fraction_truth);
+  return j;
+}
+
 nlohmann::json budget_json(const phys::Budget& b) {
   return {{"photon_energy_j", b.photon_energy_j},
           {"tof_s", b.tof_s},
@@ -57,6 +76,10 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
                  {"tdc_overflows", r.tdc_overflows},
                  {"tdc_underflows", r.tdc_underflows},
                  {"no_stop", r.no_stop}};
+  j["measurements"] = r.measurements;
+  nlohmann::json readout = nlohmann::json::object();
+  for (const EstimatorResult& e : r.readout) readout[e.name] = assessment_json(e.assessment);
+  j["readout"] = readout;
   j["budget"] = budget_json(r.budget);
   j["scene"] = s.resolved;
   return j;
@@ -81,6 +104,22 @@ std::string budget_text(const phys::Budget& b) {
       b.background_photon_rate_hz, b.background_detection_rate_hz, b.dark_count_rate_hz);
 }
 
+std::string readout_text(const RunResult& r) {
+  std::string out = fmt::format("readout over {} measurements (distance, precision, accuracy, "
+                                "correct fraction with truth / blind):\n", r.measurements);
+  for (const EstimatorResult& e : r.readout) {
+    const readout::Assessment& a = e.assessment;
+    out += fmt::format("  {:<15} {:.5g} +- {:.2g} m, {:.3g} +- {:.2g} m, {:+.3g} +- {:.2g} m, "
+                       "{:.3f} / {:.3f}\n",
+                       e.name, a.mean_m.value, a.mean_m.stderr, a.precision_m.value,
+                       a.precision_m.stderr, a.accuracy_m ? a.accuracy_m->value : 0.0,
+                       a.accuracy_m ? a.accuracy_m->stderr : 0.0,
+                       a.correct_fraction_truth ? a.correct_fraction_truth->value : 0.0,
+                       a.correct_fraction_blind.value);
+  }
+  return out;
+}
+
 std::string summary_text(const scene::Scene& s, const RunResult& r) {
   const auto peak = std::max_element(r.histogram.begin(), r.histogram.end());
   return fmt::format(
@@ -93,13 +132,14 @@ std::string summary_text(const scene::Scene& s, const RunResult& r) {
       "triggers         {}\n"
       "TDC              {} codes, {} overflows, {} underflows, {} without stop\n"
       "histogram peak   code {} ({} counts); time of flight {:.4g} ns = code {:.1f}\n"
-      "run time         {:.3f} s for {} events\n",
+      "run time         {:.3f} s for {} events\n"
+      "{}",
       s.source, r.shots, s.acquisition.measurements, s.acquisition.shots, s.acquisition.seed,
       pm(r.detected_fraction, ""), pm(r.photon_rate_hz, "/s"), pm(r.spad_detection_rate_hz, "/s"),
       pm(r.or_tree_pulse_rate_hz, "/s"), r.or_tree_merged, r.or_tree_suppressed,
       pm(r.trigger_rate_hz, "/s"), r.tdc_codes, r.tdc_overflows, r.tdc_underflows, r.no_stop,
       peak - r.histogram.begin(), r.histogram.empty() ? 0 : *peak, r.budget.tof_s * 1e9,
-      r.budget.tof_s / s.tdc.lsb_s, r.runtime_s, r.events);
+      r.budget.tof_s / s.tdc.lsb_s, r.runtime_s, r.events, readout_text(r));
 }
 
 void write_file_atomic(const std::string& path, const std::string& content) {

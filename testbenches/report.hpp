@@ -9,6 +9,7 @@
 namespace dtof::tb {
 
 nlohmann::json budget_json(const phys::Budget& budget);
+nlohmann::json assessment_json(const readout::Assessment& assessment);
 nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result);
 std::string histogram_csv(const RunResult& result);
 std::string budget_text(const phys::Budget& budget);

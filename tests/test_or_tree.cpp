@@ -141,8 +141,9 @@ TEST(OrTree, SkewPerInput) {
   c.skew_s = {0, 2e-12, 5e-12};
   OrTreeKernel k(c);
   EXPECT_EQ(k.config().skew(0), 0.0);
-  EXPECT_EQ(k.config().skew(1), 2e-12);
-  EXPECT_EQ(k.config().skew(2), 5e-12);
+  // The kernel resolves its configuration to the 1 fs grid.
+  EXPECT_EQ(k.config().skew(1), on_grid(2e-12));
+  EXPECT_EQ(k.config().skew(2), on_grid(5e-12));
   EXPECT_EQ(k.config().skew(3), 0.0);   // missing inputs have none
   EXPECT_EQ(k.config().skew(100), 0.0);
   c.skew_s = {0, -1e-12};
@@ -197,12 +198,24 @@ RandomCase random_case(std::uint64_t trial) {
   return rc;
 }
 
-// The first grid instant at or after t, as the pin-level wrapper computes its
-// wake-up (models/pixel/pin.cpp grid_ceil).
+// The first grid instant at or after t: where a SystemC wrapper can wake up
+// for a deadline at t. (Stepping down as well as up: ceil(t / kGridS) alone can
+// be one step late when the division rounds up, even for an on-grid t.)
 double grid_ceil(double t) {
   double k = std::ceil(t / kGridS);
   while (k * kGridS < t) k += 1;
+  while ((k - 1) * kGridS >= t) k -= 1;
   return k * kGridS;
+}
+
+TEST(OrTree, GridCeilIsTheFirstGridInstantAtOrAfter) {
+  for (std::int64_t i = 1; i < 100000000; i += 7919) {
+    const double g = on_grid(static_cast<double>(i) * kGridS);
+    ASSERT_EQ(grid_ceil(g), g) << i;
+    const double off = g + 0.3 * kGridS;
+    ASSERT_GE(grid_ceil(off), off);
+    ASSERT_LT(grid_ceil(off) - kGridS, off);
+  }
 }
 
 // Streaming use: before each input, wake at every deadline that falls before
@@ -259,14 +272,19 @@ TEST(OrTree, RandomSequencesWellFormed) {
     for (std::size_t i = 0; i < out.size(); ++i) {
       ASSERT_TRUE(on_the_grid(out[i].t)) << "trial " << trial << " edge " << i << " t " << out[i].t;
       ASSERT_EQ(out[i].rising, i % 2 == 0) << "trial " << trial;
-      if (i % 2 == 1)  // every output pulse passes: at least min_pulse wide
+      if (i % 2 == 1) {  // every output pulse passes: at least min_pulse wide
         ASSERT_GE(out[i].t - out[i - 1].t, rc.cfg.min_pulse_s - kGridS) << "trial " << trial;
-      if (i % 2 == 0 && i > 0)  // every output gap passes: at least min_gap
+      }
+      if (i % 2 == 0 && i > 0) {  // every output gap passes: at least min_gap
         ASSERT_GE(out[i].t - out[i - 1].t, rc.cfg.min_gap_s - kGridS) << "trial " << trial;
-      if (i > 0) ASSERT_GE(out[i].t, out[i - 1].t);
+      }
+      if (i > 0) {
+        ASSERT_GE(out[i].t, out[i - 1].t);
+      }
     }
-    if (!rc.starts.empty() && !out.empty())  // nothing comes out before the latency
+    if (!rc.starts.empty() && !out.empty()) {  // nothing comes out before the latency
       ASSERT_GE(out.front().t, rc.starts.front() + rc.cfg.latency_s() - kGridS);
+    }
   }
 }
 
@@ -301,20 +319,57 @@ TEST(OrTree, StreamingEqualsBatch) {
 }
 
 // Edges emitted by a streaming call are never in the past of that call, when
-// the call is made on the grid (as the SystemC wrapper makes it). A negative
-// margin would make the pin-level wrapper schedule an edge in the past.
+// the call is made at the first grid instant at or after the deadline (as a
+// SystemC wrapper must make it). A negative margin would make the pin-level
+// wrapper schedule an edge before sc_time_stamp().
 TEST(OrTree, StreamingEdgesAreNotInThePast) {
-  int past = 0;
+  int past = 0, past_zero_min_pulse = 0, trials_zero_min_pulse = 0;
   double worst = kNever;
   for (std::uint64_t trial = 0; trial < 2000; ++trial) {
     const RandomCase rc = random_case(trial);
     OrTreeKernel k(rc.cfg);
     double w = kNever;
     run_streaming(k, rc.starts, rc.window, grid_ceil, &w);
-    if (w < 0) ++past;
+    const bool zero = rc.cfg.min_pulse_s == 0;
+    trials_zero_min_pulse += zero;
+    if (w < 0) {
+      if (past == 0)
+        std::printf("first trial with a past edge: %llu (pulse %.6g s, min_pulse %.6g s, min_gap %.6g s), by %.3g fs\n",
+                    static_cast<unsigned long long>(trial), rc.cfg.pulse_width_s, rc.cfg.min_pulse_s,
+                    rc.cfg.min_gap_s, -w / kGridS);
+      ++past;
+      past_zero_min_pulse += zero;
+    }
     worst = std::min(worst, w);
   }
-  EXPECT_EQ(past, 0) << "trials with an edge emitted before the wake-up; worst by " << -worst / kGridS << " fs";
+  EXPECT_EQ(past, 0) << "trials with an edge emitted before the wake-up: " << past << " of 2000 (" << past_zero_min_pulse
+                     << " of the " << trials_zero_min_pulse << " with min_pulse = 0); worst by " << -worst / kGridS
+                     << " fs";
+}
+
+// Deterministic instance of the above: min_pulse = min_gap = 0 (the default),
+// a pulse whose end s + pulse_width is not on the grid and rounds down. The
+// kernel can only close the pulse once now >= end (deadline()), the first grid
+// instant at or after it is on_grid(end) + 1 fs, yet the falling edge it then
+// emits is on_grid(end): 1 fs in the past of the call that emits it.
+TEST(OrTree, FallingEdgeIsNotBeforeTheDeadlineWakeUp) {
+  OrTreeKernel k(config(on_grid(1.234e-9), 0, 0));
+  int found = 0;
+  for (std::int64_t i = 1; i < 100000 && found < 1; ++i) {
+    const double s = on_grid(static_cast<double>(i) * 7919 * kGridS);
+    if (!(on_grid(s + k.config().pulse_width_s) < s + k.config().pulse_width_s)) continue;
+    ++found;
+    std::vector<Edge> out;
+    k.reset();
+    k.push(s, out);
+    const double wake = grid_ceil(k.deadline());
+    out.clear();
+    k.advance(wake, out);
+    ASSERT_EQ(out.size(), 1u);
+    EXPECT_GE(out[0].t, wake) << "s = " << s << ": falling edge at " << out[0].t << ", emitted at the wake-up " << wake
+                              << " (" << (out[0].t - wake) / kGridS << " fs)";
+  }
+  ASSERT_EQ(found, 1);
 }
 
 // ------------------------------------------------------ analytic: Poisson ---
@@ -331,14 +386,39 @@ struct Moments {
 };
 
 // Poisson arrivals of rate lambda in [0, W), kernel reset per window; nothing
-// is suppressed (min_pulse <= pulse_width). An arrival starts a new pulse iff
-// the previous one is at least d = pulse_width + min_gap earlier (or it is the
-// first): E[pulses] = (1 - e^{-lambda d}) + lambda (W - d) e^{-lambda d}.
+// is suppressed (min_pulse <= pulse_width). An arrival x starts a new pulse iff
+// no other arrival lies in [x - m(x), x), m(x) = min(x, d), d = pulse_width +
+// min_gap: E[P] = int lambda e^{-lambda m(x)} dx = (1 - q) + lambda (W - d) q,
+// q = e^{-lambda d}. The standard errors come from the theoretical variances
+// (Mecke's formula; valid for W >= 2 d), not from the sample: at
+// lambda*pw = 10 a window almost never holds a second pulse, so the sample
+// spread is zero there. With N the arrivals of the window:
+//   E[P (P - 1)] = 2 lambda^2 q int_0^{W-d} e^{-lambda m(x)} (W - d - x) dx
+//   Cov(N, P)    = E[P] - lambda^2 int_0^W m(x) e^{-lambda m(x)} dx
+//   Var(lost)    = Var(N - P) = lambda W + Var(P) - 2 Cov(N, P).
+struct PoissonTheory {
+  double pulses, lost, var_pulses, var_lost;
+};
+
+PoissonTheory poisson_theory(double lambda, double d, double W) {
+  const double q = std::exp(-lambda * d), L = W - d;
+  const double x_exp = (1 - q * (1 + lambda * d)) / (lambda * lambda);  // int_0^d x e^{-lambda x} dx
+  PoissonTheory t;
+  t.pulses = (1 - q) + lambda * L * q;
+  t.lost = lambda * W - t.pulses;
+  const double pairs = 2 * lambda * lambda * q * (L * (1 - q) / lambda - x_exp + q * (W - 2 * d) * (W - 2 * d) / 2);
+  t.var_pulses = pairs + t.pulses - t.pulses * t.pulses;
+  const double cov = t.pulses - lambda * lambda * (x_exp + L * d * q);
+  t.var_lost = lambda * W + t.var_pulses - 2 * cov;
+  return t;
+}
+
 void check_poisson(double lambda_pw, double gap_over_pw) {
   const double pw = 1 * ns, window = 20 * ns;
   const double min_gap = on_grid(gap_over_pw * pw), d = pw + min_gap;
   const double lambda = lambda_pw / pw;
   const int windows = 20000;
+  ASSERT_GE(window, 2 * d);
   OrTreeConfig cfg = config(pw, 0.5 * pw, min_gap);
   OrTreeKernel k(cfg);
   Rng rng(dtof::rng::hash_words({0x5EED, static_cast<std::uint64_t>(lambda_pw * 1000),
@@ -366,17 +446,16 @@ void check_poisson(double lambda_pw, double gap_over_pw) {
     sum_inputs += static_cast<double>(c.inputs);
     sum_pulses += static_cast<double>(c.pulses);
   }
-  const double q = std::exp(-lambda * d);
-  const double e_pulses = (1 - q) + lambda * (window - d) * q;
-  const double e_lost = lambda * window - e_pulses;
+  const PoissonTheory th = poisson_theory(lambda, d, window);
+  const double se_pulses = std::sqrt(th.var_pulses / windows), se_lost = std::sqrt(th.var_lost / windows);
   std::printf(
-      "lambda*pw %5.2f min_gap/pw %.1f: pulses/window %.5f +- %.5f (theory %.5f), lost %.5f +- %.5f "
-      "(theory %.5f), lost fraction %.5f (theory %.5f)\n",
-      lambda_pw, gap_over_pw, pulses.mean(), pulses.se(), e_pulses, lost.mean(), lost.se(), e_lost,
-      1 - sum_pulses / sum_inputs, 1 - e_pulses / (lambda * window));
-  // 3 standard errors of the sample mean (20 checks in this file at 3 sigma).
-  EXPECT_NEAR(pulses.mean(), e_pulses, 3 * pulses.se()) << "lambda*pw " << lambda_pw << " gap " << gap_over_pw;
-  EXPECT_NEAR(lost.mean(), e_lost, 3 * lost.se()) << "lambda*pw " << lambda_pw << " gap " << gap_over_pw;
+      "lambda*pw %5.2f min_gap/pw %.1f: pulses/window %.5f +- %.5f (sample se %.5f; theory %.5f), "
+      "lost %.5f +- %.5f (sample se %.5f; theory %.5f), lost fraction %.5f (theory %.5f)\n",
+      lambda_pw, gap_over_pw, pulses.mean(), se_pulses, pulses.se(), th.pulses, lost.mean(), se_lost, lost.se(),
+      th.lost, 1 - sum_pulses / sum_inputs, 1 - th.pulses / (lambda * window));
+  // 3 standard errors of the sample mean (20 such checks in this file).
+  EXPECT_NEAR(pulses.mean(), th.pulses, 3 * se_pulses) << "lambda*pw " << lambda_pw << " gap " << gap_over_pw;
+  EXPECT_NEAR(lost.mean(), th.lost, 3 * se_lost) << "lambda*pw " << lambda_pw << " gap " << gap_over_pw;
 }
 
 TEST(OrTree, PoissonPulsesAndLostCountsNoGap) {

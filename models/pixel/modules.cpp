@@ -29,7 +29,7 @@ void Sequencer::fire() {
     ++committed_;
   }
   const std::uint64_t total = cfg_.shots_per_measurement * cfg_.measurements;
-  if (next_ >= total || (cfg_.stop_flag && *cfg_.stop_flag)) return;
+  if (next_ >= total || (cfg_.should_stop && cfg_.should_stop())) return;
   shot_.index = next_;
   shot_.measurement = next_ / cfg_.shots_per_measurement;
   shot_.key = cfg_.run_key;
@@ -131,9 +131,9 @@ void TdcModule::stop(const ShotInfo& shot, double stamp) {
 }
 
 HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, int spads,
-                                       std::int64_t codes)
+                                       std::int64_t codes, std::uint64_t shots_per_measurement)
     : sc_module(name), detections(static_cast<std::size_t>(spads)),
-      total_(static_cast<std::size_t>(codes), 0) {}
+      total_(static_cast<std::size_t>(codes), 0), shots_per_measurement_(shots_per_measurement) {}
 
 void HistogrammerModule::put(const ShotDone& in) {
   const ShotCounts& c = *in.counts;
@@ -149,6 +149,16 @@ void HistogrammerModule::put(const ShotDone& in) {
   overflows += c.tdc.kind == TdcSample::Kind::overflow;
   underflows += c.tdc.kind == TdcSample::Kind::underflow;
   if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
+  if (!measurement_done) return;
+  if (measurement_.empty()) measurement_.assign(total_.size(), 0);
+  if (c.tdc.kind == TdcSample::Kind::code) {
+    ++measurement_[static_cast<std::size_t>(c.tdc.code)];
+    measured_s_.push_back(c.tdc.measured_s);
+  }
+  if ((in.shot->index + 1) % shots_per_measurement_ != 0) return;
+  measurement_done({in.shot->measurement, shots_per_measurement_, &measurement_, &measured_s_});
+  std::fill(measurement_.begin(), measurement_.end(), 0);
+  measured_s_.clear();
 }
 
 }  // namespace dtof::pixel

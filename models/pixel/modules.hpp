@@ -7,6 +7,7 @@
 #pragma once
 
 #include <csignal>
+#include <functional>
 #include <systemc>
 #include <vector>
 
@@ -97,7 +98,7 @@ struct SequencerConfig {
   std::uint64_t shots_per_measurement = 1, measurements = 1;
   int spads = 1;
   rng::StreamKey run_key;  // seed and pixel
-  const volatile std::sig_atomic_t* stop_flag = nullptr;  // set by a signal handler: stop at the next shot
+  std::function<bool()> should_stop;  // asked before each shot: end the run early
 };
 
 // Fires the shots: at each one it commits the previous shot's counts (`done`),
@@ -188,11 +189,22 @@ class TdcModule : public sc_core::sc_module,
   TdcKernel kernel_;
 };
 
-// Per-shot statistics and the TDC histogram of the run.
+// One finished measurement: its own histogram and the measured time of each
+// histogrammed shot (for histogram-less estimators).
+struct MeasurementDone {
+  std::uint64_t index = 0, shots = 0;
+  const std::vector<std::uint64_t>* counts;
+  const std::vector<double>* measured_s;
+};
+
+// Per-shot statistics, the TDC histogram of the run, and one histogram per
+// measurement handed to `measurement_done` (the readout) when it is complete.
 class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
  public:
-  HistogrammerModule(sc_core::sc_module_name name, int spads, std::int64_t codes);
+  HistogrammerModule(sc_core::sc_module_name name, int spads, std::int64_t codes,
+                     std::uint64_t shots_per_measurement);
   void put(const ShotDone& in) override;
+  std::function<void(const MeasurementDone&)> measurement_done;
 
   CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
   std::vector<CountStat> detections;  // per SPAD
@@ -201,6 +213,9 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
 
  private:
   std::vector<std::uint64_t> total_;  // summed over all measurements
+  std::uint64_t shots_per_measurement_;
+  std::vector<std::uint64_t> measurement_;  // the measurement being filled
+  std::vector<double> measured_s_;
 };
 
 }  // namespace dtof::pixel

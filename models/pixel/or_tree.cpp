@@ -9,7 +9,14 @@
 namespace dtof::pixel {
 
 OrTreeKernel::OrTreeKernel(OrTreeConfig config) : cfg_(std::move(config)) {
-  if (!(cfg_.pulse_width_s > 0)) throw std::invalid_argument("or_tree: pulse_width_s must be > 0");
+  // Resolved to the 1 fs grid, so every sum below is a grid time again and an
+  // output edge is never before the wake-up that decides it.
+  cfg_.pulse_width_s = on_grid(cfg_.pulse_width_s);
+  cfg_.min_pulse_s = on_grid(cfg_.min_pulse_s);
+  cfg_.min_gap_s = on_grid(cfg_.min_gap_s);
+  for (double& s : cfg_.skew_s) s = on_grid(s);
+  if (!(cfg_.pulse_width_s > 0))
+    throw std::invalid_argument("or_tree: pulse_width_s must be >= 1 fs (the time grid)");
   if (!(cfg_.min_pulse_s >= 0) || !(cfg_.min_gap_s >= 0))
     throw std::invalid_argument("or_tree: min_pulse_s and min_gap_s must be >= 0");
   for (double s : cfg_.skew_s)
@@ -25,13 +32,14 @@ void OrTreeKernel::reset() {
 void OrTreeKernel::push(double s, std::vector<Edge>& out) {
   advance(s, out);
   ++counts_.inputs;
+  const double end = on_grid(s + cfg_.pulse_width_s);
   if (open_) {  // within the open pulse or its unpassable gap: merge
-    end_ = std::max(end_, s + cfg_.pulse_width_s);
+    end_ = std::max(end_, end);
   } else {
     open_ = true;
     rise_emitted_ = false;
     start_ = s;
-    end_ = s + cfg_.pulse_width_s;
+    end_ = end;
   }
   ++members_;
   // Long enough to pass whatever follows: the output rise is certain now.
@@ -41,7 +49,7 @@ void OrTreeKernel::push(double s, std::vector<Edge>& out) {
   }
 }
 
-double OrTreeKernel::deadline() const { return open_ ? end_ + cfg_.min_gap_s : kNever; }
+double OrTreeKernel::deadline() const { return open_ ? on_grid(end_ + cfg_.min_gap_s) : kNever; }
 
 void OrTreeKernel::advance(double now, std::vector<Edge>& out) {
   if (open_ && now >= deadline()) close(out);

@@ -4,7 +4,8 @@
 // cannot pass (the pulses around it merge), then a pulse shorter than min_pulse
 // cannot pass (it is suppressed). Deciding both takes min_pulse + min_gap, so the
 // output lags the ideal OR by that latency; decisions are causal, which is what
-// lets the pin-level module use this same kernel edge by edge.
+// lets the pin-level module use this same kernel edge by edge. All its times
+// (configuration included) are resolved to the 1 fs grid (timegrid.hpp).
 #pragma once
 
 #include <cstdint>
@@ -39,7 +40,7 @@ struct OrTreeCounts {
 class OrTreeKernel {
  public:
   explicit OrTreeKernel(OrTreeConfig config);
-  const OrTreeConfig& config() const { return cfg_; }
+  const OrTreeConfig& config() const { return cfg_; }  // as resolved to the grid
   void reset();
 
   // A monostable pulse starting at s (already skewed; s non-decreasing).

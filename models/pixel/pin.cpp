@@ -2,6 +2,7 @@
 #include "pixel/pin.hpp"
 
 #include <cmath>
+#include <stdexcept>
 
 #include "pixel/timegrid.hpp"
 
@@ -11,10 +12,11 @@ namespace {
 
 sc_core::sc_time seconds(double t) { return sc_core::sc_time(t, sc_core::SC_SEC); }
 
-// The first grid instant at or after t: a wake-up there sees now >= t.
+// The first grid instant at or after t: a wake-up there sees now >= t. A time
+// already on the grid is its own ceiling (t / kGridS may be k +- 1 ulp).
 sc_core::sc_time grid_ceil(double t) {
-  double k = std::ceil(t / kGridS);
-  while (k * kGridS < t) k += 1;
+  double k = std::round(t / kGridS);
+  if (k * kGridS < t) k += 1;
   return sc_core::sc_time(k * kGridS, sc_core::SC_SEC);
 }
 
@@ -26,6 +28,9 @@ void notify_at(sc_core::sc_event& e, const sc_core::sc_time& when) {
 }  // namespace
 
 void LineScheduler::at(const sc_core::sc_time& when, int line, bool value) {
+  // sc_time is unsigned: a change in the past would wrap to the far future.
+  if (when < sc_core::sc_time_stamp())
+    throw std::logic_error("pin level: an output change was scheduled in the past");
   queue_.push(Change{when, order_++, line, value});
   wake.notify(queue_.top().at - sc_core::sc_time_stamp());  // an earlier pending wake-up wins
 }

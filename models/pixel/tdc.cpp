@@ -14,6 +14,8 @@ TdcKernel::TdcKernel(TdcConfig config) : cfg_(config) {
   if (!e.empty()) {
     if (static_cast<std::int64_t>(e.size()) != cfg_.codes() + 1)
       throw std::invalid_argument("tdc: edges_lsb needs codes + 1 entries");
+    if (e.front() != 0.0 || e.back() != static_cast<double>(cfg_.codes()))
+      throw std::invalid_argument("tdc: code edges must start at 0 and end at codes");
     for (std::size_t i = 1; i < e.size(); ++i)
       if (!(e[i] > e[i - 1])) throw std::invalid_argument("tdc: code edges must increase");
   }
@@ -41,6 +43,7 @@ std::vector<double> edges_from_inl(const std::vector<double>& inl_lsb) {
   std::vector<double> e;
   for (std::size_t k = 0; k < inl_lsb.size(); ++k) e.push_back(static_cast<double>(k) + inl_lsb[k]);
   e.push_back(static_cast<double>(inl_lsb.size()));
+  e.front() = 0.0;  // code 0 starts at the start signal: its INL is the reference
   return e;
 }
 

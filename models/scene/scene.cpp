@@ -24,12 +24,12 @@ using phys::Dimension;
 
 // ---------------------------------------------------------------- schema ----
 
-enum class Kind { quantity, quantity_list, integer, choice, path };
+enum class Kind { quantity, quantity_list, integer, boolean, choice, path };
 
 struct Value {
   double x = 0;        // quantity, SI
   std::vector<double> list;  // quantity_list, SI
-  std::int64_t i = 0;  // integer, or index of a choice
+  std::int64_t i = 0;  // integer, boolean (0 or 1), or index of a choice
   std::string s;       // choice name, resolved path
 };
 using V = const Value&;
@@ -55,6 +55,7 @@ struct Key {
 };
 
 using D = Dimension;
+constexpr Kind Bool = Kind::boolean;
 constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer, Choice = Kind::choice, Path = Kind::path;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
 
@@ -141,7 +142,7 @@ const std::vector<Key>& schema() {
        kTdcLinearity, 1},
       {"tdc.inl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.inl_file = v.s; },
        kTdcLinearity, 2},
-      {"or_tree.pulse_width", Qty, D::time, "(0 s, 1 us]", "1 ps",
+      {"or_tree.pulse_width", Qty, D::time, "[1 fs, 1 us]", "1 ps",
        [](Scene& s, V v) { s.or_tree.pulse_width_s = v.x; }},
       {"or_tree.min_pulse", Qty, D::time, "[0 s, 1 us]", "0 s",
        [](Scene& s, V v) { s.or_tree.min_pulse_s = v.x; }},
@@ -155,6 +156,18 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.coincidence.window_s = v.x; }},
       {"coincidence.timestamp", Choice, N, "first|last", "first",
        [](Scene& s, V v) { s.coincidence.timestamp = static_cast<Timestamp>(v.i); }},
+      {"readout.estimator", Choice, N, "peak|centroid|matched_filter|mean_timestamp|all", "all",
+       [](Scene& s, V v) { s.readout.estimator = v.s; }},
+      {"readout.pileup_correction", Bool, N, "", "false",
+       [](Scene& s, V v) { s.readout.pileup_correction = v.i != 0; }},
+      {"readout.calibration_offset", Qty, D::length, "[-1e6 m, 1e6 m]", "0 m",
+       [](Scene& s, V v) { s.readout.calibration_offset_m = v.x; }},
+      {"readout.required_precision", Qty, D::length, "(0 m, 1e6 m]", "1 cm",
+       [](Scene& s, V v) { s.readout.required_precision_m = v.x; }},
+      {"readout.blind_bin_width", Qty, D::length, "[0 m, 1e6 m]", "0 m",
+       [](Scene& s, V v) { s.readout.blind_bin_width_m = v.x; }},
+      {"readout.window_sigmas", Qty, N, "(0, 100]", "4",
+       [](Scene& s, V v) { s.readout.window_sigmas = v.x; }},
       {"acquisition.shots", Int, N, "[1, 1e12]", "1000",
        [](Scene& s, V v) { s.acquisition.shots = static_cast<std::uint64_t>(v.i); }},
       {"acquisition.measurements", Int, N, "[1, )", "1",
@@ -404,6 +417,11 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
         bad("must be an integer " + range + ", got " + shown(n));
       return v;
     }
+    case Kind::boolean: {
+      if (!n.is_boolean()) bad("expected true or false, got " + described(n));
+      v.i = n.as_boolean()->get();
+      return v;
+    }
     case Kind::choice: {
       const auto names = choices(k.spec);
       const std::string list = "'" + fmt::format("{}", fmt::join(names, "', '")) + "'";
@@ -435,6 +453,7 @@ std::string canonical(const Key& k, const Value& v) {
       return "[" + fmt::format("{}", fmt::join(items, ", ")) + "]";
     }
     case Kind::integer: return std::to_string(v.i);
+    case Kind::boolean: return v.i ? "true" : "false";
     case Kind::choice:
     case Kind::path: return v.s;
   }

@@ -90,6 +90,15 @@ struct Tdc {
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
 
+struct Readout {
+  std::string estimator = "all";  // peak | centroid | matched_filter | mean_timestamp | all
+  bool pileup_correction = false;
+  double calibration_offset_m = 0;
+  double required_precision_m = 0.01;  // sigma of the requirement (seed Section 4.3)
+  double blind_bin_width_m = 0;        // 0: required_precision_m / 2
+  double window_sigmas = 4;            // half-width of the estimators' windows, in echo sigmas
+};
+
 struct Acquisition {
   std::uint64_t shots = 1000;        // per measurement
   std::uint64_t measurements = 1;
@@ -106,6 +115,7 @@ struct Scene {
   OrTree or_tree;
   Coincidence coincidence;
   Tdc tdc;
+  Readout readout;
   Acquisition acquisition;
   // Every key of the schema with its resolved value as a canonical string
   // ("1.9 m", "0.25", "active"), defaults included: written into summary.json.

@@ -1,0 +1,100 @@
+#include "readout_tb.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <stdexcept>
+
+#include "physics/constants.hpp"
+
+namespace dtof::tb {
+
+const std::vector<std::pair<std::string, std::string>>& figure_names() {
+  static const std::vector<std::pair<std::string, std::string>> names = {
+      {"distance_m", "mean_distance"},
+      {"precision_m", "precision"},
+      {"accuracy_m", "accuracy"},
+      {"correct_fraction", "correct_fraction_truth"},
+      {"correct_fraction_blind", "correct_fraction_blind"},
+      {"detected_fraction", "detected_fraction"}};
+  return names;
+}
+
+namespace {
+
+std::string readout_name(const std::string& figure) {
+  for (const auto& [json, readout] : figure_names())
+    if (json == figure) return readout;
+  throw std::invalid_argument("unknown figure '" + figure + "'");
+}
+
+readout::Figure figure_of(const readout::Assessment& a, const std::string& figure) {
+  if (figure == "distance_m") return a.mean_m;
+  if (figure == "precision_m") return a.precision_m;
+  if (figure == "accuracy_m") return a.accuracy_m.value_or(readout::Figure{});
+  const readout::Fraction f = figure == "correct_fraction" ? *a.correct_fraction_truth
+                              : figure == "correct_fraction_blind" ? a.correct_fraction_blind
+                                                                   : a.detected_fraction;
+  return {f.value, f.stderr};
+}
+
+}  // namespace
+
+ReadoutRunner::ReadoutRunner(const scene::Scene& s, double laser_sigma_s, double jitter_sigma_s,
+                             double lsb_s, double latency_s, ConvergenceTarget target)
+    : estimator_(readout::parse_estimator(s.readout.estimator)),
+      estimators_(readout::expand(estimator_)), lsb_s_(lsb_s), target_(std::move(target)) {
+  readout_name(target_.figure);  // validates the name
+  config_.estimator.laser_sigma_s = laser_sigma_s;
+  config_.estimator.jitter_sigma_s = jitter_sigma_s;
+  config_.estimator.window_sigmas = s.readout.window_sigmas;
+  config_.pileup_correction = s.readout.pileup_correction;
+  // The pixel's constant latency (the OR-tree's decisions) is known: calibrate it out.
+  config_.calibration_offset_m = s.readout.calibration_offset_m + phys::kSpeedOfLight * latency_s / 2;
+  readout::validate(config_.estimator);
+  assessment_.required_precision_m = s.readout.required_precision_m;
+  assessment_.truth_m = s.target.distance_m;
+  assessment_.blind_bin_width_m = s.readout.blind_bin_width_m;
+  readout::validate(assessment_);
+  distances_.resize(estimators_.size());
+}
+
+void ReadoutRunner::add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far,
+                        double runtime_s) {
+  readout::Measurement meas{*m.counts, lsb_s_, m.shots, *m.measured_s};
+  const auto d = readout::distances_m(meas, estimator_, config_);
+  for (std::size_t e = 0; e < estimators_.size(); ++e) distances_[e].push_back(d[e]);
+  shots_.push_back(m.shots);
+  if (!(target_.rel_error > 0)) return;
+  bool all = shots_.size() >= ConvergenceTarget::kMinMeasurements;
+  for (std::size_t e = 0; e < estimators_.size(); ++e) {
+    const readout::Assessment a = readout::assess(distances_[e], assessment_);
+    const readout::Figure f = figure_of(a, target_.figure);
+    convergence_csv_ += fmt::format("{},{:.6g},{},{:.17g},{:.17g}\n", shots_so_far, runtime_s,
+                                    readout::estimator_name(estimators_[e]), f.value, f.stderr);
+    all = all && readout::relative_stderr(a, readout_name(target_.figure)) <= target_.rel_error;
+  }
+  converged_ = all;
+}
+
+std::vector<EstimatorResult> ReadoutRunner::results() const {
+  std::vector<EstimatorResult> out;
+  for (std::size_t e = 0; e < estimators_.size(); ++e)
+    out.push_back({std::string(readout::estimator_name(estimators_[e])),
+                   readout::assess(distances_[e], assessment_)});
+  return out;
+}
+
+std::string ReadoutRunner::measurements_csv() const {
+  std::string out = "measurement,shots";
+  for (auto e : estimators_) out += fmt::format(",{}_m", readout::estimator_name(e));
+  out += "\n";
+  for (std::size_t m = 0; m < shots_.size(); ++m) {
+    out += fmt::format("{},{}", m, shots_[m]);
+    for (const auto& d : distances_) out += d[m] ? fmt::format(",{:.17g}", *d[m]) : ",";
+    out += "\n";
+  }
+  return out;
+}
+
+}  // namespace dtof::tb

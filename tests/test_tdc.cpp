@@ -1,0 +1,318 @@
+// TDC kernel (pure C++, no SystemC): code-edge tables, quantisation, the code
+// distribution under uniform illumination with even/odd and per-code DNL, and
+// the Gaussian jitter with its under- and overflows. Fixed seeds; statistical
+// tolerances are 3 standard errors unless said otherwise.
+#include <gtest/gtest.h>
+
+#include <boost/math/distributions/chi_squared.hpp>
+#include <boost/math/distributions/normal.hpp>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <stdexcept>
+#include <vector>
+
+#include "physics/random.hpp"
+#include "pixel/photon_source.hpp"
+#include "pixel/tdc.hpp"
+
+namespace {
+
+using dtof::pixel::edges_from_dnl;
+using dtof::pixel::edges_from_even_odd;
+using dtof::pixel::edges_from_inl;
+using dtof::pixel::kNever;
+using dtof::pixel::TdcConfig;
+using dtof::pixel::TdcKernel;
+using dtof::pixel::TdcSample;
+using dtof::rng::Rng;
+using dtof::rng::StreamKey;
+
+using Kind = TdcSample::Kind;
+
+void expect_table(const std::vector<double>& e, std::int64_t codes) {
+  ASSERT_EQ(static_cast<std::int64_t>(e.size()), codes + 1);
+  EXPECT_EQ(e.front(), 0.0);
+  EXPECT_EQ(e.back(), static_cast<double>(codes));
+  for (std::size_t i = 1; i < e.size(); ++i) EXPECT_GT(e[i], e[i - 1]) << "edge " << i;
+}
+
+// A fixed, irregular DNL pattern within +-0.4 LSB, with a nonzero mean.
+std::vector<double> dnl_pattern(int codes) {
+  std::vector<double> d;
+  for (int k = 0; k < codes; ++k) d.push_back(0.4 * std::sin(2.3 * k + 0.7) * std::cos(0.37 * k * k));
+  return d;
+}
+
+// --------------------------------------------------------------- tables -----
+
+TEST(Tdc, EdgesFromEvenOdd) {
+  for (double d : {0.1, -0.05, 0.0}) {
+    const std::int64_t codes = 256;
+    const auto e = edges_from_even_odd(codes, d);
+    expect_table(e, codes);
+    for (std::int64_t k = 0; k < codes; ++k) {
+      const double width = e[static_cast<std::size_t>(k) + 1] - e[static_cast<std::size_t>(k)];
+      EXPECT_NEAR(width, k % 2 ? 1 - d : 1 + d, 1e-12) << "code " << k;
+    }
+  }
+}
+
+TEST(Tdc, EdgesFromDnlRenormalisesTheMean) {
+  const auto d = dnl_pattern(64);
+  double mean = 0;
+  for (double x : d) mean += x / 64;
+  ASSERT_GT(std::fabs(mean), 1e-3);  // the pattern has a nonzero mean
+  const auto e = edges_from_dnl(d);
+  expect_table(e, 64);
+  // Widths are proportional to 1 + dnl and sum to the range.
+  const double scale = 1.0 / (1.0 + mean);
+  double total = 0;
+  for (std::size_t k = 0; k < d.size(); ++k) {
+    const double width = e[k + 1] - e[k];
+    EXPECT_NEAR(width, (1 + d[k]) * scale, 1e-12) << "code " << k;
+    total += width;
+  }
+  EXPECT_NEAR(total, 64.0, 1e-12);
+  // A zero-mean table is kept as is.
+  const std::vector<double> z{0.2, -0.2, 0.1, -0.1};
+  const auto ez = edges_from_dnl(z);
+  expect_table(ez, 4);
+  EXPECT_NEAR(ez[1], 1.2, 1e-15);
+  EXPECT_NEAR(ez[2], 2.0, 1e-15);
+  EXPECT_NEAR(ez[3], 3.1, 1e-15);
+}
+
+TEST(Tdc, EdgesFromInl) {
+  std::vector<double> inl(16);
+  for (std::size_t k = 1; k < inl.size(); ++k) inl[k] = 0.3 * std::sin(0.9 * static_cast<double>(k));
+  const auto e = edges_from_inl(inl);
+  expect_table(e, 16);
+  for (std::size_t k = 0; k < inl.size(); ++k) EXPECT_EQ(e[k], static_cast<double>(k) + inl[k]);
+}
+
+TEST(Tdc, ConstructorValidatesTheTable) {
+  TdcConfig c;
+  c.bits = 4;
+  c.edges_lsb = edges_from_even_odd(16, 0.1);
+  EXPECT_NO_THROW(TdcKernel{c});
+  c.edges_lsb.pop_back();
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+  c.edges_lsb = edges_from_even_odd(16, 0.1);
+  std::swap(c.edges_lsb[3], c.edges_lsb[4]);
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+}
+
+// ------------------------------------------------------------- quantise -----
+
+TEST(Tdc, QuantiseIdeal) {
+  TdcConfig c;
+  c.bits = 8;
+  const TdcKernel k(c);
+  EXPECT_EQ(k.quantise(0.0), 0);
+  EXPECT_EQ(k.quantise(0.999), 0);
+  EXPECT_EQ(k.quantise(1.0), 1);
+  EXPECT_EQ(k.quantise(17.5), 17);
+  EXPECT_EQ(k.quantise(255.999), 255);
+  EXPECT_EQ(k.quantise(-1e-9), -1);
+  EXPECT_EQ(k.quantise(-5.0), -1);
+  EXPECT_EQ(k.quantise(256.0), 256);
+  EXPECT_EQ(k.quantise(1e9), 256);
+}
+
+TEST(Tdc, QuantiseTableOfIdealEdgesIsTheFloor) {
+  TdcConfig ideal;
+  ideal.bits = 6;
+  TdcConfig table = ideal;
+  table.edges_lsb = edges_from_even_odd(64, 0.0);
+  const TdcKernel a(ideal), b(table);
+  Rng rng(0x7DC0);
+  for (int i = 0; i < 100000; ++i) {
+    const double t = -10 + 84 * rng.uniform();
+    ASSERT_EQ(a.quantise(t), b.quantise(t)) << t;
+  }
+  for (double t : {-1e-12, 0.0, 1.0, 63.0, 63.999, 64.0, 65.0}) EXPECT_EQ(a.quantise(t), b.quantise(t)) << t;
+  EXPECT_EQ(b.quantise(64.0), 64);
+  EXPECT_EQ(b.quantise(-1e-12), -1);
+}
+
+TEST(Tdc, QuantiseWithEdges) {
+  TdcConfig c;
+  c.bits = 2;
+  c.edges_lsb = {0.0, 1.2, 1.9, 3.1, 4.0};
+  const TdcKernel k(c);
+  EXPECT_EQ(k.quantise(-0.1), -1);
+  EXPECT_EQ(k.quantise(0.0), 0);
+  EXPECT_EQ(k.quantise(1.19), 0);
+  EXPECT_EQ(k.quantise(1.2), 1);  // code k covers [edge_k, edge_k+1)
+  EXPECT_EQ(k.quantise(1.95), 2);
+  EXPECT_EQ(k.quantise(3.1), 3);
+  EXPECT_EQ(k.quantise(3.99), 3);
+  EXPECT_EQ(k.quantise(4.0), 4);
+  EXPECT_EQ(k.quantise(100.0), 4);
+}
+
+// ------------------------------------------------- uniform illumination -----
+
+// Codes of n stop times uniform on [0, range); no jitter; one stream key per sample.
+std::vector<std::uint64_t> uniform_histogram(const TdcKernel& k, int n, std::uint64_t seed) {
+  const auto& c = k.config();
+  std::vector<std::uint64_t> h(static_cast<std::size_t>(c.codes()), 0);
+  Rng rng(dtof::rng::hash_words({0x0D1F, seed}));
+  for (int i = 0; i < n; ++i) {
+    const double t = c.range_s() * (1.0 - rng.uniform());  // [0, range)
+    StreamKey key{seed, 0, 0, static_cast<std::uint64_t>(i)};
+    const TdcSample s = k.convert(t, key);
+    EXPECT_EQ(s.kind, Kind::code);
+    if (s.kind != Kind::code) continue;
+    ++h[static_cast<std::size_t>(s.code)];
+  }
+  return h;
+}
+
+TEST(Tdc, EvenOddDnlRatioUnderUniformIllumination) {
+  for (double d : {0.1, -0.05}) {
+    TdcConfig c;
+    c.bits = 8;
+    c.edges_lsb = edges_from_even_odd(c.codes(), d);
+    const TdcKernel k(c);
+    const int n = 1000000;
+    const auto h = uniform_histogram(k, n, d > 0 ? 1 : 2);
+    double even = 0, odd = 0;
+    for (std::size_t i = 0; i < h.size(); ++i) (i % 2 ? odd : even) += static_cast<double>(h[i]);
+    ASSERT_EQ(even + odd, n);
+    // even ~ Binomial(n, p), p = (1 + d) / 2, odd = n - even; R = even / odd = f(p_hat),
+    // f(p) = p / (1 - p), f'(p) = 1 / (1 - p)^2: se(R) = sqrt(p (1 - p) / n) / (1 - p)^2.
+    const double p = (1 + d) / 2;
+    const double expected = (1 + d) / (1 - d);
+    const double se = std::sqrt(p * (1 - p) / n) / ((1 - p) * (1 - p));
+    const double ratio = even / odd;
+    std::printf("dnl_even %+.2f: even/odd %.5f, theory %.5f, se %.5f (%+.2f se)\n", d, ratio, expected, se,
+                (ratio - expected) / se);
+    EXPECT_NEAR(ratio, expected, 3 * se) << "dnl_even " << d;
+  }
+}
+
+TEST(Tdc, PerCodeDnlTableReproducesCodeWidths) {
+  TdcConfig c;
+  c.bits = 6;
+  c.edges_lsb = edges_from_dnl(dnl_pattern(64));
+  const TdcKernel k(c);
+  const int n = 64 * 20000;
+  const auto h = uniform_histogram(k, n, 3);
+  double chi2 = 0, worst = 0;
+  int worst_code = -1;
+  for (std::size_t i = 0; i < h.size(); ++i) {
+    const double p = (c.edges_lsb[i + 1] - c.edges_lsb[i]) / 64.0;
+    const double mean = n * p, sd = std::sqrt(n * p * (1 - p));
+    const double z = (static_cast<double>(h[i]) - mean) / sd;
+    chi2 += (static_cast<double>(h[i]) - mean) * (static_cast<double>(h[i]) - mean) / mean;
+    if (std::fabs(z) > std::fabs(worst)) worst = z, worst_code = static_cast<int>(i);
+    // 4 sigma per code, not 3: 64 codes tested at once (Bonferroni-style: the
+    // chance that any of 64 exceeds 4 sigma is about 64 * 6.3e-5 = 0.4 %).
+    EXPECT_LT(std::fabs(z), 4.0) << "code " << i << " count " << h[i] << " expected " << mean;
+  }
+  const boost::math::chi_squared dist(63);  // 64 bins, total fixed
+  const double pvalue = boost::math::cdf(boost::math::complement(dist, chi2));
+  std::printf("per-code DNL: chi2 %.2f / 63 dof, p = %.4f; worst code %d at %+.2f sigma\n", chi2, pvalue, worst_code,
+              worst);
+  EXPECT_GT(pvalue, 1e-3);
+}
+
+// ---------------------------------------------------------------- jitter -----
+
+TEST(Tdc, NoStopAndNoJitter) {
+  TdcConfig c;
+  const TdcKernel k(c);
+  const StreamKey key{1, 2, 3, 4};
+  const TdcSample none = k.convert(kNever, key);
+  EXPECT_EQ(none.kind, Kind::no_stop);
+  EXPECT_EQ(none.code, -1);
+  const TdcSample s = k.convert(1000e-12, key);  // 4 LSB of 250 ps
+  EXPECT_EQ(s.kind, Kind::code);
+  EXPECT_EQ(s.code, 4);
+  EXPECT_EQ(s.trigger_s, 1000e-12);
+  EXPECT_EQ(s.measured_s, 1000e-12);
+  EXPECT_EQ(k.convert(c.range_s(), key).kind, Kind::overflow);
+  EXPECT_EQ(k.convert(c.range_s(), key).code, -1);
+  EXPECT_EQ(k.convert(-1e-15, key).kind, Kind::underflow);
+  EXPECT_EQ(k.convert(0.0, key).code, 0);
+}
+
+TEST(Tdc, JitterIsGaussianWithSigma) {
+  TdcConfig c;
+  c.jitter_sigma_s = 100e-12;
+  const TdcKernel k(c);
+  const double stop = c.range_s() / 2;
+  const int n = 200000;
+  double sum = 0, sum2 = 0;
+  for (int i = 0; i < n; ++i) {
+    const StreamKey key{11, 0, 0, static_cast<std::uint64_t>(i)};
+    const TdcSample s = k.convert(stop, key);
+    ASSERT_EQ(s.kind, Kind::code);
+    ASSERT_EQ(s.trigger_s, stop);
+    ASSERT_EQ(s.code, k.quantise(s.measured_s / c.lsb_s));
+    const double x = s.measured_s - stop;
+    sum += x;
+    sum2 += x * x;
+  }
+  const double mean = sum / n;
+  const double sd = std::sqrt((sum2 - n * mean * mean) / (n - 1));
+  const double sigma = c.jitter_sigma_s;
+  // se of the mean sigma / sqrt(n); of the sample sd of a normal, sigma / sqrt(2 (n - 1)).
+  const double se_mean = sigma / std::sqrt(n), se_sd = sigma / std::sqrt(2.0 * (n - 1));
+  std::printf("jitter: mean %+.4f ps +- %.4f ps, sd %.4f ps +- %.4f ps (sigma %.1f ps)\n", mean * 1e12,
+              se_mean * 1e12, sd * 1e12, se_sd * 1e12, sigma * 1e12);
+  EXPECT_NEAR(mean, 0.0, 3 * se_mean);
+  EXPECT_NEAR(sd, sigma, 3 * se_sd);
+  // The same key gives the same draw; another shot another.
+  const StreamKey key{11, 0, 0, 5};
+  EXPECT_EQ(k.convert(stop, key).measured_s, k.convert(stop, key).measured_s);
+  EXPECT_NE(k.convert(stop, key).measured_s, k.convert(stop, StreamKey{11, 0, 0, 6}).measured_s);
+}
+
+// Stops one sigma inside either end of the range: under- and overflows appear
+// with probability Phi(-1) each, within 3 binomial standard errors.
+TEST(Tdc, JitterUnderflowAndOverflow) {
+  TdcConfig c;
+  c.jitter_sigma_s = 100e-12;
+  const TdcKernel k(c);
+  const double sigma = c.jitter_sigma_s;
+  const int n = 100000;
+  const double p = boost::math::cdf(boost::math::normal(), -1.0);
+  const double se = std::sqrt(n * p * (1 - p));
+  for (bool low : {true, false}) {
+    const double stop = low ? sigma : c.range_s() - sigma;
+    int under = 0, over = 0, codes = 0;
+    for (int i = 0; i < n; ++i) {
+      const StreamKey key{12, 0, 0, static_cast<std::uint64_t>(i)};
+      const TdcSample s = k.convert(stop, key);
+      switch (s.kind) {
+        case Kind::underflow:
+          ++under;
+          EXPECT_LT(s.measured_s, 0.0);
+          EXPECT_EQ(s.code, -1);
+          break;
+        case Kind::overflow:
+          ++over;
+          EXPECT_GE(s.measured_s, c.range_s());
+          EXPECT_EQ(s.code, -1);
+          break;
+        case Kind::code:
+          ++codes;
+          EXPECT_GE(s.code, 0);
+          EXPECT_LT(s.code, c.codes());
+          break;
+        case Kind::no_stop:
+          ADD_FAILURE() << "no_stop with a finite stop";
+      }
+    }
+    const int tail = low ? under : over;
+    std::printf("%s: %d of %d (expected %.1f +- %.1f)\n", low ? "underflow" : "overflow", tail, n, n * p, se);
+    EXPECT_EQ(low ? over : under, 0);  // 2.5e3 sigma away from the other end
+    EXPECT_NEAR(tail, n * p, 3 * se);
+    EXPECT_EQ(under + over + codes, n);
+  }
+}
+
+}  // namespace
