@@ -37,6 +37,7 @@ struct PixelConfigs {
     source.background_rate_hz = b.background_detection_rate_hz / spads;
     source.echo.detections_per_pulse = b.signal_detections_per_pulse / spads;
     source.echo.delay_s = b.tof_s;
+    source.echo.per_bin_s = s.emitter.sampling_bin_s;
     const double echo_in_window = envelope.cdf(window_s - b.tof_s) - envelope.cdf(-b.tof_s);
     mean_impinging =
         b.background_photon_rate_hz * window_s + b.signal_photons_per_pulse * echo_in_window;
@@ -45,6 +46,7 @@ struct PixelConfigs {
     spad.quenching = s.pixel.quenching;
     spad.dcr_hz = s.pixel.dcr_hz;
     spad.stationary_rate_hz = b.spad_event_rate_hz();
+    spad.start_state = static_cast<StartState>(s.pixel.start_state);
 
     or_tree.pulse_width_s = s.or_tree.pulse_width_s;
     or_tree.min_pulse_s = s.or_tree.min_pulse_s;

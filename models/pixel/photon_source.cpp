@@ -35,9 +35,35 @@ double PoissonStream::next_after(double x, double limit) {
   return kNever;
 }
 
+EchoStream::EchoStream(const phys::Envelope& envelope, EchoConfig config)
+    : env_(&envelope), cfg_(config) {
+  if (cfg_.per_bin_s > 0) {  // bins over all but 1e-9 of the envelope at each end
+    first_bin_s_ = env_->quantile(1e-9);
+    bins_ = static_cast<std::int64_t>(std::ceil((env_->quantile(1 - 1e-9) - first_bin_s_) / cfg_.per_bin_s));
+  }
+}
+
+double EchoStream::next_after_per_bin(double t, double limit) const {
+  const double n = cfg_.detections_per_pulse, w = cfg_.per_bin_s;
+  std::int64_t i = std::max<std::int64_t>(
+      0, static_cast<std::int64_t>(std::floor((t - cfg_.delay_s - first_bin_s_) / w)));
+  for (; i < bins_; ++i) {
+    const double start = first_bin_s_ + static_cast<double>(i) * w;
+    if (cfg_.delay_s + start >= limit) return kNever;
+    const double rate = n * (env_->cdf(start + w) - env_->cdf(start)) / w;
+    if (!(rate > 0)) continue;
+    rng::Rng rng(rng::hash_words({key_, static_cast<std::uint64_t>(i)}));
+    const double dt = rng.exponential() / rate;
+    const double arrival = cfg_.delay_s + start + dt;
+    if (dt < w && arrival > t) return arrival < limit ? arrival : kNever;
+  }
+  return kNever;
+}
+
 double EchoStream::next_after(double t, double limit) {
   const double n = cfg_.detections_per_pulse;
   if (!(n > 0)) return kNever;
+  if (cfg_.per_bin_s > 0) return next_after_per_bin(t, limit);
   double u = n * env_->cdf(t - cfg_.delay_s);
   for (;;) {
     u = unit_.next_after(u, n);

@@ -44,20 +44,32 @@ class PoissonStream {
 struct EchoConfig {
   double detections_per_pulse = 0;  // mean avalanche-capable echo photons at this SPAD
   double delay_s = 0;               // time of flight
+  // 0: exact sampling. > 0: the seed's per-bin method (Section 3.2), for
+  // measuring its error: the envelope cut into bins of this width, one
+  // exponential draw per bin, kept if it falls inside the bin (so at most one
+  // photon per bin).
+  double per_bin_s = 0;
 };
 
 // The echo: a unit-rate Poisson process in "cumulative intensity" u in
 // [0, detections_per_pulse), mapped to time through the envelope's quantile.
 class EchoStream {
  public:
-  EchoStream(const phys::Envelope& envelope, EchoConfig config) : env_(&envelope), cfg_(config) {}
-  void reset(std::uint64_t key) { unit_.reset(1.0, key); }
+  EchoStream(const phys::Envelope& envelope, EchoConfig config);
+  void reset(std::uint64_t key) {
+    key_ = key;
+    unit_.reset(1.0, key);
+  }
   double next_after(double t, double limit);
 
  private:
+  double next_after_per_bin(double t, double limit) const;
   const phys::Envelope* env_;
   EchoConfig cfg_;
   PoissonStream unit_;
+  std::uint64_t key_ = 0;
+  double first_bin_s_ = 0;  // per-bin method: start of bin 0 (envelope time)
+  std::int64_t bins_ = 0;
 };
 
 struct PhotonSourceConfig {

@@ -23,7 +23,18 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   rng::Rng rng(k.hash());
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
-  if (!(lambda > 0) || !(tau > 0)) return;
+  forced_ = kNever;
+  if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
+  if (cfg_.start_state == StartState::offset_trick) {
+    // Seed Section 4.2: the train's first arrival T0 ~ Exp(lambda) is shifted by
+    // an offset ~ U(-T0, tau), so the first detection is uniform on (0, T0 + tau);
+    // nothing fires before it.
+    const double t0 = rng.exponential() / lambda;
+    forced_ = on_grid((t0 + tau) * (1.0 - rng.uniform()));
+    dead_until_ = forced_;
+    return;
+  }
+  if (!(tau > 0)) return;
   if (cfg_.quenching == scene::Quenching::active) {
     // Renewal intervals tau + Exp(lambda): a random instant falls in a dead time
     // with probability lambda tau / (1 + lambda tau), uniformly within it.
@@ -38,7 +49,8 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
 }
 
 double SpadKernel::next_dark_after(double t, double limit) {
-  return next_on_grid(t, limit, [&](double x) { return dark_.next_after(x, limit); });
+  const double dark = next_on_grid(t, limit, [&](double x) { return dark_.next_after(x, limit); });
+  return forced_ > t && forced_ < limit && forced_ < dark ? forced_ : dark;
 }
 
 bool SpadKernel::push(double t) {

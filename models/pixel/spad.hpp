@@ -11,6 +11,13 @@
 
 namespace dtof::pixel {
 
+// The SPAD's state when the observation window opens.
+enum class StartState {
+  stationary,    // exact: the free-running SPAD's stationary state
+  offset_trick,  // the seed's approximation (Section 4.2), to measure its error
+  synchronous    // recharged at the window start (a gated SPAD)
+};
+
 struct SpadConfig {
   double dead_time_s = 0;
   scene::Quenching quenching = scene::Quenching::active;
@@ -18,6 +25,7 @@ struct SpadConfig {
   // Rate of avalanche-capable events outside the echo (background + dark): sets
   // the free-running state at the window start.
   double stationary_rate_hz = 0;
+  StartState start_state = StartState::stationary;
 };
 
 class SpadKernel {
@@ -38,7 +46,8 @@ class SpadKernel {
   // reach an active-quenched SPAD while it is dead are skipped, not generated.
   void run_window(PhotonStream& photons, double window_s, std::vector<double>& out);
 
-  // The next dark count after t (for pin-level stimulus and traces).
+  // The next dark count after t (for pin-level stimulus and traces). The offset
+  // trick's first detection is delivered as one too.
   double next_dark_after(double t, double limit);
 
   // Until when the SPAD is dead (<= 0 means alive at the window start).
@@ -48,6 +57,7 @@ class SpadKernel {
   SpadConfig cfg_;
   PoissonStream dark_;
   double dead_until_ = 0;
+  double forced_ = kNever;  // offset trick: the first detection, placed by hand
 };
 
 // Stationary (forward-recurrence) distribution of the first detection after an

@@ -81,6 +81,8 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.emitter.spot = static_cast<SpotShape>(v.i); }},
       {"emitter.repetition_period", Qty, D::time, "(0 s, )", "10 us",
        [](Scene& s, V v) { s.emitter.repetition_period_s = v.x; }},
+      {"emitter.sampling_bin", Qty, D::time, "[0 s, 1 ns]", "0 s",
+       [](Scene& s, V v) { s.emitter.sampling_bin_s = v.x; }},
       {"optics.focal_length", Qty, D::length, "(0 m, )", "6 mm",
        [](Scene& s, V v) { s.optics.focal_length_m = v.x; }},
       {"optics.aperture_diameter", Qty, D::length, "(0 m, )", "5 mm",
@@ -131,6 +133,8 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.pixel.dead_time_s = v.x; }},
       {"pixel.quenching", Choice, N, "active|passive", "active",
        [](Scene& s, V v) { s.pixel.quenching = static_cast<Quenching>(v.i); }},
+      {"pixel.start_state", Choice, N, "stationary|offset_trick|synchronous", "stationary",
+       [](Scene& s, V v) { s.pixel.start_state = static_cast<StartState>(v.i); }},
       {"tdc.lsb", Qty, D::time, "[1 fs, 1 us]", "250 ps", [](Scene& s, V v) { s.tdc.lsb_s = v.x; }},
       {"tdc.bits", Int, N, "[1, 24]", "8",
        [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
@@ -746,6 +750,16 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   for (double dnl : scene.tdc.dnl_lsb)
     if (!(dnl > -1))
       fail({scene.tdc.dnl_file}, "tdc.dnl_file", fmt::format("a DNL must be > -1 LSB, got {}", dnl));
+  if (scene.pixel.start_state == StartState::offset_trick &&
+      scene.pixel.quenching != Quenching::active)
+    fail(entries.at("pixel.start_state").origin, "pixel.start_state",
+         "the offset trick (seed Section 4.2) is defined for active quenching only");
+  for (std::size_t k = 1; k < scene.tdc.inl_lsb.size(); ++k)
+    if (!(k + scene.tdc.inl_lsb[k] > k - 1 + scene.tdc.inl_lsb[k - 1]))
+      fail({scene.tdc.inl_file}, "tdc.inl_file",
+           fmt::format("code {} would start before code {}: INL may drop by less than 1 LSB "
+                       "from one code to the next",
+                       k, k - 1));
   // N coincident photons need N SPADs.
   if (scene.coincidence.photons > scene.pixel.spads) {
     const Entry& n = entries.at("coincidence.photons");

@@ -12,6 +12,7 @@ namespace dtof::scene {
 
 enum class SpotShape { circular, square };
 enum class Quenching { active, passive };
+enum class StartState { stationary, offset_trick, synchronous };
 enum class PulseShape { gaussian, rectangular, file };
 enum class BackgroundKind { none, irradiance, rate, solar };
 enum class SolarColumn { extraterrestrial, global, direct };
@@ -32,6 +33,7 @@ struct Emitter {
   double divergence_rad = 1.7 * 3.14159265358979323846 / 180.0;  // full angle
   SpotShape spot = SpotShape::circular;
   double repetition_period_s = 10e-6;
+  double sampling_bin_s = 0;  // 0: exact echo sampling; > 0: the seed's per-bin method
 };
 
 struct Optics {
@@ -64,6 +66,7 @@ struct Pixel {
   double dcr_hz = 6.8e3;  // per SPAD
   double dead_time_s = 15e-9;
   Quenching quenching = Quenching::active;
+  StartState start_state = StartState::stationary;
 };
 
 struct OrTree {
