@@ -302,6 +302,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     if (shot_log) shot_log->commit();
   }
 
+  if (shot_pixel)
+    for (const auto& m : shot_pixel->spad) r.spad_events_examined += m.events_examined();
   const HistogrammerModule& h = histogrammer;
   r.detected_fraction = {h.stopped.mean(), h.stopped.stderr_mean()};
   r.photon_rate_hz = rate_of(h.photons, r.window_s);

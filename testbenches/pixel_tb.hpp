@@ -38,6 +38,7 @@ struct RunResult {
   // Pixel totals over the observation window, stage by stage.
   Estimate photon_rate_hz, spad_detection_rate_hz, or_tree_pulse_rate_hz, or_tree_lost_rate_hz,
       trigger_rate_hz;
+  std::uint64_t spad_events_examined = 0;  // shot level: the SPAD kernels' work
   std::uint64_t spad_detections = 0, or_tree_pulses = 0, or_tree_merged = 0,
                 or_tree_suppressed = 0, triggers = 0;
   std::uint64_t tdc_codes = 0, tdc_overflows = 0, tdc_underflows = 0, no_stop = 0;

@@ -1,6 +1,7 @@
 #include "report.hpp"
 
 #include <fmt/format.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -19,6 +20,13 @@ std::string pm(const Estimate& e, const char* unit) {
 }
 
 }  // namespace
+
+// Peak resident memory of this process so far (Linux reports KiB).
+double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;
+}
 
 nlohmann::json fraction(const readout::Fraction& f) {
   return {{"value", f.value}, {"stderr", f.stderr}, {"interval_68", {f.low, f.high}},
@@ -59,6 +67,7 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
   j["shots"] = r.shots;
   j["events"] = r.events;
   j["runtime_s"] = r.runtime_s;
+  j["peak_rss_mb"] = peak_rss_mb();
   j["observation_window_s"] = r.window_s;
   j["detected_fraction"] = estimate(r.detected_fraction);
   j["or_tree_latency_s"] = r.or_tree_latency_s;
@@ -67,7 +76,8 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
                    {"or_tree_pulses", estimate(r.or_tree_pulse_rate_hz)},
                    {"or_tree_lost", estimate(r.or_tree_lost_rate_hz)},
                    {"triggers", estimate(r.trigger_rate_hz)}};
-  j["counts"] = {{"spad_detections", r.spad_detections},
+  j["counts"] = {{"spad_events_examined", r.spad_events_examined},
+                 {"spad_detections", r.spad_detections},
                  {"or_tree_pulses", r.or_tree_pulses},
                  {"or_tree_merged", r.or_tree_merged},
                  {"or_tree_suppressed", r.or_tree_suppressed},
@@ -86,8 +96,12 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
 }
 
 std::string histogram_csv(const RunResult& r) {
+  // Every code up to 2^16 codes; beyond, only the codes that were hit, so a
+  // 24-bit TDC does not write 16 million rows of zeros.
+  const bool dense = r.histogram.size() <= (std::size_t{1} << 16);
   std::string out = "code,count\n";
-  for (std::size_t i = 0; i < r.histogram.size(); ++i) out += fmt::format("{},{}\n", i, r.histogram[i]);
+  for (std::size_t i = 0; i < r.histogram.size(); ++i)
+    if (dense || r.histogram[i]) out += fmt::format("{},{}\n", i, r.histogram[i]);
   return out;
 }
 

@@ -36,7 +36,10 @@ Budget compute_budget(const scene::Scene& s) {
   b.photon_energy_j = photon_energy_j(s.emitter.wavelength_m);
   b.tof_s = 2.0 * s.target.distance_m / kSpeedOfLight;
   b.f_number = s.optics.focal_length_m / s.optics.aperture_diameter_m;
-  b.signal_energy_per_pulse_j = signal_transfer(s) * s.emitter.pulse_energy_j;
+  // Eq. 9 with the pulse energy in place of the power, or a given attenuation.
+  b.signal_energy_per_pulse_j = s.target.attenuation > 0
+                                    ? s.emitter.pulse_energy_j / s.target.attenuation
+                                    : signal_transfer(s) * s.emitter.pulse_energy_j;
   b.signal_photons_per_pulse = b.signal_energy_per_pulse_j / b.photon_energy_j;
   b.signal_detections_per_pulse = b.signal_photons_per_pulse * s.pixel.pdp;
   b.dark_count_rate_hz = s.pixel.dcr_hz * s.pixel.spads;

@@ -141,6 +141,7 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
   out_port<SpadPulses> out{"out"};
   SpadModule(sc_core::sc_module_name name, SpadConfig config, double window_s);
   void put(const SpadPhotons& in) override;
+  std::uint64_t events_examined() const { return kernel_.events_examined(); }
 
  private:
   SpadKernel kernel_;

@@ -69,14 +69,30 @@ void SpadKernel::run_window(PhotonStream& photons, double window_s, std::vector<
   if (cfg_.quenching == scene::Quenching::active) {
     // Nothing that arrives while dead matters: jump straight to the recharge.
     for (double t = next_event(recharge()); t != kNever; t = next_event(recharge())) {
+      ++events_examined_;
       out.push_back(t);
       dead_until_ = t + cfg_.dead_time_s;
     }
   } else {
-    // Every event while dead extends the dead time.
-    for (double t = next_event(0.0); t != kNever; t = next_event(t))
+    // Every event while dead extends the dead time. A paralysed SPAD would cost
+    // one step per photon; stop once it can no longer recover in the window.
+    for (double t = next_event(0.0); t != kNever; t = next_event(t)) {
+      ++events_examined_;
       if (push(t)) out.push_back(t);
+      else if (cannot_recover(t, window_s)) break;
+    }
   }
+}
+
+bool SpadKernel::cannot_recover(double t, double window_s) const {
+  // Recovery needs a photon-free gap of tau. Among the ~lambda (W - t) gaps left,
+  // each is that long with probability exp(-lambda tau) (lambda: the rate outside
+  // the echo, a lower bound of the real rate), so recovery has probability at
+  // most (lambda (W - t) + 1) exp(-lambda tau). Below 1e-30 it cannot change any
+  // result of a run of up to 1e12 shots x 4096 SPADs.
+  const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
+  const double log_p = std::log1p(lambda * (window_s - t)) - lambda * tau;
+  return log_p < std::log(1e-30);
 }
 
 double dead_time_output_rate(scene::Quenching q, double lambda, double tau) {

@@ -52,12 +52,17 @@ class SpadKernel {
 
   // Until when the SPAD is dead (<= 0 means alive at the window start).
   double dead_until() const { return dead_until_; }
+  // Photons and dark counts the shot-level kernel looked at, over its lifetime:
+  // the work it did (skipped photons cost none).
+  std::uint64_t events_examined() const { return events_examined_; }
 
  private:
   SpadConfig cfg_;
   PoissonStream dark_;
   double dead_until_ = 0;
   double forced_ = kNever;  // offset trick: the first detection, placed by hand
+  std::uint64_t events_examined_ = 0;
+  bool cannot_recover(double t, double window_s) const;
 };
 
 // Stationary (forward-recurrence) distribution of the first detection after an

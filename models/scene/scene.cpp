@@ -98,6 +98,8 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.target.distance_m = v.x; }},
       {"target.reflectivity", Qty, N, "[0, 1]", "75 %",
        [](Scene& s, V v) { s.target.reflectivity = v.x; }},
+      {"target.attenuation", Qty, N, "[1, 1e30]", nullptr,
+       [](Scene& s, V v) { s.target.attenuation = v.x; }},
       {"background.irradiance", Qty, D::irradiance, "[0 W/m^2, )", nullptr,
        [](Scene& s, V v) {
          s.background.kind = BackgroundKind::irradiance;

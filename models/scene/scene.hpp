@@ -47,6 +47,8 @@ struct Optics {
 struct Target {
   double distance_m = 1.9;
   double reflectivity = 0.75;
+  // > 0: emitted / returned photons (seed Fig. 5), replacing Eq. 9 for the echo.
+  double attenuation = 0;
 };
 
 struct Background {
