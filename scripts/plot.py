@@ -91,9 +91,12 @@ class Run:
         self.lsb = quantity(self.scene, "tdc.lsb")
         if not self.lsb > 0:
             raise InputError(f"{d}/summary.json: tdc.lsb must be > 0")
+        # The envelope's standard deviation (a pulse from a file: not known here).
+        shape = self.scene.get("emitter.pulse.shape", "gaussian")
+        fwhm = quantity(self.scene, "emitter.pulse.fwhm")
         sigma_laser = 0.0
-        if self.scene.get("emitter.pulse.shape", "gaussian") == "gaussian":
-            sigma_laser = quantity(self.scene, "emitter.pulse.fwhm") * FWHM_TO_SIGMA
+        if not self.scene.get("emitter.pulse.file"):
+            sigma_laser = fwhm * FWHM_TO_SIGMA if shape == "gaussian" else fwhm / math.sqrt(12)
         sigma_jitter = quantity(self.scene, "tdc.jitter_fwhm") * FWHM_TO_SIGMA
         # Expected echo width in the histogram (as the estimators' echo_sigma_s).
         self.sigma_e = math.sqrt(sigma_laser**2 + sigma_jitter**2 + self.lsb**2 / 12)
@@ -199,7 +202,8 @@ def plot_histogram(run, plt, np):
             ax.set_xlim(edges_ns[0], edges_ns[-1])
             if (counts > 0).any():
                 ax.set_yscale("log")
-                ax.set_ylim(0.5, counts.max() * 2)
+                floor = 0.5 if bg_y is None or not bg_y.min() > 0 else min(0.5, bg_y.min() / 2)
+                ax.set_ylim(floor, counts.max() * 2)
             ax.set_title(f"TDC histogram, {run.summary.get('shots', '?')} shots "
                          f"({run.summary.get('measurements', '?')} measurements): whole window, log scale")
             ax.legend(fontsize=8, loc="upper right")
@@ -258,15 +262,18 @@ def plot_measurements(run, plt, np):
         nb = max(1, math.ceil((hi - start) / w))
         edges = start + w * np.arange(nb + 1)
         if dist:
-            ax.hist(dist, bins=edges, color=colors[name], alpha=0.75, label=f"{len(dist)} measurements")
+            ax.hist(dist, bins=edges, color=colors[name], alpha=0.8, zorder=3,
+                    label=f"{len(dist)} measurements")
         ax.axvspan(truth - 3 * req, truth + 3 * req, color="tab:green", alpha=0.18,
                    label=f"truth +- 3 $\\sigma_{{req}}$ ($\\sigma_{{req}}$ = {req * 100:.3g} cm)")
         ax.axvline(truth, color="black", linewidth=1.6, label=f"truth {truth:.4g} m")
         bw = blind_window(dist, run.blind_w, req)
         if bw:
             c, half = bw
-            ax.axvspan(c - half, c + half, facecolor="none", edgecolor="tab:orange", hatch="//",
-                       linewidth=1.2, label=f"blind window {c:.4g} +- {half * 100:.3g} cm")
+            ax.axvspan(c - half, c + half, facecolor="tab:orange", alpha=0.12, zorder=0)
+            ax.axvline(c - half, color="tab:orange", linestyle="--", linewidth=1.2,
+                       label=f"blind window {c:.4g} m +- {half * 100:.3g} cm")
+            ax.axvline(c + half, color="tab:orange", linestyle="--", linewidth=1.2)
         p = a.get("precision_m", {})
         acc = a.get("accuracy_m", {})
         text = (f"precision {p.get('value', float('nan')) * 100:.3g} +- {p.get('stderr', float('nan')) * 100:.2g} cm\n"
@@ -297,6 +304,17 @@ def plot_convergence(run, plt, np):
     for r in rows:
         series.setdefault(r[2], []).append((float(r[0]), float(r[1]), float(r[3]), float(r[4])))
     colors = estimator_colors(list(series))
+    # convergence.csv does not name its figure: it is the one whose final value
+    # in summary.json equals the last row (the final assessment).
+    figure = "figure"
+    for cand in ("precision_m", "distance_m", "accuracy_m", "correct_fraction",
+                 "correct_fraction_blind", "detected_fraction"):
+        if series and all(isinstance(run.readout.get(n, {}).get(cand), dict)
+                          and math.isclose(run.readout[n][cand]["value"], pts[-1][2],
+                                           rel_tol=1e-12, abs_tol=1e-15)
+                          for n, pts in series.items()):
+            figure = cand
+            break
     fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
     for name, pts in series.items():
         a = np.array(pts)
@@ -318,12 +336,12 @@ def plot_convergence(run, plt, np):
     for col, xl in enumerate(("shots", "run time [s]")):
         axes[0][col].set_xscale("log")
         axes[0][col].set_xlabel(xl)
-        axes[0][col].set_ylabel("figure value +- stderr")
+        axes[0][col].set_ylabel(f"{figure} +- stderr")
         axes[0][col].legend(fontsize=8)
         axes[1][col].set_xscale("log")
         axes[1][col].set_yscale("log")
         axes[1][col].set_xlabel(xl)
-        axes[1][col].set_ylabel("relative standard error")
+        axes[1][col].set_ylabel(f"relative standard error of {figure}")
         axes[1][col].legend(fontsize=8, title="dotted: 1/sqrt scaling", title_fontsize=8)
         axes[1][col].grid(True, which="both", alpha=0.3)
     axes[0][0].set_title("convergence against shots")

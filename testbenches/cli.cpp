@@ -3,9 +3,15 @@
 #include <fmt/format.h>
 
 #include <signal.h>
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <cerrno>
 #include <csignal>
 #include <cmath>
+#include <cstring>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -18,6 +24,8 @@
 #include "gtkw.hpp"
 #include "report.hpp"
 
+extern char** environ;
+
 namespace dtof::tb {
 
 namespace {
@@ -27,10 +35,14 @@ constexpr const char* kUsage =
     "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--level shot|pin]\n"
     "                   [--vcd FILE] [--vcd-shots N] [--shot-log FILE]\n"
     "                   [--target-rel-error X [--figure NAME]]\n"
+    "       dtofsim plot DIR\n"
+    "       dtofsim keys        every scene key: what it takes, its default\n"
     "       dtofsim --help | --version\n"
     "\n"
     "  budget   optical power budget of one pixel (seed Eq. 1-10)\n"
     "  run      Monte Carlo of the pixel; writes DIR/summary.json and DIR/histogram.csv\n"
+    "  plot     render DIR/histogram.png, DIR/measurements.png (and convergence.png)\n"
+    "           from a run's outputs (python3 + matplotlib: Debian python3-matplotlib)\n"
     "  --set    override a scene key, e.g. --set target.distance=\"1.0 m\"\n"
     "  --out    output directory (default: out)\n"
     "  --level  shot (default: one transaction per shot, fast) or pin (sc_signal\n"
@@ -167,33 +179,36 @@ struct SignalBlock {
   ~SignalBlock() { sigprocmask(SIG_SETMASK, &old, nullptr); }
 };
 
-// The temporary files a run may leave when it stops early or fails.
+// The temporary files a run may leave when it stops early or fails: every
+// "*.partial" of the output directory (write_file_atomic's, whatever the
+// output), and those of the VCD, its .gtkw and the shot log, wherever they are.
 void remove_partials(const Args& a, const std::string& dir) {
-  std::vector<std::string> paths{dir + "histogram.csv.partial", dir + "summary.json.partial"};
+  std::vector<std::string> paths;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec))
+    if (e.path().extension() == ".partial") paths.push_back(e.path().string());
   if (!a.run.vcd_path.empty()) {
     paths.push_back(a.run.vcd_path + ".partial.vcd");  // SystemC appends ".vcd"
     paths.push_back(std::filesystem::path(a.run.vcd_path).replace_extension(".gtkw").string() +
                     ".partial");
   }
   if (!a.run.shot_log_path.empty()) paths.push_back(a.run.shot_log_path + ".partial");
-  for (const std::string& p : paths) {
-    std::error_code ec;  // best effort: we are already on an error path
-    std::filesystem::remove(p, ec);
-  }
+  for (const std::string& p : paths) std::filesystem::remove(p, ec);  // best effort
 }
 
-int run_outputs(const Args& a);
+int simulate_and_write(const Args& a);
 
+// On any error, no temporary file stays behind.
 int run(const Args& a) {
   try {
-    return run_outputs(a);
+    return simulate_and_write(a);
   } catch (...) {
     remove_partials(a, a.out_dir + "/");
     throw;
   }
 }
 
-int run_outputs(const Args& a) {
+int simulate_and_write(const Args& a) {
   const SignalGuard signals;
   RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
@@ -231,6 +246,71 @@ int run_outputs(const Args& a) {
   return 0;
 }
 
+// `dtofsim plot DIR`: runs scripts/plot.py of the source tree with a python3
+// that has matplotlib. No shell: the arguments go to posix_spawnp as they are.
+// Exit status of the child process (127: could not be started).
+int spawn_wait(const std::vector<std::string>& args, bool quiet) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  if (quiet) {
+    posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+    posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+  }
+  std::vector<std::string> v = args;
+  std::vector<char*> argv;
+  for (std::string& x : v) argv.push_back(x.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  const int rc = posix_spawnp(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) return 127;
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0)
+    if (errno != EINTR) throw std::runtime_error(fmt::format("waitpid: {}", std::strerror(errno)));
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+int plot(int argc, char** argv) {
+  if (argc != 3 || argv[2][0] == '-')
+    throw UsageError("usage: dtofsim plot DIR (the --out DIR of a run)");
+  const std::string dir = argv[2];
+  std::string missing;
+  for (const char* f : {"summary.json", "histogram.csv", "measurements.csv"})
+    if (!std::filesystem::is_regular_file(std::filesystem::path(dir) / f))
+      missing += std::string(missing.empty() ? "" : ", ") + f;
+  if (!missing.empty()) {
+    std::fprintf(stderr, "dtofsim: error: %s lacks %s; write them with `dtofsim run SCENE --out %s`\n",
+                 dir.c_str(), missing.c_str(), dir.c_str());
+    return 2;
+  }
+  const std::string script = DTOFSIM_SOURCE_DIR "/scripts/plot.py";
+  if (!std::filesystem::is_regular_file(script))
+    throw std::runtime_error("the plot script " + script + " is missing");
+  // The first python3 that imports matplotlib: $DTOFSIM_PYTHON if set, else the
+  // one on PATH, else Debian's (a PATH python3 of its own, e.g. pyenv, does
+  // not see python3-matplotlib).
+  std::vector<std::string> candidates;
+  if (const char* p = std::getenv("DTOFSIM_PYTHON"); p && *p)
+    candidates.push_back(p);
+  else
+    candidates = {"python3", "/usr/bin/python3"};
+  bool any_python = false;
+  for (const std::string& py : candidates) {
+    const int rc = spawn_wait({py, "-c", "import matplotlib, numpy"}, true);
+    if (rc == 127) continue;
+    any_python = true;
+    if (rc == 0) return spawn_wait({py, script, dir}, false);
+  }
+  if (!any_python)
+    std::fprintf(stderr, "dtofsim: error: plot needs python3 (tried %s); install the Debian package "
+                         "python3-matplotlib (apt-get install python3-matplotlib)\n",
+                 candidates.size() == 1 ? candidates[0].c_str() : "python3, /usr/bin/python3");
+  else
+    std::fprintf(stderr, "dtofsim: error: plot needs matplotlib, which python3 cannot import; install "
+                         "the Debian package python3-matplotlib (apt-get install python3-matplotlib)\n");
+  return 2;
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -239,10 +319,17 @@ int run_cli(int argc, char** argv) {
       std::fputs(kUsage, stdout);
       return 0;
     }
+    if (argc == 2 && std::string(argv[1]) == "keys") {
+      for (const auto& k : scene::describe_schema())
+        std::fputs(fmt::format("{:<28} {}; default {}\n", k.name, k.takes, k.default_value).c_str(),
+                   stdout);
+      return 0;
+    }
     if (argc >= 2 && std::string(argv[1]) == "--version") {
       std::fputs("dtofsim " DTOFSIM_VERSION "\n", stdout);
       return 0;
     }
+    if (argc >= 2 && std::string(argv[1]) == "plot") return plot(argc, argv);
     const Args a = parse_args(argc, argv);
     return a.command == "budget" ? budget(a) : run(a);
   } catch (const UsageError& e) {

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iterator>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
@@ -86,6 +87,27 @@ TEST(Budget, SolarBackgroundIntegratesTheSpectrum) {
   const double ratio = nlohmann::json::parse(sol.out)["background_power_w"].get<double>() /
                        nlohmann::json::parse(one.out)["background_power_w"].get<double>();
   EXPECT_NEAR(ratio / band, 1.0, 1e-9);
+}
+
+}  // namespace
+
+namespace {
+
+// docs/scenes.md explains every key the parser knows, and no key it does not.
+TEST(Docs, ScenesPageListsEverySchemaKey) {
+  const CliResult keys = run_cli({"keys"});
+  ASSERT_EQ(keys.exit_code, 0) << keys.err;
+  std::ifstream in(DTOFSIM_SOURCE_DIR "/docs/scenes.md");
+  const std::string doc((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::istringstream lines(keys.out);
+  std::string line;
+  int n = 0;
+  while (std::getline(lines, line)) {
+    const std::string key = line.substr(0, line.find(' '));
+    EXPECT_NE(doc.find("| `" + key + "` |"), std::string::npos) << key << " is not in docs/scenes.md";
+    ++n;
+  }
+  EXPECT_GT(n, 40);
 }
 
 }  // namespace

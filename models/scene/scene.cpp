@@ -631,6 +631,28 @@ Override parse_override(const std::string& arg) {
   return o;
 }
 
+std::vector<KeyDescription> describe_schema() {
+  std::vector<KeyDescription> out;
+  for (const Key& k : schema()) {
+    std::string takes;
+    switch (k.kind) {
+      case Kind::quantity:
+        takes = k.dim == D::dimensionless ? std::string("number ") + k.spec
+                                          : fmt::format("{} {}", phys::dimension_name(k.dim), k.spec);
+        break;
+      case Kind::quantity_list: takes = fmt::format("array of {} {}", phys::dimension_name(k.dim), k.spec); break;
+      case Kind::integer: takes = std::string("integer ") + k.spec; break;
+      case Kind::boolean: takes = "true | false"; break;
+      case Kind::choice: takes = fmt::format("{}", fmt::join(choices(k.spec), " | ")); break;
+      case Kind::path: takes = "file path"; break;
+    }
+    if (k.group) takes += fmt::format(" ({})", k.group);
+    if (k.needs) takes += fmt::format(" (only with {})", k.needs);
+    out.push_back({k.name, takes, k.def ? k.def : "(none)"});
+  }
+  return out;
+}
+
 std::vector<std::string> schema_keys() {
   std::vector<std::string> out;
   for (const Key& k : schema()) out.push_back(k.name);

@@ -160,4 +160,10 @@ Scene load_scene_text(const std::string& text, const std::string& name,
 // The dotted keys of the schema in schema order (the keys of Scene::resolved).
 std::vector<std::string> schema_keys();
 
+// One line per key: name, what it takes (unit, range or choices), default.
+struct KeyDescription {
+  std::string name, takes, default_value;
+};
+std::vector<KeyDescription> describe_schema();
+
 }  // namespace dtof::scene
