@@ -40,3 +40,7 @@ dtof_test(test_signals test_signals.cpp)  # interrupted `dtofsim run`
 target_link_libraries(test_signals PRIVATE dtof_cli_test)
 dtof_test(test_scene_text test_scene_text.cpp)  # load_scene_text, hostile scene input
 target_link_libraries(test_scene_text PRIVATE dtof_cli_test)
+dtof_test(test_readout_run test_readout_run.cpp)  # issue 4 acceptance: readout of whole runs, plot
+target_link_libraries(test_readout_run PRIVATE dtof_cli_test)
+dtof_test(test_stress stress/test_stress.cpp)  # extreme scenes against analytic limits (docs/stress.md)
+target_link_libraries(test_stress PRIVATE dtof_cli_test)

@@ -111,3 +111,17 @@ TEST(Docs, ScenesPageListsEverySchemaKey) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(Budget, SpectrumThatIsNotAFileIsRefused) {
+  const std::string scene =
+      write_temp_file("zero.toml", "[background]\nsolar = \"global\"\nspectrum = \"/dev/zero\"\n");
+  const CliResult r = run_cli({"budget", scene});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("/dev/zero: background.spectrum: not a regular file of at most 64 MiB"),
+            std::string::npos)
+      << r.err;
+}
+
+}  // namespace

@@ -106,6 +106,16 @@ void check_interrupt(int sig, int expected_code, const std::string& tag) {
   FAIL() << "every signal arrived before dtofsim installed its handler";
 }
 
+// A run that fails removes the temporary files an earlier, killed run left.
+TEST(Signals, FailedRunRemovesStalePartials) {
+  const std::string stale = write_temp_file("failed/histogram.csv.partial", "code,count\n");
+  const CliResult r = run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml",
+                               "--set", "acquisition.shots=1000000000000", "--set",
+                               "acquisition.measurements=1", "--out", temp_dir() + "/failed"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;  // beyond SystemC's time range
+  EXPECT_FALSE(fs::exists(stale));
+}
+
 TEST(Signals, SigintStopsTheRunAndWritesNothing) { check_interrupt(SIGINT, 130, "int"); }
 TEST(Signals, SigtermStopsTheRunAndWritesNothing) { check_interrupt(SIGTERM, 143, "term"); }
 

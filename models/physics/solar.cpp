@@ -1,6 +1,7 @@
 #include "physics/solar.hpp"
 
 #include <algorithm>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <vector>
@@ -16,6 +17,12 @@ struct Spectrum {
 };
 
 Spectrum read_spectrum(const std::string& file, scene::SolarColumn column) {
+  // A device or a runaway file fails with a message instead of exhausting memory.
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec) ||
+      std::filesystem::file_size(file, ec) > (std::uintmax_t{64} << 20))
+    throw scene::SceneError(file, 0, "background.spectrum",
+                            "not a regular file of at most 64 MiB");
   std::ifstream in(file);
   if (!in) throw scene::SceneError(file, 0, "background.spectrum", "cannot open the spectrum file");
   const int col = 1 + static_cast<int>(column);  // columns: wavelength, AM0, global, direct
