@@ -144,16 +144,16 @@ def plot_histogram(run, plt, np):
     t_true_ns = run.true_t * 1e9
     sig_ns = run.sigma_e * 1e9
 
-    # Background near the echo: a weighted exponential fit to the codes 4 to 12
+    # Background near the echo: a weighted exponential fit to the codes 5 to 15
     # sigma_e either side of the true echo. First-event pile-up makes a constant
     # background decay as exp(-rate t) in a first-event histogram, so a flat mean
     # of the flanks would sit above the level under a decaying echo; without
     # pile-up the fit is flat. Falls back to the mean if fewer than 3 flank
     # codes have counts.
     off = np.abs(centres_s - run.true_t)
-    flank = (off > 4 * run.sigma_e) & (off <= 12 * run.sigma_e)
+    flank = (off > 5 * run.sigma_e) & (off <= 15 * run.sigma_e)
     if not flank.any():
-        flank = off > 4 * run.sigma_e
+        flank = off > 5 * run.sigma_e
     bg_t = bg_y = bg_label = None
     if flank.any():
         idx = np.nonzero(flank)[0]
@@ -165,12 +165,12 @@ def plot_histogram(run, plt, np):
             slope, icept = np.polyfit(x, np.log(counts[fit]), 1, w=np.sqrt(counts[fit]))
             bg_y = np.exp(icept + slope * (bg_t - t_true_ns))
             at = math.exp(icept)
-            bg_label = (f"background: exponential fit to codes 4-12 $\sigma_e$ from the echo "
+            bg_label = (f"background: exponential fit to codes 5-15 $\\sigma_e$ from the echo "
                         f"({at:.4g} at the echo, {slope:+.3g}/ns)")
         else:
             at = counts[flank].mean()
             bg_y = np.full_like(bg_t, at)
-            bg_label = f"background: mean of codes 4-12 $\sigma_e$ from the echo ({at:.4g})"
+            bg_label = f"background: mean of codes 5-15 $\\sigma_e$ from the echo ({at:.4g})"
 
     names = list(run.readout.keys())
     colors = estimator_colors(names)
@@ -206,7 +206,7 @@ def plot_histogram(run, plt, np):
                 ax.set_ylim(floor, counts.max() * 2)
             ax.set_title(f"TDC histogram, {run.summary.get('shots', '?')} shots "
                          f"({run.summary.get('measurements', '?')} measurements): whole window, log scale")
-            ax.legend(fontsize=8, loc="upper right")
+            ax.legend(fontsize=8, loc="best", framealpha=0.9)
         else:
             ax.set_xlim(zoom_lo, zoom_hi)
             sel = (edges_ns[1:] > zoom_lo) & (edges_ns[:-1] < zoom_hi)

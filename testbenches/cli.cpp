@@ -237,6 +237,12 @@ int simulate_and_write(const Args& a) {
   write_file_atomic(dir + "histogram.csv", histogram_csv(r));
   write_file_atomic(dir + "measurements.csv", r.measurements_csv);
   if (a.run.convergence.rel_error > 0) write_file_atomic(dir + "convergence.csv", r.convergence_csv);
+  // Outputs of an earlier run in DIR that this one does not rewrite would
+  // contradict its summary: remove them.
+  std::error_code ignored;
+  if (!(a.run.convergence.rel_error > 0)) std::filesystem::remove(dir + "convergence.csv", ignored);
+  for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
+    std::filesystem::remove(dir + png, ignored);
   write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
   std::fputs(summary_text(s, r).c_str(), stdout);
   std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,

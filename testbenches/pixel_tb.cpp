@@ -260,6 +260,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   cfg.sequencer.should_stop = [&] { return interrupted() || readout.converged(); };
   Sequencer sequencer("sequencer", cfg.sequencer);
   HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes(), s.acquisition.shots);
+  histogrammer.keep_times = readout.needs_times();
   histogrammer.measurement_done = [&](const MeasurementDone& m) {
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -75,6 +76,11 @@ void ReadoutRunner::add(const pixel::MeasurementDone& m, std::uint64_t shots_so_
     all = all && readout::relative_stderr(a, readout_name(target_.figure)) <= target_.rel_error;
   }
   converged_ = all;
+}
+
+bool ReadoutRunner::needs_times() const {
+  return std::find(estimators_.begin(), estimators_.end(), readout::Estimator::mean_timestamp) !=
+         estimators_.end();
 }
 
 std::vector<EstimatorResult> ReadoutRunner::results() const {

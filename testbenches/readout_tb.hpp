@@ -36,6 +36,7 @@ class ReadoutRunner {
                 double lsb_s, double latency_s, ConvergenceTarget target);
   void add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far, double runtime_s);
   bool converged() const { return converged_; }
+  bool needs_times() const;  // the histogram-less estimator is among them
   const ConvergenceTarget& target() const { return target_; }
   std::vector<EstimatorResult> results() const;
   std::string measurements_csv() const;

@@ -44,3 +44,5 @@ dtof_test(test_readout_run test_readout_run.cpp)  # issue 4 acceptance: readout 
 target_link_libraries(test_readout_run PRIVATE dtof_cli_test)
 dtof_test(test_stress stress/test_stress.cpp)  # extreme scenes against analytic limits (docs/stress.md)
 target_link_libraries(test_stress PRIVATE dtof_cli_test)
+dtof_test(test_determinism test_determinism.cpp)
+target_link_libraries(test_determinism PRIVATE dtof_cli_test)

@@ -123,9 +123,9 @@ double mean_inverse_binomial(int shots, double p) {
 // sigma_1 / sqrt(E[K]): with E[K] = 50 the two differ by (1-p)/(2 E[K]), up to
 // 0.9 % at 1.9 m. Using E[1/K] puts the spread of K into the expectation; the
 // remaining randomness is the sample's, which the reported stderr (fourth-moment
-// formula) carries. Neglected: the +-4 sigma_e window cuts 3e-5 of the echo
+// formula) carries. Neglected: the +-4 sigma_e window cuts 2e-5 of the echo
 // (docs/readout.md measured the window effect at 0.997 +- 0.0035), and
-// Sheppard's LSB^2/12 is exact to e^{-2 pi^2 sigma^2/LSB^2} ~ 1e-29 here.
+// Sheppard's LSB^2/12 is exact to e^{-2 pi^2 sigma_1^2/LSB^2} ~ 1e-58 here.
 TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
   struct Case {
     const char* distance;
@@ -134,11 +134,12 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
   const int measurements = 2000;
   for (const Case c : {Case{"0.5 m", 64}, Case{"1.0 m", 160}, Case{"1.9 m", 500}}) {
     SCOPED_TRACE(c.distance);
-    const RunOut r = run(std::string("prec_") + c.distance[0] + c.distance[2],
-                      set({std::string("target.distance=") + c.distance,
-                           "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-                           "readout.estimator=all", "acquisition.shots=" + std::to_string(c.shots),
-                           "acquisition.measurements=" + std::to_string(measurements)}));
+    const RunOut r =
+        run(std::string("prec_") + c.distance[0] + c.distance[2],
+            set({std::string("target.distance=") + c.distance, "background.irradiance=0 W/m^2",
+                 "pixel.dcr=0 Hz", "readout.estimator=all",
+                 "acquisition.shots=" + std::to_string(c.shots),
+                 "acquisition.measurements=" + std::to_string(measurements)}));
     const auto& s = r.summary;
     ASSERT_TRUE(s.contains("readout"));
     const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
@@ -148,15 +149,17 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
     const double v = first_arrival_variance(n);
     const double inv_k = mean_inverse_binomial(c.shots, p);
     const double var_times = sigma_l * sigma_l * v + sigma_j * sigma_j;
-    for (const auto& [name, var1] : {std::pair<std::string, double>{"centroid", var_times + lsb * lsb / 12},
-                                     std::pair<std::string, double>{"mean_timestamp", var_times}}) {
+    for (const auto& [name, var1] :
+         {std::pair<std::string, double>{"centroid", var_times + lsb * lsb / 12},
+          std::pair<std::string, double>{"mean_timestamp", var_times}}) {
       const auto& prec = s["readout"][name]["precision_m"];
       const double expected = kC / 2 * std::sqrt(var1 * inv_k);
       const double got = value(prec), se = stderr_of(prec);
-      std::printf("%s %-14s n = %.4f, E[K] = %.2f, E[1/K] = 1/%.3f, v = %.4f: precision %.4f +- %.4f "
-                  "mm, expected %.4f mm (%+.2f stderr)\n",
-                  c.distance, name.c_str(), n, c.shots * p, 1 / inv_k, v, got * 1e3, se * 1e3,
-                  expected * 1e3, (got - expected) / se);
+      std::printf(
+          "%s %-14s n = %.4f, E[K] = %.2f, E[1/K] = 1/%.3f, v = %.4f: precision %.4f +- %.4f "
+          "mm, expected %.4f mm (%+.2f stderr)\n",
+          c.distance, name.c_str(), n, c.shots * p, 1 / inv_k, v, got * 1e3, se * 1e3,
+          expected * 1e3, (got - expected) / se);
       EXPECT_EQ(s["readout"][name]["detected_fraction"]["count"].get<int>(), measurements);
       ASSERT_GT(se, 0);
       EXPECT_NEAR(got, expected, 3 * se) << name;
@@ -168,16 +171,15 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
 // LSB, so the echo spans several codes and its first-event distortion is
 // resolved) and no TDC jitter (a jitter added after the first event is chosen
 // is not a Poisson first event, and Coates is then approximate, docs/readout.md).
-// About 5 detections per pulse: the first photon comes 1.08 sigma_L early on
+// About 5 detections per pulse: the first photon comes 1.06 sigma_L early on
 // average. Coates (readout.pileup_correction) recovers the echo; it is
 // consistent, not unbiased, with a bias falling with the shots per measurement,
 // hence 5000 of them.
 TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
-  const auto scene = set({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ",
-                          "emitter.pulse.fwhm=1 ns", "tdc.jitter_fwhm=0 s",
-                          "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-                          "readout.estimator=all", "acquisition.shots=5000",
-                          "acquisition.measurements=100"});
+  const auto scene =
+      set({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ", "emitter.pulse.fwhm=1 ns",
+           "tdc.jitter_fwhm=0 s", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
+           "readout.estimator=all", "acquisition.shots=5000", "acquisition.measurements=100"});
   const RunOut raw = run("pileup_raw", scene);
   auto corrected_args = scene;
   corrected_args.insert(corrected_args.end(), {"--set", "readout.pileup_correction=true"});
@@ -185,18 +187,20 @@ TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
   ASSERT_TRUE(raw.summary.contains("readout") && cor.summary.contains("readout"));
   const double n = raw.summary["budget"]["signal_detections_per_pulse"].get<double>();
   const double sigma_l = 1e-9 / kFwhmPerSigma;
-  std::printf("signal detections per pulse n = %.3f: the first photon comes %.3f sigma_L = %.2f mm "
-              "early on average\n",
-              n, -first_arrival(n).mean, -first_arrival(n).mean * sigma_l * kC / 2 * 1e3);
+  std::printf(
+      "signal detections per pulse n = %.3f: the first photon comes %.3f sigma_L = %.2f mm "
+      "early on average\n",
+      n, -first_arrival(n).mean, -first_arrival(n).mean * sigma_l * kC / 2 * 1e3);
   ASSERT_GT(n, 4);
   for (const char* e : {"peak", "centroid", "matched_filter"}) {
     const auto& a = raw.summary["readout"][e];
     const auto& b = cor.summary["readout"][e];
-    std::printf("%-14s uncorrected accuracy %+.2f +- %.2f mm (precision %.2f mm), Coates %+.2f +- "
-                "%.2f mm (precision %.2f mm)\n",
-                e, value(a["accuracy_m"]) * 1e3, stderr_of(a["accuracy_m"]) * 1e3,
-                value(a["precision_m"]) * 1e3, value(b["accuracy_m"]) * 1e3,
-                stderr_of(b["accuracy_m"]) * 1e3, value(b["precision_m"]) * 1e3);
+    std::printf(
+        "%-14s uncorrected accuracy %+.2f +- %.2f mm (precision %.2f mm), Coates %+.2f +- "
+        "%.2f mm (precision %.2f mm)\n",
+        e, value(a["accuracy_m"]) * 1e3, stderr_of(a["accuracy_m"]) * 1e3,
+        value(a["precision_m"]) * 1e3, value(b["accuracy_m"]) * 1e3,
+        stderr_of(b["accuracy_m"]) * 1e3, value(b["precision_m"]) * 1e3);
     // Early by more than 5 standard errors of the mean and 5 single-measurement spreads.
     EXPECT_LT(value(a["accuracy_m"]), -5 * stderr_of(a["accuracy_m"])) << e;
     EXPECT_LT(value(a["accuracy_m"]), -5 * value(a["precision_m"])) << e;
@@ -226,23 +230,26 @@ TEST(ReadoutRun, BlindAndTruthCorrectFractionsAgreeWithoutBackground) {
   const int shots = 160;
   const double n = detections_per_pulse(set({"target.distance=1.0 m"}));
   const double sigma_l = 250e-12 / kFwhmPerSigma, sigma_j = 1500e-12 / kFwhmPerSigma, lsb = 250e-12;
-  const double var1 = sigma_l * sigma_l * first_arrival_variance(n) + sigma_j * sigma_j + lsb * lsb / 12;
+  const double var1 =
+      sigma_l * sigma_l * first_arrival_variance(n) + sigma_j * sigma_j + lsb * lsb / 12;
   const double req = kC / 2 * std::sqrt(var1 * mean_inverse_binomial(shots, -std::expm1(-n)));
-  const RunOut r = run("blind_agree",
-                    set({"target.distance=1.0 m", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-                         "readout.estimator=all", "acquisition.shots=" + std::to_string(shots),
-                         "acquisition.measurements=1000",
-                         "readout.required_precision=" + std::to_string(req) + " m"}));
+  const RunOut r =
+      run("blind_agree",
+          set({"target.distance=1.0 m", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
+               "readout.estimator=all", "acquisition.shots=" + std::to_string(shots),
+               "acquisition.measurements=1000",
+               "readout.required_precision=" + std::to_string(req) + " m"}));
   ASSERT_TRUE(r.summary.contains("readout"));
   for (const char* e : {"centroid", "matched_filter", "mean_timestamp"}) {
     const auto& t = r.summary["readout"][e]["correct_fraction"];
     const auto& b = r.summary["readout"][e]["correct_fraction_blind"];
     const double tol = std::hypot(half_width(t), half_width(b));
-    std::printf("%-14s required precision %.2f mm: truth %.4f (%d/%d), blind %.4f (%d/%d), "
-                "difference %+.4f, 68%% half-widths %.4f, %.4f\n",
-                e, req * 1e3, value(t), t["count"].get<int>(), t["of"].get<int>(), value(b),
-                b["count"].get<int>(), b["of"].get<int>(), value(t) - value(b), half_width(t),
-                half_width(b));
+    std::printf(
+        "%-14s required precision %.2f mm: truth %.4f (%d/%d), blind %.4f (%d/%d), "
+        "difference %+.4f, 68%% half-widths %.4f, %.4f\n",
+        e, req * 1e3, value(t), t["count"].get<int>(), t["of"].get<int>(), value(b),
+        b["count"].get<int>(), b["of"].get<int>(), value(t) - value(b), half_width(t),
+        half_width(b));
     EXPECT_NEAR(value(t), value(b), 3 * tol) << e;
     EXPECT_GT(value(t), 0.95) << e;  // the scene is one where both apply
   }
@@ -285,7 +292,7 @@ std::vector<std::vector<std::string>> read_csv(const std::string& path) {
 // --target-rel-error 0.01 on the Table 1 precision. One estimator keeps the
 // log short; the peak, whose distances have the lightest tails on this scene
 // (kurtosis about 3.4 against 6 for the centroid), needs about 8000
-// measurements of the scene's 1000 shots (40 s in Release), the centroid 13000.
+// measurements of the scene's 1000 shots (about 40 s of CPU in Release), the centroid 13000.
 // The budget is 20000 measurements, so the run must stop on the target.
 TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
 #if defined(__SANITIZE_ADDRESS__)
@@ -301,16 +308,18 @@ TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
   ASSERT_TRUE(r.summary.contains("readout"));
   const auto rows = read_csv(r.dir + "/convergence.csv");
   ASSERT_GE(rows.size(), 3u);
-  EXPECT_EQ(rows[0], (std::vector<std::string>{"shots", "runtime_s", "estimator", "value", "stderr"}));
+  EXPECT_EQ(rows[0],
+            (std::vector<std::string>{"shots", "runtime_s", "estimator", "value", "stderr"}));
   const auto& last = rows.back();
   const auto& before = rows[rows.size() - 2];
   ASSERT_EQ(last.size(), 5u);
   const double v = std::stod(last[3]), se = std::stod(last[4]);
   const long long m = r.summary["measurements"].get<long long>();
-  std::printf("stopped after %lld of %d measurements (%s shots, %s s): precision %.5f +- %.5f m, "
-              "relative stderr %.5f (one row before: %.5f)\n",
-              m, budget, last[0].c_str(), last[1].c_str(), v, se, se / v,
-              std::stod(before[4]) / std::stod(before[3]));
+  std::printf(
+      "stopped after %lld of %d measurements (%s shots, %s s): precision %.5f +- %.5f m, "
+      "relative stderr %.5f (one row before: %.5f)\n",
+      m, budget, last[0].c_str(), last[1].c_str(), v, se, se / v,
+      std::stod(before[4]) / std::stod(before[3]));
   EXPECT_EQ(last[2], "peak");
   EXPECT_LE(se / std::abs(v), 0.01);
   EXPECT_LT(m, budget);  // stopped on the target, not on the budget

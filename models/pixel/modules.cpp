@@ -153,7 +153,7 @@ void HistogrammerModule::put(const ShotDone& in) {
   if (measurement_.empty()) measurement_.assign(total_.size(), 0);
   if (c.tdc.kind == TdcSample::Kind::code) {
     ++measurement_[static_cast<std::size_t>(c.tdc.code)];
-    measured_s_.push_back(c.tdc.measured_s);
+    if (keep_times) measured_s_.push_back(c.tdc.measured_s);
   }
   if ((in.shot->index + 1) % shots_per_measurement_ != 0) return;
   measurement_done({in.shot->measurement, shots_per_measurement_, &measurement_, &measured_s_});

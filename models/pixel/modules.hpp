@@ -206,6 +206,9 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
                      std::uint64_t shots_per_measurement);
   void put(const ShotDone& in) override;
   std::function<void(const MeasurementDone&)> measurement_done;
+  // Keep each measurement's measured times (8 bytes per stop) for the
+  // histogram-less estimator; without it memory does not grow with shots.
+  bool keep_times = false;
 
   CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
   std::vector<CountStat> detections;  // per SPAD

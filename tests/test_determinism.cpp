@@ -1,0 +1,50 @@
+// The same scene and seed give byte-identical outputs (cost fields aside:
+// runtime_s, peak_rss_mb, counts.spad_events_examined) across repeated runs and
+// across the two abstraction levels.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "cli.hpp"
+
+namespace {
+
+std::string read(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+struct Outputs {
+  nlohmann::json summary;
+  std::string histogram, measurements;
+};
+
+Outputs run(const std::string& tag, const std::string& level) {
+  const std::string dir = temp_dir() + "/" + tag;
+  const CliResult r = run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml",
+                               "--level", level, "--out", dir, "--set", "acquisition.shots=500",
+                               "--set", "acquisition.measurements=8"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  Outputs o{nlohmann::json::parse(read(dir + "/summary.json")), read(dir + "/histogram.csv"),
+            read(dir + "/measurements.csv")};
+  o.summary.erase("runtime_s");
+  o.summary.erase("peak_rss_mb");
+  o.summary["counts"].erase("spad_events_examined");
+  return o;
+}
+
+TEST(Determinism, RepeatedRunsAndBothLevelsGiveIdenticalOutputs) {
+  const Outputs a = run("first", "shot"), b = run("again", "shot"), pin = run("pin", "pin");
+  EXPECT_GT(a.summary["counts"]["tdc_codes"].get<int>(), 100);
+  for (const Outputs* o : {&b, &pin}) {
+    EXPECT_EQ(a.summary.dump(), o->summary.dump());
+    EXPECT_EQ(a.histogram, o->histogram);
+    EXPECT_EQ(a.measurements, o->measurements);
+  }
+}
+
+}  // namespace
