@@ -64,11 +64,15 @@ void SpadKernel::run_window(PhotonStream& photons, double window_s, std::vector<
     return std::min(photons.next_after(x, window_s), next_dark_after(x, window_s));
   };
   // An event exactly at the recharge fires (push: t >= dead_until), so the
-  // search starts just below it.
-  auto recharge = [&] { return std::nextafter(std::max(0.0, dead_until_), -kNever); };
+  // search starts just below it, but after the last detection (dead time 0).
+  double last = 0;
+  auto recharge = [&] {
+    return std::max(last, std::nextafter(std::max(0.0, dead_until_), -kNever));
+  };
   if (cfg_.quenching == scene::Quenching::active) {
     // Nothing that arrives while dead matters: jump straight to the recharge.
     for (double t = next_event(recharge()); t != kNever; t = next_event(recharge())) {
+      last = t;
       ++events_examined_;
       out.push_back(t);
       dead_until_ = t + cfg_.dead_time_s;
