@@ -46,3 +46,5 @@ dtof_test(test_stress stress/test_stress.cpp)  # extreme scenes against analytic
 target_link_libraries(test_stress PRIVATE dtof_cli_test)
 dtof_test(test_determinism test_determinism.cpp)
 target_link_libraries(test_determinism PRIVATE dtof_cli_test)
+dtof_test(test_dsipm_figures test_dsipm_figures.cpp)
+target_link_libraries(test_dsipm_figures PRIVATE dtof_cli_test)

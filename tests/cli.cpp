@@ -80,3 +80,19 @@ CliResult run_cli(const std::vector<std::string>& args) {
   const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   return {code, slurp(out_path), slurp(err_path)};
 }
+
+std::vector<std::string> set_args(std::initializer_list<std::string> overrides) {
+  std::vector<std::string> out;
+  for (const auto& x : overrides) {
+    out.push_back("--set");
+    out.push_back(x);
+  }
+  return out;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}

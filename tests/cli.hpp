@@ -1,6 +1,7 @@
 // Runs the dtofsim executable from tests and provides per-process temp files.
 #pragma once
 
+#include <initializer_list>
 #include <string>
 #include <vector>
 
@@ -18,3 +19,9 @@ std::string write_temp_file(const std::string& name, const std::string& text);
 
 // The temp dir of this process.
 std::string temp_dir();
+
+// {"k=v", ...} -> {"--set", "k=v", ...}
+std::vector<std::string> set_args(std::initializer_list<std::string> overrides);
+
+// The whole file, or "" if it cannot be read.
+std::string read_file(const std::string& path);

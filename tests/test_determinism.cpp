@@ -11,13 +11,6 @@
 
 namespace {
 
-std::string read(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 struct Outputs {
   nlohmann::json summary;
   std::string histogram, measurements;
@@ -29,8 +22,8 @@ Outputs run(const std::string& tag, const std::string& level) {
                                "--level", level, "--out", dir, "--set", "acquisition.shots=500",
                                "--set", "acquisition.measurements=8"});
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  Outputs o{nlohmann::json::parse(read(dir + "/summary.json")), read(dir + "/histogram.csv"),
-            read(dir + "/measurements.csv")};
+  Outputs o{nlohmann::json::parse(read_file(dir + "/summary.json")), read_file(dir + "/histogram.csv"),
+            read_file(dir + "/measurements.csv")};
   o.summary.erase("runtime_s");
   o.summary.erase("peak_rss_mb");
   o.summary["counts"].erase("spad_events_examined");

@@ -16,13 +16,6 @@ struct Config {
   std::vector<std::string> sets;
 };
 
-std::string read(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 std::string shot_log(const Config& c, const char* level) {
   const std::string dir = temp_dir() + "/" + c.name + "_" + level;
   std::vector<std::string> args{"run", kScene, "--level", level, "--out", dir, "--shot-log",
@@ -34,7 +27,7 @@ std::string shot_log(const Config& c, const char* level) {
   }
   const CliResult r = run_cli(args);
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  return read(dir + "/shots.csv");
+  return read_file(dir + "/shots.csv");
 }
 
 class Levels : public ::testing::TestWithParam<Config> {};

@@ -22,20 +22,11 @@ nlohmann::json run_summary(const std::string& tag, std::vector<std::string> extr
   return nlohmann::json::parse(in);
 }
 
-std::vector<std::string> set(std::initializer_list<std::string> kv) {
-  std::vector<std::string> out;
-  for (const auto& x : kv) {
-    out.push_back("--set");
-    out.push_back(x);
-  }
-  return out;
-}
-
 TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
   for (const char* z : {"0.5 m", "1.0 m", "1.9 m"}) {
     SCOPED_TRACE(z);
     const auto s = run_summary(std::string("det_") + z[0] + z[2],
-                               set({std::string("target.distance=") + z,
+                               set_args({std::string("target.distance=") + z,
                                     "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
                                     "acquisition.shots=100000", "acquisition.measurements=1"}));
     const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
@@ -55,7 +46,7 @@ void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
     const double lambda = x / tau;
     const auto s = run_summary(
         std::string("dt_") + quenching + std::to_string(static_cast<int>(x * 100)),
-        set({"pixel.spads=1", "pixel.dcr=0 Hz", "pixel.quenching=" + std::string(quenching),
+        set_args({"pixel.spads=1", "pixel.dcr=0 Hz", "pixel.quenching=" + std::string(quenching),
              "background.irradiance=0 W/m^2", "emitter.pulse_energy=1e-30 J",
              "acquisition.shots=50000", "acquisition.measurements=1",
              "background.rate=" + std::to_string(lambda) + " Hz"}));
@@ -76,8 +67,8 @@ TEST(PixelRun, ActiveDeadTimeRate) { check_dead_time_rate("active", dtof::scene:
 TEST(PixelRun, PassiveDeadTimeRate) { check_dead_time_rate("passive", dtof::scene::Quenching::passive); }
 
 TEST(PixelRun, SameSeedSameOutputs) {
-  const auto a = run_summary("seed_a", set({"acquisition.measurements=3"}));
-  const auto b = run_summary("seed_b", set({"acquisition.measurements=3"}));
+  const auto a = run_summary("seed_a", set_args({"acquisition.measurements=3"}));
+  const auto b = run_summary("seed_b", set_args({"acquisition.measurements=3"}));
   EXPECT_EQ(a["rates_hz"], b["rates_hz"]);
   EXPECT_EQ(a["detected_fraction"], b["detected_fraction"]);
   EXPECT_EQ(a["events"], b["events"]);

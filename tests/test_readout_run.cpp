@@ -42,15 +42,6 @@ RunOut run(const std::string& tag, std::vector<std::string> extra) {
   return RunOut{dir, nlohmann::json::parse(in)};
 }
 
-std::vector<std::string> set(std::initializer_list<std::string> kv) {
-  std::vector<std::string> out;
-  for (const auto& x : kv) {
-    out.push_back("--set");
-    out.push_back(x);
-  }
-  return out;
-}
-
 double value(const nlohmann::json& j) { return j.at("value").get<double>(); }
 double stderr_of(const nlohmann::json& j) { return j.at("stderr").get<double>(); }
 // Half-width of a fraction's 68 % Wilson interval: its error even at 0 or 1.
@@ -136,7 +127,7 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
     SCOPED_TRACE(c.distance);
     const RunOut r =
         run(std::string("prec_") + c.distance[0] + c.distance[2],
-            set({std::string("target.distance=") + c.distance, "background.irradiance=0 W/m^2",
+            set_args({std::string("target.distance=") + c.distance, "background.irradiance=0 W/m^2",
                  "pixel.dcr=0 Hz", "readout.estimator=all",
                  "acquisition.shots=" + std::to_string(c.shots),
                  "acquisition.measurements=" + std::to_string(measurements)}));
@@ -177,7 +168,7 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
 // hence 5000 of them.
 TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
   const auto scene =
-      set({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ", "emitter.pulse.fwhm=1 ns",
+      set_args({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ", "emitter.pulse.fwhm=1 ns",
            "tdc.jitter_fwhm=0 s", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
            "readout.estimator=all", "acquisition.shots=5000", "acquisition.measurements=100"});
   const RunOut raw = run("pileup_raw", scene);
@@ -228,14 +219,14 @@ TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
 // the measurements within 3 sigma of the truth or of the distances' centroid.
 TEST(ReadoutRun, BlindAndTruthCorrectFractionsAgreeWithoutBackground) {
   const int shots = 160;
-  const double n = detections_per_pulse(set({"target.distance=1.0 m"}));
+  const double n = detections_per_pulse(set_args({"target.distance=1.0 m"}));
   const double sigma_l = 250e-12 / kFwhmPerSigma, sigma_j = 1500e-12 / kFwhmPerSigma, lsb = 250e-12;
   const double var1 =
       sigma_l * sigma_l * first_arrival_variance(n) + sigma_j * sigma_j + lsb * lsb / 12;
   const double req = kC / 2 * std::sqrt(var1 * mean_inverse_binomial(shots, -std::expm1(-n)));
   const RunOut r =
       run("blind_agree",
-          set({"target.distance=1.0 m", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
+          set_args({"target.distance=1.0 m", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
                "readout.estimator=all", "acquisition.shots=" + std::to_string(shots),
                "acquisition.measurements=1000",
                "readout.required_precision=" + std::to_string(req) + " m"}));
@@ -301,7 +292,7 @@ TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
 #endif
   const int budget = 20000;
   const RunOut r = run("converge", [&] {
-    auto a = set({"readout.estimator=peak", "acquisition.measurements=" + std::to_string(budget)});
+    auto a = set_args({"readout.estimator=peak", "acquisition.measurements=" + std::to_string(budget)});
     a.insert(a.end(), {"--target-rel-error", "0.01", "--figure", "precision_m"});
     return a;
   }());
@@ -341,7 +332,7 @@ bool is_png(const std::string& path, std::uintmax_t* size) {
 }
 
 TEST(ReadoutRun, PlotWritesValidPngs) {
-  auto args = set({"acquisition.measurements=40", "acquisition.shots=200"});
+  auto args = set_args({"acquisition.measurements=40", "acquisition.shots=200"});
   args.insert(args.end(), {"--target-rel-error", "1e-9"});  // never reached: convergence.csv
   const RunOut r = run("plot", args);
   ASSERT_TRUE(std::filesystem::exists(r.dir + "/convergence.csv"));

@@ -12,13 +12,6 @@ namespace {
 
 const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
-std::string read(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
 // Last value of the VCD variable `name` inside scope `scope`, as an integer.
 long long last_value(const std::string& vcd, const std::string& scope, const std::string& name) {
   std::istringstream in(vcd);
@@ -56,7 +49,7 @@ TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   ASSERT_EQ(std::system(("vcd2fst " + vcd + " " + out + "/pixel.fst >/dev/null 2>&1").c_str()), 0);
 
-  std::istringstream hist(read(out + "/histogram.csv"));
+  std::istringstream hist(read_file(out + "/histogram.csv"));
   std::string line;
   std::getline(hist, line);
   long long code = -1;
@@ -65,7 +58,7 @@ TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
     if (std::stoll(line.substr(comma + 1)) > 0) code = std::stoll(line.substr(0, comma));
   }
   ASSERT_GE(code, 0) << "the traced shot had no TDC code; the background should make one certain";
-  EXPECT_EQ(last_value(read(vcd), "tdc", "code"), code);
+  EXPECT_EQ(last_value(read_file(vcd), "tdc", "code"), code);
 }
 
 }  // namespace

@@ -104,17 +104,23 @@ std::optional<double> estimate_matched_filter(const Histogram& h, const Estimato
   if (!peak_bin(h.counts)) return std::nullopt;
   // Expected echo: a Gaussian of the echo sigma sampled at the bin centres, +- 4 sigma.
   const double sigma_bins = echo_sigma_s(config, h.lsb_s) / h.lsb_s;
-  const auto half = static_cast<std::int64_t>(std::ceil(4.0 * sigma_bins));
+  // No wider than the histogram itself, however large the jitter.
+  const auto n = static_cast<std::int64_t>(h.counts.size());
+  const auto half = std::min<std::int64_t>(n, static_cast<std::int64_t>(std::ceil(4.0 * sigma_bins)));
   std::vector<double> shape;
   for (std::int64_t j = -half; j <= half; ++j) {
     const double x = static_cast<double>(j) / sigma_bins;
     shape.push_back(std::exp(-0.5 * x * x));
   }
-  const auto n = static_cast<std::int64_t>(h.counts.size());
+  // corr[k] = sum_j counts[k + j] shape[j], scattered from the non-empty bins
+  // only: a wide TDC with few counts costs its counts, not its codes.
   std::vector<double> corr(h.counts.size(), 0.0);
-  for (std::int64_t k = 0; k < n; ++k)
-    for (std::int64_t j = -half; j <= half; ++j)
-      if (k + j >= 0 && k + j < n) corr[k] += h.counts[k + j] * shape[j + half];
+  for (std::int64_t i = 0; i < n; ++i) {
+    const double c = h.counts[static_cast<std::size_t>(i)];
+    if (c == 0) continue;
+    for (std::int64_t j = std::max(-half, i - n + 1); j <= std::min(half, i); ++j)
+      corr[static_cast<std::size_t>(i - j)] += c * shape[static_cast<std::size_t>(j + half)];
+  }
   const std::size_t k = *peak_bin(corr);
   // Vertex of the parabola through the maximum and its neighbours; none at the edges.
   double offset = 0;

@@ -20,8 +20,10 @@
 #include <gtest/gtest.h>
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -54,17 +56,29 @@ constexpr bool kAsan = false;
 constexpr std::uint64_t kMiB = 1024 * 1024;
 constexpr std::uint64_t kDefaultAsCapMiB = 1024;
 
-// Caps inherited by the next child (the test process itself is small).
+// Soft caps inherited by the next child (the test process itself is small);
+// the hard limits stay as they are, so a later run may raise the soft cap again.
+void soft_limit(int resource, rlim_t value) {
+  rlimit l{};
+  if (getrlimit(resource, &l) != 0) return;
+  l.rlim_cur = l.rlim_max == RLIM_INFINITY ? value : std::min<rlim_t>(value, l.rlim_max);
+  setrlimit(resource, &l);
+}
+
+// Under ASan the cap is ASan's own hard_rss_limit_mb, passed in ASAN_OPTIONS.
 void cap_children(std::uint64_t address_space_mib) {
-  if (!kAsan) {
-    rlimit as{address_space_mib * kMiB, address_space_mib * kMiB};
-    setrlimit(RLIMIT_AS, &as);
+  if (kAsan) {
+    static const std::string base = [] {
+      const char* v = std::getenv("ASAN_OPTIONS");
+      return std::string(v ? v : "");
+    }();
+    const std::string opts = base + (base.empty() ? "" : ":") +
+                             "hard_rss_limit_mb=" + std::to_string(address_space_mib);
+    setenv("ASAN_OPTIONS", opts.c_str(), 1);
+  } else {
+    soft_limit(RLIMIT_AS, address_space_mib * kMiB);
   }
-  rlimit cpu{};
-  getrlimit(RLIMIT_CPU, &cpu);
-  cpu.rlim_cur = 300;  // seconds of CPU: a hang guard, not a timing criterion
-  if (cpu.rlim_max != RLIM_INFINITY && cpu.rlim_max < cpu.rlim_cur) cpu.rlim_cur = cpu.rlim_max;
-  setrlimit(RLIMIT_CPU, &cpu);
+  soft_limit(RLIMIT_CPU, 300);  // seconds of CPU: a hang guard, not a timing criterion
 }
 
 double phi(double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); }
@@ -214,8 +228,11 @@ void check_run(const Outcome& o) {
   const double f = num(o.s["detected_fraction"]["value"]);
   EXPECT_NEAR(f, 1.0 - static_cast<double>(count(o, "no_stop")) / static_cast<double>(n), 1e-12);
   const int bits = scene_int(o, "tdc.bits");
-  EXPECT_LT(num(o.s["peak_rss_mb"]), rss_bound_mb(bits))
-      << "peak memory bound for 2^" << bits << " codes";
+  // Under ASan the peak RSS is mostly ASan's (shadow, quarantine of freed blocks).
+  if (!kAsan) {
+    EXPECT_LT(num(o.s["peak_rss_mb"]), rss_bound_mb(bits))
+        << "peak memory bound for 2^" << bits << " codes";
+  }
   check_histogram(o, bits);
 }
 
@@ -412,11 +429,10 @@ TEST_P(DeadTime, RateTendsToLambda) {
   expect_bounded_work(r, c.quenching, tau, lambda, lambda * w);
 }
 
-// KNOWN FAILURE (model bug, reported): active quenching with pixel.dead_time = 0 s
-// never finishes the first shot. SpadKernel::run_window searches the next event
-// from nextafter(dead_until, -inf) = just below the detection it has just made,
-// finds that same detection again, and appends it forever (the child dies of
-// the address-space cap with std::bad_alloc, exit 1).
+// Regression: active quenching with pixel.dead_time = 0 s never finished its
+// first shot (SpadKernel::run_window searched from just below the detection it
+// had just made, found it again and appended it forever); fixed in aa71e0e. The
+// address-space cap turns a relapse into a quick failure (bad_alloc, exit 1).
 INSTANTIATE_TEST_SUITE_P(Stress, DeadTime,
                          ::testing::Values(DeadTimeCase{"active_0s", "active", "0 s", false},
                                            DeadTimeCase{"active_1fs", "active", "1 fs", false},
@@ -820,13 +836,14 @@ TEST(StressShots, TenMillionShotsInOneRun) {
             count(big, "spad_detections"));
   expect_bounded_work(big, "active", 15e-9, 0, n_sig);
   // Memory does not grow with the shots: within a few MB of the 1e5-shot run.
-  // KNOWN FAILURE (model, reported): HistogrammerModule keeps every histogrammed
-  // shot's measured time of the measurement (measured_s_, for the mean_timestamp
-  // estimator) even when another estimator is chosen: 8 bytes per detected shot,
-  // +15 MB here (1e7 shots, ~1e6 detected).
+  // (Regression: every histogrammed shot's measured time used to be kept for the
+  // mean_timestamp estimator whatever the estimator, +15 MB at 1e7 shots.)
+  // Not under ASan: its quarantine of freed blocks (256 MB) fills with the shots.
   const double grow = num(big.s["peak_rss_mb"]) - num(small.s["peak_rss_mb"]);
-  EXPECT_LT(grow, 4.0) << "peak_rss_mb " << num(small.s["peak_rss_mb"]) << " at 1e5 shots, "
-                       << num(big.s["peak_rss_mb"]) << " at 1e7 shots";
+  if (!kAsan) {
+    EXPECT_LT(grow, 4.0) << "peak_rss_mb " << num(small.s["peak_rss_mb"]) << " at 1e5 shots, "
+                         << num(big.s["peak_rss_mb"]) << " at 1e7 shots";
+  }
 }
 
 }  // namespace
