@@ -15,6 +15,7 @@ endfunction()
 
 add_library(dtof_cli_test STATIC cli.cpp)
 target_include_directories(dtof_cli_test PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(dtof_cli_test PUBLIC GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(dtof_cli_test PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
 
 dtof_test(test_units test_units.cpp)

@@ -1,5 +1,7 @@
 #include "cli.hpp"
 
+#include <gtest/gtest.h>
+
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -95,4 +97,19 @@ std::string read_file(const std::string& path) {
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+SceneRun run_scene(const std::string& scene, const std::string& tag,
+                   const std::vector<std::string>& extra) {
+  const std::string dir = temp_dir() + "/" + tag;
+  std::vector<std::string> args{"run", scene, "--out", dir};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  const std::string text = read_file(dir + "/summary.json");
+  if (text.empty()) {
+    ADD_FAILURE() << "no " << dir << "/summary.json";
+    return {dir, nlohmann::json::object()};
+  }
+  return {dir, nlohmann::json::parse(text)};
 }

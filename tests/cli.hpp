@@ -2,6 +2,7 @@
 #pragma once
 
 #include <initializer_list>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,15 @@ std::string write_temp_file(const std::string& name, const std::string& text);
 
 // The temp dir of this process.
 std::string temp_dir();
+
+// `dtofsim run SCENE --out <temp>/TAG EXTRA...`, expecting success, and its
+// summary.json (an empty object, with a test failure, if there is none).
+struct SceneRun {
+  std::string dir;
+  nlohmann::json summary;
+};
+SceneRun run_scene(const std::string& scene, const std::string& tag,
+                   const std::vector<std::string>& extra);
 
 // {"k=v", ...} -> {"--set", "k=v", ...}
 std::vector<std::string> set_args(std::initializer_list<std::string> overrides);

@@ -4,6 +4,8 @@
 // the sample mean.
 #include <gtest/gtest.h>
 
+#include "moments.hpp"
+
 #include <boost/math/special_functions/gamma.hpp>
 #include <cmath>
 #include <cstdint>
@@ -187,15 +189,6 @@ double expected_triggers_pair(double lambda, double T, double W) {
   return lambda * (T - p / lambda + (W - T) * p);
 }
 
-struct Moments {
-  double n = 0, sum = 0, sum2 = 0;
-  void add(double x) { n += 1; sum += x; sum2 += x * x; }
-  double mean() const { return sum / n; }
-  double se() const {
-    const double m = mean();
-    return std::sqrt(std::max(0.0, sum2 / n - m * m) / (n - 1));
-  }
-};
 
 TEST(Coincidence, NumericIntegralMatchesPairClosedForm) {
   for (double x : {0.01, 0.1, 1.0, 5.0}) {

@@ -4,6 +4,8 @@
 // Fixed seeds; statistical tolerances are 3 standard errors of the sample mean.
 #include <gtest/gtest.h>
 
+#include "moments.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -374,16 +376,6 @@ TEST(OrTree, FallingEdgeIsNotBeforeTheDeadlineWakeUp) {
 
 // ------------------------------------------------------ analytic: Poisson ---
 
-// Mean and standard error of the mean of a per-window count.
-struct Moments {
-  double n = 0, sum = 0, sum2 = 0;
-  void add(double x) { n += 1; sum += x; sum2 += x * x; }
-  double mean() const { return sum / n; }
-  double se() const {
-    const double m = mean();
-    return std::sqrt(std::max(0.0, (sum2 / n - m * m)) * n / (n - 1) / n);
-  }
-};
 
 // Poisson arrivals of rate lambda in [0, W), kernel reset per window; nothing
 // is suppressed (min_pulse <= pulse_width). An arrival x starts a new pulse iff

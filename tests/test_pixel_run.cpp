@@ -12,14 +12,8 @@ namespace {
 
 const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
-nlohmann::json run_summary(const std::string& tag, std::vector<std::string> extra) {
-  const std::string dir = temp_dir() + "/" + tag;
-  std::vector<std::string> args{"run", kScene, "--out", dir};
-  args.insert(args.end(), extra.begin(), extra.end());
-  const CliResult r = run_cli(args);
-  EXPECT_EQ(r.exit_code, 0) << r.err;
-  std::ifstream in(dir + "/summary.json");
-  return nlohmann::json::parse(in);
+nlohmann::json run_summary(const std::string& tag, const std::vector<std::string>& extra) {
+  return run_scene(kScene, tag, extra).summary;
 }
 
 TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {

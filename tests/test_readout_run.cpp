@@ -23,23 +23,8 @@ const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml"
 constexpr double kC = 299792458.0;
 constexpr double kFwhmPerSigma = 2.3548200450309493;  // 2 sqrt(2 ln 2)
 
-struct RunOut {
-  std::string dir;
-  nlohmann::json summary;
-};
-
-RunOut run(const std::string& tag, std::vector<std::string> extra) {
-  const std::string dir = temp_dir() + "/" + tag;
-  std::vector<std::string> args{"run", kScene, "--out", dir};
-  args.insert(args.end(), extra.begin(), extra.end());
-  const CliResult r = run_cli(args);
-  EXPECT_EQ(r.exit_code, 0) << r.err;
-  std::ifstream in(dir + "/summary.json");
-  if (!in) {
-    ADD_FAILURE() << "no " << dir << "/summary.json";
-    return RunOut{dir, nlohmann::json::object()};
-  }
-  return RunOut{dir, nlohmann::json::parse(in)};
+SceneRun run(const std::string& tag, const std::vector<std::string>& extra) {
+  return run_scene(kScene, tag, extra);
 }
 
 double value(const nlohmann::json& j) { return j.at("value").get<double>(); }
@@ -125,7 +110,7 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
   const int measurements = 2000;
   for (const Case c : {Case{"0.5 m", 64}, Case{"1.0 m", 160}, Case{"1.9 m", 500}}) {
     SCOPED_TRACE(c.distance);
-    const RunOut r =
+    const SceneRun r =
         run(std::string("prec_") + c.distance[0] + c.distance[2],
             set_args({std::string("target.distance=") + c.distance, "background.irradiance=0 W/m^2",
                  "pixel.dcr=0 Hz", "readout.estimator=all",
@@ -171,10 +156,10 @@ TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
       set_args({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ", "emitter.pulse.fwhm=1 ns",
            "tdc.jitter_fwhm=0 s", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
            "readout.estimator=all", "acquisition.shots=5000", "acquisition.measurements=100"});
-  const RunOut raw = run("pileup_raw", scene);
+  const SceneRun raw = run("pileup_raw", scene);
   auto corrected_args = scene;
   corrected_args.insert(corrected_args.end(), {"--set", "readout.pileup_correction=true"});
-  const RunOut cor = run("pileup_coates", corrected_args);
+  const SceneRun cor = run("pileup_coates", corrected_args);
   ASSERT_TRUE(raw.summary.contains("readout") && cor.summary.contains("readout"));
   const double n = raw.summary["budget"]["signal_detections_per_pulse"].get<double>();
   const double sigma_l = 1e-9 / kFwhmPerSigma;
@@ -224,7 +209,7 @@ TEST(ReadoutRun, BlindAndTruthCorrectFractionsAgreeWithoutBackground) {
   const double var1 =
       sigma_l * sigma_l * first_arrival_variance(n) + sigma_j * sigma_j + lsb * lsb / 12;
   const double req = kC / 2 * std::sqrt(var1 * mean_inverse_binomial(shots, -std::expm1(-n)));
-  const RunOut r =
+  const SceneRun r =
       run("blind_agree",
           set_args({"target.distance=1.0 m", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
                "readout.estimator=all", "acquisition.shots=" + std::to_string(shots),
@@ -253,7 +238,7 @@ TEST(ReadoutRun, BlindAndTruthCorrectFractionsAgreeWithoutBackground) {
 // method finds a tight cluster (of wrong distances) and calls a large part of it
 // correct.
 TEST(ReadoutRun, BlindCorrectFractionCountsBackgroundPileUpOnTable1) {
-  const RunOut r = run("blind_table1", {});
+  const SceneRun r = run("blind_table1", {});
   ASSERT_TRUE(r.summary.contains("readout"));
   for (const char* e : {"peak", "centroid", "matched_filter", "mean_timestamp"}) {
     const auto& t = r.summary["readout"][e]["correct_fraction"];
@@ -291,7 +276,7 @@ TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
                   "suite runs this test";
 #endif
   const int budget = 20000;
-  const RunOut r = run("converge", [&] {
+  const SceneRun r = run("converge", [&] {
     auto a = set_args({"readout.estimator=peak", "acquisition.measurements=" + std::to_string(budget)});
     a.insert(a.end(), {"--target-rel-error", "0.01", "--figure", "precision_m"});
     return a;
@@ -334,7 +319,7 @@ bool is_png(const std::string& path, std::uintmax_t* size) {
 TEST(ReadoutRun, PlotWritesValidPngs) {
   auto args = set_args({"acquisition.measurements=40", "acquisition.shots=200"});
   args.insert(args.end(), {"--target-rel-error", "1e-9"});  // never reached: convergence.csv
-  const RunOut r = run("plot", args);
+  const SceneRun r = run("plot", args);
   ASSERT_TRUE(std::filesystem::exists(r.dir + "/convergence.csv"));
   const CliResult p = run_cli({"plot", r.dir});
   if (p.exit_code == 2 && p.err.find("python3-matplotlib") != std::string::npos) {

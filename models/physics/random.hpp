@@ -10,7 +10,7 @@ namespace dtof::rng {
 
 // What a stream is for; part of its key so two purposes never share draws.
 enum class Purpose : std::uint64_t {
-  background = 1, echo, dark, spad_state, tdc_jitter, photon_count, trace
+  background = 1, echo, dark, spad_state, tdc_jitter, photon_count
 };
 
 inline std::uint64_t splitmix64(std::uint64_t& x) {
