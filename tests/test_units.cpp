@@ -1,7 +1,8 @@
 // Quantity parsing/formatting and loading of valid scenes (defaults, overrides).
 #include <gtest/gtest.h>
 
-#include <cstdlib>
+#include "cli.hpp"
+
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -177,28 +178,6 @@ TEST(Dimensions, NamesAndExamples) {
 
 // ---------------------------------------------------------------- scenes ----
 
-// A directory private to this test process.
-std::string temp_dir() {
-  static const std::string dir = [] {
-    std::string tmpl = (fs::temp_directory_path() / "dtofsim_units_XXXXXX").string();
-    if (!mkdtemp(tmpl.data())) throw std::runtime_error("mkdtemp failed");
-    static std::string removed = tmpl;
-    std::atexit([] {
-      std::error_code ec;
-      fs::remove_all(removed, ec);
-    });
-    return tmpl;
-  }();
-  return dir;
-}
-
-std::string write(const std::string& name, const std::string& text) {
-  const fs::path p = fs::path(temp_dir()) / name;
-  fs::create_directories(p.parent_path());
-  std::ofstream(p, std::ios::binary) << text;
-  return p.string();
-}
-
 std::vector<Override> sets(const std::vector<std::string>& args) {
   std::vector<Override> out;
   for (const std::string& a : args) out.push_back(parse_override(a));
@@ -228,7 +207,7 @@ TEST(ParseOverride, SplitsAtFirstEquals) {
 }
 
 TEST(LoadScene, EmptySceneGivesTheDefaults) {
-  const std::string path = write("empty.toml", "");
+  const std::string path = write_temp_file("empty.toml", "");
   const Scene s = load_scene(path);
   const Scene d;  // the struct defaults must agree with the schema defaults
   EXPECT_EQ(s.source, path);
@@ -279,7 +258,7 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
 }
 
 TEST(LoadScene, ReadsEveryKey) {
-  const std::string path = write("full/scene.toml", R"(
+  const std::string path = write_temp_file("full/scene.toml", R"(
 [emitter]
 wavelength = "905 nm"
 pulse_energy = "10 nJ"
@@ -357,7 +336,7 @@ seed = 42
 }
 
 TEST(LoadScene, BoundsAreInclusiveWhereStated) {
-  const std::string path = write("bounds.toml", R"(
+  const std::string path = write_temp_file("bounds.toml", R"(
 emitter.wavelength = "20 um"
 optics.filter_center = "100 nm"
 target.distance = "1e6 m"
@@ -377,12 +356,12 @@ acquisition.seed = 0
 }
 
 TEST(LoadScene, RepetitionPeriodMayEqualTheTdcRange) {
-  const std::string path = write("period.toml", "emitter.repetition_period = \"64 ns\"\n");
+  const std::string path = write_temp_file("period.toml", "emitter.repetition_period = \"64 ns\"\n");
   EXPECT_NO_THROW(load_scene(path));
 }
 
 TEST(LoadScene, FilterCenterFollowsTheWavelength) {
-  const Scene s = load_scene(write("filter.toml", "[emitter]\nwavelength = \"940 nm\"\n"));
+  const Scene s = load_scene(write_temp_file("filter.toml", "[emitter]\nwavelength = \"940 nm\"\n"));
   EXPECT_EQ(s.optics.filter_center_m, 940e-9);
   EXPECT_EQ(s.resolved.at("optics.filter_center"), "9.4e-07 m");
 }
@@ -390,17 +369,17 @@ TEST(LoadScene, FilterCenterFollowsTheWavelength) {
 TEST(LoadScene, FractionsAcceptNumbersAndPercent) {
   for (const char* v : {"0.5", "\"50 %\"", "\"0.5\"", "\"50%\""}) {
     SCOPED_TRACE(v);
-    const Scene s = load_scene(write("fraction.toml", std::string("[pixel]\npdp = ") + v + "\n"));
+    const Scene s = load_scene(write_temp_file("fraction.toml", std::string("[pixel]\npdp = ") + v + "\n"));
     EXPECT_EQ(s.pixel.pdp, 0.5);
     EXPECT_EQ(s.resolved.at("pixel.pdp"), "0.5");
   }
 }
 
 TEST(LoadScene, PulseEnvelopeFromCsvRelativeToTheScene) {
-  write("env/pulses/laser.csv",
+  write_temp_file("env/pulses/laser.csv",
         "# measured\r\ntime_s, power_mW\r\n-1e-10, 0\r\n0, 2.5\r\n\r\n2e-10, 0\r\n");
   const std::string path =
-      write("env/scene.toml", "[emitter]\npulse = { file = \"pulses/laser.csv\" }\n");
+      write_temp_file("env/scene.toml", "[emitter]\npulse = { file = \"pulses/laser.csv\" }\n");
   const Scene s = load_scene(path);
   EXPECT_EQ(s.emitter.pulse.shape, PulseShape::file);
   EXPECT_EQ(s.emitter.pulse.file, temp_dir() + "/env/pulses/laser.csv");
@@ -412,7 +391,7 @@ TEST(LoadScene, PulseEnvelopeFromCsvRelativeToTheScene) {
 }
 
 TEST(LoadScene, SolarBackgroundWithDefaultAndRelativeSpectrum) {
-  Scene s = load_scene(write("solar1.toml", "[background]\nsolar = \"direct\"\n"));
+  Scene s = load_scene(write_temp_file("solar1.toml", "[background]\nsolar = \"direct\"\n"));
   EXPECT_EQ(s.background.kind, BackgroundKind::solar);
   EXPECT_EQ(s.background.solar, SolarColumn::direct);
   EXPECT_EQ(s.background.solar_scale, 1.0);
@@ -422,8 +401,8 @@ TEST(LoadScene, SolarBackgroundWithDefaultAndRelativeSpectrum) {
   EXPECT_EQ(s.resolved.at("background.spectrum"),
             DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv");
 
-  write("solar2/my.csv", "x\n");  // only its existence is checked here
-  s = load_scene(write(
+  write_temp_file("solar2/my.csv", "x\n");  // only its existence is checked here
+  s = load_scene(write_temp_file(
       "solar2/scene.toml",
       "[background]\nsolar = \"extraterrestrial\"\nsolar_scale = 0.5\nspectrum = \"my.csv\"\n"));
   EXPECT_EQ(s.background.solar, SolarColumn::extraterrestrial);
@@ -432,14 +411,14 @@ TEST(LoadScene, SolarBackgroundWithDefaultAndRelativeSpectrum) {
 }
 
 TEST(LoadScene, RateBackground) {
-  const Scene s = load_scene(write("rate.toml", "background.rate = \"9e7 /s\"\n"));
+  const Scene s = load_scene(write_temp_file("rate.toml", "background.rate = \"9e7 /s\"\n"));
   EXPECT_EQ(s.background.kind, BackgroundKind::rate);
   EXPECT_EQ(s.background.rate_hz, 9e7);
   EXPECT_EQ(s.resolved.at("background.rate"), "90000000 Hz");
 }
 
 TEST(LoadScene, OverridesWinOverTheFile) {
-  const std::string path = write("over.toml", "[target]\ndistance = \"3 m\"\n[pixel]\nspads = 4\n");
+  const std::string path = write_temp_file("over.toml", "[target]\ndistance = \"3 m\"\n[pixel]\nspads = 4\n");
   const Scene s =
       load_scene(path, sets({"target.distance=\"1.0 m\"", "pixel.spads=32", "pixel.pdp=50 %",
                              "pixel.quenching=passive", "emitter.pulse.fwhm=1 ns"}));
@@ -455,9 +434,9 @@ TEST(LoadScene, OverridesWinOverTheFile) {
 }
 
 TEST(LoadScene, OverrideMaySwitchAnAlternative) {
-  write("alt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
+  write_temp_file("alt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
   const std::string path =
-      write("alt/scene.toml",
+      write_temp_file("alt/scene.toml",
             "[emitter]\npulse = { file = \"env.csv\" }\n[background]\nirradiance = \"1 W/m^2\"\n");
   const Scene s =
       load_scene(path, sets({"emitter.pulse.shape=rectangular", "background.rate=1 MHz"}));
@@ -475,7 +454,7 @@ TEST(LoadScene, OverrideMaySwitchAnAlternative) {
   EXPECT_EQ(v.background.irradiance_w_m2, 2.0);
 
   // A whole table may be given; paths from --set are relative to the working directory.
-  const Scene t = load_scene(write("alt/plain.toml", ""),
+  const Scene t = load_scene(write_temp_file("alt/plain.toml", ""),
                              sets({"emitter.pulse={ file = \"" + temp_dir() + "/alt/env.csv\" }",
                                    "background.solar=global"}));
   EXPECT_EQ(t.emitter.pulse.shape, PulseShape::file);
@@ -491,8 +470,8 @@ TEST(LoadScene, OverrideMaySwitchAnAlternative) {
 
 // The resolved strings are valid --set values that reproduce the scene.
 TEST(LoadScene, ResolvedValuesRoundTripThroughSet) {
-  write("rt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
-  const Scene a = load_scene(write("rt/scene.toml", R"(
+  write_temp_file("rt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
+  const Scene a = load_scene(write_temp_file("rt/scene.toml", R"(
 emitter.wavelength = "850 nm"
 emitter.divergence = "1.7 deg"
 emitter.pulse.file = "env.csv"
@@ -505,14 +484,14 @@ tdc.bits = 10
   std::vector<Override> all;
   for (const auto& [k, v] : a.resolved)
     if (!v.empty()) all.push_back(parse_override(k + "=" + v));
-  const Scene b = load_scene(write("rt/empty.toml", ""), all);
+  const Scene b = load_scene(write_temp_file("rt/empty.toml", ""), all);
   EXPECT_EQ(a.resolved, b.resolved);
   EXPECT_EQ(a.emitter.divergence_rad, b.emitter.divergence_rad);
   EXPECT_EQ(a.pixel.fill_factor, b.pixel.fill_factor);
 }
 
 TEST(LoadScene, ErrorsNameFileLineAndKey) {
-  const std::string path = write("err.toml", "[target]\n\ndistance = \"1.9\"\n");
+  const std::string path = write_temp_file("err.toml", "[target]\n\ndistance = \"1.9\"\n");
   try {
     load_scene(path);
     FAIL();
@@ -523,7 +502,7 @@ TEST(LoadScene, ErrorsNameFileLineAndKey) {
     EXPECT_EQ(e.reason, "missing unit in '1.9'; expected a length such as \"1.9 m\"");
   }
   try {
-    load_scene(write("ok.toml", ""), sets({"tdc.bits=0"}));
+    load_scene(write_temp_file("ok.toml", ""), sets({"tdc.bits=0"}));
     FAIL();
   } catch (const SceneError& e) {
     EXPECT_EQ(e.file, "--set");
