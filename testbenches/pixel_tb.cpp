@@ -329,7 +329,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.readout = readout.results();
   r.measurements_csv = readout.measurements_csv();
   r.convergence_csv = readout.convergence_csv();
-  r.converged = readout.converged();
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;

@@ -47,7 +47,6 @@ struct RunResult {
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;  // per estimator
   std::string measurements_csv, convergence_csv;  // convergence: only with a target
-  bool converged = false;
 };
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);

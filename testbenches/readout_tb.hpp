@@ -37,7 +37,6 @@ class ReadoutRunner {
   void add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far, double runtime_s);
   bool converged() const { return converged_; }
   bool needs_times() const;  // the histogram-less estimator is among them
-  const ConvergenceTarget& target() const { return target_; }
   std::vector<EstimatorResult> results() const;
   std::string measurements_csv() const;
   const std::string& convergence_csv() const { return convergence_csv_; }

@@ -38,8 +38,8 @@ Envelope::Envelope(const scene::Pulse& pulse) : shape_(pulse.shape) {
       if (!(area > 0)) throw std::invalid_argument("envelope: zero area");
       for (double& c : cum_) c /= area;
       for (double& p : p_) p /= area;
-      mean_ = m1 / area;
-      sigma_ = std::sqrt(std::max(0.0, m2 / area - mean_ * mean_));
+      const double mean = m1 / area;
+      sigma_ = std::sqrt(std::max(0.0, m2 / area - mean * mean));
       break;
     }
   }

@@ -15,7 +15,6 @@ class Envelope {
 
   double cdf(double t) const;       // P(T <= t)
   double quantile(double p) const;  // inverse of cdf, p in (0, 1)
-  double mean_s() const { return mean_; }
   double sigma_s() const { return sigma_; }  // standard deviation of the shape
 
  private:
@@ -23,7 +22,7 @@ class Envelope {
   double width_ = 0;  // gaussian: sigma; rectangular: full width
   // File shape: piecewise-linear density on knots t_, cumulative area at knots.
   std::vector<double> t_, p_, cum_;
-  double mean_ = 0, sigma_ = 0;
+  double sigma_ = 0;
 };
 
 }  // namespace dtof::phys

@@ -28,7 +28,6 @@ class PoissonStream {
  public:
   static constexpr double kPointsPerSlot = 4.0;
   PoissonStream() = default;
-  PoissonStream(double rate, std::uint64_t key) { reset(rate, key); }
   void reset(double rate, std::uint64_t key);
   // First point strictly after x and before limit, or kNever.
   double next_after(double x, double limit);
