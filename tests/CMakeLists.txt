@@ -49,3 +49,20 @@ dtof_test(test_determinism test_determinism.cpp)
 target_link_libraries(test_determinism PRIVATE dtof_cli_test)
 dtof_test(test_dsipm_figures test_dsipm_figures.cpp)
 target_link_libraries(test_dsipm_figures PRIVATE dtof_cli_test)
+
+# scripts/plot.py's figures checked through matplotlib (tests/test_plots.py) in
+# the first python3 that imports matplotlib, as `dtofsim plot` picks it; exit 77
+# (skipped) where none does, a failure under $CI.
+set(DTOF_PLOT_PYTHON python3)
+foreach(py python3 /usr/bin/python3)
+  execute_process(COMMAND ${py} -c "import matplotlib, numpy"
+                  RESULT_VARIABLE rc OUTPUT_QUIET ERROR_QUIET)
+  if(rc EQUAL 0)
+    set(DTOF_PLOT_PYTHON ${py})
+    break()
+  endif()
+endforeach()
+add_test(NAME PlotScript.FiguresOfSeedScenes
+         COMMAND ${DTOF_PLOT_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_plots.py
+                 $<TARGET_FILE:dtofsim> ${PROJECT_SOURCE_DIR})
+set_tests_properties(PlotScript.FiguresOfSeedScenes PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
