@@ -23,7 +23,8 @@ TEST(GoldenVcd, DsipmPixelMatchesTheGolden) {
   const std::string out = temp_dir() + "/golden";
   const CliResult r =
       run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml", "--out", out, "--set",
-               "acquisition.shots=3", "--vcd", out + "/run.vcd", "--vcd-shots", "3"});
+               "acquisition.shots=3", "--set", "acquisition.measurements=1", "--vcd",
+               out + "/run.vcd", "--vcd-shots", "3"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string golden =
       from_timescale(DTOFSIM_SOURCE_DIR "/tests/golden/dsipm_fig15_3shots.golden");
