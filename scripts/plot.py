@@ -361,7 +361,9 @@ def histogram_figure(run, plt, np):
     outside = [n for n, t_ns, _ in estimates if not zoom[0] <= t_ns <= zoom[1]]
     ax_zoom.set_title(f"around the true echo (+- 15 $\\sigma_e$, $\\sigma_e$ = {sig_ns * 1e3:.0f} ps), "
                       "linear scale"
-                      + (f"; outside it (see above): {', '.join(outside)}" if outside else ""))
+                      + ("\nestimates outside this range (see the panel above): "
+                         + ("all" if len(outside) == len(estimates) else ", ".join(outside))
+                         if outside else ""))
     handles, labels = ax_log.get_legend_handles_labels()
     leg_ax.legend(handles, labels, loc="upper center", ncol=2, fontsize=8.5, frameon=False)
     return fig
