@@ -417,10 +417,17 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
       return v;
     }
     case Kind::integer: {
-      if (!n.is_integer()) bad("expected an integer, got " + described(n));
-      v.i = n.as_integer()->get();
-      if (auto range = outside(static_cast<double>(v.i), k.spec); !range.empty())
+      // An integral number in any notation counts (shots = 1e6, 1.0e3): TOML
+      // reads those as floats, and they hold the integer exactly.
+      const auto f = n.as_floating_point();
+      if (!n.is_integer() && !(f && std::isfinite(f->get()) && f->get() == std::floor(f->get())))
+        bad("expected an integer, got " + described(n));
+      const double x = f ? f->get() : static_cast<double>(n.as_integer()->get());
+      if (auto range = outside(x, k.spec); !range.empty())
         bad("must be an integer " + range + ", got " + shown(n));
+      if (f && !(std::fabs(x) < 0x1p63))
+        bad("must be an integer within the 64-bit range, got " + shown(n));
+      v.i = f ? static_cast<std::int64_t>(x) : n.as_integer()->get();
       return v;
     }
     case Kind::boolean: {
