@@ -22,6 +22,7 @@ find_package(Boost 1.74 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 2 CONFIG REQUIRED)  # Debian libcli11-dev: header-only, CLI11::CLI11
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 

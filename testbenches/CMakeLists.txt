@@ -7,7 +7,8 @@ add_library(dtof_testbench STATIC
   readout_tb.cpp
   cli.cpp)
 target_include_directories(dtof_testbench PUBLIC ${PROJECT_SOURCE_DIR}/testbenches)
-target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel dtof_readout nlohmann_json::nlohmann_json)
+target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel dtof_readout nlohmann_json::nlohmann_json
+  PRIVATE CLI11::CLI11)
 target_compile_definitions(dtof_testbench PRIVATE DTOFSIM_VERSION="${PROJECT_VERSION}"
   DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")  # dtofsim plot runs scripts/plot.py
 

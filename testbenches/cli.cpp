@@ -1,6 +1,8 @@
 #include "cli.hpp"
 
+#include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <signal.h>
 #include <fcntl.h>
@@ -8,6 +10,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <csignal>
 #include <cmath>
@@ -15,7 +19,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <optional>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <systemc>
@@ -30,107 +34,185 @@ namespace dtof::tb {
 
 namespace {
 
-constexpr const char* kUsage =
-    "usage: dtofsim budget SCENE [--set KEY=VALUE]... [--json]\n"
-    "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--level shot|pin]\n"
-    "                   [--vcd FILE] [--vcd-shots N] [--shot-log FILE]\n"
-    "                   [--target-rel-error X [--figure NAME]]\n"
-    "       dtofsim plot DIR\n"
-    "       dtofsim keys        every scene key: what it takes, its default\n"
-    "       dtofsim --help | --version\n"
-    "\n"
-    "  budget   optical power budget of one pixel (seed Eq. 1-10)\n"
-    "  run      Monte Carlo of the pixel; writes DIR/summary.json, DIR/histogram.csv\n"
-    "           and DIR/measurements.csv\n"
-    "  plot     render DIR/histogram.png, DIR/measurements.png (and convergence.png)\n"
-    "           from a run's outputs (python3 + matplotlib: Debian python3-matplotlib)\n"
-    "  --set    override a scene key, e.g. --set target.distance=\"1.0 m\"\n"
-    "  --out    output directory (default: out)\n"
-    "  --level  shot (default: one transaction per shot, fast) or pin (sc_signal\n"
-    "           ports, one activation per edge); both give identical TDC codes\n"
-    "  --vcd    write a VCD of the first --vcd-shots shots (default 1; pin level: all)\n"
-    "  --shot-log  write FILE (CSV): every shot's TDC result\n"
-    "  --target-rel-error  add measurements (up to acquisition.measurements) until the\n"
-    "           relative standard error of --figure (default precision_m; also\n"
-    "           distance_m, accuracy_m, correct_fraction, correct_fraction_blind,\n"
-    "           detected_fraction) is at most X for every estimator\n";
+namespace fs = std::filesystem;
 
+// A wrong command line: one line, then a pointer to the command's --help.
 struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Other bad input (an output path): one line naming it and the reason.
+struct InputError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
 struct Args {
-  std::string command, scene;
+  std::vector<std::string> sets;
   std::vector<scene::Override> overrides;
-  bool json = false;
-  std::string out_dir = "out";
+  std::string scene, plot_dir;
+  bool json = false, progress = false, quiet = false;
+  std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots;
   RunOptions run;
 };
 
-Args parse_args(int argc, char** argv) {
-  Args a;
-  std::vector<std::string> v(argv + 1, argv + argc);
-  if (v.empty()) throw UsageError("no command given");
-  a.command = v[0];
-  if (a.command != "budget" && a.command != "run")
-    throw UsageError(fmt::format("unknown command '{}'", a.command));
-  auto value = [&](std::size_t& i) -> const std::string& {
-    if (i + 1 >= v.size()) throw UsageError(fmt::format("{} needs a value", v[i]));
-    return v[++i];
+// ---------------------------------------------------------------- parsing
+
+// A check that names the valid values: "unknown figure 'x' (valid: a, b)".
+CLI::Validator one_of(std::vector<std::string> valid, const std::string& what) {
+  return CLI::Validator(
+      [valid, what](std::string& v) {
+        if (std::find(valid.begin(), valid.end(), v) != valid.end()) return std::string();
+        return fmt::format("unknown {} '{}' (valid: {})", what, v, fmt::join(valid, ", "));
+      },
+      "");
+}
+
+std::vector<std::string> figures() {
+  std::vector<std::string> out;
+  for (const auto& [name, unused] : figure_names()) out.push_back(name);
+  return out;
+}
+
+constexpr const char* kExitCodes =
+    "Exit codes: 0 success, 2 bad input (command line, scene or output path), 1 internal\n"
+    "error, 130 SIGINT (the completed measurements are written, \"complete\": false),\n"
+    "143 SIGTERM (nothing written).";
+
+std::unique_ptr<CLI::App> make_app(Args& a) {
+  auto app = std::make_unique<CLI::App>(
+      "dtofsim: behavioural simulator of SPAD direct time-of-flight pixels", "dtofsim");
+  app->set_version_flag("--version", "dtofsim " DTOFSIM_VERSION);
+  app->allow_extras();  // refused after parsing, with the valid names
+  const auto scene = [&](CLI::App* c) {
+    c->allow_extras();
+    c->add_option("SCENE", a.scene, "scene file (TOML; 'dtofsim keys' lists its keys)")
+        ->required();
+    // One value per --set, so `--set K=V SCENE` keeps SCENE.
+    c->add_option("--set", a.sets, "override a scene key, e.g. --set target.distance=\"1.0 m\"")
+        ->type_name("KEY=VALUE")
+        ->allow_extra_args(false);
   };
-  for (std::size_t i = 1; i < v.size(); ++i) {
-    const std::string& x = v[i];
-    if (x == "--set") {
-      a.overrides.push_back(scene::parse_override(value(i)));
-    } else if (x.rfind("--set=", 0) == 0) {
-      a.overrides.push_back(scene::parse_override(x.substr(6)));
-    } else if (x == "--json" && a.command == "budget") {
-      a.json = true;
-    } else if (x == "--out" && a.command == "run") {
-      a.out_dir = value(i);
-    } else if (x == "--level" && a.command == "run") {
-      const std::string& level = value(i);
-      if (level != "shot" && level != "pin")
-        throw UsageError(fmt::format("--level must be 'shot' or 'pin', got '{}'", level));
-      a.run.level = level == "pin" ? Level::pin : Level::shot;
-    } else if (x == "--target-rel-error" && a.command == "run") {
-      const std::string& t = value(i);
-      char* end = nullptr;
-      const double x_rel = std::strtod(t.c_str(), &end);
-      if (end == t.c_str() || *end || !(x_rel > 0) || !std::isfinite(x_rel))
-        throw UsageError(fmt::format("--target-rel-error needs a number > 0, got '{}'", t));
-      a.run.convergence.rel_error = x_rel;
-    } else if (x == "--figure" && a.command == "run") {
-      const std::string& f = value(i);
-      bool known = false;
-      for (const auto& [name, unused] : figure_names()) known |= name == f;
-      if (!known) throw UsageError(fmt::format("unknown --figure '{}'", f));
-      a.run.convergence.figure = f;
-    } else if (x == "--shot-log" && a.command == "run") {
-      a.run.shot_log_path = value(i);
-    } else if (x == "--vcd" && a.command == "run") {
-      a.run.vcd_path = value(i);
-    } else if (x == "--vcd-shots" && a.command == "run") {
-      const std::string& n = value(i);
-      try {
-        std::size_t used = 0;
-        const long long k = std::stoll(n, &used);
-        if (used != n.size() || k < 1) throw std::invalid_argument(n);
-        a.run.vcd_shots = static_cast<std::uint64_t>(k);
-      } catch (const std::exception&) {
-        throw UsageError(fmt::format("--vcd-shots needs a positive integer, got '{}'", n));
-      }
-    } else if (!x.empty() && x[0] == '-') {
-      throw UsageError(fmt::format("unknown option '{}' for '{}'", x, a.command));
-    } else if (a.scene.empty()) {
-      a.scene = x;
-    } else {
-      throw UsageError(fmt::format("unexpected argument '{}'", x));
+
+  CLI::App* budget = app->add_subcommand("budget", "optical power budget of one pixel (seed Eq. 1-10)");
+  scene(budget);
+  budget->add_flag("--json", a.json, "print the budget as JSON");
+
+  CLI::App* run = app->add_subcommand(
+      "run", "Monte Carlo of the pixel: writes DIR/summary.json, histogram.csv, measurements.csv");
+  scene(run);
+  run->add_option("--out", a.out_dir, "output directory")->type_name("DIR")->capture_default_str();
+  run->add_option("--level", a.level,
+                  "shot: one transaction per shot (fast); pin: sc_signal ports, one activation "
+                  "per edge; both give identical TDC codes")
+      ->type_name("shot|pin")
+      ->check(one_of({"shot", "pin"}, "level"))
+      ->capture_default_str();
+  CLI::Option* vcd = run->add_option("--vcd", a.run.vcd_path, "write a VCD of the traced shots (and a .gtkw)")
+                         ->type_name("FILE");
+  run->add_option("--vcd-shots", a.vcd_shots, "shot level: trace the first N shots (default 1)")
+      ->type_name("N")
+      ->needs(vcd);
+  run->add_option("--shot-log", a.run.shot_log_path, "write every shot's TDC result (CSV)")
+      ->type_name("FILE");
+  CLI::Option* target =
+      run->add_option("--target-rel-error", a.target_rel_error,
+                      "add measurements (up to acquisition.measurements) until the relative "
+                      "standard error of --figure is at most X for every estimator; writes "
+                      "DIR/convergence.csv")
+          ->type_name("X");
+  run->add_option("--figure", a.run.convergence.figure, "the figure --target-rel-error watches")
+      ->type_name("NAME")
+      ->check(one_of(figures(), "figure"))
+      ->needs(target)
+      ->capture_default_str();
+  CLI::Option* progress = run->add_flag(
+      "--progress", a.progress, "progress line on stderr even when it is not a terminal");
+  run->add_flag("--quiet", a.quiet, "no progress line and no summary (errors still go to stderr)")
+      ->excludes(progress);
+  run->footer(kExitCodes);
+
+  CLI::App* plot = app->add_subcommand(
+      "plot", "render DIR/histogram.png, measurements.png (and convergence.png) from a run "
+              "(python3 + matplotlib: Debian python3-matplotlib)");
+  plot->allow_extras();
+  plot->add_option("DIR", a.plot_dir, "the --out DIR of a run")->required();
+  app->add_subcommand("keys", "every scene key: what it takes, its default")->allow_extras();
+  app->add_subcommand("help", "the help of a command: dtofsim help COMMAND");
+  // After the commands: they would inherit it.
+  app->footer(std::string("Run 'dtofsim COMMAND --help' (or 'dtofsim help COMMAND') for its options.\n") +
+              kExitCodes);
+  return app;
+}
+
+std::vector<std::string> command_names(const CLI::App& app) {
+  std::vector<std::string> out;
+  for (const CLI::App* c : app.get_subcommands([](const CLI::App*) { return true; }))
+    out.push_back(c->get_name());
+  return out;
+}
+
+std::vector<std::string> options_of(const CLI::App& app) {
+  std::vector<std::string> out;
+  for (const CLI::Option* o : app.get_options())
+    for (const std::string& l : o->get_lnames()) out.push_back("--" + l);
+  return out;
+}
+
+// CLI11 takes what follows an option's '=' as its value, but an empty one
+// ("--out=") as no value, and then uses the next argument instead.
+std::vector<std::string> split_empty_values(int argc, char** argv) {
+  std::vector<std::string> v(argv + 1, argv + argc);
+  for (std::size_t i = 0; i < v.size() && v[i] != "--"; ++i)
+    if (v[i].size() > 3 && v[i].rfind("--", 0) == 0 && v[i].find('=') == v[i].size() - 1) {
+      v[i].pop_back();
+      v.insert(v.begin() + static_cast<std::ptrdiff_t>(++i), "");
+    }
+  return v;
+}
+
+// Arguments that matched nothing: unknown commands, options, extra words.
+void refuse_extras(const CLI::App& app, const CLI::App* command) {
+  const CLI::App& where = command ? *command : app;
+  const std::vector<std::string> extra = where.remaining();
+  if (extra.empty()) return;
+  const std::string& x = extra.front();
+  if (x.size() > 1 && x[0] == '-')
+    throw UsageError(fmt::format("unknown option '{}'{} (valid: {})", x,
+                                 command ? " for '" + command->get_name() + "'" : "",
+                                 fmt::join(options_of(where), ", ")));
+  if (!command)
+    throw UsageError(fmt::format("unknown command '{}' (valid: {})", x,
+                                 fmt::join(command_names(app), ", ")));
+  throw UsageError(fmt::format("unexpected argument '{}' for '{}'", x, command->get_name()));
+}
+
+// What the options mean beyond their syntax.
+void finish_args(Args& a) {
+  for (const std::string& s : a.sets) a.overrides.push_back(scene::parse_override(s));
+  a.run.level = a.level == "pin" ? Level::pin : Level::shot;
+  if (!a.target_rel_error.empty()) {
+    const std::string& t = a.target_rel_error;
+    char* end = nullptr;
+    const double x = std::strtod(t.c_str(), &end);
+    if (end == t.c_str() || *end || !(x > 0) || !std::isfinite(x))
+      throw UsageError(fmt::format("--target-rel-error needs a number > 0, got '{}'", t));
+    a.run.convergence.rel_error = x;
+  }
+  // --vcd-shots: how many shots the VCD traces.
+  if (!a.vcd_shots.empty()) {
+    const std::string& n = a.vcd_shots;
+    try {
+      std::size_t used = 0;
+      const long long k = std::stoll(n, &used);
+      if (used != n.size() || k < 1) throw std::invalid_argument(n);
+      a.run.vcd_shots = static_cast<std::uint64_t>(k);
+    } catch (const std::exception&) {
+      throw UsageError(fmt::format("--vcd-shots needs a positive integer, got '{}'", n));
     }
   }
-  if (a.scene.empty()) throw UsageError("no scene file given");
-  return a;
 }
+
+// ---------------------------------------------------------------- budget, keys
 
 int budget(const Args& a) {
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
@@ -142,12 +224,94 @@ int budget(const Args& a) {
   return 0;
 }
 
-// SIGINT/SIGTERM during `run`: the handler only records the signal; the
-// Sequencer checks it once per shot and ends the simulation, and run() then
-// writes nothing. The handler resets itself, so a second signal kills at once.
+int keys() {
+  for (const auto& k : scene::describe_schema())
+    std::fputs(fmt::format("{:<28} {}; default {}\n", k.name, k.takes, k.default_value).c_str(),
+               stdout);
+  return 0;
+}
+
+// ---------------------------------------------------------------- output paths
+
+// The output paths of a run, checked and their directories created before the
+// simulation, so that a bad path fails at once and not after the run. It
+// remembers the directories it created: a run that writes nothing removes them.
+class OutputPaths {
+ public:
+  void directory(const char* option, const std::string& dir) {
+    if (dir.empty()) throw InputError(fmt::format("{}: empty path", option));
+    std::error_code ec;
+    if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
+      throw InputError(fmt::format("{} '{}': exists and is not a directory", option, dir));
+    make_writable_dir(option, dir, dir);
+  }
+  void file(const char* option, const std::string& path) {
+    if (path.empty()) throw InputError(fmt::format("{}: empty path", option));
+    std::error_code ec;
+    if (fs::is_directory(path, ec))
+      throw InputError(fmt::format("{} '{}': is a directory", option, path));
+    const fs::path parent = fs::path(path).parent_path();
+    make_writable_dir(option, path, parent.empty() ? "." : parent);
+  }
+  const std::vector<std::string>& created() const { return created_; }  // deepest last
+  void remove_created() const {
+    std::error_code ignored;  // a directory that holds anything stays
+    for (auto d = created_.rbegin(); d != created_.rend(); ++d) fs::remove(*d, ignored);
+  }
+
+ private:
+  // Creates dir (for the output `path`) and writes a probe file into it.
+  void make_writable_dir(const char* option, const std::string& path, const fs::path& dir) {
+    std::vector<std::string> missing;
+    std::error_code ec;
+    for (fs::path d = dir; !d.empty() && !fs::exists(d, ec); d = d.parent_path()) {
+      missing.push_back(d.string());
+      if (d == d.parent_path()) break;
+    }
+    fs::create_directories(dir, ec);
+    if (ec)
+      throw InputError(fmt::format("{} '{}': cannot create directory '{}': {}", option, path,
+                                   dir.string(), ec.message()));
+    created_.insert(created_.end(), missing.rbegin(), missing.rend());
+    const std::string probe = (dir / fmt::format(".dtofsim-probe-{}", getpid())).string();
+    const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0600);
+    if (fd < 0)
+      throw InputError(fmt::format("{} '{}': cannot write in '{}': {}", option, path, dir.string(),
+                                   std::strerror(errno)));
+    ::close(fd);
+    ::unlink(probe.c_str());
+  }
+  std::vector<std::string> created_;
+};
+
+// ---------------------------------------------------------------- signals
+
+// SIGINT/SIGTERM during `run`: the first one only records the signal; the
+// Sequencer checks it before each shot and ends the simulation; run() then
+// writes the completed measurements (SIGINT) or nothing (SIGTERM). A second
+// signal ends the process at once: it removes the run's temporary files and
+// the directories it created (if empty) with unlink/rmdir, which are safe in a
+// signal handler, and exits.
 volatile std::sig_atomic_t g_signal = 0;
 
-extern "C" void on_signal(int sig) { g_signal = sig; }
+struct AbortCleanup {
+  std::vector<std::string> files, dirs;  // dirs deepest first
+};
+std::atomic<const AbortCleanup*> g_cleanup{nullptr};
+
+extern "C" void on_signal(int sig) {
+  if (g_signal == 0) {
+    g_signal = sig;
+    return;
+  }
+  if (const AbortCleanup* c = g_cleanup.load()) {
+    for (const std::string& f : c->files) ::unlink(f.c_str());
+    for (const std::string& d : c->dirs) ::rmdir(d.c_str());
+  }
+  static const char kAborted[] = "\ndtofsim: aborted by a second signal; no outputs written\n";
+  [[maybe_unused]] const ssize_t ignored = ::write(STDERR_FILENO, kAborted, sizeof kAborted - 1);
+  _exit(128 + sig);
+}
 
 struct SignalGuard {
   struct sigaction old_int {}, old_term {};
@@ -155,7 +319,7 @@ struct SignalGuard {
     g_signal = 0;
     struct sigaction sa {};
     sa.sa_handler = on_signal;
-    sa.sa_flags = SA_RESTART | SA_RESETHAND;  // no EINTR in our I/O
+    sa.sa_flags = SA_RESTART;  // no EINTR in our I/O
     sigemptyset(&sa.sa_mask);
     sigaction(SIGINT, &sa, &old_int);
     sigaction(SIGTERM, &sa, &old_term);
@@ -163,6 +327,7 @@ struct SignalGuard {
   ~SignalGuard() {
     sigaction(SIGINT, &old_int, nullptr);
     sigaction(SIGTERM, &old_term, nullptr);
+    g_cleanup = nullptr;
   }
 };
 
@@ -180,60 +345,90 @@ struct SignalBlock {
   ~SignalBlock() { sigprocmask(SIG_SETMASK, &old, nullptr); }
 };
 
-// The temporary files a run may leave when it stops early or fails: every
-// "*.partial" of the output directory (write_file_atomic's, whatever the
-// output), and those of the VCD, its .gtkw and the shot log, wherever they are.
-void remove_partials(const Args& a, const std::string& dir) {
-  std::vector<std::string> paths;
+// ---------------------------------------------------------------- run
+
+constexpr const char* kOutputs[] = {"histogram.csv", "measurements.csv", "convergence.csv",
+                                    "summary.json"};
+
+std::string gtkw_path(const Args& a) {
+  return fs::path(a.run.vcd_path).replace_extension(".gtkw").string();
+}
+
+// The temporary files a run writes: its outputs', the VCD's, its .gtkw's and
+// the shot log's.
+std::vector<std::string> run_partials(const Args& a) {
+  std::vector<std::string> out = trace_partials(a.run);
+  for (const char* f : kOutputs) out.push_back((fs::path(a.out_dir) / f).string() + ".partial");
+  if (!a.run.vcd_path.empty()) out.push_back(gtkw_path(a) + ".partial");
+  return out;
+}
+
+// On an error: the run's temporary files, and every "*.partial" of the output
+// directory (those an earlier, killed run left too).
+void remove_partials(const Args& a) {
   std::error_code ec;
-  for (const auto& e : std::filesystem::directory_iterator(dir, ec))
-    if (e.path().extension() == ".partial") paths.push_back(e.path().string());
-  if (!a.run.vcd_path.empty()) {
-    paths.push_back(a.run.vcd_path + ".partial.vcd");  // SystemC appends ".vcd"
-    paths.push_back(std::filesystem::path(a.run.vcd_path).replace_extension(".gtkw").string() +
-                    ".partial");
-  }
-  if (!a.run.shot_log_path.empty()) paths.push_back(a.run.shot_log_path + ".partial");
-  for (const std::string& p : paths) std::filesystem::remove(p, ec);  // best effort
+  for (const auto& e : fs::directory_iterator(a.out_dir, ec))
+    if (e.path().extension() == ".partial") fs::remove(e.path(), ec);
+  for (const std::string& p : run_partials(a)) fs::remove(p, ec);  // best effort
 }
 
-int simulate_and_write(const Args& a);
-
-// On any error, no temporary file stays behind.
-int run(const Args& a) {
-  try {
-    return simulate_and_write(a);
-  } catch (...) {
-    remove_partials(a, a.out_dir + "/");
-    throw;
-  }
+std::string duration_text(double s) {
+  if (!std::isfinite(s)) return "?";
+  if (s < 60) return fmt::format("{:.0f}s", s);
+  if (s < 3600) return fmt::format("{:.0f}m{:02.0f}s", std::floor(s / 60), std::fmod(s, 60));
+  return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
 }
 
-int simulate_and_write(const Args& a) {
-  const SignalGuard signals;
+// The progress line on stderr: rewritten in place on a terminal, one line per
+// report otherwise (a log file).
+struct ProgressLine {
+  bool terminal = false, upper_bound = false;  // a target may end the run before `planned`
+  void operator()(std::uint64_t done, std::uint64_t planned, double elapsed_s) const {
+    const double rate = elapsed_s > 0 ? static_cast<double>(done) / elapsed_s : 0;
+    const double left = rate > 0 ? static_cast<double>(planned - done) / rate : INFINITY;
+    std::fputs(fmt::format("{}dtofsim: {} / {} shots ({:.1f} %), {:.3g} shots/s, ETA {}{}{}",
+                           terminal ? "\r\033[K" : "", done, planned,
+                           100.0 * static_cast<double>(done) / static_cast<double>(planned), rate,
+                           upper_bound ? "<= " : "", duration_text(left), terminal ? "" : "\n")
+                   .c_str(),
+               stderr);
+  }
+  void clear() const {
+    if (terminal) std::fputs("\r\033[K", stderr);
+  }
+};
+
+int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& paths) {
   RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
-  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
-  std::filesystem::create_directories(a.out_dir);
-  if (!a.run.vcd_path.empty()) {
-    const auto parent = std::filesystem::path(a.run.vcd_path).parent_path();
-    if (!parent.empty()) std::filesystem::create_directories(parent);
+  ProgressLine progress{isatty(STDERR_FILENO) != 0, a.run.convergence.rel_error > 0};
+  if (!a.quiet && (a.progress || progress.terminal)) {
+    opt.progress = progress;
+    opt.progress_interval_s = progress.terminal ? 0.25 : 1.0;
+  } else {
+    progress.terminal = false;  // nothing to clear
   }
   const RunResult r = run_pixel(s, opt);
-  const std::string dir = a.out_dir + "/";
+  progress.clear();
   const SignalBlock hold;
-  if (r.interrupted || g_signal) {
-    remove_partials(a, dir);
-    const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
-    std::fprintf(stderr, "dtofsim: interrupted after %llu of %llu shots; no outputs written\n",
-                 static_cast<unsigned long long>(r.shots),
-                 static_cast<unsigned long long>(planned));
-    return 128 + (g_signal ? static_cast<int>(g_signal) : SIGINT);
+  const std::string stopped =
+      fmt::format("dtofsim: interrupted after {} of {} shots", r.shots_run, r.shots_planned);
+  if (g_signal == SIGTERM || (r.interrupted && r.measurements == 0)) {
+    discard_traces(opt);
+    paths.remove_created();
+    std::fputs((stopped + (g_signal == SIGTERM ? "" : ", before the first measurement was complete") +
+                "; no outputs written\n")
+                   .c_str(),
+               stderr);
+    return 128 + static_cast<int>(g_signal);
   }
+  if (r.interrupted) keep_traces(opt);
+
+  const std::string dir = a.out_dir + "/";
   if (!a.run.vcd_path.empty()) {
-    const std::filesystem::path vcd(a.run.vcd_path);
+    const fs::path vcd(a.run.vcd_path);
     GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
-    write_file_atomic(std::filesystem::path(vcd).replace_extension(".gtkw").string(), gtkw_text(g));
+    write_file_atomic(gtkw_path(a), gtkw_text(g));
   }
   write_file_atomic(dir + "histogram.csv", histogram_csv(r));
   write_file_atomic(dir + "measurements.csv", r.measurements_csv);
@@ -241,17 +436,51 @@ int simulate_and_write(const Args& a) {
   // Outputs of an earlier run in DIR that this one does not rewrite would
   // contradict its summary: remove them.
   std::error_code ignored;
-  if (!(a.run.convergence.rel_error > 0)) std::filesystem::remove(dir + "convergence.csv", ignored);
+  if (!(a.run.convergence.rel_error > 0)) fs::remove(dir + "convergence.csv", ignored);
   for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
-    std::filesystem::remove(dir + png, ignored);
+    fs::remove(dir + png, ignored);
   write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
-  std::fputs(summary_text(s, r).c_str(), stdout);
-  std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,
-                         a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path + " (+ .gtkw)")
+  if (!a.quiet) {
+    std::fputs(summary_text(s, r).c_str(), stdout);
+    std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,
+                           a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path + " (+ .gtkw)")
+                   .c_str(),
+               stdout);
+  }
+  if (!r.interrupted) return 0;
+  std::fflush(stdout);
+  std::fputs(fmt::format("{}; wrote the {} completed measurements ({} shots), marked "
+                         "\"complete\": false\n",
+                         stopped, r.measurements, r.shots)
                  .c_str(),
-             stdout);
-  return 0;
+             stderr);
+  return 128 + SIGINT;
 }
+
+int run(const Args& a) {
+  const SignalGuard signals;  // from here on a signal stops the run before its first shot
+  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  OutputPaths paths;
+  try {
+    paths.directory("--out", a.out_dir);
+    if (!a.run.vcd_path.empty()) paths.file("--vcd", a.run.vcd_path);
+    if (!a.run.shot_log_path.empty()) paths.file("--shot-log", a.run.shot_log_path);
+  } catch (...) {
+    paths.remove_created();
+    throw;
+  }
+  const AbortCleanup cleanup{run_partials(a), {paths.created().rbegin(), paths.created().rend()}};
+  g_cleanup = &cleanup;
+  try {
+    return simulate_and_write(a, s, paths);
+  } catch (...) {  // no temporary file and no directory of ours stays behind
+    remove_partials(a);
+    paths.remove_created();
+    throw;
+  }
+}
+
+// ---------------------------------------------------------------- plot
 
 // `dtofsim plot DIR`: runs scripts/plot.py of the source tree with a python3
 // that has matplotlib. No shell: the arguments go to posix_spawnp as they are.
@@ -277,13 +506,10 @@ int spawn_wait(const std::vector<std::string>& args, bool quiet) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
-int plot(int argc, char** argv) {
-  if (argc != 3 || argv[2][0] == '-')
-    throw UsageError("usage: dtofsim plot DIR (the --out DIR of a run)");
-  const std::string dir = argv[2];
+int plot(const std::string& dir) {
   std::string missing;
   for (const char* f : {"summary.json", "histogram.csv", "measurements.csv"})
-    if (!std::filesystem::is_regular_file(std::filesystem::path(dir) / f))
+    if (!fs::is_regular_file(fs::path(dir) / f))
       missing += std::string(missing.empty() ? "" : ", ") + f;
   if (!missing.empty()) {
     std::fprintf(stderr, "dtofsim: error: %s lacks %s; write them with `dtofsim run SCENE --out %s`\n",
@@ -291,7 +517,7 @@ int plot(int argc, char** argv) {
     return 2;
   }
   const std::string script = DTOFSIM_SOURCE_DIR "/scripts/plot.py";
-  if (!std::filesystem::is_regular_file(script))
+  if (!fs::is_regular_file(script))
     throw std::runtime_error("the plot script " + script + " is missing");
   // The first python3 that imports matplotlib: $DTOFSIM_PYTHON if set, else the
   // one on PATH, else Debian's (a PATH python3 of its own, e.g. pyenv, does
@@ -318,29 +544,65 @@ int plot(int argc, char** argv) {
   return 2;
 }
 
+// ---------------------------------------------------------------- dispatch
+
+int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
+  std::vector<std::string> args = split_empty_values(argc, argv);
+  // `dtofsim help [COMMAND]`: CLI11 would read COMMAND as that command itself.
+  if (!args.empty() && args[0] == "help") {
+    if (args.size() == 1) {
+      std::fputs(app.help().c_str(), stdout);
+      return 0;
+    }
+    const auto commands = command_names(app);
+    if (args.size() > 2 || std::find(commands.begin(), commands.end(), args[1]) == commands.end())
+      throw UsageError(fmt::format("help takes one command (valid: {})", fmt::join(commands, ", ")));
+    std::fputs(app.get_subcommand(args[1])->help(app.get_name()).c_str(), stdout);
+    return 0;
+  }
+  std::reverse(args.begin(), args.end());  // CLI11 takes them last first
+  app.parse(args);
+  const std::vector<CLI::App*> chosen = app.get_subcommands();
+  refuse_extras(app, nullptr);
+  if (chosen.empty()) throw UsageError("no command given");
+  CLI::App& command = *chosen.front();
+  refuse_extras(app, &command);
+  finish_args(a);
+  const std::string name = command.get_name();
+  if (name == "budget") return budget(a);
+  if (name == "run") return run(a);
+  if (name == "plot") return plot(a.plot_dir);
+  return keys();
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
+  Args a;
+  const std::unique_ptr<CLI::App> app = make_app(a);
+  // The command the error belongs to, for the pointer to its --help.
+  const auto help_hint = [&] {
+    const std::vector<CLI::App*> chosen = app->get_subcommands();
+    return chosen.empty() ? std::string("run 'dtofsim --help' for the commands")
+                          : fmt::format("run 'dtofsim {} --help' for the options",
+                                        chosen.front()->get_name());
+  };
   try {
-    if (argc >= 2 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
-      std::fputs(kUsage, stdout);
-      return 0;
-    }
-    if (argc == 2 && std::string(argv[1]) == "keys") {
-      for (const auto& k : scene::describe_schema())
-        std::fputs(fmt::format("{:<28} {}; default {}\n", k.name, k.takes, k.default_value).c_str(),
-                   stdout);
-      return 0;
-    }
-    if (argc >= 2 && std::string(argv[1]) == "--version") {
-      std::fputs("dtofsim " DTOFSIM_VERSION "\n", stdout);
-      return 0;
-    }
-    if (argc >= 2 && std::string(argv[1]) == "plot") return plot(argc, argv);
-    const Args a = parse_args(argc, argv);
-    return a.command == "budget" ? budget(a) : run(a);
+    return dispatch(*app, a, argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::fputs(app->help().c_str(), stdout);  // the chosen command's, if any
+    return 0;
+  } catch (const CLI::CallForVersion& e) {
+    std::fputs((std::string(e.what()) + "\n").c_str(), stdout);
+    return 0;
+  } catch (const CLI::ParseError& e) {
+    std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());
+    return 2;
   } catch (const UsageError& e) {
-    std::fprintf(stderr, "dtofsim: error: %s\n%s", e.what(), kUsage);
+    std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());
+    return 2;
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
     return 2;
   } catch (const scene::SceneError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n", e.what());

@@ -6,6 +6,7 @@
 #include <fmt/format.h>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <systemc>
 
 #include "physics/constants.hpp"
@@ -86,13 +87,20 @@ struct PixelConfigs {
   SequencerConfig sequencer;
 };
 
+// The temporary names of the traces while they are written (SystemC appends
+// ".vcd" to the VCD's).
+std::string vcd_partial_stem(const RunOptions& o) { return o.vcd_path + ".partial"; }
+std::string shot_log_partial(const RunOptions& o) { return o.shot_log_path + ".partial"; }
+
 // Writes one CSV row per shot: what the TDC saw. Through a temporary file.
 class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
  public:
-  ShotLog(sc_core::sc_module_name name, std::string path)
-      : sc_module(name), path_(std::move(path)), out_(path_ + ".partial") {
-    if (!out_) throw std::runtime_error("cannot write " + path_ + ".partial");
+  ShotLog(sc_core::sc_module_name name, std::string path, std::uint64_t shots_per_measurement)
+      : sc_module(name), path_(std::move(path)), out_(path_),
+        shots_per_measurement_(shots_per_measurement) {
+    if (!out_) throw std::runtime_error("cannot write " + path_);
     out_ << "shot,measurement,result,code,measured_s\n";
+    completed_bytes_ = out_.tellp();
   }
   void put(const ShotDone& in) override {
     static const char* kinds[] = {"no_stop", "code", "overflow", "underflow"};
@@ -100,15 +108,52 @@ class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
     out_ << fmt::format("{},{},{},{},{:.17g}\n", in.shot->index, in.shot->measurement,
                         kinds[static_cast<int>(t.kind)], t.code,
                         t.kind == TdcSample::Kind::no_stop ? 0.0 : t.measured_s);
+    if ((in.shot->index + 1) % shots_per_measurement_ == 0) completed_bytes_ = out_.tellp();
   }
-  void commit() {
+  // An interrupted run keeps the rows of its completed measurements only.
+  void close(bool interrupted) {
     out_.close();
-    std::filesystem::rename(path_ + ".partial", path_);
+    if (interrupted) std::filesystem::resize_file(path_, static_cast<std::uintmax_t>(completed_bytes_));
   }
 
  private:
   std::string path_;
   std::ofstream out_;
+  std::uint64_t shots_per_measurement_;
+  std::streamoff completed_bytes_ = 0;
+};
+
+// The histogrammer's per-shot statistics; an interrupted run reports them as
+// they were at the end of its last completed measurement.
+struct ShotTotals {
+  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
+  std::vector<CountStat> detections;
+  std::uint64_t overflows = 0, underflows = 0;
+};
+
+ShotTotals totals_of(const HistogrammerModule& h) {
+  return {h.photons, h.or_pulses,  h.or_merged, h.or_suppressed, h.or_lost,
+          h.triggers, h.stopped, h.detections, h.overflows, h.underflows};
+}
+
+// Calls RunOptions::progress at most every progress_interval_s; tick() runs
+// before every shot (reading the clock costs far less than a shot).
+class ProgressTicker {
+ public:
+  ProgressTicker(const RunOptions& o, std::uint64_t planned) : opt_(o), planned_(planned) {}
+  void tick() {
+    if (!opt_.progress) return;
+    const auto now = std::chrono::steady_clock::now();
+    if (calls_++ == 0) start_ = last_ = now;
+    if (std::chrono::duration<double>(now - last_).count() < opt_.progress_interval_s) return;
+    last_ = now;
+    opt_.progress(calls_ - 1, planned_, std::chrono::duration<double>(now - start_).count());
+  }
+
+ private:
+  const RunOptions& opt_;
+  std::uint64_t planned_, calls_ = 0;  // calls before this one = shots done
+  std::chrono::steady_clock::time_point start_, last_;
 };
 
 // The blocks of one level; only what the scene needs is elaborated.
@@ -257,23 +302,29 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
                         cfg.or_tree.latency_s(), opt.convergence);
   const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
-  cfg.sequencer.should_stop = [&] { return interrupted() || readout.converged(); };
+  ProgressTicker progress(opt, planned);
+  cfg.sequencer.should_stop = [&] {
+    progress.tick();
+    return interrupted() || readout.converged();
+  };
   Sequencer sequencer("sequencer", cfg.sequencer);
   HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes(), s.acquisition.shots);
   histogrammer.keep_times = readout.needs_times();
+  std::optional<ShotTotals> completed;  // as of the last completed measurement
   histogrammer.measurement_done = [&](const MeasurementDone& m) {
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
     readout.add(m, (m.index + 1) * m.shots, elapsed);
+    if (opt.stop_flag) completed = totals_of(histogrammer);
   };
   sequencer.done(histogrammer);
   std::unique_ptr<ShotLog> shot_log;
   if (!opt.shot_log_path.empty()) {
-    shot_log = std::make_unique<ShotLog>("shot_log", opt.shot_log_path);
+    shot_log = std::make_unique<ShotLog>("shot_log", shot_log_partial(opt), s.acquisition.shots);
     sequencer.done(*shot_log);
   }
 
-  const std::string vcd_tmp = opt.vcd_path + ".partial";  // SystemC appends ".vcd"
+  const std::string vcd_tmp = vcd_partial_stem(opt);
   std::unique_ptr<ShotLevelPixel> shot_pixel;
   std::unique_ptr<PinLevelPixel> pin_pixel;
   sc_core::sc_trace_file* pin_trace = nullptr;
@@ -293,19 +344,18 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
 
   if (shot_pixel) shot_pixel->tracer.reset();  // closes its VCD
   if (pin_trace) sc_core::sc_close_vcd_trace_file(pin_trace);
-  r.shots = sequencer.shots_done();
-  r.interrupted = interrupted() && r.shots < planned;
-  if (r.interrupted) {  // leave nothing behind
-    std::filesystem::remove(vcd_tmp + ".vcd");
-    if (shot_log) std::filesystem::remove(opt.shot_log_path + ".partial");
-  } else {
-    if (!opt.vcd_path.empty()) std::filesystem::rename(vcd_tmp + ".vcd", opt.vcd_path);
-    if (shot_log) shot_log->commit();
-  }
+  r.shots_run = sequencer.shots_done();
+  r.shots_planned = planned;
+  r.interrupted = interrupted() && r.shots_run < planned;
+  if (shot_log) shot_log->close(r.interrupted);
+  if (!r.interrupted) keep_traces(opt);
 
   if (shot_pixel)
     for (const auto& m : shot_pixel->spad) r.spad_events_examined += m.events_examined();
-  const HistogrammerModule& h = histogrammer;
+  // Interrupted: the completed measurements only.
+  r.measurements = r.shots_run / s.acquisition.shots;
+  r.shots = r.measurements * s.acquisition.shots;
+  const ShotTotals h = !r.interrupted ? totals_of(histogrammer) : completed.value_or(ShotTotals{});
   r.detected_fraction = {h.stopped.mean(), h.stopped.stderr_mean()};
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
@@ -324,8 +374,10 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.triggers = total(h.triggers);
   r.tdc_overflows = h.overflows;
   r.tdc_underflows = h.underflows;
-  r.histogram = h.total();
-  r.measurements = r.shots / s.acquisition.shots;
+  r.histogram = histogrammer.total();
+  if (r.interrupted)  // less the measurement it was filling
+    for (std::size_t i = 0; i < histogrammer.filling().size(); ++i)
+      r.histogram[i] -= histogrammer.filling()[i];
   r.readout = readout.results();
   r.measurements_csv = readout.measurements_csv();
   r.convergence_csv = readout.convergence_csv();
@@ -336,6 +388,23 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.runtime_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   return r;
+}
+
+void keep_traces(const RunOptions& o) {
+  if (!o.vcd_path.empty()) std::filesystem::rename(vcd_partial_stem(o) + ".vcd", o.vcd_path);
+  if (!o.shot_log_path.empty()) std::filesystem::rename(shot_log_partial(o), o.shot_log_path);
+}
+
+std::vector<std::string> trace_partials(const RunOptions& o) {
+  std::vector<std::string> out;
+  if (!o.vcd_path.empty()) out.push_back(vcd_partial_stem(o) + ".vcd");
+  if (!o.shot_log_path.empty()) out.push_back(shot_log_partial(o));
+  return out;
+}
+
+void discard_traces(const RunOptions& o) {
+  std::error_code ignored;  // best effort: a file may not exist yet
+  for (const std::string& p : trace_partials(o)) std::filesystem::remove(p, ignored);
 }
 
 }  // namespace dtof::tb

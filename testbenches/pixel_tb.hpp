@@ -4,6 +4,7 @@
 
 #include <csignal>
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,10 @@ struct RunOptions {
   std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
   const volatile std::sig_atomic_t* stop_flag = nullptr;  // set: stop at the next shot
   ConvergenceTarget convergence;  // keep adding measurements until reached
+  // Called at most every progress_interval_s of wall time during the run with
+  // the shots done, the shots planned and the seconds since the first shot.
+  std::function<void(std::uint64_t done, std::uint64_t planned, double elapsed_s)> progress;
+  double progress_interval_s = 0.25;
 };
 
 struct Estimate {
@@ -32,13 +37,17 @@ struct RunResult {
   phys::Budget budget;
   double window_s = 0;  // observation window = TDC range
   std::uint64_t shots = 0, events = 0;
-  bool interrupted = false;  // stopped by stop_flag after `shots` shots
+  // Stopped by stop_flag after shots_run shots: every figure then covers the
+  // completed measurements only (`shots` of them), and the VCD and shot log
+  // stay temporary files for keep_traces or discard_traces.
+  bool interrupted = false;
+  std::uint64_t shots_run = 0, shots_planned = 0;
   double runtime_s = 0;
   Estimate detected_fraction;  // shots with a TDC stop
   // Pixel totals over the observation window, stage by stage.
   Estimate photon_rate_hz, spad_detection_rate_hz, or_tree_pulse_rate_hz, or_tree_lost_rate_hz,
       trigger_rate_hz;
-  std::uint64_t spad_events_examined = 0;  // shot level: the SPAD kernels' work
+  std::uint64_t spad_events_examined = 0;  // shot level: the SPAD kernels' work (shots_run)
   std::uint64_t spad_detections = 0, or_tree_pulses = 0, or_tree_merged = 0,
                 or_tree_suppressed = 0, triggers = 0;
   std::uint64_t tdc_codes = 0, tdc_overflows = 0, tdc_underflows = 0, no_stop = 0;
@@ -50,5 +59,12 @@ struct RunResult {
 };
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);
+
+// After an interrupted run: renames the temporary VCD and shot log (the latter
+// holds the completed measurements' shots) to their names, or removes them.
+void keep_traces(const RunOptions& options);
+void discard_traces(const RunOptions& options);
+// Those temporary files (they exist while the run writes them).
+std::vector<std::string> trace_partials(const RunOptions& options);
 
 }  // namespace dtof::tb

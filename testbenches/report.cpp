@@ -65,6 +65,8 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r) {
   j["dtofsim_version"] = DTOFSIM_VERSION;
   j["seed"] = s.acquisition.seed;
   j["shots"] = r.shots;
+  j["complete"] = !r.interrupted;  // false: stopped by SIGINT; the completed measurements only
+  j["shots_planned"] = r.shots_planned;
   j["events"] = r.events;
   j["runtime_s"] = r.runtime_s;
   j["peak_rss_mb"] = peak_rss_mb();

@@ -214,6 +214,8 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
   std::vector<CountStat> detections;  // per SPAD
   std::uint64_t overflows = 0, underflows = 0;
   const std::vector<std::uint64_t>& total() const { return total_; }
+  // The codes of the measurement being filled (empty without measurement_done).
+  const std::vector<std::uint64_t>& filling() const { return measurement_; }
 
  private:
   std::vector<std::uint64_t> total_;  // summed over all measurements
