@@ -1,6 +1,10 @@
-// SIGINT/SIGTERM during `dtofsim run`: the run stops at the next shot, writes
-// no output and no temporary file, says how far it got, and exits 128 + signal.
-// Needs the Sequencer's stop flag (RunOptions::stop_flag) wired to the CLI.
+// SIGINT/SIGTERM during `dtofsim run`. A first SIGINT stops at the next shot
+// and writes the completed measurements as a consistent result marked
+// "complete": false (exit 130), or nothing if none was complete; a second
+// signal aborts at once and writes nothing; SIGTERM writes nothing (exit 143).
+// Nothing written means no file, no temporary file and no directory the run
+// created. The signals are sent once the child reports progress, i.e. it is
+// simulating with its handler installed.
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
@@ -11,7 +15,6 @@
 
 #include <chrono>
 #include <filesystem>
-#include <fstream>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -25,31 +28,23 @@ namespace {
 
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
+using Clock = std::chrono::steady_clock;
+
+const std::string kTable1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
 struct Interrupted {
-  bool killed_early = false;  // died of the signal: its handler was not installed yet
   int exit_code = -1;
+  double stop_s = -1;  // from the first signal to the exit
   std::string err;
 };
 
-// Starts a run far too long to finish, sends `sig` after `delay`, waits for the exit.
-Interrupted interrupt_run(const std::string& dir, int sig, std::chrono::milliseconds delay) {
-  const std::string err_path = dir + ".err";
-  std::vector<std::string> args{DTOFSIM_EXE,
-                                "run",
-                                DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml",
-                                "--set",
-                                "acquisition.shots=100000000",
-                                "--set",
-                                "acquisition.measurements=1",
-                                "--out",
-                                dir,
-                                "--vcd",
-                                dir + "/pixel.vcd",
-                                "--vcd-shots",
-                                "2",
-                                "--shot-log",
-                                dir + "/shots.csv"};
+// Runs `dtofsim run kTable1 --progress ARGS`, waits for its first progress
+// line, sends `signals` (the second one `gap` after the first) and waits.
+Interrupted interrupt_run(const std::string& tag, const std::vector<std::string>& extra,
+                          const std::vector<int>& signals, std::chrono::milliseconds gap = 0ms) {
+  const std::string err_path = temp_dir() + "/" + tag + ".err";
+  std::vector<std::string> args{DTOFSIM_EXE, "run", kTable1, "--progress"};
+  args.insert(args.end(), extra.begin(), extra.end());
   std::vector<char*> argv;
   for (std::string& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -64,59 +59,178 @@ Interrupted interrupt_run(const std::string& dir, int sig, std::chrono::millisec
   EXPECT_EQ(rc, 0);
   if (rc != 0) return {};
 
-  std::this_thread::sleep_for(delay);
-  kill(pid, sig);
   int status = 0;
-  const auto deadline = std::chrono::steady_clock::now() + 30s;
-  while (waitpid(pid, &status, WNOHANG) == 0) {
-    if (std::chrono::steady_clock::now() > deadline) {
-      kill(pid, SIGKILL);
-      waitpid(pid, &status, 0);
-      ADD_FAILURE() << "dtofsim did not stop within 30 s of the signal";
-      return {};
+  const auto wait_until = [&](Clock::time_point deadline) {
+    while (waitpid(pid, &status, WNOHANG) == 0) {
+      if (Clock::now() > deadline) return false;
+      std::this_thread::sleep_for(10ms);
     }
-    std::this_thread::sleep_for(10ms);
+    return true;
+  };
+  const auto give_up = [&](const char* why) {
+    kill(pid, SIGKILL);
+    waitpid(pid, &status, 0);
+    ADD_FAILURE() << why << "; stderr: " << read_file(err_path);
+    return Interrupted{};
+  };
+  for (const auto deadline = Clock::now() + 60s;
+       read_file(err_path).find("shots/s") == std::string::npos;) {
+    if (Clock::now() > deadline || waitpid(pid, &status, WNOHANG) != 0)
+      return give_up("no progress line from dtofsim");
+    std::this_thread::sleep_for(20ms);
   }
+  const auto first = Clock::now();
+  for (std::size_t i = 0; i < signals.size(); ++i) {
+    if (i > 0) std::this_thread::sleep_for(gap);
+    kill(pid, signals[i]);
+  }
+  if (!wait_until(first + 30s)) return give_up("dtofsim did not stop within 30 s of the signal");
   Interrupted r;
-  r.killed_early = WIFSIGNALED(status) && WTERMSIG(status) == sig;
+  r.stop_s = std::chrono::duration<double>(Clock::now() - first).count();
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  std::ifstream in(err_path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  r.err = s.str();
+  r.err = read_file(err_path);
   return r;
 }
 
-void check_interrupt(int sig, int expected_code, const std::string& tag) {
-  // Start-up (scene, elaboration) takes well under 0.5 s, but a loaded machine or a
-  // sanitizer build may be slower: a signal that beat the handler is retried later.
-  for (auto delay : {500ms, 1500ms, 4000ms}) {
-    const std::string dir = temp_dir() + "/" + tag + std::to_string(delay.count());
-    const Interrupted r = interrupt_run(dir, sig, delay);
-    if (r.killed_early) continue;
-    EXPECT_EQ(r.exit_code, expected_code) << r.err;
-    EXPECT_NE(r.err.find("dtofsim: interrupted after "), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find(" of 100000000 shots; no outputs written"), std::string::npos) << r.err;
-    std::vector<std::string> left;
-    if (fs::exists(dir))
-      for (const auto& e : fs::directory_iterator(dir)) left.push_back(e.path().filename());
-    EXPECT_TRUE(left.empty()) << "left behind: " << ::testing::PrintToString(left);
-    return;
-  }
-  FAIL() << "every signal arrived before dtofsim installed its handler";
+// Everything under `root`, relative to it.
+std::vector<std::string> files_under(const std::string& root) {
+  std::vector<std::string> out;
+  std::error_code ec;
+  if (fs::exists(root, ec))
+    for (const auto& e : fs::recursive_directory_iterator(root))
+      out.push_back(fs::relative(e.path(), root).string());
+  return out;
 }
 
-// A run that fails removes the temporary files an earlier, killed run left.
-TEST(Signals, FailedRunRemovesStalePartials) {
+// The outputs of a run into ROOT/out (ROOT/out and ROOT/vcd do not exist yet).
+std::vector<std::string> outputs_into(const std::string& root) {
+  return {"--out",      root + "/out",           "--vcd",       root + "/vcd/pixel.vcd",
+          "--vcd-shots", "2",                    "--shot-log",  root + "/out/shots.csv"};
+}
+
+std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+// A run that writes nothing leaves nothing, not even the directories it created.
+void expect_nothing_written(const std::string& root) {
+  EXPECT_TRUE(files_under(root).empty())
+      << "left behind: " << ::testing::PrintToString(files_under(root));
+}
+
+TEST(Signals, FirstSigintWritesTheCompletedMeasurements) {
+  const std::string root = temp_dir() + "/int_partial";
+  fs::create_directories(root);
+  const Interrupted r = interrupt_run(
+      "int_partial",
+      with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}), outputs_into(root)),
+      {SIGINT});
+  EXPECT_EQ(r.exit_code, 130) << r.err;
+  EXPECT_LT(r.stop_s, 3.0) << "a first SIGINT stops at the next shot";
+  EXPECT_NE(r.err.find("completed measurements"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("marked \"complete\": false"), std::string::npos) << r.err;
+
+  const std::string summary_text = read_file(root + "/out/summary.json");
+  ASSERT_FALSE(summary_text.empty()) << r.err;
+  const auto s = nlohmann::json::parse(summary_text);
+  EXPECT_EQ(s["complete"], false);
+  EXPECT_EQ(s["shots_planned"], 1000000000u);
+  const std::uint64_t m = s["measurements"], shots = s["shots"];
+  EXPECT_GE(m, 1u);
+  EXPECT_EQ(shots, 1000 * m) << "the completed measurements' shots only";
+  // Every figure covers those shots: the histogram's codes, the TDC results
+  // and the readout.
+  const auto& c = s["counts"];
+  EXPECT_EQ(c["tdc_codes"].get<std::uint64_t>() + c["tdc_overflows"].get<std::uint64_t>() +
+                c["tdc_underflows"].get<std::uint64_t>() + c["no_stop"].get<std::uint64_t>(),
+            shots);
+  std::istringstream hist(read_file(root + "/out/histogram.csv"));
+  std::string line;
+  std::getline(hist, line);
+  std::uint64_t codes = 0;
+  while (std::getline(hist, line)) codes += std::stoull(line.substr(line.find(',') + 1));
+  EXPECT_EQ(codes, c["tdc_codes"].get<std::uint64_t>());
+  for (const auto& [name, e] : s["readout"].items()) EXPECT_EQ(e["measurements"], m) << name;
+  std::istringstream ms(read_file(root + "/out/measurements.csv"));
+  std::uint64_t rows = 0;
+  while (std::getline(ms, line)) ++rows;
+  EXPECT_EQ(rows, m + 1) << "header + one row per completed measurement";
+  std::istringstream log(read_file(root + "/out/shots.csv"));
+  rows = 0;
+  while (std::getline(log, line)) ++rows;
+  EXPECT_EQ(rows, shots + 1) << "the shot log holds the completed measurements' shots";
+  EXPECT_TRUE(fs::is_regular_file(root + "/vcd/pixel.vcd"));
+  EXPECT_TRUE(fs::is_regular_file(root + "/vcd/pixel.gtkw"));
+  for (const std::string& f : files_under(root))
+    EXPECT_EQ(f.find("partial"), std::string::npos) << f;
+}
+
+TEST(Signals, SigintBeforeTheFirstMeasurementWritesNothing) {
+  const std::string root = temp_dir() + "/int_none";
+  fs::create_directories(root);
+  const Interrupted r = interrupt_run(
+      "int_none",
+      with(set_args({"acquisition.shots=100000000", "acquisition.measurements=1"}),
+           outputs_into(root)),
+      {SIGINT});
+  EXPECT_EQ(r.exit_code, 130) << r.err;
+  EXPECT_LT(r.stop_s, 3.0);
+  EXPECT_NE(r.err.find(" of 100000000 shots, before the first measurement was complete; no "
+                       "outputs written"),
+            std::string::npos)
+      << r.err;
+  expect_nothing_written(root);
+}
+
+TEST(Signals, SigtermStopsTheRunAndWritesNothing) {
+  const std::string root = temp_dir() + "/term";
+  fs::create_directories(root);
+  const Interrupted r = interrupt_run(
+      "term",
+      with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}), outputs_into(root)),
+      {SIGTERM});
+  EXPECT_EQ(r.exit_code, 143) << r.err;
+  EXPECT_NE(r.err.find("dtofsim: interrupted after "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(" of 1000000000 shots; no outputs written"), std::string::npos) << r.err;
+  expect_nothing_written(root);
+}
+
+// The first SIGINT waits for the end of a shot; at pin level with a 262 us
+// window full of background one shot takes seconds, and a second SIGINT
+// aborts in the middle of it.
+TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
+  const std::string root = temp_dir() + "/int_twice";
+  fs::create_directories(root);
+  const Interrupted r = interrupt_run(
+      "int_twice",
+      with(with({"--level", "pin"},
+                set_args({"tdc.bits=20", "emitter.repetition_period=1 ms", "background.rate=1e10 Hz",
+                          "acquisition.shots=1", "acquisition.measurements=1000"})),
+           outputs_into(root)),
+      {SIGINT, SIGINT}, 200ms);
+  EXPECT_EQ(r.exit_code, 130) << r.err;
+  EXPECT_NE(r.err.find("dtofsim: aborted by a second signal; no outputs written"),
+            std::string::npos)
+      << r.err;
+  expect_nothing_written(root);
+}
+
+// A run that fails removes the temporary files an earlier, killed run left,
+// and the output directory it created.
+TEST(Signals, FailedRunRemovesStalePartialsAndItsDirectories) {
   const std::string stale = write_temp_file("failed/histogram.csv.partial", "code,count\n");
-  const CliResult r = run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml",
-                               "--set", "acquisition.shots=1000000000000", "--set",
+  const CliResult r = run_cli({"run", kTable1, "--set", "acquisition.shots=1000000000000", "--set",
                                "acquisition.measurements=1", "--out", temp_dir() + "/failed"});
   EXPECT_EQ(r.exit_code, 2) << r.err;  // beyond SystemC's time range
   EXPECT_FALSE(fs::exists(stale));
-}
 
-TEST(Signals, SigintStopsTheRunAndWritesNothing) { check_interrupt(SIGINT, 130, "int"); }
-TEST(Signals, SigtermStopsTheRunAndWritesNothing) { check_interrupt(SIGTERM, 143, "term"); }
+  const std::string root = temp_dir() + "/failed_new";
+  const CliResult f = run_cli({"run", kTable1, "--set", "emitter.repetition_period=1 ns", "--out",
+                               root + "/a/b", "--shot-log", root + "/log/shots.csv"});
+  EXPECT_EQ(f.exit_code, 2) << f.err;
+  EXPECT_NE(f.err.find("emitter.repetition_period"), std::string::npos) << f.err;
+  EXPECT_FALSE(fs::exists(root)) << ::testing::PrintToString(files_under(root));
+}
 
 }  // namespace
