@@ -187,7 +187,11 @@ void refuse_extras(const CLI::App& app, const CLI::App* command) {
 }
 
 // What the options mean beyond their syntax.
-void finish_args(Args& a) {
+void finish_args(Args& a, const CLI::App& command) {
+  for (const char* path : {"--out", "--vcd", "--shot-log"})
+    if (const CLI::Option* o = command.get_option_no_throw(path);
+        o && o->count() && o->as<std::string>().empty())
+      throw InputError(fmt::format("{}: empty path", path));
   for (const std::string& s : a.sets) a.overrides.push_back(scene::parse_override(s));
   a.run.level = a.level == "pin" ? Level::pin : Level::shot;
   if (!a.target_rel_error.empty()) {
@@ -239,14 +243,12 @@ int keys() {
 class OutputPaths {
  public:
   void directory(const char* option, const std::string& dir) {
-    if (dir.empty()) throw InputError(fmt::format("{}: empty path", option));
     std::error_code ec;
     if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
       throw InputError(fmt::format("{} '{}': exists and is not a directory", option, dir));
     make_writable_dir(option, dir, dir);
   }
   void file(const char* option, const std::string& path) {
-    if (path.empty()) throw InputError(fmt::format("{}: empty path", option));
     std::error_code ec;
     if (fs::is_directory(path, ec))
       throw InputError(fmt::format("{} '{}': is a directory", option, path));
@@ -567,7 +569,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   if (chosen.empty()) throw UsageError("no command given");
   CLI::App& command = *chosen.front();
   refuse_extras(app, &command);
-  finish_args(a);
+  finish_args(a, command);
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
   if (name == "run") return run(a);
