@@ -403,15 +403,15 @@ struct ProgressLine {
 int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& paths) {
   RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
-  ProgressLine progress{isatty(STDERR_FILENO) != 0, a.run.convergence.rel_error > 0};
-  if (!a.quiet && (a.progress || progress.terminal)) {
+  const bool terminal = isatty(STDERR_FILENO) != 0;
+  const bool show_progress = !a.quiet && (a.progress || terminal);
+  const ProgressLine progress{terminal, a.run.convergence.rel_error > 0};
+  if (show_progress) {
     opt.progress = progress;
-    opt.progress_interval_s = progress.terminal ? 0.25 : 1.0;
-  } else {
-    progress.terminal = false;  // nothing to clear
+    opt.progress_interval_s = terminal ? 0.25 : 1.0;  // a log gets fewer lines
   }
   const RunResult r = run_pixel(s, opt);
-  progress.clear();
+  if (show_progress) progress.clear();
   const SignalBlock hold;
   const std::string stopped =
       fmt::format("dtofsim: interrupted after {} of {} shots", r.shots_run, r.shots_planned);
