@@ -23,6 +23,20 @@ find_package(fmt REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 
+# The version summary.json records: `git describe` of the source tree when it is
+# configured, else (no git, or a tarball without .git) the project version.
+set(DTOFSIM_VERSION "${PROJECT_VERSION}")
+find_package(Git QUIET)
+if(GIT_FOUND AND EXISTS "${PROJECT_SOURCE_DIR}/.git")
+  execute_process(COMMAND "${GIT_EXECUTABLE}" describe --always --dirty --tags
+    WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}"
+    OUTPUT_VARIABLE git_describe OUTPUT_STRIP_TRAILING_WHITESPACE
+    RESULT_VARIABLE git_result ERROR_QUIET)
+  if(git_result EQUAL 0 AND git_describe)
+    set(DTOFSIM_VERSION "${git_describe}")
+  endif()
+endif()
+
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 add_subdirectory(models)

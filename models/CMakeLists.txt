@@ -9,7 +9,8 @@ target_include_directories(dtof_physics PUBLIC ${PROJECT_SOURCE_DIR}/models)
 target_link_libraries(dtof_physics PUBLIC Boost::headers fmt::fmt)
 
 add_library(dtof_scene STATIC
-  scene/scene.cpp)
+  scene/scene.cpp
+  scene/sha256.cpp)
 target_link_libraries(dtof_scene PUBLIC dtof_physics)
 if(DTOFSIM_TOML_HEADER_ONLY)
   target_compile_definitions(dtof_scene PRIVATE TOML_HEADER_ONLY=1)

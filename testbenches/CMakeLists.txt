@@ -5,10 +5,11 @@ add_library(dtof_testbench STATIC
   report.cpp
   gtkw.cpp
   readout_tb.cpp
-  cli.cpp)
+  cli.cpp
+  warnings.cpp)
 target_include_directories(dtof_testbench PUBLIC ${PROJECT_SOURCE_DIR}/testbenches)
 target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel dtof_readout nlohmann_json::nlohmann_json)
-target_compile_definitions(dtof_testbench PRIVATE DTOFSIM_VERSION="${PROJECT_VERSION}"
+target_compile_definitions(dtof_testbench PRIVATE DTOFSIM_VERSION="${DTOFSIM_VERSION}"
   DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")  # dtofsim plot runs scripts/plot.py
 
 add_executable(dtofsim main.cpp)

@@ -1,6 +1,7 @@
 #include "cli.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <signal.h>
 #include <fcntl.h>
@@ -197,19 +198,19 @@ void remove_partials(const Args& a, const std::string& dir) {
   for (const std::string& p : paths) std::filesystem::remove(p, ec);  // best effort
 }
 
-int simulate_and_write(const Args& a);
+int simulate_and_write(const Args& a, const Provenance& provenance);
 
 // On any error, no temporary file stays behind.
-int run(const Args& a) {
+int run(const Args& a, const Provenance& provenance) {
   try {
-    return simulate_and_write(a);
+    return simulate_and_write(a, provenance);
   } catch (...) {
     remove_partials(a, a.out_dir + "/");
     throw;
   }
 }
 
-int simulate_and_write(const Args& a) {
+int simulate_and_write(const Args& a, const Provenance& provenance) {
   const SignalGuard signals;
   RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
@@ -230,26 +231,30 @@ int simulate_and_write(const Args& a) {
                  static_cast<unsigned long long>(planned));
     return 128 + (g_signal ? static_cast<int>(g_signal) : SIGINT);
   }
+  std::vector<std::string> wrote;  // every file, for the "wrote ..." line
+  const auto write = [&](const std::string& path, const std::string& content) {
+    write_file_atomic(path, content);
+    wrote.push_back(path);
+  };
   if (!a.run.vcd_path.empty()) {
     const std::filesystem::path vcd(a.run.vcd_path);
     GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
-    write_file_atomic(std::filesystem::path(vcd).replace_extension(".gtkw").string(), gtkw_text(g));
+    wrote.push_back(a.run.vcd_path);  // by run_pixel
+    write(std::filesystem::path(vcd).replace_extension(".gtkw").string(), gtkw_text(g));
   }
-  write_file_atomic(dir + "histogram.csv", histogram_csv(r));
-  write_file_atomic(dir + "measurements.csv", r.measurements_csv);
-  if (a.run.convergence.rel_error > 0) write_file_atomic(dir + "convergence.csv", r.convergence_csv);
+  if (!a.run.shot_log_path.empty()) wrote.push_back(a.run.shot_log_path);  // by run_pixel
+  write(dir + "histogram.csv", histogram_csv(r));
+  write(dir + "measurements.csv", r.measurements_csv);
+  if (a.run.convergence.rel_error > 0) write(dir + "convergence.csv", r.convergence_csv);
   // Outputs of an earlier run in DIR that this one does not rewrite would
   // contradict its summary: remove them.
   std::error_code ignored;
   if (!(a.run.convergence.rel_error > 0)) std::filesystem::remove(dir + "convergence.csv", ignored);
   for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
     std::filesystem::remove(dir + png, ignored);
-  write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
+  write(dir + "summary.json", summary_json(s, r, provenance).dump(2) + "\n");
   std::fputs(summary_text(s, r).c_str(), stdout);
-  std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,
-                         a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path + " (+ .gtkw)")
-                 .c_str(),
-             stdout);
+  std::fputs(fmt::format("wrote {}\n", fmt::join(wrote, ", ")).c_str(), stdout);
   return 0;
 }
 
@@ -338,7 +343,8 @@ int run_cli(int argc, char** argv) {
     }
     if (argc >= 2 && std::string(argv[1]) == "plot") return plot(argc, argv);
     const Args a = parse_args(argc, argv);
-    return a.command == "budget" ? budget(a) : run(a);
+    return a.command == "budget" ? budget(a)
+                                 : run(a, {{argv, argv + argc}, utc_now_iso8601()});
   } catch (const UsageError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n%s", e.what(), kUsage);
     return 2;

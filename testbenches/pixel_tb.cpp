@@ -254,6 +254,12 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "shots x measurements x emitter.repetition_period exceeds the "
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
+  r.level = opt.level;
+  r.tdc_lsb_s = cfg.tdc.lsb_s;
+  r.tdc_edges_lsb = cfg.tdc.edges_lsb;
+  check_setup(s, {r.budget.tof_s, &cfg.envelope, cfg.or_tree, cfg.coincidence, cfg.window_s},
+              r.warnings);
+
   ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
                         cfg.or_tree.latency_s(), opt.convergence);
   const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
@@ -306,7 +312,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   if (shot_pixel)
     for (const auto& m : shot_pixel->spad) r.spad_events_examined += m.events_examined();
   const HistogrammerModule& h = histogrammer;
-  r.detected_fraction = {h.stopped.mean(), h.stopped.stderr_mean()};
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
   for (const auto& d : h.detections) {
@@ -332,6 +337,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;
+  r.detected_fraction = readout::make_fraction(stops, r.shots);
+  check_triggers(r.shots, r.triggers, r.warnings);
   r.events = r.spad_detections + r.or_tree_pulses + r.triggers + stops;
   r.runtime_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();

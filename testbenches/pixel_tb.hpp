@@ -10,6 +10,7 @@
 #include "physics/budget.hpp"
 #include "readout_tb.hpp"
 #include "scene/scene.hpp"
+#include "warnings.hpp"
 
 namespace dtof::tb {
 
@@ -34,7 +35,9 @@ struct RunResult {
   std::uint64_t shots = 0, events = 0;
   bool interrupted = false;  // stopped by stop_flag after `shots` shots
   double runtime_s = 0;
-  Estimate detected_fraction;  // shots with a TDC stop
+  Level level = Level::shot;
+  Warnings warnings;  // printed as they are found
+  readout::Fraction detected_fraction;  // shots with a TDC stop
   // Pixel totals over the observation window, stage by stage.
   Estimate photon_rate_hz, spad_detection_rate_hz, or_tree_pulse_rate_hz, or_tree_lost_rate_hz,
       trigger_rate_hz;
@@ -44,6 +47,8 @@ struct RunResult {
   std::uint64_t tdc_codes = 0, tdc_overflows = 0, tdc_underflows = 0, no_stop = 0;
   double or_tree_latency_s = 0;  // constant delay of the OR-tree's output
   std::vector<std::uint64_t> histogram;  // counts per TDC code, all measurements
+  double tdc_lsb_s = 0;
+  std::vector<double> tdc_edges_lsb;  // codes + 1 code edges (DNL/INL); empty: k LSB
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;  // per estimator
   std::string measurements_csv, convergence_csv;  // convergence: only with a target

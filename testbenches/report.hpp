@@ -3,6 +3,7 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "pixel_tb.hpp"
 
@@ -10,7 +11,16 @@ namespace dtof::tb {
 
 nlohmann::json budget_json(const phys::Budget& budget);
 nlohmann::json assessment_json(const readout::Assessment& assessment);
-nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result);
+// How the run was started, for summary.json's "provenance"; the scene and the
+// run give the rest (version, scene file and hash, --set's, level).
+struct Provenance {
+  std::vector<std::string> argv;
+  std::string started_utc;  // ISO 8601, e.g. "2025-01-31T12:00:00Z"
+};
+std::string utc_now_iso8601();
+
+nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result,
+                            const Provenance& provenance);
 std::string histogram_csv(const RunResult& result);
 std::string budget_text(const phys::Budget& budget);
 std::string summary_text(const scene::Scene& scene, const RunResult& result);

@@ -20,6 +20,13 @@ struct CoincidenceConfig {
   Timestamp timestamp = Timestamp::first;
 };
 
+// Whether N edges can ever fall within the window when successive edges are at
+// least min_spacing_s apart (OrTreeKernel::min_rise_spacing_s): the N-th edge
+// comes (N - 1) spacings after the first at the earliest.
+inline bool can_fire(const CoincidenceConfig& c, double min_spacing_s) {
+  return (c.photons - 1) * min_spacing_s <= c.window_s;
+}
+
 class CoincidenceKernel {
  public:
   explicit CoincidenceKernel(CoincidenceConfig config);

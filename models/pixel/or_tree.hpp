@@ -8,6 +8,7 @@
 // (configuration included) are resolved to the 1 fs grid (timegrid.hpp).
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -54,6 +55,14 @@ class OrTreeKernel {
   void flush(std::vector<Edge>& out);  // end of the window: close what is open
 
   const OrTreeCounts& counts() const { return counts_; }
+
+  // The shortest time between the rising edges of two output pulses: a pulse
+  // passes only if it lasts at least max(pulse_width, min_pulse) (merging
+  // stretches a pulse, never shortens it), and the next one starts no earlier
+  // than min_gap after it ends; the latency delays every edge alike.
+  double min_rise_spacing_s() const {
+    return std::max(cfg_.pulse_width_s, cfg_.min_pulse_s) + cfg_.min_gap_s;
+  }
 
  private:
   void close(std::vector<Edge>& out);

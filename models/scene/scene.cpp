@@ -14,6 +14,7 @@
 #include <string_view>
 
 #include "physics/units.hpp"
+#include "scene/sha256.hpp"
 #include "scene/toml.hpp"
 
 namespace dtof::scene {
@@ -481,7 +482,22 @@ toml::table value_table(const std::string& text) {
 struct Entry {
   const toml::node* node;
   Origin origin;
+  std::string raw = {};  // a one-key --set: the value text as given
 };
+
+// The user's text for Scene::written: a string's content, the --set text, or the TOML value.
+Scene::Written as_written(const Entry& e) {
+  std::string text = e.raw;
+  if (auto str = e.node->as_string()) {
+    text = str->get();
+  } else if (text.empty()) {
+    std::ostringstream os;
+    e.node->visit([&](const auto& v) { os << v; });
+    text = os.str();
+  }
+  const Origin& o = e.origin;
+  return {text, o.from_set ? "--set" : o.file + (o.line > 0 ? ":" + std::to_string(o.line) : "")};
+}
 using Entries = std::map<std::string, Entry>;
 
 int line_of(const toml::key& k, const toml::node& n) {
@@ -625,7 +641,7 @@ Override parse_override(const std::string& arg) {
   const auto eq = arg.find('=');
   if (eq == std::string::npos)
     throw SceneError("--set", 0, "", "expected KEY=VALUE, got '" + arg + "'");
-  Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1))};
+  Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1)), arg};
   if (o.key.empty())
     throw SceneError("--set", 0, "", "missing KEY in '" + arg + "' (expected KEY=VALUE)");
   return o;
@@ -650,6 +666,13 @@ std::vector<KeyDescription> describe_schema() {
     if (k.needs) takes += fmt::format(" (only with {})", k.needs);
     out.push_back({k.name, takes, k.def ? k.def : "(none)"});
   }
+  return out;
+}
+
+std::vector<std::string> schema_sections() {
+  std::vector<std::string> out;
+  for (const std::string& t : tables())
+    if (t.find('.') == std::string::npos) out.push_back(t);
   return out;
 }
 
@@ -697,7 +720,7 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     const toml::node& n = *owned.emplace_back(value_table(ov.value)).get("v");
     Entries given;
     if (find_key(ov.key)) {
-      given[ov.key] = {&n, o};
+      given[ov.key] = {&n, o, ov.value};
     } else if (is_table(ov.key)) {
       if (!n.is_table()) fail(o, ov.key, "expected a table, got " + described(n));
       collect(*n.as_table(), ov.key, o, given);
@@ -722,6 +745,16 @@ Scene load_scene_text(const std::string& text, const std::string& path,
       fail(ea->second.origin, a.name, std::string("only valid with ") + a.needs);
   }
 
+  Scene scene;
+  for (const auto& [name, e] : entries) scene.written[name] = as_written(e);
+  for (const Override& ov : overrides)
+    scene.sets.push_back(ov.given.empty() ? ov.key + "=" + ov.value : ov.given);
+  for (const std::string& section : schema_sections()) {
+    bool mentioned = doc.contains(section);
+    for (const auto& [name, e] : entries) mentioned |= name.rfind(section + ".", 0) == 0;
+    if (!mentioned) scene.defaulted_sections.push_back(section);
+  }
+
   for (const Key& k : schema()) {
     if (!k.def || entries.count(k.name) || (k.needs && !entries.count(k.needs))) continue;
     bool excluded = false;
@@ -730,8 +763,8 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     entries[k.name] = {owned.emplace_back(value_table(k.def)).get("v"), {path, 0, false, true}};
   }
 
-  Scene scene;
   scene.source = path;
+  scene.sha256 = sha256_hex(text);
   for (const Key& k : schema()) {
     const auto it = entries.find(k.name);
     std::string& resolved = scene.resolved[k.name];

@@ -126,6 +126,18 @@ struct Scene {
   // ("1.9 m", "0.25", "active"), defaults included: written into summary.json.
   // Keys of an alternative not in use (background.rate when solar) map to "".
   std::map<std::string, std::string> resolved;
+
+  // Provenance (summary.json): what the user wrote, not what it resolved to.
+  std::string sha256;  // of the scene file's bytes
+  struct Written {
+    std::string text;    // a string's content ("250 ps"), else the TOML value (1000, true)
+    std::string origin;  // "FILE:LINE" or "--set"
+  };
+  std::map<std::string, Written> written;  // every key the file or a --set gave; the last wins
+  std::vector<std::string> sets;           // each --set as given, in order
+  // Top-level sections ("coincidence") that neither the file nor a --set
+  // mentions, so that every key of them took its default.
+  std::vector<std::string> defaulted_sections;
 };
 
 // A scene that cannot be used. what() is "FILE:LINE: KEY: REASON" (":LINE" omitted
@@ -141,6 +153,7 @@ class SceneError : public std::runtime_error {
 struct Override {
   std::string key;    // dotted, e.g. "target.distance"
   std::string value;  // TOML value text, e.g. "\"1.0 m\"" or 1000; a bare string is accepted
+  std::string given = {};  // the argument as the user gave it; empty: KEY=VALUE is shown
 };
 
 // Parses KEY=VALUE of a --set argument; throws SceneError on a malformed one.
@@ -156,6 +169,9 @@ Scene load_scene(const std::string& path, const std::vector<Override>& overrides
 // Scene::source; relative paths in the text resolve against its directory.
 Scene load_scene_text(const std::string& text, const std::string& name,
                       const std::vector<Override>& overrides = {});
+
+// The top-level sections of the schema in schema order ("emitter", ..., "acquisition").
+std::vector<std::string> schema_sections();
 
 // The dotted keys of the schema in schema order (the keys of Scene::resolved).
 std::vector<std::string> schema_keys();
