@@ -15,6 +15,8 @@
 
 #include "physics/random.hpp"
 #include "pixel/coincidence.hpp"
+#include "pixel/or_tree.hpp"
+#include "pixel/timegrid.hpp"
 
 namespace {
 
@@ -254,3 +256,83 @@ TEST(Coincidence, ThreeAndFourAgainstBruteForceAndIntegral) {
 }
 
 }  // namespace
+
+// can_fire + OrTreeKernel::min_rise_spacing_s against the kernels themselves:
+// inputs placed to give OR-tree rises as close as the tree allows, fed to the
+// coincidence; it fires exactly when the derived condition says it can.
+namespace {
+
+// Rising edges of the OR-tree's output for inputs at the minimal rise spacing:
+// one pulse of max(pulse_width, min_pulse), the next pulse min_gap after it
+// ends. When the width alone is too short to pass, a second input stretches the
+// pulse (the case needs min_pulse - width < width + min_gap, so that it merges);
+// 1 fs more (`slack`) keeps the double sums of grid times on the passing side.
+constexpr double fs = 1e-15;
+double slack(const dtof::pixel::OrTreeConfig& c) { return c.pulse_width_s < c.min_pulse_s ? 2 * fs : 0; }
+
+std::vector<double> tightest_rises(const dtof::pixel::OrTreeConfig& c, int pulses) {
+  dtof::pixel::OrTreeKernel k(c);
+  const double step = k.min_rise_spacing_s() + slack(c);
+  std::vector<dtof::pixel::Edge> out;
+  for (int i = 0; i < pulses; ++i) {
+    const double start = dtof::pixel::on_grid(10 * ns + i * step);
+    k.push(start, out);
+    if (c.pulse_width_s < c.min_pulse_s)
+      k.push(dtof::pixel::on_grid(start + c.min_pulse_s - c.pulse_width_s + fs), out);
+  }
+  k.flush(out);
+  std::vector<double> rises;
+  for (const auto& e : out)
+    if (e.rising) rises.push_back(e.t);
+  return rises;
+}
+
+bool fires(const std::vector<double>& rises, int photons, double window) {
+  CoincidenceKernel k = make(photons, window);
+  double stamp = 0;
+  bool any = false;
+  for (double t : rises) any |= k.push(t, &stamp);
+  return any;
+}
+
+}  // namespace
+
+TEST(CoincidenceCanFire, BoundaryMatchesTheKernels) {
+  struct Case {
+    double width, min_pulse, min_gap;
+  };
+  for (const Case c : {Case{1 * ns, 0.2 * ns, 0.2 * ns}, Case{0.2 * ns, 0.3 * ns, 0.05 * ns},
+                       Case{1e-12, 0, 0}}) {
+    dtof::pixel::OrTreeConfig tree;
+    tree.pulse_width_s = c.width;
+    tree.min_pulse_s = c.min_pulse;
+    tree.min_gap_s = c.min_gap;
+    const double spacing = dtof::pixel::OrTreeKernel(tree).min_rise_spacing_s();
+    EXPECT_NEAR(spacing, std::max(c.width, c.min_pulse) + c.min_gap, 1e-18);
+    for (int n : {2, 3, 5}) {
+      SCOPED_TRACE(::testing::Message() << "width " << c.width << " N " << n);
+      const std::vector<double> rises = tightest_rises(tree, n);
+      ASSERT_EQ(rises.size(), static_cast<std::size_t>(n)) << "each pulse must pass the tree";
+      for (std::size_t i = 1; i < rises.size(); ++i)
+        EXPECT_NEAR(rises[i] - rises[i - 1], spacing + slack(tree), 0.5 * fs);
+      // The boundary, with 1 fs (the time grid) on either side (plus the slack).
+      const double span = (n - 1) * spacing;
+      CoincidenceConfig at{n, span + (n - 1) * slack(tree) + 0.5 * fs, Timestamp::first},
+          below{n, span - fs, Timestamp::first};
+      EXPECT_TRUE(dtof::pixel::can_fire(at, spacing));
+      EXPECT_TRUE(fires(rises, n, at.window_s));
+      EXPECT_FALSE(dtof::pixel::can_fire(below, spacing));
+      EXPECT_FALSE(fires(rises, n, below.window_s));
+      // Two inputs any closer never give two rises (they merge, or the short
+      // pulses are suppressed): the rises only get further apart.
+      dtof::pixel::OrTreeKernel k(tree);
+      std::vector<dtof::pixel::Edge> out;
+      k.push(10 * ns, out);
+      k.push(dtof::pixel::on_grid(10 * ns + std::max(c.width, c.min_pulse) + c.min_gap - fs), out);
+      k.flush(out);
+      int rises_close = 0;
+      for (const auto& e : out) rises_close += e.rising;
+      EXPECT_LE(rises_close, 1);
+    }
+  }
+}

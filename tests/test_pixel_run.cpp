@@ -46,11 +46,11 @@ void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
              "background.rate=" + std::to_string(lambda) + " Hz"}));
     const double expected = dtof::pixel::dead_time_output_rate(q, lambda, tau);
     const double rate = s["rates_hz"]["spad_detections"]["value"].get<double>();
-    const double se = s["rates_hz"]["spad_detections"]["stderr"].get<double>();
     const double window = s["observation_window_s"].get<double>();
     if (expected * window * 50000 < 1e-3) {
       EXPECT_EQ(rate, 0.0);  // fully paralysed: no detection is the only outcome
     } else {
+      const double se = s["rates_hz"]["spad_detections"]["stderr"].get<double>();
       ASSERT_GT(se, 0);
       EXPECT_NEAR(rate, expected, 3 * se);
     }

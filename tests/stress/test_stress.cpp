@@ -147,7 +147,10 @@ void expect_all_finite(const json& j, const std::string& path = "") {
       EXPECT_TRUE(std::isfinite(j.get<double>())) << "summary.json" << path << " = " << j;
       break;
     case json::value_t::object:
-      for (auto it = j.begin(); it != j.end(); ++it) expect_all_finite(it.value(), path + "." + it.key());
+      // A figure the data cannot give is null with its reason, nothing else is.
+      for (auto it = j.begin(); it != j.end(); ++it)
+        if (!(it.value().is_null() && j.contains("reason")))
+          expect_all_finite(it.value(), path + "." + it.key());
       break;
     case json::value_t::array:
       for (std::size_t i = 0; i < j.size(); ++i)
@@ -162,6 +165,7 @@ std::uint64_t count(const Outcome& o, const char* key) {
   return o.s["counts"][key].get<std::uint64_t>();
 }
 double num(const json& j) { return j.get<double>(); }
+double stderr_or_0(const json& e) { return e["stderr"].is_null() ? 0.0 : num(e["stderr"]); }
 double window_s(const Outcome& o) { return num(o.s["observation_window_s"]); }
 double shots(const Outcome& o) { return static_cast<double>(o.s["shots"].get<std::uint64_t>()); }
 int scene_int(const Outcome& o, const char* key) { return std::stoi(o.s["scene"][key].get<std::string>()); }
@@ -172,13 +176,15 @@ double rss_bound_mb(int bits) {
   return 64.0 + 5.0 * 8.0 * std::ldexp(1.0, bits) / static_cast<double>(kMiB);
 }
 
-// histogram.csv: "code,count", then increasing codes; every code up to 2^16
-// codes, beyond only those with counts (so at most one row per histogrammed shot).
+// histogram.csv: "code,count,lower_s,upper_s", then increasing codes; every code
+// up to 2^16 codes, beyond only those with counts (so at most one row per
+// histogrammed shot). The edges of a linear TDC are code x LSB.
 void check_histogram(const Outcome& o, int bits) {
   std::istringstream in(o.histogram);
   std::string line;
   ASSERT_TRUE(std::getline(in, line)) << "histogram.csv is empty";
-  EXPECT_EQ(line, "code,count");
+  EXPECT_EQ(line, "code,count,lower_s,upper_s");
+  const double lsb = std::stod(o.s["scene"]["tdc.lsb"].get<std::string>());
   std::uint64_t rows = 0, sum = 0;
   long long last = -1;
   bool all_positive = true;
@@ -186,7 +192,14 @@ void check_histogram(const Outcome& o, int bits) {
     const auto comma = line.find(',');
     ASSERT_NE(comma, std::string::npos) << "histogram.csv row '" << line << "'";
     const long long code = std::stoll(line.substr(0, comma));
-    const unsigned long long c = std::stoull(line.substr(comma + 1));
+    std::istringstream fields(line.substr(comma + 1));
+    unsigned long long c = 0;
+    double lower = 0, upper = 0;
+    char sep1 = 0, sep2 = 0;
+    fields >> c >> sep1 >> lower >> sep2 >> upper;
+    ASSERT_TRUE(fields && sep1 == ',' && sep2 == ',') << "histogram.csv row '" << line << "'";
+    EXPECT_NEAR(lower, static_cast<double>(code) * lsb, 1e-9 * lsb) << "row '" << line << "'";
+    EXPECT_NEAR(upper, static_cast<double>(code + 1) * lsb, 1e-9 * lsb) << "row '" << line << "'";
     EXPECT_GT(code, last) << "histogram.csv codes must increase";
     EXPECT_LT(code, 1LL << bits);
     last = code;
@@ -251,7 +264,7 @@ void check_refused(const Outcome& o, const std::string& key) {
 // 0 when nothing was counted), so the count itself is tested against the
 // Poisson law at the same two-sided level as 3 sigma (0.27 %).
 void expect_estimate(const json& e, double expected, double expected_count, const char* what) {
-  const double v = num(e["value"]), se = num(e["stderr"]);
+  const double v = num(e["value"]), se = stderr_or_0(e);
   if (expected_count < 1e-3) {
     EXPECT_EQ(v, 0.0) << what << ": expected " << expected_count << " counts in the run";
     return;
@@ -275,7 +288,7 @@ void expect_estimate(const json& e, double expected, double expected_count, cons
 // A Bernoulli fraction over `n` shots: exactly 0 (or 1) where fewer than 1e-3
 // shots are expected to differ, else within 3 reported standard errors.
 void expect_fraction(const json& e, double p, double n, const char* what) {
-  const double v = num(e["value"]), se = num(e["stderr"]);
+  const double v = num(e["value"]), se = stderr_or_0(e);
   if (p * n < 1e-3) {
     EXPECT_EQ(v, 0.0) << what << ": expected p = " << p;
   } else if ((1 - p) * n < 1e-3) {
