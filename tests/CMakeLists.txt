@@ -49,3 +49,5 @@ dtof_test(test_determinism test_determinism.cpp)
 target_link_libraries(test_determinism PRIVATE dtof_cli_test)
 dtof_test(test_dsipm_figures test_dsipm_figures.cpp)
 target_link_libraries(test_dsipm_figures PRIVATE dtof_cli_test)
+dtof_test(test_outputs test_outputs.cpp)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
+target_link_libraries(test_outputs PRIVATE dtof_cli_test)

@@ -1,5 +1,6 @@
 // The same scene and seed give byte-identical outputs (cost fields aside:
-// runtime_s, peak_rss_mb, counts.spad_events_examined) across repeated runs and
+// runtime_s, peak_rss_mb, counts.spad_events_examined, and the provenance of how
+// the run was started: command line, level, start time) across repeated runs and
 // across the two abstraction levels.
 #include <gtest/gtest.h>
 
@@ -26,6 +27,8 @@ Outputs run(const std::string& tag, const std::string& level) {
             read_file(dir + "/measurements.csv")};
   o.summary.erase("runtime_s");
   o.summary.erase("peak_rss_mb");
+  for (const char* run_specific : {"command_line", "level", "started_utc"})  // how it was started
+    o.summary["provenance"].erase(run_specific);
   o.summary["counts"].erase("spad_events_examined");
   return o;
 }

@@ -491,9 +491,12 @@ Scene::Written as_written(const Entry& e) {
   if (auto str = e.node->as_string()) {
     text = str->get();
   } else if (text.empty()) {
-    std::ostringstream os;
-    e.node->visit([&](const auto& v) { os << v; });
-    text = os.str();
+    text = shown(*e.node);  // numbers shortest round-trip (0.1, not 0.10000000000000001)
+    if (text.empty()) {     // arrays, tables
+      std::ostringstream os;
+      e.node->visit([&](const auto& v) { os << v; });
+      text = os.str();
+    }
   }
   const Origin& o = e.origin;
   return {text, o.from_set ? "--set" : o.file + (o.line > 0 ? ":" + std::to_string(o.line) : "")};
