@@ -117,6 +117,15 @@ def fmt_fraction(fr):
     return f"{fr['value']:.3f} [{lo:.3f}, {hi:.3f}] ({fr.get('count', '?')}/{fr.get('of', '?')})"
 
 
+def fmt_cm(fig, sign=""):
+    """A figure in cm; "n/a (reason)" where summary.json has null (docs/outputs.md)."""
+    if not isinstance(fig, dict) or fig.get("value") is None:
+        return "n/a" + (f" ({fig['reason']})" if isinstance(fig, dict) and "reason" in fig else "")
+    if fig.get("stderr") is None:
+        return f"{fig['value'] * 100:{sign}.3g} cm (stderr n/a)"
+    return f"{fig['value'] * 100:{sign}.3g} +- {fig['stderr'] * 100:.2g} cm"
+
+
 def estimator_colors(names):
     base = {"peak": "tab:red", "centroid": "tab:blue", "matched_filter": "tab:green",
             "mean_timestamp": "tab:purple"}
@@ -178,7 +187,7 @@ def plot_histogram(run, plt, np):
     for n in names:
         d = run.readout[n].get("distance_m", {})
         det = run.readout[n].get("detected_fraction", {}).get("count", 1)
-        if det and "value" in d:
+        if det and d.get("value") is not None:
             estimates.append((n, run.estimated_t(float(d["value"])) * 1e9, float(d["value"])))
 
     fig, axes = plt.subplots(2, 1, figsize=(10, 8.5), constrained_layout=True)
@@ -274,10 +283,8 @@ def plot_measurements(run, plt, np):
             ax.axvline(c - half, color="tab:orange", linestyle="--", linewidth=1.2,
                        label=f"blind window {c:.4g} m +- {half * 100:.3g} cm")
             ax.axvline(c + half, color="tab:orange", linestyle="--", linewidth=1.2)
-        p = a.get("precision_m", {})
-        acc = a.get("accuracy_m", {})
-        text = (f"precision {p.get('value', float('nan')) * 100:.3g} +- {p.get('stderr', float('nan')) * 100:.2g} cm\n"
-                f"accuracy {acc.get('value', float('nan')) * 100:+.3g} +- {acc.get('stderr', float('nan')) * 100:.2g} cm\n"
+        text = (f"precision {fmt_cm(a.get('precision_m'))}\n"
+                f"accuracy {fmt_cm(a.get('accuracy_m'), '+')}\n"
                 f"correct (truth) {fmt_fraction(a.get('correct_fraction'))}\n"
                 f"correct (blind) {fmt_fraction(a.get('correct_fraction_blind'))}\n"
                 f"detected {fmt_fraction(a.get('detected_fraction'))}")
@@ -310,6 +317,7 @@ def plot_convergence(run, plt, np):
     for cand in ("precision_m", "distance_m", "accuracy_m", "correct_fraction",
                  "correct_fraction_blind", "detected_fraction"):
         if series and all(isinstance(run.readout.get(n, {}).get(cand), dict)
+                          and run.readout[n][cand].get("value") is not None
                           and math.isclose(run.readout[n][cand]["value"], pts[-1][2],
                                            rel_tol=1e-12, abs_tol=1e-15)
                           for n, pts in series.items()):

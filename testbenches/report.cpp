@@ -51,7 +51,8 @@ Shown of_fraction(const readout::Fraction& f, const char* trials) {
 // shot or when nothing was counted (a rare event may still happen).
 Shown of_rate(const Estimate& e, std::uint64_t shots) {
   if (shots < 2) return {e.value, std::nullopt, "needs at least 2 shots"};
-  if (e.value == 0) return {e.value, std::nullopt, fmt::format("nothing counted in {} shots", shots)};
+  if (e.value == 0)
+    return {e.value, std::nullopt, fmt::format("nothing counted in {} shots", shots)};
   return {e.value, e.stderr, ""};
 }
 
@@ -223,7 +224,8 @@ std::string readout_text(const RunResult& r) {
     out += fmt::format("  {:<15} {}, {}, {}, {} / {:.3f}\n", e.name,
                        text_of(over_detected(a.mean_m, a, 1), " m"),
                        text_of(over_detected(a.precision_m, a, 2), " m"),
-                       a.accuracy_m ? text_of(over_detected(*a.accuracy_m, a, 1), " m", true) : "n/a",
+                       a.accuracy_m ? text_of(over_detected(*a.accuracy_m, a, 1), " m", true)
+                                    : "n/a",
                        a.correct_fraction_truth
                            ? fmt::format("{:.3f}", a.correct_fraction_truth->value)
                            : "n/a",
