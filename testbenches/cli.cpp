@@ -400,7 +400,8 @@ struct ProgressLine {
   }
 };
 
-int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& paths) {
+int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& paths,
+                       const Provenance& provenance) {
   RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
   const bool terminal = isatty(STDERR_FILENO) != 0;
@@ -427,27 +428,31 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
   if (r.interrupted) keep_traces(opt);
 
   const std::string dir = a.out_dir + "/";
+  std::vector<std::string> wrote;  // every file, for the "wrote ..." line
+  const auto write = [&](const std::string& path, const std::string& content) {
+    write_file_atomic(path, content);
+    wrote.push_back(path);
+  };
   if (!a.run.vcd_path.empty()) {
     const fs::path vcd(a.run.vcd_path);
     GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
-    write_file_atomic(gtkw_path(a), gtkw_text(g));
+    wrote.push_back(a.run.vcd_path);  // by run_pixel
+    write(gtkw_path(a), gtkw_text(g));
   }
-  write_file_atomic(dir + "histogram.csv", histogram_csv(r));
-  write_file_atomic(dir + "measurements.csv", r.measurements_csv);
-  if (a.run.convergence.rel_error > 0) write_file_atomic(dir + "convergence.csv", r.convergence_csv);
+  if (!a.run.shot_log_path.empty()) wrote.push_back(a.run.shot_log_path);  // by run_pixel
+  write(dir + "histogram.csv", histogram_csv(r));
+  write(dir + "measurements.csv", r.measurements_csv);
+  if (a.run.convergence.rel_error > 0) write(dir + "convergence.csv", r.convergence_csv);
   // Outputs of an earlier run in DIR that this one does not rewrite would
   // contradict its summary: remove them.
   std::error_code ignored;
   if (!(a.run.convergence.rel_error > 0)) fs::remove(dir + "convergence.csv", ignored);
   for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
     fs::remove(dir + png, ignored);
-  write_file_atomic(dir + "summary.json", summary_json(s, r).dump(2) + "\n");
+  write(dir + "summary.json", summary_json(s, r, provenance).dump(2) + "\n");
   if (!a.quiet) {
     std::fputs(summary_text(s, r).c_str(), stdout);
-    std::fputs(fmt::format("wrote {}summary.json, {}histogram.csv{}\n", dir, dir,
-                           a.run.vcd_path.empty() ? "" : ", " + a.run.vcd_path + " (+ .gtkw)")
-                   .c_str(),
-               stdout);
+    std::fputs(fmt::format("wrote {}\n", fmt::join(wrote, ", ")).c_str(), stdout);
   }
   if (!r.interrupted) return 0;
   std::fflush(stdout);
@@ -459,7 +464,7 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
   return 128 + SIGINT;
 }
 
-int run(const Args& a) {
+int run(const Args& a, const Provenance& provenance) {
   const SignalGuard signals;  // from here on a signal stops the run before its first shot
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
   OutputPaths paths;
@@ -474,7 +479,7 @@ int run(const Args& a) {
   const AbortCleanup cleanup{run_partials(a), {paths.created().rbegin(), paths.created().rend()}};
   g_cleanup = &cleanup;
   try {
-    return simulate_and_write(a, s, paths);
+    return simulate_and_write(a, s, paths, provenance);
   } catch (...) {  // no temporary file and no directory of ours stays behind
     remove_partials(a);
     paths.remove_created();
@@ -572,7 +577,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   finish_args(a, command);
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
-  if (name == "run") return run(a);
+  if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()});
   if (name == "plot") return plot(a.plot_dir);
   return keys();
 }

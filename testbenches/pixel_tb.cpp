@@ -299,6 +299,12 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "shots x measurements x emitter.repetition_period exceeds the "
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
+  r.level = opt.level;
+  r.tdc_lsb_s = cfg.tdc.lsb_s;
+  r.tdc_edges_lsb = cfg.tdc.edges_lsb;
+  check_setup(s, {r.budget.tof_s, &cfg.envelope, cfg.or_tree, cfg.coincidence, cfg.window_s},
+              r.warnings);
+
   ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
                         cfg.or_tree.latency_s(), opt.convergence);
   const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
@@ -356,7 +362,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;
   const ShotTotals h = !r.interrupted ? totals_of(histogrammer) : completed.value_or(ShotTotals{});
-  r.detected_fraction = {h.stopped.mean(), h.stopped.stderr_mean()};
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
   for (const auto& d : h.detections) {
@@ -384,6 +389,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;
+  r.detected_fraction = readout::make_fraction(stops, r.shots);
+  check_triggers(r.shots, r.triggers, r.warnings);
   r.events = r.spad_detections + r.or_tree_pulses + r.triggers + stops;
   r.runtime_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();

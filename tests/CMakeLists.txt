@@ -68,3 +68,5 @@ add_test(NAME PlotScript.FiguresOfSeedScenes
          COMMAND ${DTOF_PLOT_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_plots.py
                  $<TARGET_FILE:dtofsim> ${PROJECT_SOURCE_DIR})
 set_tests_properties(PlotScript.FiguresOfSeedScenes PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+dtof_test(test_outputs test_outputs.cpp)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
+target_link_libraries(test_outputs PRIVATE dtof_cli_test)
