@@ -27,7 +27,8 @@ add_library(dtof_pixel STATIC
   pixel/coincidence.cpp
   pixel/modules.cpp
   pixel/pin.cpp
-  pixel/trace.cpp)
+  pixel/trace.cpp
+  pixel/wave.cpp)
 target_link_libraries(dtof_pixel PUBLIC dtof_physics PkgConfig::SystemC)
 
 add_library(dtof_readout STATIC

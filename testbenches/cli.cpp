@@ -33,7 +33,7 @@ namespace {
 constexpr const char* kUsage =
     "usage: dtofsim budget SCENE [--set KEY=VALUE]... [--json]\n"
     "       dtofsim run SCENE [--set KEY=VALUE]... [--out DIR] [--level shot|pin]\n"
-    "                   [--vcd FILE] [--vcd-shots N] [--shot-log FILE]\n"
+    "                   [--vcd FILE] [--vcd-shots SHOTS] [--shot-log FILE]\n"
     "                   [--target-rel-error X [--figure NAME]]\n"
     "       dtofsim plot DIR\n"
     "       dtofsim keys        every scene key: what it takes, its default\n"
@@ -48,7 +48,8 @@ constexpr const char* kUsage =
     "  --out    output directory (default: out)\n"
     "  --level  shot (default: one transaction per shot, fast) or pin (sc_signal\n"
     "           ports, one activation per edge); both give identical TDC codes\n"
-    "  --vcd    write a VCD of the first --vcd-shots shots (default 1; pin level: all)\n"
+    "  --vcd    write a VCD of the shots --vcd-shots picks: N (the first N, default 1)\n"
+    "           or a list of shots and ranges, e.g. 0,17,250 or 10-20\n"
     "  --shot-log  write FILE (CSV): every shot's TDC result\n"
     "  --target-rel-error  add measurements (up to acquisition.measurements) until the\n"
     "           relative standard error of --figure (default precision_m; also\n"
@@ -113,12 +114,11 @@ Args parse_args(int argc, char** argv) {
     } else if (x == "--vcd-shots" && a.command == "run") {
       const std::string& n = value(i);
       try {
-        std::size_t used = 0;
-        const long long k = std::stoll(n, &used);
-        if (used != n.size() || k < 1) throw std::invalid_argument(n);
-        a.run.vcd_shots = static_cast<std::uint64_t>(k);
-      } catch (const std::exception&) {
-        throw UsageError(fmt::format("--vcd-shots needs a positive integer, got '{}'", n));
+        a.run.vcd_shots = pixel::parse_shot_selection(n);
+      } catch (const std::invalid_argument& e) {
+        throw UsageError(fmt::format("--vcd-shots '{}': {}; give N (the first N shots) or shots "
+                                     "and ranges like 0,17,250 or 10-20",
+                                     n, e.what()));
       }
     } else if (!x.empty() && x[0] == '-') {
       throw UsageError(fmt::format("unknown option '{}' for '{}'", x, a.command));
@@ -214,6 +214,10 @@ int simulate_and_write(const Args& a) {
   RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  const std::uint64_t shots = s.acquisition.shots * s.acquisition.measurements;
+  if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
+    throw UsageError(fmt::format("--vcd-shots picks shot {}, but the run has shots 0 to {}",
+                                 a.run.vcd_shots.last(), shots - 1));
   std::filesystem::create_directories(a.out_dir);
   if (!a.run.vcd_path.empty()) {
     const auto parent = std::filesystem::path(a.run.vcd_path).parent_path();
@@ -232,7 +236,8 @@ int simulate_and_write(const Args& a) {
   }
   if (!a.run.vcd_path.empty()) {
     const std::filesystem::path vcd(a.run.vcd_path);
-    GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
+    GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1,
+                 r.wave_stride_s, s.emitter.repetition_period_s, r.traced_shots};
     write_file_atomic(std::filesystem::path(vcd).replace_extension(".gtkw").string(), gtkw_text(g));
   }
   write_file_atomic(dir + "histogram.csv", histogram_csv(r));

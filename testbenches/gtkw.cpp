@@ -1,43 +1,42 @@
 #include "gtkw.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
 
+#include "pixel/wave.hpp"
+
 namespace dtof::tb {
 
-namespace {
-
-std::string group(const std::string& name, const std::string& body) {
-  return "@800200\n-" + name + "\n" + body + "@1000200\n-" + name + "\n";
-}
-
-}  // namespace
-
 std::string gtkw_text(const GtkwLayout& g) {
+  using pixel::time_text;
   // GTKWave's zoom is a power of two; -16.6 shows about 400 ps across the
-  // default window (measured on GTKWave 3.3.118), so fit the window plus 25 %.
-  const double zoom = -16.6 - std::log2(1.25 * g.window_s / 400e-12);
+  // default window (measured on GTKWave 3.3.118), so fit all slots plus 25 %.
+  const double span_s = g.stride_s * static_cast<double>(std::max<std::size_t>(1, g.traced.size()));
+  const double zoom = -16.6 - std::log2(1.25 * span_s / 400e-12);
   std::string s = fmt::format(
       "[*] dtofsim pixel waveforms: gtkwave {0} <this file>\n"
-      "[dumpfile] \"{0}\"\n[timestart] 0\n*{1:.6f} 0",
-      g.dumpfile, zoom);
+      "[*] traced shots {1} (real start: shot x {2}), drawn back to back one every {3}\n"
+      "[dumpfile] \"{0}\"\n[timestart] 0\n*{4:.6f} 0",
+      g.dumpfile, pixel::shot_list(g.traced), time_text(g.repetition_period_s),
+      time_text(g.stride_s), zoom);
   for (int i = 0; i < 26; ++i) s += " -1";
-  s += "\n[size] 1400 800\n[pos] -1 -1\n[treeopen] SystemC.\n[treeopen] SystemC.pixel.\n"
-       "[sst_width] 240\n[signals_width] 260\n[sst_expanded] 1\n[sst_vpaned_height] 200\n";
-  const std::string p = "SystemC.pixel.";
-  s += group("Laser and TDC", "@28\n" + p + "laser\n" + p + "tdc.start\n" + p + "tdc.stop\n@24\n" +
-                                  p + "tdc.code[31:0]\n");
-  std::string photons = "@28\n", spads = "@28\n";
-  for (int i = 0; i < g.spads; ++i) {
-    photons += fmt::format("{}photons.photon_{}\n", p, i);
-    spads += fmt::format("{}spads.spad_{}\n", p, i);
+  s += "\n[size] 1400 900\n[pos] -1 -1\n[treeopen] pixel.\n"
+       "[sst_width] 240\n[signals_width] 280\n[sst_expanded] 1\n[sst_vpaned_height] 200\n";
+  const pixel::WaveLayout layout(g.spads, g.coincidence);
+  std::string group;
+  for (const pixel::WaveSignal& sig : layout.signals()) {
+    if (sig.group != group) {
+      if (!group.empty()) s += "@1000200\n-" + group + "\n";
+      group = sig.group;
+      s += "@800200\n-" + group + "\n";
+    }
+    // Flags: 0x28 binary, 0x24 decimal, 0x424 signed decimal (a TDC code may be -1).
+    const bool integer = sig.kind == pixel::WaveKind::integer;
+    s += (integer ? (sig.name == "pixel.tdc.code" ? "@424\n" : "@24\n") : "@28\n") + sig.name +
+         (integer ? "[31:0]\n" : "\n");
   }
-  s += group("Photons (avalanche-capable, per SPAD)", photons);
-  s += group("SPAD outputs (high while dead)", spads);
-  s += group("OR-tree output", "@28\n" + p + "or_tree.out\n");
-  if (g.coincidence)
-    s += group("Coincidence", "@24\n" + p + "coincidence.count[31:0]\n@28\n" + p +
-                                  "coincidence.trigger\n");
+  s += "@1000200\n-" + group + "\n";
   return s + "[pattern_trace] 1\n[pattern_trace] 0\n";
 }
 

@@ -1,9 +1,11 @@
-// GTKWave save file for a pixel VCD: the signals grouped by stage, zoomed on
-// the observation window. Written next to every VCD, so it always matches the
-// SPAD count and the blocks the scene elaborated.
+// GTKWave save file for a pixel VCD: the signals of wave.hpp's table, grouped
+// by stage, zoomed to fit every traced shot. Written next to every VCD, so it
+// always matches the SPAD count and the blocks the scene elaborated.
 #pragma once
 
+#include <cstdint>
 #include <string>
+#include <vector>
 
 namespace dtof::tb {
 
@@ -11,7 +13,9 @@ struct GtkwLayout {
   std::string dumpfile;  // the VCD, relative to the save file
   int spads = 1;
   bool coincidence = false;
-  double window_s = 64e-9;
+  double stride_s = 100e-9;             // one traced shot's slot
+  double repetition_period_s = 10e-6;   // a shot's real start: its number x this
+  std::vector<std::uint64_t> traced;    // the shots in the VCD, in order
 };
 
 std::string gtkw_text(const GtkwLayout& layout);

@@ -131,24 +131,12 @@ struct ShotLevelPixel {
       or_tree.out(tdc);
     }
   }
-  void trace(const PixelConfigs& c, const RunOptions& opt, Sequencer& seq, const std::string& file) {
-    TracerConfig tc;
-    tc.vcd_path = file;
-    tc.shots = opt.vcd_shots;
-    tc.spads = c.spads;
-    tc.laser_width_s = c.sequencer.laser_width_s;
-    tc.spad_pulse_s = std::max(1e-12, c.spad.dead_time_s);
-    tc.tdc_pulse_s = c.tdc.lsb_s;
-    tc.coincidence = c.has_coincidence();
-    tracer = std::make_unique<Tracer>("tracer", tc, c.window_s);
-    seq.out(*tracer);
-    for (int i = 0; i < c.spads; ++i) {
-      source.out[i](*tracer);
-      spad[i].out(*tracer);
-    }
+  void trace(const WaveConfig& w, Sequencer& seq) {
+    tracer = std::make_unique<Tracer>("tracer", w);
+    seq.done(*tracer);
+    for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
     or_tree.out(*tracer);
     if (coincidence) coincidence->out(*tracer);
-    tdc.out(*tracer);
   }
   PhotonSourceModule source;
   sc_core::sc_vector<SpadModule> spad;
@@ -194,23 +182,20 @@ struct PinLevelPixel {
       tdc.stop(or_out);
     }
   }
-  // The real signals, under the names the shot-level tracer uses.
-  void trace(sc_core::sc_trace_file* f, Sequencer& seq) {
-    sc_core::sc_trace(f, seq.laser, "pixel.laser");
-    sc_core::sc_trace(f, seq.laser, "pixel.tdc.start");
-    sc_core::sc_trace(f, code, "pixel.tdc.code");
-    sc_core::sc_trace(f, or_out, "pixel.or_tree.out");
+  void trace(const WaveConfig& w, Sequencer& seq) {
+    PinProbes p;
+    p.laser = &seq.laser;
     for (std::size_t i = 0; i < spad.size(); ++i) {
-      sc_core::sc_trace(f, photon_line[i], fmt::format("pixel.photons.photon_{}", i));
-      sc_core::sc_trace(f, spad_out[i], fmt::format("pixel.spads.spad_{}", i));
+      p.photon.push_back(&photon_line[i]);
+      p.spad.push_back(&spad_out[i]);
     }
+    p.or_out = &or_out;
     if (coincidence) {
-      sc_core::sc_trace(f, count, "pixel.coincidence.count");
-      sc_core::sc_trace(f, trigger, "pixel.coincidence.trigger");
-      sc_core::sc_trace(f, trigger, "pixel.tdc.stop");
-    } else {
-      sc_core::sc_trace(f, or_out, "pixel.tdc.stop");
+      p.trigger = &trigger;
+      p.count = &count;
     }
+    tracer = std::make_unique<PinTracer>("tracer", w, seq.current(), p);
+    seq.done(*tracer);
   }
   // A block may drive a line from more than one of its processes (a SPAD rises
   // on a photon and falls on its recharge).
@@ -225,6 +210,7 @@ struct PinLevelPixel {
   PinOrTree or_tree;
   std::unique_ptr<PinCoincidence> coincidence;
   PinTdc tdc;
+  std::unique_ptr<PinTracer> tracer;
 };
 
 Estimate rate_of(const CountStat& per_shot, double window_s) {
@@ -273,33 +259,47 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     sequencer.done(*shot_log);
   }
 
-  const std::string vcd_tmp = opt.vcd_path + ".partial";  // SystemC appends ".vcd"
+  const std::string vcd_tmp = opt.vcd_path + ".partial.vcd";
+  WaveConfig wave;
+  if (!opt.vcd_path.empty()) {
+    wave.vcd_path = vcd_tmp;
+    wave.shots = opt.vcd_shots;
+    wave.spads = cfg.spads;
+    wave.coincidence = cfg.has_coincidence();
+    wave.window_s = cfg.window_s;
+    // A shot is busy for the window, the settling after it and (the count's
+    // decay) the coincidence window.
+    wave.stride_s = wave_stride_s(cfg.window_s + cfg.settling_s() +
+                                  (wave.coincidence ? cfg.coincidence.window_s : 0.0));
+    wave.repetition_period_s = s.emitter.repetition_period_s;
+    wave.laser_width_s = cfg.sequencer.laser_width_s;
+    wave.tdc_codes = cfg.tdc.codes();
+    wave.envelope = &cfg.envelope;
+    wave.photons = cfg.source;
+    wave.spad = cfg.spad;
+    r.wave_stride_s = wave.stride_s;
+  }
   std::unique_ptr<ShotLevelPixel> shot_pixel;
   std::unique_ptr<PinLevelPixel> pin_pixel;
-  sc_core::sc_trace_file* pin_trace = nullptr;
   if (opt.level == Level::shot) {
     shot_pixel = std::make_unique<ShotLevelPixel>(cfg, sequencer);
-    if (!opt.vcd_path.empty()) shot_pixel->trace(cfg, opt, sequencer, vcd_tmp);
+    if (!opt.vcd_path.empty()) shot_pixel->trace(wave, sequencer);
   } else {
     pin_pixel = std::make_unique<PinLevelPixel>(cfg, sequencer);
-    if (!opt.vcd_path.empty()) {
-      pin_trace = sc_core::sc_create_vcd_trace_file(vcd_tmp.c_str());
-      pin_trace->set_time_unit(1, sc_core::SC_FS);
-      pin_pixel->trace(pin_trace, sequencer);
-    }
+    if (!opt.vcd_path.empty()) pin_pixel->trace(wave, sequencer);
   }
 
   sc_core::sc_start();
 
-  if (shot_pixel) shot_pixel->tracer.reset();  // closes its VCD
-  if (pin_trace) sc_core::sc_close_vcd_trace_file(pin_trace);
+  if (shot_pixel && shot_pixel->tracer) r.traced_shots = shot_pixel->tracer->finish();
+  if (pin_pixel && pin_pixel->tracer) r.traced_shots = pin_pixel->tracer->finish();
   r.shots = sequencer.shots_done();
   r.interrupted = interrupted() && r.shots < planned;
   if (r.interrupted) {  // leave nothing behind
-    std::filesystem::remove(vcd_tmp + ".vcd");
+    std::filesystem::remove(vcd_tmp);
     if (shot_log) std::filesystem::remove(opt.shot_log_path + ".partial");
   } else {
-    if (!opt.vcd_path.empty()) std::filesystem::rename(vcd_tmp + ".vcd", opt.vcd_path);
+    if (!opt.vcd_path.empty()) std::filesystem::rename(vcd_tmp, opt.vcd_path);
     if (shot_log) shot_log->commit();
   }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "physics/budget.hpp"
+#include "pixel/wave.hpp"
 #include "readout_tb.hpp"
 #include "scene/scene.hpp"
 
@@ -18,7 +19,7 @@ enum class Level { shot, pin };
 struct RunOptions {
   Level level = Level::shot;
   std::string vcd_path;  // empty: no tracing is elaborated
-  std::uint64_t vcd_shots = 1;  // shot level; pin level traces every shot
+  pixel::ShotSelection vcd_shots;  // the traced shots (default: the first)
   std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
   const volatile std::sig_atomic_t* stop_flag = nullptr;  // set: stop at the next shot
   ConvergenceTarget convergence;  // keep adding measurements until reached
@@ -47,6 +48,9 @@ struct RunResult {
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;  // per estimator
   std::string measurements_csv, convergence_csv;  // convergence: only with a target
+  // With a VCD: the shots it holds, in order, one every wave_stride_s.
+  std::vector<std::uint64_t> traced_shots;
+  double wave_stride_s = 0;
 };
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);

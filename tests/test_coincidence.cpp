@@ -10,6 +10,8 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <limits>
+#include <utility>
 #include <stdexcept>
 #include <vector>
 
@@ -110,30 +112,54 @@ TEST(Coincidence, ResetEmptiesTheWindow) {
   EXPECT_EQ(k.triggers(), 1u);
   k.reset();
   EXPECT_EQ(k.triggers(), 0u);
-  EXPECT_EQ(k.in_window(), 0);
+  EXPECT_EQ(k.count(), 0);
   // A new window: 0.6 ns is close to 0.5 ns of the old one but must not fire.
   EXPECT_FALSE(k.push(0.6 * ns, &stamp));
-  EXPECT_EQ(k.in_window(), 1);
+  EXPECT_EQ(k.count(), 1);
   EXPECT_TRUE(k.push(0.7 * ns, &stamp));
   EXPECT_EQ(stamp, 0.6 * ns);
 }
 
-TEST(Coincidence, InWindow) {
+TEST(Coincidence, CountsTheEdgesInTheWindow) {
   auto k = make(3, 1 * ns);
   double stamp;
-  EXPECT_EQ(k.in_window(), 0);
+  EXPECT_EQ(k.count(), 0);
   k.push(0.0, &stamp);
-  EXPECT_EQ(k.in_window(), 1);
+  EXPECT_EQ(k.count(), 1);
   k.push(0.5 * ns, &stamp);
-  EXPECT_EQ(k.in_window(), 2);
+  EXPECT_EQ(k.count(), 2);
   k.push(2.0 * ns, &stamp);  // 0 and 0.5 ns are more than 1 ns earlier
-  EXPECT_EQ(k.in_window(), 1);
+  EXPECT_EQ(k.count(), 1);
   k.push(2.5 * ns, &stamp);
-  EXPECT_EQ(k.in_window(), 2);
+  EXPECT_EQ(k.count(), 2);
   EXPECT_TRUE(k.push(2.6 * ns, &stamp));
-  EXPECT_EQ(k.in_window(), 3);
-  k.push(2.7 * ns, &stamp);  // at most N are kept
-  EXPECT_EQ(k.in_window(), 3);
+  EXPECT_EQ(k.count(), 3);
+  k.push(2.7 * ns, &stamp);  // every edge in the window counts, not only the last N
+  EXPECT_EQ(k.count(), 4);
+}
+
+TEST(Coincidence, CountDecaysAsEdgesLeaveTheWindow) {
+  auto k = make(2, 1 * ns);
+  double stamp;
+  std::vector<std::pair<double, int>> changes;
+  k.push(1 * ns, &stamp);
+  EXPECT_TRUE(k.push(1.5 * ns, &stamp));
+  EXPECT_DOUBLE_EQ(k.next_leave(), 2 * ns + 1e-15);  // inclusive: 1 ns later it still counts
+  k.advance(2 * ns, changes);
+  EXPECT_TRUE(changes.empty());
+  EXPECT_EQ(k.count(), 2);
+  k.advance(10 * ns, changes);
+  ASSERT_EQ(changes.size(), 2u);
+  EXPECT_DOUBLE_EQ(changes[0].first, 2 * ns + 1e-15);
+  EXPECT_EQ(changes[0].second, 1);
+  EXPECT_DOUBLE_EQ(changes[1].first, 2.5 * ns + 1e-15);
+  EXPECT_EQ(changes[1].second, 0);
+  EXPECT_EQ(k.count(), 0);
+  EXPECT_EQ(k.next_leave(), std::numeric_limits<double>::infinity());
+  // A push drops what has left by then too.
+  k.push(11 * ns, &stamp);
+  k.push(12.5 * ns, &stamp);
+  EXPECT_EQ(k.count(), 1);
 }
 
 TEST(Coincidence, RejectsBadConfig) {

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <utility>
+#include <vector>
 #include <cmath>
 
 #include "physics/random.hpp"
@@ -20,6 +22,7 @@ double ks_p_value(double d, double n) {
 }
 
 using dtof::pixel::kNever;
+using dtof::pixel::PhotonKind;
 using dtof::pixel::PhotonSourceConfig;
 using dtof::pixel::PhotonStream;
 using dtof::pixel::PoissonStream;
@@ -58,6 +61,32 @@ TEST(Streams, SkippingAheadGivesTheSamePhotons) {
     const auto it = std::upper_bound(all.begin(), all.end(), x);
     EXPECT_EQ(t, it == all.end() ? kNever : *it) << x;
   }
+}
+
+TEST(Streams, PhotonsAreTaggedWithTheStreamTheyCameFrom) {
+  // The merged stream is the union of a background-only and an echo-only one
+  // (same keys), and each photon carries the kind of the stream it came from.
+  const dtof::phys::Envelope env{dtof::scene::Pulse{}};
+  PhotonSourceConfig both, background, echo;
+  both.background_rate_hz = background.background_rate_hz = 2e8;
+  both.echo = echo.echo = {20.0, 20e-9};
+  const dtof::rng::StreamKey key{5, 0, 1, 7};
+  std::vector<std::pair<double, PhotonKind>> tagged, expected;
+  for (auto* cfg : {&background, &echo}) {
+    PhotonStream s(env, *cfg);
+    s.reset(key);
+    for (double t : s.all_before(64e-9))
+      expected.emplace_back(t, cfg == &echo ? PhotonKind::echo : PhotonKind::background);
+  }
+  std::sort(expected.begin(), expected.end());
+  PhotonStream s(env, both);
+  s.reset(key);
+  s.for_each_before(64e-9, [&](double t, PhotonKind k) { tagged.emplace_back(t, k); });
+  std::size_t echoes = 0;
+  for (const auto& p : tagged) echoes += p.second == PhotonKind::echo;
+  EXPECT_GT(echoes, 5u);
+  EXPECT_GT(tagged.size() - echoes, 5u);
+  EXPECT_EQ(tagged, expected);
 }
 
 TEST(Streams, EchoTimesFollowTheEnvelope) {

@@ -2,6 +2,9 @@
 
 #include <stdexcept>
 
+#include "pixel/photon_source.hpp"
+#include "pixel/timegrid.hpp"
+
 namespace dtof::pixel {
 
 CoincidenceKernel::CoincidenceKernel(CoincidenceConfig config) : cfg_(config) {
@@ -11,10 +14,13 @@ CoincidenceKernel::CoincidenceKernel(CoincidenceConfig config) : cfg_(config) {
 
 void CoincidenceKernel::reset() {
   recent_.clear();
+  counted_.clear();
   triggers_ = 0;
 }
 
 bool CoincidenceKernel::push(double t, double* stamp) {
+  while (!counted_.empty() && next_leave() <= t) counted_.pop_front();
+  counted_.push_back(t);
   recent_.push_back(t);
   if (recent_.size() > static_cast<std::size_t>(cfg_.photons)) recent_.pop_front();
   if (recent_.size() < static_cast<std::size_t>(cfg_.photons) || t - recent_.front() > cfg_.window_s)
@@ -24,10 +30,16 @@ bool CoincidenceKernel::push(double t, double* stamp) {
   return true;
 }
 
-int CoincidenceKernel::in_window() const {
-  int n = 0;
-  for (double e : recent_) n += recent_.back() - e <= cfg_.window_s;
-  return n;
+double CoincidenceKernel::next_leave() const {
+  return counted_.empty() ? kNever : on_grid(on_grid(counted_.front() + cfg_.window_s) + kGridS);
+}
+
+void CoincidenceKernel::advance(double now, std::vector<std::pair<double, int>>& changes) {
+  while (!counted_.empty() && next_leave() <= now) {
+    const double left = next_leave();
+    counted_.pop_front();
+    changes.emplace_back(left, count());
+  }
 }
 
 }  // namespace dtof::pixel

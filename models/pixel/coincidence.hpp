@@ -3,10 +3,17 @@
 // more than `window` earlier). The time stamp is that first edge or this (last)
 // one. The window starts empty at each observation window: the logic is gated
 // with the TDC.
+//
+// For waveforms the kernel also keeps the rolling count: the OR-tree rising
+// edges inside the window at each instant. An edge counts from its own time
+// until edge + window (inclusive, as in the trigger rule), so the count rises
+// at edges and decays, one grid instant after edge + window, as edges leave.
 #pragma once
 
 #include <cstdint>
 #include <deque>
+#include <utility>
+#include <vector>
 
 #include "scene/scene.hpp"
 
@@ -28,12 +35,19 @@ class CoincidenceKernel {
   // A rising edge at t (non-decreasing). Returns true and sets *stamp if it fires.
   bool push(double t, double* stamp);
   std::uint64_t triggers() const { return triggers_; }
-  // Edges of the last N within the window that ends at the last edge.
-  int in_window() const;
+
+  // The rolling count of edges in the window, as of the last push or advance.
+  int count() const { return static_cast<int>(counted_.size()); }
+  // When the oldest counted edge leaves the window (kNever if none).
+  double next_leave() const;
+  // Time passes to `now` (non-decreasing, before each push): edges that left
+  // the window by then are dropped, each drop appended as (time, count after).
+  void advance(double now, std::vector<std::pair<double, int>>& changes);
 
  private:
   CoincidenceConfig cfg_;
-  std::deque<double> recent_;  // edges within the window, at most N
+  std::deque<double> recent_;   // the last N edges
+  std::deque<double> counted_;  // edges still inside the window
   std::uint64_t triggers_ = 0;
 };
 

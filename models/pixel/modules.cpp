@@ -101,10 +101,12 @@ void CoincidenceModule::put(const OrOutput& in) {
   counts_.clear();
   for (const Edge& e : *in.edges) {
     if (!e.rising) continue;
+    kernel_.advance(e.t, counts_);
     double stamp;
     if (kernel_.push(e.t, &stamp)) triggers_.push_back({e.t, stamp});
-    counts_.emplace_back(e.t, kernel_.in_window());
+    counts_.emplace_back(e.t, kernel_.count());
   }
+  kernel_.advance(kNever, counts_);  // the last edges leave the window
   in.shot->counts->triggers = kernel_.triggers();
   put_all(out, CoincidenceOutput{in.shot, &triggers_, &counts_});
 }

@@ -63,7 +63,7 @@ struct Trigger {
 struct CoincidenceOutput {
   const ShotInfo* shot;
   const std::vector<Trigger>* triggers;
-  const std::vector<std::pair<double, int>>* counts;  // edges in the window at each edge
+  const std::vector<std::pair<double, int>>* counts;  // (time, rolling count) at each change
 };
 
 struct TdcOutput {

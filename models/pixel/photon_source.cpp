@@ -82,16 +82,12 @@ void PhotonStream::reset(const rng::StreamKey& shot_key) {
   echo_.reset(k.hash());
 }
 
-double PhotonStream::next_after(double t, double limit) {
+double PhotonStream::next_tagged(double t, double limit, PhotonKind* kind) {
   return next_on_grid(t, limit, [&](double x) {
-    return std::min(background_.next_after(x, limit), echo_.next_after(x, limit));
+    const double background = background_.next_after(x, limit), echo = echo_.next_after(x, limit);
+    if (kind) *kind = echo < background ? PhotonKind::echo : PhotonKind::background;
+    return std::min(background, echo);
   });
-}
-
-std::vector<double> PhotonStream::all_before(double limit) {
-  std::vector<double> out;
-  for (double t = next_after(0.0, limit); t != kNever; t = next_after(t, limit)) out.push_back(t);
-  return out;
 }
 
 }  // namespace dtof::pixel

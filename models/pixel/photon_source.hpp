@@ -76,17 +76,31 @@ struct PhotonSourceConfig {
   EchoConfig echo;
 };
 
+enum class PhotonKind { background, echo };
+
 // One SPAD's photons in one shot: background merged with the echo, on the 1 fs grid.
 class PhotonStream {
  public:
   PhotonStream(const phys::Envelope& envelope, PhotonSourceConfig config)
       : cfg_(config), echo_(envelope, config.echo) {}
   void reset(const rng::StreamKey& shot_key);
-  double next_after(double t, double limit);
-  // Every photon in (0, limit): for traces and pin-level stimulus.
-  std::vector<double> all_before(double limit);
+  double next_after(double t, double limit) { return next_tagged(t, limit, nullptr); }
+  // Every photon in (0, limit) in time order, with its kind: f(t, kind). For
+  // traces and pin-level stimulus.
+  template <class F>
+  void for_each_before(double limit, F f) {
+    PhotonKind kind;
+    for (double t = next_tagged(0.0, limit, &kind); t != kNever; t = next_tagged(t, limit, &kind))
+      f(t, kind);
+  }
+  std::vector<double> all_before(double limit) {
+    std::vector<double> out;
+    for_each_before(limit, [&](double t, PhotonKind) { out.push_back(t); });
+    return out;
+  }
 
  private:
+  double next_tagged(double t, double limit, PhotonKind* kind);
   PhotonSourceConfig cfg_;
   PoissonStream background_;
   EchoStream echo_;

@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "pixel/timegrid.hpp"
+#include "pixel/wave.hpp"
 
 namespace dtof::pixel {
 
@@ -203,29 +204,48 @@ PinCoincidence::PinCoincidence(sc_core::sc_module_name name, const ShotInfo& sho
   SC_METHOD(on_edge);
   sensitive << in.pos();
   dont_initialize();
+  SC_METHOD(on_leave);
+  sensitive << leave_;
+  dont_initialize();
   sc_core::sc_spawn_options opt;
   opt.spawn_method();
   opt.set_sensitivity(&lines_.wake);
   opt.dont_initialize();
-  sc_core::sc_spawn([this] { lines_.due([this](int, bool v) { trigger.write(v); }); }, "strobe",
-                    &opt);
+  sc_core::sc_spawn(
+      [this] { lines_.due([this](int, bool) { if (--strobes_ == 0) trigger.write(false); }); },
+      "strobe", &opt);
 }
 
 void PinCoincidence::on_laser() {
   t0_ = sc_core::sc_time_stamp();
   kernel_.reset();
+  leave_.cancel();
   count.write(0);
 }
 
 void PinCoincidence::on_edge() {
+  changes_.clear();
+  kernel_.advance(now(), changes_);  // an edge leaving at this very instant goes first
   double st;
-  if (kernel_.push((sc_core::sc_time_stamp() - t0_).to_seconds(), &st)) {
+  if (kernel_.push(now(), &st)) {
     stamp.write(st);
     trigger.write(true);
-    lines_.at(sc_core::sc_time_stamp() + sc_core::sc_time(1, sc_core::SC_PS), 0, false);
+    ++strobes_;
+    lines_.at(sc_core::sc_time_stamp() + seconds(kStrobeS), 0, false);
   }
-  count.write(kernel_.in_window());
+  count_changed();
   shot_.counts->triggers = kernel_.triggers();
+}
+
+void PinCoincidence::on_leave() {
+  changes_.clear();
+  kernel_.advance(now(), changes_);
+  count_changed();
+}
+
+void PinCoincidence::count_changed() {
+  count.write(kernel_.count());
+  if (kernel_.next_leave() != kNever) notify_at(leave_, t0_ + seconds(kernel_.next_leave()));
 }
 
 // -------------------------------------------------------------------- TDC --

@@ -101,15 +101,21 @@ class PinCoincidence : public sc_core::sc_module {
   sc_core::sc_in<bool> laser{"laser"}, in{"in"};
   sc_core::sc_out<bool> trigger{"trigger"};
   sc_core::sc_out<double> stamp{"stamp"};  // time stamp of the last trigger, s after the laser
-  sc_core::sc_out<int> count{"count"};     // edges within the window at the last edge
+  sc_core::sc_out<int> count{"count"};     // edges within the rolling window, now
   PinCoincidence(sc_core::sc_module_name name, const ShotInfo& shot, CoincidenceConfig config);
 
  private:
   void on_laser();
   void on_edge();
+  void on_leave();  // the oldest edge leaves the window: the count decays
+  void count_changed();
+  double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
   const ShotInfo& shot_;
   CoincidenceKernel kernel_;
   sc_core::sc_time t0_;
+  sc_core::sc_event leave_;
+  std::vector<std::pair<double, int>> changes_;
+  int strobes_ = 0;  // trigger strobes active: overlapping ones merge
   LineScheduler lines_;
 };
 

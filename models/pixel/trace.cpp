@@ -1,111 +1,210 @@
+#define SC_INCLUDE_DYNAMIC_PROCESSES
 #include "pixel/trace.hpp"
 
+#include <algorithm>
 #include <fmt/format.h>
+#include <stdexcept>
 
 namespace dtof::pixel {
 
-Tracer::Tracer(sc_core::sc_module_name name, TracerConfig config, double window_s)
-    : sc_module(name), cfg_(std::move(config)), window_s_(window_s),
-      photon_("photon", static_cast<std::size_t>(cfg_.spads)),
-      spad_("spad", static_cast<std::size_t>(cfg_.spads)) {
-  SC_HAS_PROCESS(Tracer);
-  SC_METHOD(replay);
-  sensitive << wake_;
-  dont_initialize();
-  file_ = sc_core::sc_create_vcd_trace_file(cfg_.vcd_path.c_str());
-  file_->set_time_unit(1, sc_core::SC_FS);  // the kernel resolution: edges stay exact
-  sc_core::sc_trace(file_, laser_, "pixel.laser");
-  sc_core::sc_trace(file_, tdc_start_, "pixel.tdc.start");
-  sc_core::sc_trace(file_, tdc_stop_, "pixel.tdc.stop");
-  sc_core::sc_trace(file_, tdc_code_, "pixel.tdc.code");
-  sc_core::sc_trace(file_, or_out_, "pixel.or_tree.out");
-  if (cfg_.coincidence) {
-    sc_core::sc_trace(file_, count_, "pixel.coincidence.count");
-    sc_core::sc_trace(file_, trigger_, "pixel.coincidence.trigger");
+namespace {
+
+rng::StreamKey spad_key(rng::StreamKey k, int spad) {
+  k.spad = static_cast<std::uint64_t>(spad);
+  return k;
+}
+
+}  // namespace
+
+ShotDrawer::ShotDrawer(const WaveConfig& c)
+    : cfg_(c), vcd_(c.vcd_path, WaveLayout(c.spads, c.coincidence), c.stride_s),
+      photons_(*c.envelope, c.photons), spad_(c.spad) {}
+
+void ShotDrawer::begin(std::uint64_t shot) {
+  end();
+  open_ = true;
+  shot_ = shot;
+  vcd_.begin_shot(shot, static_cast<double>(shot) * cfg_.repetition_period_s);
+  vcd_.strobe(WaveLayout::tdc_start, 0.0);
+  if (cfg_.coincidence) vcd_.set(layout().count(), 0.0, 0);
+}
+
+void ShotDrawer::draw_events(const rng::StreamKey& shot_key, int spad,
+                             std::vector<double>* photons, std::vector<double>* darks) {
+  const WaveLayout& l = layout();
+  photons->clear();
+  darks->clear();
+  photons_.reset(spad_key(shot_key, spad));
+  photons_.for_each_before(cfg_.window_s, [&](double t, PhotonKind kind) {
+    vcd_.strobe(kind == PhotonKind::echo ? l.echo(spad) : l.background(spad), t);
+    photons->push_back(t);
+  });
+  spad_.start_window(spad_key(shot_key, spad));
+  for (double t = spad_.next_dark_after(0.0, cfg_.window_s); t != kNever;
+       t = spad_.next_dark_after(t, cfg_.window_s)) {
+    vcd_.strobe(l.dark(spad), t);
+    darks->push_back(t);
   }
-  for (int i = 0; i < cfg_.spads; ++i) {
-    sc_core::sc_trace(file_, photon_[i], fmt::format("pixel.photons.photon_{}", i));
-    sc_core::sc_trace(file_, spad_[i], fmt::format("pixel.spads.spad_{}", i));
+}
+
+std::vector<double> ShotDrawer::draw_spad_line(const rng::StreamKey& shot_key, int spad,
+                                               const std::vector<double>& photons,
+                                               const std::vector<double>& darks) {
+  std::vector<double> events;
+  std::merge(photons.begin(), photons.end(), darks.begin(), darks.end(),
+             std::back_inserter(events));
+  spad_.start_window(spad_key(shot_key, spad));  // the state at the window start
+  const int line = layout().spad(spad);
+  std::vector<double> fired;
+  double fall = kNever;  // the pending recharge
+  for (double t : events) {
+    if (fall <= t) {  // at a tie the recharge comes first, as at pin level
+      vcd_.set(line, fall, 0);
+      fall = kNever;
+    }
+    const double dead_before = spad_.dead_until();
+    if (spad_.push(t)) {
+      vcd_.set(line, t, 1);
+      fired.push_back(t);
+    }
+    if (spad_.dead_until() != dead_before) fall = std::max(t, spad_.dead_until());
   }
+  if (fall != kNever) vcd_.set(line, fall, 0);
+  return fired;
 }
 
-Tracer::~Tracer() {
-  if (file_) sc_core::sc_close_vcd_trace_file(file_);
+void ShotDrawer::draw_tdc(const TdcSample& s) {
+  // No stop: nothing drawn, the code stays unknown. Under- and overflow: the
+  // stop is drawn at its measured time (clipped to the shot's slot) with code
+  // -1 or 2^bits.
+  if (s.kind == TdcSample::Kind::no_stop) return;
+  const WaveLayout& l = layout();
+  vcd_.strobe(l.tdc_stop_ideal(), s.trigger_s);
+  vcd_.strobe(l.tdc_stop(), s.measured_s);
+  const std::int64_t code = s.kind == TdcSample::Kind::code        ? s.code
+                            : s.kind == TdcSample::Kind::underflow ? -1
+                                                                   : cfg_.tdc_codes;
+  vcd_.set(l.tdc_code(), s.measured_s, code);
 }
 
-void Tracer::schedule(double t_in_shot, int signal, int value) {
-  const sc_core::sc_time at = shot_start_ + sc_core::sc_time(t_in_shot, sc_core::SC_SEC);
-  queue_.push(Change{at, order_++, signal, value});
-  wake_.notify(at - sc_core::sc_time_stamp());  // an earlier pending wake-up wins
+void ShotDrawer::end() {
+  if (open_) vcd_.end_shot();
+  open_ = false;
 }
 
-void Tracer::pulse(double t, double width, int signal) {
-  schedule(t, signal, 1);
-  schedule(t + width, signal, 0);
+std::vector<std::uint64_t> ShotDrawer::finish() {
+  end();
+  vcd_.finish();
+  return vcd_.traced();
 }
 
-void Tracer::put(const ShotInfo& shot) {
-  if (!traced(&shot)) return;
-  shot_start_ = sc_core::sc_time_stamp();
-  pulse(0.0, cfg_.laser_width_s, kLaser);
-  pulse(0.0, cfg_.tdc_pulse_s, kTdcStart);
-}
+// ------------------------------------------------------------ shot level --
 
-void Tracer::put(const SpadPhotons& in) {
-  if (!traced(in.shot)) return;
-  // Photons are drawn as 1 ps strobes; every photon of the window is shown,
-  // including those the SPAD never looked at (the stream is random access).
-  for (double t : in.photons->all_before(window_s_)) pulse(t, 1e-12, kFirstPhoton + in.spad);
+Tracer::Tracer(sc_core::sc_module_name name, const WaveConfig& config)
+    : sc_module(name), draw_(config), laser_width_s_(config.laser_width_s),
+      detections_(static_cast<std::size_t>(config.spads)) {}
+
+bool Tracer::enter(const ShotInfo& shot) {
+  if (draw_.drawing(shot.index)) return true;
+  if (!draw_.traced(shot.index)) return false;
+  draw_.begin(shot.index);
+  draw_.vcd().pulse(WaveLayout::laser, 0.0, laser_width_s_);
+  for (auto& d : detections_) d.clear();
+  return true;
 }
 
 void Tracer::put(const SpadPulses& in) {
-  if (!traced(in.shot)) return;
-  const int sig = kFirstPhoton + cfg_.spads + in.spad;
-  for (double t : *in.times) pulse(t, cfg_.spad_pulse_s, sig);
+  if (enter(*in.shot)) detections_[static_cast<std::size_t>(in.spad)] = *in.times;
 }
 
 void Tracer::put(const OrOutput& in) {
-  if (!traced(in.shot)) return;
-  for (const Edge& e : *in.edges) schedule(e.t, kOrOut, e.rising);
+  if (!enter(*in.shot)) return;
+  for (const Edge& e : *in.edges) draw_.vcd().set(draw_.layout().or_out(), e.t, e.rising);
 }
 
 void Tracer::put(const CoincidenceOutput& in) {
-  if (!traced(in.shot)) return;
-  schedule(0.0, kCount, 0);
-  for (const auto& [t, n] : *in.counts) schedule(t, kCount, n);
-  for (const Trigger& tr : *in.triggers) pulse(tr.at, 1e-12, kTrigger);
+  if (!enter(*in.shot)) return;
+  for (const auto& [t, n] : *in.counts) draw_.vcd().set(draw_.layout().count(), t, n);
+  for (const Trigger& tr : *in.triggers) draw_.vcd().strobe(draw_.layout().trigger(), tr.at);
 }
 
-void Tracer::put(const TdcOutput& in) {
-  if (!traced(in.shot) || in.sample.kind == TdcSample::Kind::no_stop) return;
-  const double t = in.sample.trigger_s;
-  pulse(t, cfg_.tdc_pulse_s, kTdcStop);
-  if (in.sample.kind == TdcSample::Kind::code) schedule(t, kTdcCode, static_cast<int>(in.sample.code));
+void Tracer::put(const ShotDone& in) {
+  if (!enter(*in.shot)) return;
+  std::vector<double> photons, darks;
+  for (int i = 0; i < static_cast<int>(detections_.size()); ++i) {
+    draw_.draw_events(in.shot->key, i, &photons, &darks);
+    if (draw_.draw_spad_line(in.shot->key, i, photons, darks) != detections_[static_cast<std::size_t>(i)])
+      throw std::logic_error(fmt::format(
+          "shot-level waveform: SPAD {} of shot {} drawn with other detections than it had", i,
+          in.shot->index));
+  }
+  draw_.draw_tdc(in.counts->tdc);
+  draw_.end();
 }
 
-void Tracer::write(int signal, int value) {
-  switch (signal) {
-    case kLaser: laser_.write(value); break;
-    case kTdcStart: tdc_start_.write(value); break;
-    case kTdcStop: tdc_stop_.write(value); break;
-    case kOrOut: or_out_.write(value); break;
-    case kTrigger: trigger_.write(value); break;
-    case kTdcCode: tdc_code_.write(value); break;
-    case kCount: count_.write(value); break;
-    default: {
-      const int i = signal - kFirstPhoton;
-      (i < cfg_.spads ? photon_[i] : spad_[i - cfg_.spads]).write(value);
+// ------------------------------------------------------------- pin level --
+
+PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config,
+                     const ShotInfo& shot, PinProbes probes)
+    : sc_module(name), draw_(config), shot_(shot), probes_(std::move(probes)),
+      toggles_(probes_.photon.size()) {
+  SC_HAS_PROCESS(PinTracer);
+  SC_METHOD(on_laser);
+  sensitive << probes_.laser->value_changed_event();
+  dont_initialize();
+  const WaveLayout& l = draw_.layout();
+  for (std::size_t i = 0; i < probes_.photon.size(); ++i) {
+    sc_core::sc_spawn_options opt;
+    opt.spawn_method();
+    opt.set_sensitivity(&probes_.photon[i]->value_changed_event());
+    opt.dont_initialize();
+    sc_core::sc_spawn([this, i] { if (draw_.drawing(shot_.index)) toggles_[i].push_back(now()); },
+                      sc_core::sc_gen_unique_name("photon"), &opt);
+    watch(*probes_.spad[i], l.spad(static_cast<int>(i)));
+  }
+  watch(*probes_.or_out, l.or_out());
+  if (probes_.trigger) watch(*probes_.trigger, l.trigger());
+  if (probes_.count) watch(*probes_.count, l.count());
+}
+
+template <class T>
+void PinTracer::watch(const sc_core::sc_signal_in_if<T>& line, int signal) {
+  sc_core::sc_spawn_options opt;
+  opt.spawn_method();
+  opt.set_sensitivity(&line.value_changed_event());
+  opt.dont_initialize();
+  sc_core::sc_spawn(
+      [this, &line, signal] {
+        if (draw_.drawing(shot_.index)) draw_.vcd().set(signal, now(), line.read());
+      },
+      sc_core::sc_gen_unique_name("watch"), &opt);
+}
+
+void PinTracer::on_laser() {
+  if (probes_.laser->read()) {  // a shot starts
+    t0_ = sc_core::sc_time_stamp();
+    draw_.end();
+    if (draw_.traced(shot_.index)) {
+      draw_.begin(shot_.index);
+      for (auto& t : toggles_) t.clear();
     }
   }
+  if (draw_.drawing(shot_.index)) draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
 }
 
-void Tracer::replay() {
-  const sc_core::sc_time now = sc_core::sc_time_stamp();
-  while (!queue_.empty() && queue_.top().at <= now) {
-    write(queue_.top().signal, queue_.top().value);
-    queue_.pop();
+void PinTracer::put(const ShotDone& in) {
+  if (!draw_.drawing(in.shot->index)) return;
+  std::vector<double> photons, darks;
+  for (int i = 0; i < static_cast<int>(toggles_.size()); ++i) {
+    draw_.draw_events(in.shot->key, i, &photons, &darks);
+    if (photons != toggles_[static_cast<std::size_t>(i)])
+      throw std::logic_error(fmt::format(
+          "pin-level waveform: the photon line of SPAD {} toggled {} times in shot {}, its "
+          "stream has {} photons (or at other times)",
+          i, toggles_[static_cast<std::size_t>(i)].size(), in.shot->index, photons.size()));
   }
-  if (!queue_.empty()) wake_.notify(queue_.top().at - now);
+  draw_.draw_tdc(in.counts->tdc);
+  draw_.end();
 }
 
 }  // namespace dtof::pixel

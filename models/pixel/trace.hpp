@@ -1,71 +1,119 @@
-// Tracer: an observer sink that replays the first N shots onto sc_signals at
-// their exact times, so a shot-level run still yields a VCD for GTKWave.
+// Tracers: write the VCD of the shots --vcd-shots selects, the same signals
+// with the same value changes at both levels (wave.hpp has the signals and
+// the time axis).
+//
+// Shot level: Tracer is one more sink of the shot-level transactions.
+// Pin level: PinTracer watches the real pin signals (laser, photon lines, SPAD
+// outputs, OR-tree output, coincidence trigger and count).
+// What has no pin of its own comes from the same kernels and streams at both
+// levels (ShotDrawer): which photons are echo or background and the dark
+// counts (re-keyed copies of the streams: random access gives the very events
+// the pixel saw; the pin level checks them against its photon lines), and
+// the TDC result.
 #pragma once
 
 #include <memory>
-#include <queue>
 #include <string>
 #include <systemc>
 #include <vector>
 
 #include "pixel/modules.hpp"
+#include "pixel/wave.hpp"
 
 namespace dtof::pixel {
 
-struct TracerConfig {
-  std::string vcd_path;          // without the ".vcd" SystemC appends
-  std::uint64_t shots = 1;       // traced shots
+struct WaveConfig {
+  std::string vcd_path;
+  ShotSelection shots;
   int spads = 1;
+  bool coincidence = false;
+  double window_s = 64e-9, stride_s = 100e-9;
+  double repetition_period_s = 10e-6;  // a shot's real start: its number x this
   double laser_width_s = 250e-12;
-  double spad_pulse_s = 1e-9;    // drawn width of a SPAD output pulse (its dead time)
-  bool coincidence = false;      // trace the coincidence block
-  double tdc_pulse_s = 250e-12;  // drawn width of TDC start/stop strobes
+  std::int64_t tdc_codes = 256;
+  const phys::Envelope* envelope = nullptr;
+  PhotonSourceConfig photons;  // per SPAD
+  SpadConfig spad;
+};
+
+class ShotDrawer {
+ public:
+  explicit ShotDrawer(const WaveConfig& config);
+  VcdWriter& vcd() { return vcd_; }
+  const WaveLayout& layout() const { return vcd_.layout(); }
+  bool traced(std::uint64_t shot) const { return cfg_.shots.contains(shot); }
+  bool drawing(std::uint64_t shot) const { return open_ && shot == shot_; }
+  void begin(std::uint64_t shot);  // its laser fires: the shot number, tdc.start
+  // SPAD `spad`'s photons (echo, background) and dark counts, drawn as
+  // strobes; their times (ascending) in *photons and *darks.
+  void draw_events(const rng::StreamKey& shot_key, int spad, std::vector<double>* photons,
+                   std::vector<double>* darks);
+  // The SPAD's output line as PinSpad drives it: high from a detection to its
+  // recharge (passive quenching: every later event extends the dead time).
+  // Returns the detections.
+  std::vector<double> draw_spad_line(const rng::StreamKey& shot_key, int spad,
+                                     const std::vector<double>& photons,
+                                     const std::vector<double>& darks);
+  void draw_tdc(const TdcSample& sample);
+  void end();
+  // Closes the VCD; the traced shots, in order.
+  std::vector<std::uint64_t> finish();
+
+ private:
+  WaveConfig cfg_;
+  VcdWriter vcd_;
+  PhotonStream photons_;
+  SpadKernel spad_;
+  std::uint64_t shot_ = 0;
+  bool open_ = false;
 };
 
 class Tracer : public sc_core::sc_module,
-               public sink_if<ShotInfo>,
-               public sink_if<SpadPhotons>,
                public sink_if<SpadPulses>,
                public sink_if<OrOutput>,
                public sink_if<CoincidenceOutput>,
-               public sink_if<TdcOutput> {
+               public sink_if<ShotDone> {
  public:
-  Tracer(sc_core::sc_module_name name, TracerConfig config, double window_s);
-  ~Tracer() override;
-  void put(const ShotInfo& shot) override;
-  void put(const SpadPhotons& in) override;
+  Tracer(sc_core::sc_module_name name, const WaveConfig& config);
   void put(const SpadPulses& in) override;
   void put(const OrOutput& in) override;
   void put(const CoincidenceOutput& in) override;
-  void put(const TdcOutput& in) override;
+  void put(const ShotDone& in) override;  // the shot is over: draw the rest, write it
+  std::vector<std::uint64_t> finish() { return draw_.finish(); }
 
  private:
-  struct Change {
-    sc_core::sc_time at;
-    std::uint64_t order;  // ties keep insertion order
-    int signal;
-    int value;
-    bool operator>(const Change& o) const { return at != o.at ? at > o.at : order > o.order; }
-  };
-  bool traced(const ShotInfo* shot) const { return shot->index < cfg_.shots; }
-  void schedule(double t_in_shot, int signal, int value);
-  void write(int signal, int value);
-  void pulse(double t, double width, int signal);
-  void replay();
+  bool enter(const ShotInfo& shot);  // false if not traced; begins the shot once
+  ShotDrawer draw_;
+  double laser_width_s_;
+  std::vector<std::vector<double>> detections_;  // per SPAD, from the SPAD modules
+};
 
-  TracerConfig cfg_;
-  double window_s_;
-  sc_core::sc_time shot_start_;
-  std::uint64_t order_ = 0;
-  std::priority_queue<Change, std::vector<Change>, std::greater<Change>> queue_;
-  sc_core::sc_event wake_;
-  sc_core::sc_trace_file* file_ = nullptr;
-  // Signals, indexed by the enum below, then photon_i and spad_i for each SPAD.
-  sc_core::sc_signal<bool> laser_{"laser"}, tdc_start_{"tdc_start"}, tdc_stop_{"tdc_stop"},
-      or_out_{"or_out"}, trigger_{"trigger"};
-  sc_core::sc_signal<int> tdc_code_{"tdc_code"}, count_{"count"};
-  sc_core::sc_vector<sc_core::sc_signal<bool>> photon_, spad_;
-  enum : int { kLaser, kTdcStart, kTdcStop, kOrOut, kTrigger, kTdcCode, kCount, kFirstPhoton };
+// The pin signals PinTracer watches; trigger and count only with a coincidence.
+struct PinProbes {
+  const sc_core::sc_signal_in_if<bool>* laser = nullptr;
+  std::vector<const sc_core::sc_signal_in_if<bool>*> photon, spad;  // photon: toggles
+  const sc_core::sc_signal_in_if<bool>* or_out = nullptr;
+  const sc_core::sc_signal_in_if<bool>* trigger = nullptr;
+  const sc_core::sc_signal_in_if<int>* count = nullptr;
+};
+
+class PinTracer : public sc_core::sc_module, public sink_if<ShotDone> {
+ public:
+  PinTracer(sc_core::sc_module_name name, const WaveConfig& config, const ShotInfo& shot,
+            PinProbes probes);
+  void put(const ShotDone& in) override;
+  std::vector<std::uint64_t> finish() { return draw_.finish(); }
+
+ private:
+  template <class T>
+  void watch(const sc_core::sc_signal_in_if<T>& line, int signal);
+  void on_laser();
+  double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
+  ShotDrawer draw_;
+  const ShotInfo& shot_;
+  PinProbes probes_;
+  sc_core::sc_time t0_;
+  std::vector<std::vector<double>> toggles_;  // per SPAD: its photon line's toggle times
 };
 
 }  // namespace dtof::pixel
