@@ -49,3 +49,8 @@ dtof_test(test_determinism test_determinism.cpp)
 target_link_libraries(test_determinism PRIVATE dtof_cli_test)
 dtof_test(test_dsipm_figures test_dsipm_figures.cpp)
 target_link_libraries(test_dsipm_figures PRIVATE dtof_cli_test)
+dtof_test(test_wave test_wave.cpp)  # --vcd-shots selection, stride, VCD writer
+dtof_test(test_waveforms test_waveforms.cpp)  # issue 8: traced shots at both levels
+foreach(t test_wave test_waveforms)
+  target_link_libraries(${t} PRIVATE dtof_cli_test)
+endforeach()

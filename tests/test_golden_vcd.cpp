@@ -1,5 +1,6 @@
 // Golden VCD of a short fixed-seed run of the d-SiPM pixel (seed Fig. 15
-// scene, 3 shots), compared from $timescale on (the header carries a date).
+// scene, traced shots 0, 1 and 3, each with photons, triggers and a stop),
+// compared from $timescale on (the header carries a date).
 // After an intended change: scripts/update-golden, and review the diff.
 #include <gtest/gtest.h>
 
@@ -23,7 +24,7 @@ TEST(GoldenVcd, DsipmPixelMatchesTheGolden) {
   const std::string out = temp_dir() + "/golden";
   const CliResult r =
       run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml", "--out", out, "--set",
-               "acquisition.shots=3", "--vcd", out + "/run.vcd", "--vcd-shots", "3"});
+               "acquisition.shots=4", "--vcd", out + "/run.vcd", "--vcd-shots", "0,1,3"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string golden =
       from_timescale(DTOFSIM_SOURCE_DIR "/tests/golden/dsipm_fig15_3shots.golden");

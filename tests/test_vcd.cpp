@@ -7,36 +7,17 @@
 #include <sstream>
 
 #include "cli.hpp"
+#include "vcd.hpp"
 
 namespace {
 
 const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
-// Last value of the VCD variable `name` inside scope `scope`, as an integer.
-long long last_value(const std::string& vcd, const std::string& scope, const std::string& name) {
-  std::istringstream in(vcd);
-  std::string tok, id, current_scope;
-  while (in >> tok) {
-    if (tok == "$scope") {
-      in >> tok >> current_scope;
-    } else if (tok == "$var") {
-      std::string type, width, code, ref;
-      in >> type >> width >> code >> ref;
-      if (current_scope == scope && ref == name) id = code;
-    } else if (tok == "$enddefinitions") {
-      break;
-    }
-  }
-  EXPECT_FALSE(id.empty()) << scope << "." << name << " not declared";
-  long long value = -1;
-  std::string bits;
-  while (in >> tok) {
-    if (tok[0] == 'b') {
-      std::string code;
-      in >> code;
-      if (code == id) value = std::stoll(tok.substr(1), nullptr, 2);
-    }
-  }
+// Last value of the VCD integer `name` (-2 if it is never set to a number).
+long long last_value(const std::string& vcd, const std::string& name) {
+  long long value = -2, v = 0;
+  for (const VcdChange& c : parse_vcd(vcd).changes)
+    if (c.name == name && vcd_integer(c.value, &v)) value = v;
   return value;
 }
 
@@ -58,7 +39,7 @@ TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
     if (std::stoll(line.substr(comma + 1)) > 0) code = std::stoll(line.substr(0, comma));
   }
   ASSERT_GE(code, 0) << "the traced shot had no TDC code; the background should make one certain";
-  EXPECT_EQ(last_value(read_file(vcd), "tdc", "code"), code);
+  EXPECT_EQ(last_value(read_file(vcd), "pixel.tdc.code"), code);
 }
 
 }  // namespace

@@ -26,7 +26,7 @@ void ShotDrawer::begin(std::uint64_t shot) {
   shot_ = shot;
   vcd_.begin_shot(shot, static_cast<double>(shot) * cfg_.repetition_period_s);
   vcd_.strobe(WaveLayout::tdc_start, 0.0);
-  if (cfg_.coincidence) vcd_.set(layout().count(), 0.0, 0);
+  if (cfg_.coincidence) vcd_.set(WaveLayout::count, 0.0, 0);
 }
 
 void ShotDrawer::draw_events(const rng::StreamKey& shot_key, int spad,
@@ -78,13 +78,12 @@ void ShotDrawer::draw_tdc(const TdcSample& s) {
   // stop is drawn at its measured time (clipped to the shot's slot) with code
   // -1 or 2^bits.
   if (s.kind == TdcSample::Kind::no_stop) return;
-  const WaveLayout& l = layout();
-  vcd_.strobe(l.tdc_stop_ideal(), s.trigger_s);
-  vcd_.strobe(l.tdc_stop(), s.measured_s);
+  vcd_.strobe(WaveLayout::tdc_stop_ideal, s.trigger_s);
+  vcd_.strobe(WaveLayout::tdc_stop, s.measured_s);
   const std::int64_t code = s.kind == TdcSample::Kind::code        ? s.code
                             : s.kind == TdcSample::Kind::underflow ? -1
                                                                    : cfg_.tdc_codes;
-  vcd_.set(l.tdc_code(), s.measured_s, code);
+  vcd_.set(WaveLayout::tdc_code, s.measured_s, code);
 }
 
 void ShotDrawer::end() {
@@ -119,13 +118,13 @@ void Tracer::put(const SpadPulses& in) {
 
 void Tracer::put(const OrOutput& in) {
   if (!enter(*in.shot)) return;
-  for (const Edge& e : *in.edges) draw_.vcd().set(draw_.layout().or_out(), e.t, e.rising);
+  for (const Edge& e : *in.edges) draw_.vcd().set(WaveLayout::or_out, e.t, e.rising);
 }
 
 void Tracer::put(const CoincidenceOutput& in) {
   if (!enter(*in.shot)) return;
-  for (const auto& [t, n] : *in.counts) draw_.vcd().set(draw_.layout().count(), t, n);
-  for (const Trigger& tr : *in.triggers) draw_.vcd().strobe(draw_.layout().trigger(), tr.at);
+  for (const auto& [t, n] : *in.counts) draw_.vcd().set(WaveLayout::count, t, n);
+  for (const Trigger& tr : *in.triggers) draw_.vcd().strobe(WaveLayout::trigger, tr.at);
 }
 
 void Tracer::put(const ShotDone& in) {
@@ -162,9 +161,9 @@ PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config,
                       sc_core::sc_gen_unique_name("photon"), &opt);
     watch(*probes_.spad[i], l.spad(static_cast<int>(i)));
   }
-  watch(*probes_.or_out, l.or_out());
-  if (probes_.trigger) watch(*probes_.trigger, l.trigger());
-  if (probes_.count) watch(*probes_.count, l.count());
+  watch(*probes_.or_out, WaveLayout::or_out);
+  if (probes_.trigger) watch(*probes_.trigger, WaveLayout::trigger);
+  if (probes_.count) watch(*probes_.count, WaveLayout::count);
 }
 
 template <class T>

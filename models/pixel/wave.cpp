@@ -73,26 +73,25 @@ std::string shot_list(const std::vector<std::uint64_t>& shots) {
 }
 
 WaveLayout::WaveLayout(int spads, bool coincidence) : spads_(spads), coincidence_(coincidence) {
-  const std::string shot_group = "Shot and laser";
-  signals_ = {{"pixel.shot", WaveKind::integer, shot_group},
-              {"pixel.laser", WaveKind::strobe, shot_group},
-              {"pixel.tdc.start", WaveKind::strobe, shot_group}};
+  const std::string top = "Laser and TDC (stop: measured; stop_ideal: un-jittered)";
+  signals_ = {{"pixel.shot", WaveKind::integer, top},
+              {"pixel.laser", WaveKind::strobe, top},
+              {"pixel.tdc.start", WaveKind::strobe, top},
+              {"pixel.tdc.stop_ideal", WaveKind::strobe, top},
+              {"pixel.tdc.stop", WaveKind::strobe, top},
+              {"pixel.tdc.code", WaveKind::integer, top},
+              {"pixel.or_tree.out", WaveKind::bit, "OR-tree and coincidence"}};
+  if (coincidence) {
+    signals_.push_back({"pixel.coincidence.count", WaveKind::integer, "OR-tree and coincidence"});
+    signals_.push_back({"pixel.coincidence.trigger", WaveKind::strobe, "OR-tree and coincidence"});
+  }
+  const std::string g = "SPADs: photons, dark counts, output (high while dead)";
   for (int i = 0; i < spads; ++i) {
-    const std::string g = fmt::format("SPAD {}: photons, dark counts, output (high while dead)", i);
     signals_.push_back({fmt::format("pixel.photons.echo_{}", i), WaveKind::strobe, g});
     signals_.push_back({fmt::format("pixel.photons.background_{}", i), WaveKind::strobe, g});
     signals_.push_back({fmt::format("pixel.spads.dark_{}", i), WaveKind::strobe, g});
     signals_.push_back({fmt::format("pixel.spads.spad_{}", i), WaveKind::bit, g});
   }
-  signals_.push_back({"pixel.or_tree.out", WaveKind::bit, "OR-tree output"});
-  if (coincidence) {
-    signals_.push_back({"pixel.coincidence.count", WaveKind::integer, "Coincidence"});
-    signals_.push_back({"pixel.coincidence.trigger", WaveKind::strobe, "Coincidence"});
-  }
-  const std::string tdc = "TDC stop (ideal, measured) and code";
-  signals_.push_back({"pixel.tdc.stop_ideal", WaveKind::strobe, tdc});
-  signals_.push_back({"pixel.tdc.stop", WaveKind::strobe, tdc});
-  signals_.push_back({"pixel.tdc.code", WaveKind::integer, tdc});
 }
 
 double wave_stride_s(double busy_s) {

@@ -53,19 +53,16 @@ class WaveLayout {
   const std::vector<WaveSignal>& signals() const { return signals_; }
   int spads() const { return spads_; }
   bool coincidence() const { return coincidence_; }
-  static constexpr int shot = 0, laser = 1, tdc_start = 2;
-  int echo(int spad) const { return 3 + 4 * spad; }
-  int background(int spad) const { return 4 + 4 * spad; }
-  int dark(int spad) const { return 5 + 4 * spad; }
-  int spad(int spad) const { return 6 + 4 * spad; }
-  int or_out() const { return 3 + 4 * spads_; }
-  int count() const { return or_out() + 1; }    // only with coincidence
-  int trigger() const { return or_out() + 2; }  // only with coincidence
-  int tdc_stop_ideal() const { return or_out() + (coincidence_ ? 3 : 1); }
-  int tdc_stop() const { return tdc_stop_ideal() + 1; }
-  int tdc_code() const { return tdc_stop_ideal() + 2; }
+  // Summary lines first (laser, TDC, OR-tree, coincidence), then each SPAD's.
+  static constexpr int shot = 0, laser = 1, tdc_start = 2, tdc_stop_ideal = 3, tdc_stop = 4,
+                       tdc_code = 5, or_out = 6, count = 7, trigger = 8;  // the last two: coincidence
+  int echo(int spad) const { return first_spad_line() + 4 * spad; }
+  int background(int spad) const { return echo(spad) + 1; }
+  int dark(int spad) const { return echo(spad) + 2; }
+  int spad(int spad) const { return echo(spad) + 3; }
 
  private:
+  int first_spad_line() const { return coincidence_ ? 9 : 7; }
   int spads_;
   bool coincidence_;
   std::vector<WaveSignal> signals_;

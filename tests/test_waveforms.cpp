@@ -1,0 +1,260 @@
+// Issue 8, waveforms: every traced shot carries all its edges, the time axis
+// holds only the traced shots, and pin and shot level draw the same value
+// changes for the same shots.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <map>
+#include <sstream>
+
+#include "cli.hpp"
+#include "vcd.hpp"
+
+namespace {
+
+const std::string kFig15 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml";
+const std::string kTable1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+
+// `dtofsim run SCENE` with a VCD (and a shot log) in a fresh directory.
+struct Traced {
+  Vcd vcd;
+  std::string dir, shot_log;
+};
+
+Traced trace(const std::string& scene, const std::string& tag, const std::string& shots,
+             std::vector<std::string> extra) {
+  const std::string dir = temp_dir() + "/" + tag;
+  std::vector<std::string> args{"run", scene, "--out", dir, "--vcd", dir + "/w.vcd",
+                                "--vcd-shots", shots, "--shot-log", dir + "/shots.csv"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return {parse_vcd(read_file(dir + "/w.vcd")), dir, read_file(dir + "/shots.csv")};
+}
+
+// One traced shot's slot: its shot number and changes (times from the slot start).
+struct Slot {
+  long long shot = -1, start_fs = 0;
+  std::vector<VcdChange> changes;
+  // Rising edges of the signals named `name`, or starting with it if it ends in '.' or '_'.
+  int rises(const std::string& name) const {
+    const bool prefix = name.back() == '.' || name.back() == '_';
+    int n = 0;
+    for (const auto& c : changes)
+      n += (prefix ? c.name.rfind(name, 0) == 0 : c.name == name) && c.value == "1";
+    return n;
+  }
+  std::string last(const std::string& name) const {
+    std::string v;
+    for (const auto& c : changes)
+      if (c.name == name) v = c.value;
+    return v;
+  }
+};
+
+// Each slot starts where pixel.shot changes (traced shots are distinct).
+std::vector<Slot> slots(const Vcd& v) {
+  std::vector<Slot> s;
+  for (const auto& c : v.changes) {
+    if (c.name == "pixel.shot") {
+      s.push_back({});
+      EXPECT_TRUE(vcd_integer(c.value, &s.back().shot)) << c.value;
+      s.back().start_fs = c.t_fs;
+    }
+    if (s.empty()) continue;
+    s.back().changes.push_back(c);
+    s.back().changes.back().t_fs -= s.back().start_fs;
+  }
+  return s;
+}
+
+// Slots that show the whole chain: photons, SPAD pulses, OR-tree pulses, a
+// coincidence trigger and a TDC stop.
+int busy_slots(const std::vector<Slot>& s) {
+  int n = 0;
+  for (const Slot& x : s)
+    n += x.rises("pixel.photons.") > 0 && x.rises("pixel.spads.spad_") > 0 &&
+         x.rises("pixel.or_tree.out") > 0 && x.rises("pixel.coincidence.trigger") > 0 &&
+         x.rises("pixel.tdc.stop") > 0;
+  return n;
+}
+
+void expect_same_changes(const Vcd& shot, const Vcd& pin) {
+  EXPECT_EQ(shot.names, pin.names);
+  EXPECT_EQ(shot.end_fs, pin.end_fs);
+  const std::size_t n = std::min(shot.changes.size(), pin.changes.size());
+  for (std::size_t i = 0; i < n; ++i) {
+    const VcdChange &a = shot.changes[i], &b = pin.changes[i];
+    if (!(a == b)) {
+      ADD_FAILURE() << "value change " << i << ": shot level " << a.name << "=" << a.value
+                    << " at " << a.t_fs << " fs, pin level " << b.name << "=" << b.value << " at "
+                    << b.t_fs << " fs";
+      return;
+    }
+  }
+  EXPECT_EQ(shot.changes.size(), pin.changes.size());
+}
+
+Traced fig15(const std::string& level, const std::string& tag, std::vector<std::string> sets) {
+  std::vector<std::string> extra{"--level", level, "--set", "acquisition.shots=12"};
+  for (const auto& s : sets) extra.insert(extra.end(), {"--set", s});
+  return trace(kFig15, tag + "_" + level, "0-9", extra);
+}
+
+TEST(Waveforms, PinAndShotLevelDrawTheSameChanges) {
+  const Traced shot = fig15("shot", "active", {}), pin = fig15("pin", "active", {});
+  ASSERT_EQ(shot.shot_log, pin.shot_log);
+  const auto s = slots(shot.vcd);
+  ASSERT_EQ(s.size(), 10u);
+  EXPECT_GE(busy_slots(s), 3) << "too few traced shots with activity to compare";
+  expect_same_changes(shot.vcd, pin.vcd);
+}
+
+TEST(Waveforms, PinAndShotLevelDrawTheSameChangesWithPassiveQuenching) {
+  const std::vector<std::string> passive{"pixel.quenching=passive"};
+  const Traced shot = fig15("shot", "passive", passive), pin = fig15("pin", "passive", passive);
+  ASSERT_EQ(shot.shot_log, pin.shot_log);
+  const auto s = slots(shot.vcd);
+  EXPECT_GE(busy_slots(s), 3);
+  // Some SPAD pulse is longer than the 15 ns dead time: an event while dead
+  // extended it, and both levels must draw that.
+  bool extended = false;
+  for (const Slot& x : s) {
+    std::map<std::string, long long> rise;
+    for (const auto& c : x.changes) {
+      if (c.name.rfind("pixel.spads.spad_", 0) != 0) continue;
+      if (c.value == "1") rise[c.name] = c.t_fs;
+      else if (rise.count(c.name)) extended |= c.t_fs - rise[c.name] > 15000000;
+    }
+  }
+  EXPECT_TRUE(extended) << "no extended dead time among the traced shots";
+  expect_same_changes(shot.vcd, pin.vcd);
+}
+
+TEST(Waveforms, CoincidenceCountDecaysAfterAnIsolatedEdge) {
+  const auto s = slots(fig15("shot", "decay", {}).vcd);
+  // count 0 -> 1 at an edge, back to 0 when it leaves the 2.3 ns window
+  // (inclusive: one grid instant, 1 fs, after edge + window), nothing between.
+  int isolated = 0;
+  for (const Slot& x : s) {
+    std::vector<VcdChange> count;
+    for (const auto& c : x.changes)
+      if (c.name == "pixel.coincidence.count") count.push_back(c);
+    for (std::size_t i = 1; i + 1 < count.size(); ++i)
+      if (count[i - 1].value == "b0" && count[i].value == "b1" && count[i + 1].value == "b0") {
+        EXPECT_EQ(count[i + 1].t_fs - count[i].t_fs, 2300001) << "shot " << x.shot;
+        ++isolated;
+      }
+  }
+  EXPECT_GE(isolated, 5);
+}
+
+class PickedShots : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(PickedShots, AreExactlyThoseAndShowTheirCodes) {
+  const std::string level = GetParam();
+  const Traced t = trace(kFig15, "picked_" + level, "12-13,3,1",
+                         {"--level", level, "--set", "acquisition.shots=20"});
+  const auto s = slots(t.vcd);
+  ASSERT_EQ(s.size(), 4u);
+  const long long expected[] = {1, 3, 12, 13};
+  std::istringstream log(t.shot_log);
+  std::string line;
+  std::getline(log, line);
+  std::vector<std::string> rows;
+  while (std::getline(log, line)) rows.push_back(line);
+  ASSERT_EQ(rows.size(), 20u);
+  int codes = 0;
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    EXPECT_EQ(s[k].shot, expected[k]);
+    // shot,measurement,result,code,measured_s
+    std::istringstream row(rows[static_cast<std::size_t>(expected[k])]);
+    std::string shot, measurement, result, code;
+    std::getline(row, shot, ',');
+    std::getline(row, measurement, ',');
+    std::getline(row, result, ',');
+    std::getline(row, code, ',');
+    long long drawn = 0;
+    const bool has = vcd_integer(s[k].last("pixel.tdc.code"), &drawn);
+    if (result == "no_stop") {
+      EXPECT_FALSE(has) << "shot " << shot << " has no stop, yet a code is drawn";
+      EXPECT_EQ(s[k].rises("pixel.tdc.stop"), 0);
+      continue;
+    }
+    ASSERT_TRUE(has) << "shot " << shot;
+    const long long want = result == "code" ? std::stoll(code) : result == "underflow" ? -1 : 256;
+    EXPECT_EQ(drawn, want) << "shot " << shot;
+    EXPECT_EQ(s[k].rises("pixel.tdc.stop"), 1);
+    codes += result == "code";
+  }
+  EXPECT_GE(codes, 2) << "the picked shots should include shots with codes";
+}
+
+INSTANTIATE_TEST_SUITE_P(Levels, PickedShots, ::testing::Values("shot", "pin"));
+
+TEST(Waveforms, BadSelectionIsAnOptionError) {
+  for (const char* bad : {"5-3", "0", "1,,2", "abc", "3,12"}) {
+    const CliResult r = run_cli({"run", kFig15, "--out", temp_dir() + "/bad", "--vcd",
+                                 temp_dir() + "/bad/w.vcd", "--vcd-shots", bad, "--set",
+                                 "acquisition.shots=10"});
+    EXPECT_EQ(r.exit_code, 2) << bad;
+    const std::string first = r.err.substr(0, r.err.find('\n'));
+    EXPECT_NE(first.find("--vcd-shots"), std::string::npos) << first;
+    EXPECT_EQ(first.find("internal"), std::string::npos) << first;
+  }
+}
+
+// Done when: a VCD of 3 traced shots of the demo scene converts with vcd2fst
+// and spans about 3 observation windows, not 3 repetition periods.
+TEST(Waveforms, DemoVcdOfThreeShotsSpansThreeStrides) {
+  const Traced t = trace(kTable1, "demo3", "3",
+                         {"--set", "acquisition.shots=3", "--set", "acquisition.measurements=1"});
+  ASSERT_EQ(std::system(("vcd2fst " + t.dir + "/w.vcd " + t.dir + "/w.fst >/dev/null 2>&1").c_str()), 0);
+  ASSERT_FALSE(t.vcd.comments.empty());
+  const std::string& c = t.vcd.comments[0];  // "... starts at k x 100 ns (the stride) ..."
+  const auto at = c.find("k x ");
+  ASSERT_NE(at, std::string::npos) << c;
+  std::istringstream in(c.substr(at + 4));
+  double stride = 0;
+  std::string unit;
+  in >> stride >> unit;
+  ASSERT_EQ(unit, "ns") << c;
+  const long long stride_fs = static_cast<long long>(stride * 1e6);
+  const double window_fs = 256 * 250e3;  // 8 bits x 250 ps
+  EXPECT_GE(stride_fs, window_fs);
+  EXPECT_LE(stride_fs, 3 * window_fs);
+  EXPECT_EQ(t.vcd.end_fs, 3 * stride_fs);  // a repetition period is 10 us
+  const auto s = slots(t.vcd);
+  ASSERT_EQ(s.size(), 3u);
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    EXPECT_EQ(s[k].shot, static_cast<long long>(k));
+    EXPECT_EQ(s[k].start_fs, static_cast<long long>(k) * stride_fs);
+    EXPECT_GT(s[k].rises("pixel.photons."), 0) << "shot " << k;
+    EXPECT_GT(s[k].rises("pixel.spads.spad_"), 0) << "shot " << k;
+    EXPECT_EQ(t.vcd.comments[k + 1], "shot " + std::to_string(k) + ", real start " +
+                                         (k ? std::to_string(10 * k) + " us" : "0 s"));
+  }
+}
+
+// The shipped save files are what dtofsim writes next to those VCDs.
+TEST(Waveforms, ShippedGtkwFilesMatchTheGeneratedOnes) {
+  struct Case {
+    std::string scene, vcd, shots;
+    std::vector<std::string> sets;
+  };
+  for (const Case& c :
+       {Case{kTable1, "pixel", "4", {"acquisition.shots=4", "acquisition.measurements=1"}},
+        Case{kFig15, "dsipm_pixel", "0,1,3", {"acquisition.shots=4"}}}) {
+    const std::string dir = temp_dir() + "/gtkw_" + c.vcd;
+    std::vector<std::string> args{"run", c.scene, "--out", dir, "--vcd", dir + "/" + c.vcd + ".vcd",
+                                  "--vcd-shots", c.shots};
+    for (const auto& s : c.sets) args.insert(args.end(), {"--set", s});
+    const CliResult r = run_cli(args);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(read_file(dir + "/" + c.vcd + ".gtkw"),
+              read_file(DTOFSIM_SOURCE_DIR "/waveforms/" + c.vcd + ".gtkw"))
+        << c.vcd << ".gtkw: run scripts/update-golden";
+  }
+}
+
+}  // namespace
