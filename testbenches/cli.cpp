@@ -109,8 +109,10 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->capture_default_str();
   CLI::Option* vcd = run->add_option("--vcd", a.run.vcd_path, "write a VCD of the traced shots (and a .gtkw)")
                          ->type_name("FILE");
-  run->add_option("--vcd-shots", a.vcd_shots, "shot level: trace the first N shots (default 1)")
-      ->type_name("N")
+  run->add_option("--vcd-shots", a.vcd_shots,
+                  "the shots the VCD traces: N (the first N, default 1) or a list of shots and "
+                  "ranges, e.g. 0,17,250 or 10-20")
+      ->type_name("SHOTS")
       ->needs(vcd);
   run->add_option("--shot-log", a.run.shot_log_path, "write every shot's TDC result (CSV)")
       ->type_name("FILE");
@@ -202,16 +204,15 @@ void finish_args(Args& a, const CLI::App& command) {
       throw UsageError(fmt::format("--target-rel-error needs a number > 0, got '{}'", t));
     a.run.convergence.rel_error = x;
   }
-  // --vcd-shots: how many shots the VCD traces.
+  // --vcd-shots: which shots the VCD traces.
   if (!a.vcd_shots.empty()) {
     const std::string& n = a.vcd_shots;
     try {
-      std::size_t used = 0;
-      const long long k = std::stoll(n, &used);
-      if (used != n.size() || k < 1) throw std::invalid_argument(n);
-      a.run.vcd_shots = static_cast<std::uint64_t>(k);
-    } catch (const std::exception&) {
-      throw UsageError(fmt::format("--vcd-shots needs a positive integer, got '{}'", n));
+      a.run.vcd_shots = pixel::parse_shot_selection(n);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(fmt::format("--vcd-shots '{}': {}; give N (the first N shots) or shots "
+                                   "and ranges like 0,17,250 or 10-20",
+                                   n, e.what()));
     }
   }
 }
@@ -435,7 +436,8 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
   };
   if (!a.run.vcd_path.empty()) {
     const fs::path vcd(a.run.vcd_path);
-    GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1, r.window_s};
+    GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1,
+                 r.wave_stride_s, s.emitter.repetition_period_s, r.traced_shots};
     wrote.push_back(a.run.vcd_path);  // by run_pixel
     write(gtkw_path(a), gtkw_text(g));
   }
@@ -467,6 +469,10 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
 int run(const Args& a, const Provenance& provenance) {
   const SignalGuard signals;  // from here on a signal stops the run before its first shot
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  const std::uint64_t shots = s.acquisition.shots * s.acquisition.measurements;
+  if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
+    throw UsageError(fmt::format("--vcd-shots picks shot {}, but the run has shots 0 to {}",
+                                 a.run.vcd_shots.last(), shots - 1));
   OutputPaths paths;
   try {
     paths.directory("--out", a.out_dir);

@@ -70,3 +70,8 @@ add_test(NAME PlotScript.FiguresOfSeedScenes
 set_tests_properties(PlotScript.FiguresOfSeedScenes PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 dtof_test(test_outputs test_outputs.cpp)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
 target_link_libraries(test_outputs PRIVATE dtof_cli_test)
+dtof_test(test_wave test_wave.cpp)  # --vcd-shots selection, stride, VCD writer
+dtof_test(test_waveforms test_waveforms.cpp)  # issue 8: traced shots at both levels
+foreach(t test_wave test_waveforms)
+  target_link_libraries(${t} PRIVATE dtof_cli_test)
+endforeach()
