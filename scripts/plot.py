@@ -136,41 +136,10 @@ def fmt_fraction(fr):
 
 
 def recorded_target(summary):
-    """The --target-rel-error of the run if summary.json records it: a key
-    target_rel_error anywhere, or the option in a recorded command line (a
-    string or a list of arguments); None otherwise."""
-    found = []
-
-    def walk(x):
-        if isinstance(x, dict):
-            for k, v in x.items():
-                if k == "target_rel_error" and isinstance(v, (int, float)) and not isinstance(v, bool):
-                    found.append(float(v))
-                walk(v)
-        elif isinstance(x, list):
-            if all(isinstance(a, str) for a in x):
-                scan(x)
-            for a in x:
-                walk(a)
-        elif isinstance(x, str) and "--target-rel-error" in x:
-            scan(x.split())
-
-    def scan(args):
-        for i, a in enumerate(args):
-            text = None
-            if a == "--target-rel-error" and i + 1 < len(args):
-                text = args[i + 1]
-            elif a.startswith("--target-rel-error="):
-                text = a.split("=", 1)[1]
-            if text is not None:
-                try:
-                    found.append(float(text.strip("'\"")))
-                except ValueError:
-                    pass
-
-    walk(summary)
-    good = [t for t in found if math.isfinite(t) and t > 0]
-    return good[0] if good else None
+    """The --target-rel-error of the run (summary.json `convergence`), or None."""
+    t = (summary.get("convergence") or {}).get("target_rel_error")
+    ok = isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) and t > 0
+    return float(t) if ok else None
 
 
 class Run:

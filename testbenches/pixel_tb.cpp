@@ -285,6 +285,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
   r.level = opt.level;
+  r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
   r.tdc_edges_lsb = cfg.tdc.edges_lsb;
   check_setup(s, {r.budget.tof_s, &cfg.envelope, cfg.or_tree, cfg.coincidence, cfg.window_s},

@@ -61,6 +61,7 @@ struct RunResult {
   std::vector<double> tdc_edges_lsb;  // codes + 1 code edges (DNL/INL); empty: k LSB
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;  // per estimator
+  ConvergenceTarget convergence;  // as asked (rel_error 0: none)
   std::string measurements_csv, convergence_csv;  // convergence: only with a target
   // With a VCD: the shots it holds, in order, one every wave_stride_s.
   std::vector<std::uint64_t> traced_shots;

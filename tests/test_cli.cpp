@@ -88,7 +88,9 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
   expect_usage_error({"run", kTable1, "--target-rel-error", "-1"},
                      "--target-rel-error needs a number > 0, got '-1'", run_help);
   expect_usage_error({"run", kTable1, "--vcd", "x.vcd", "--vcd-shots", "0"},
-                     "--vcd-shots needs a positive integer, got '0'", run_help);
+                     "--vcd-shots '0': 0 traces no shot (N alone means the first N shots); give N "
+                     "(the first N shots) or shots and ranges like 0,17,250 or 10-20",
+                     run_help);
   expect_usage_error({"run", kTable1, "--set"}, "--set: 1 required KEY=VALUE missing", run_help);
   expect_usage_error({"run", kTable1, "other.toml"}, "unexpected argument 'other.toml' for 'run'",
                      run_help);

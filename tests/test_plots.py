@@ -181,15 +181,16 @@ check(len(lefts) == len(want) and np.allclose(lefts, want), "the bars sit at his
 plt.close(fig)
 
 # Convergence: the recorded target marked and in range, every estimator drawn.
-for form in (["dtofsim", "run", "x.toml", "--target-rel-error", "0.05"], "dtofsim run x.toml --target-rel-error=0.05"):
-    check(plot.recorded_target({"provenance": {"command_line": form}}) == 0.05,
-          f"the target is found in a recorded command line {form!r}")
+check(plot.recorded_target({"convergence": {"target_rel_error": 0.05, "figure": "precision_m"}}) == 0.05,
+      "the target is read from summary.json's convergence")
+check(plot.recorded_target({"convergence": {"target_rel_error": None, "figure": None}}) is None,
+      "no target when the run had none")
 check(plot.recorded_target({"shots": 3}) is None, "no target when none is recorded")
 marked = os.path.join(TMP, "conv_target")
 shutil.copytree(conv, marked)
 with open(os.path.join(marked, "summary.json")) as f:
     s = json.load(f)
-s["command_line"] = ["dtofsim", "run", "x.toml", "--target-rel-error", "0.05"]
+s["convergence"] = {"target_rel_error": 0.05, "figure": "precision_m"}
 with open(os.path.join(marked, "summary.json"), "w") as f:
     json.dump(s, f)
 fig = build(marked, plot.convergence_figure)

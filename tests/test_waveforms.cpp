@@ -96,7 +96,8 @@ void expect_same_changes(const Vcd& shot, const Vcd& pin) {
 }
 
 Traced fig15(const std::string& level, const std::string& tag, std::vector<std::string> sets) {
-  std::vector<std::string> extra{"--level", level, "--set", "acquisition.shots=12"};
+  std::vector<std::string> extra{"--level", level, "--set", "acquisition.shots=12", "--set",
+                                 "acquisition.measurements=1"};
   for (const auto& s : sets) extra.insert(extra.end(), {"--set", s});
   return trace(kFig15, tag + "_" + level, "0-9", extra);
 }
@@ -154,7 +155,7 @@ class PickedShots : public ::testing::TestWithParam<const char*> {};
 TEST_P(PickedShots, AreExactlyThoseAndShowTheirCodes) {
   const std::string level = GetParam();
   const Traced t = trace(kFig15, "picked_" + level, "12-13,3,1",
-                         {"--level", level, "--set", "acquisition.shots=20"});
+                         {"--level", level, "--set", "acquisition.shots=20", "--set", "acquisition.measurements=1"});
   const auto s = slots(t.vcd);
   ASSERT_EQ(s.size(), 4u);
   const long long expected[] = {1, 3, 12, 13};
@@ -196,7 +197,7 @@ TEST(Waveforms, BadSelectionIsAnOptionError) {
   for (const char* bad : {"5-3", "0", "1,,2", "abc", "3,12"}) {
     const CliResult r = run_cli({"run", kFig15, "--out", temp_dir() + "/bad", "--vcd",
                                  temp_dir() + "/bad/w.vcd", "--vcd-shots", bad, "--set",
-                                 "acquisition.shots=10"});
+                                 "acquisition.shots=10", "--set", "acquisition.measurements=1"});
     EXPECT_EQ(r.exit_code, 2) << bad;
     const std::string first = r.err.substr(0, r.err.find('\n'));
     EXPECT_NE(first.find("--vcd-shots"), std::string::npos) << first;
@@ -244,7 +245,7 @@ TEST(Waveforms, ShippedGtkwFilesMatchTheGeneratedOnes) {
   };
   for (const Case& c :
        {Case{kTable1, "pixel", "4", {"acquisition.shots=4", "acquisition.measurements=1"}},
-        Case{kFig15, "dsipm_pixel", "0,1,3", {"acquisition.shots=4"}}}) {
+        Case{kFig15, "dsipm_pixel", "0,1,3", {"acquisition.shots=4", "acquisition.measurements=1"}}}) {
     const std::string dir = temp_dir() + "/gtkw_" + c.vcd;
     std::vector<std::string> args{"run", c.scene, "--out", dir, "--vcd", dir + "/" + c.vcd + ".vcd",
                                   "--vcd-shots", c.shots};
