@@ -160,9 +160,9 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Pro
   j["shots"] = r.shots;
   j["complete"] = !r.interrupted;  // false: stopped by SIGINT; the completed measurements only
   j["shots_planned"] = r.shots_planned;
-  const bool target = r.convergence.rel_error > 0;  // --target-rel-error, else null
-  j["convergence"] = {{"target_rel_error", target ? nlohmann::json(r.convergence.rel_error) : nullptr},
-                      {"figure", target ? nlohmann::json(r.convergence.figure) : nullptr}};
+  if (r.convergence.rel_error > 0)  // --target-rel-error
+    j["convergence"] = {{"target_rel_error", r.convergence.rel_error},
+                        {"figure", r.convergence.figure}};
   j["events"] = r.events;
   j["runtime_s"] = r.runtime_s;
   j["peak_rss_mb"] = peak_rss_mb();

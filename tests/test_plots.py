@@ -183,8 +183,6 @@ plt.close(fig)
 # Convergence: the recorded target marked and in range, every estimator drawn.
 check(plot.recorded_target({"convergence": {"target_rel_error": 0.05, "figure": "precision_m"}}) == 0.05,
       "the target is read from summary.json's convergence")
-check(plot.recorded_target({"convergence": {"target_rel_error": None, "figure": None}}) is None,
-      "no target when the run had none")
 check(plot.recorded_target({"shots": 3}) is None, "no target when none is recorded")
 marked = os.path.join(TMP, "conv_target")
 shutil.copytree(conv, marked)
