@@ -25,6 +25,7 @@
 #include <systemc>
 #include <vector>
 
+#include "compare.hpp"
 #include "gtkw.hpp"
 #include "report.hpp"
 
@@ -49,7 +50,7 @@ struct InputError : std::runtime_error {
 struct Args {
   std::vector<std::string> sets;
   std::vector<scene::Override> overrides;
-  std::string scene, plot_dir;
+  std::string scene, plot_dir, compare_a, compare_b;
   bool json = false, progress = false, quiet = false;
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots;
   RunOptions run;
@@ -138,6 +139,16 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
               "(python3 + matplotlib: Debian python3-matplotlib)");
   plot->allow_extras();
   plot->add_option("DIR", a.plot_dir, "the --out DIR of a run")->required();
+  CLI::App* compare = app->add_subcommand(
+      "compare", "the figures of two runs side by side: B - A, its stderr and z = |B - A| / stderr");
+  compare->allow_extras();
+  compare->add_option("DIR_A", a.compare_a, "the --out DIR of run A")->required();
+  compare->add_option("DIR_B", a.compare_b, "the --out DIR of run B")->required();
+  compare->add_flag("--json", a.json, "print the comparison as JSON");
+  compare->footer(
+      "Compares rates_hz.*, detected_fraction and every estimator's readout figures; marks\n"
+      "|z| > 3 with *. Runs with the same seed share random numbers, which makes z\n"
+      "conservative. Exit codes: 0 success, 2 bad input (a directory or its summary.json).");
   app->add_subcommand("keys", "every scene key: what it takes, its default")->allow_extras();
   app->add_subcommand("help", "the help of a command: dtofsim help COMMAND");
   // After the commands: they would inherit it.
@@ -557,6 +568,18 @@ int plot(const std::string& dir) {
   return 2;
 }
 
+// ---------------------------------------------------------------- compare
+
+int compare(const Args& a) {
+  const nlohmann::json c = compare_summaries(load_summary(a.compare_a), a.compare_a,
+                                             load_summary(a.compare_b), a.compare_b);
+  // Replace: a scene path need not be UTF-8.
+  std::fputs(a.json ? (c.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n").c_str()
+                    : compare_text(c).c_str(),
+             stdout);
+  return 0;
+}
+
 // ---------------------------------------------------------------- dispatch
 
 int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
@@ -585,6 +608,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   if (name == "budget") return budget(a);
   if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()});
   if (name == "plot") return plot(a.plot_dir);
+  if (name == "compare") return compare(a);
   return keys();
 }
 
@@ -615,6 +639,9 @@ int run_cli(int argc, char** argv) {
     std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());
     return 2;
   } catch (const InputError& e) {
+    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
+    return 2;
+  } catch (const SummaryError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
     return 2;
   } catch (const scene::SceneError& e) {

@@ -1,4 +1,4 @@
-// The dtofsim command line: `dtofsim budget|run|plot|keys|help ...` (CLI11).
+// The dtofsim command line: `dtofsim budget|run|plot|compare|keys|help ...` (CLI11).
 #pragma once
 
 namespace dtof::tb {
