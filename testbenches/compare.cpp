@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -199,7 +200,9 @@ void check_summary(const json& s, const std::string& file) {
   const Checker c(s, file);
   for (const char* k : {"scene_file", "scene_sha256", "level"})
     c.expect({"provenance", k}, &json::is_string, "a string");
-  c.expect({"shots"}, &json::is_number_unsigned, "a non-negative integer");
+  const json& shots = c.expect({"shots"}, &json::is_number_integer, "a non-negative integer");
+  if (!shots.is_number_unsigned() && shots.get<std::int64_t>() < 0)
+    c.fail({"shots"}, "must be a non-negative integer");
   c.expect({"seed"}, &json::is_number_integer, "an integer");
   if (s.contains("complete")) c.expect({"complete"}, &json::is_boolean, "true or false");
   for (const auto& [key, value] : c.expect({"scene"}, &json::is_object, "an object").items())

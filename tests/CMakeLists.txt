@@ -75,3 +75,5 @@ dtof_test(test_waveforms test_waveforms.cpp)  # issue 8: traced shots at both le
 foreach(t test_wave test_waveforms)
   target_link_libraries(${t} PRIVATE dtof_cli_test)
 endforeach()
+dtof_test(test_compare test_compare.cpp)  # issue 8: dtofsim compare DIR_A DIR_B
+target_link_libraries(test_compare PRIVATE dtof_cli_test)
