@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "gtkw.hpp"
+#include "output_set.hpp"
 #include "report.hpp"
 
 extern char** environ;
@@ -236,117 +237,38 @@ int keys() {
   return 0;
 }
 
-// ---------------------------------------------------------------- output paths
-
-// The output paths of a run, checked and their directories created before the
-// simulation, so that a bad path fails at once and not after the run. It
-// remembers the directories it created: a run that writes nothing removes them.
-class OutputPaths {
- public:
-  void directory(const char* option, const std::string& dir) {
-    std::error_code ec;
-    if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
-      throw InputError(fmt::format("{} '{}': exists and is not a directory", option, dir));
-    make_writable_dir(option, dir, dir);
-  }
-  void file(const char* option, const std::string& path) {
-    std::error_code ec;
-    if (fs::is_directory(path, ec))
-      throw InputError(fmt::format("{} '{}': is a directory", option, path));
-    const fs::path parent = fs::path(path).parent_path();
-    make_writable_dir(option, path, parent.empty() ? "." : parent);
-  }
-  const std::vector<std::string>& created() const { return created_; }  // deepest last
-  void remove_created() const {
-    std::error_code ignored;  // a directory that holds anything stays
-    for (auto d = created_.rbegin(); d != created_.rend(); ++d) fs::remove(*d, ignored);
-  }
-
- private:
-  // Creates dir (for the output `path`) and writes a probe file into it.
-  void make_writable_dir(const char* option, const std::string& path, const fs::path& dir) {
-    std::vector<std::string> missing;
-    std::error_code ec;
-    for (fs::path d = dir; !d.empty() && !fs::exists(d, ec); d = d.parent_path()) {
-      missing.push_back(d.string());
-      if (d == d.parent_path()) break;
-    }
-    fs::create_directories(dir, ec);
-    if (ec)
-      throw InputError(fmt::format("{} '{}': cannot create directory '{}': {}", option, path,
-                                   dir.string(), ec.message()));
-    created_.insert(created_.end(), missing.rbegin(), missing.rend());
-    const std::string probe = (dir / fmt::format(".dtofsim-probe-{}", getpid())).string();
-    const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL, 0600);
-    if (fd < 0)
-      throw InputError(fmt::format("{} '{}': cannot write in '{}': {}", option, path, dir.string(),
-                                   std::strerror(errno)));
-    ::close(fd);
-    ::unlink(probe.c_str());
-  }
-  std::vector<std::string> created_;
-};
-
 // ---------------------------------------------------------------- signals
 
-// SIGINT/SIGTERM during `run`: the first one only records the signal; the
-// Sequencer checks it before each shot and ends the simulation; run() then
-// writes the completed measurements (SIGINT) or nothing (SIGTERM). A second
-// signal ends the process at once: it removes the run's temporary files and
-// the directories it created (if empty) with unlink/rmdir, which are safe in a
-// signal handler, and exits.
-volatile std::sig_atomic_t g_signal = 0;
-
-struct AbortCleanup {
-  std::vector<std::string> files, dirs;  // dirs deepest first
-};
-std::atomic<const AbortCleanup*> g_cleanup{nullptr};
+// SIGINT/SIGTERM. Until the simulation starts (loading the scene, a FIFO
+// blocking open(), checking paths) any signal ends the process at once: the
+// handler removes the run's temporaries and the directories it created (if
+// empty) with unlink/rmdir, which are async-signal-safe, and calls _exit, so
+// neither SA_RESTART nor a blocked system call can swallow it. While
+// simulating, the first signal is only recorded: the Sequencer checks it
+// before each shot, and run() writes the completed measurements (SIGINT) or
+// nothing (SIGTERM); a second one ends the process at once, as above.
+// Once the outputs are in place, signals change nothing: the run is complete.
+enum Phase : int { preparing, simulating, written };
+volatile std::sig_atomic_t g_signal = 0, g_phase = preparing;
+std::atomic<const Leftovers*> g_leftovers{nullptr};
 
 extern "C" void on_signal(int sig) {
-  if (g_signal == 0) {
+  if (g_phase == written) return;
+  if (g_phase == simulating && g_signal == 0) {
     g_signal = sig;
     return;
   }
-  if (const AbortCleanup* c = g_cleanup.load()) {
-    for (const std::string& f : c->files) ::unlink(f.c_str());
-    for (const std::string& d : c->dirs) ::rmdir(d.c_str());
+  if (const Leftovers* l = g_leftovers.load()) {
+    for (const std::string& f : l->files) ::unlink(f.c_str());
+    for (const std::string& d : l->dirs) ::rmdir(d.c_str());
   }
+  static const char kBefore[] = "dtofsim: interrupted before the simulation started; no outputs written\n";
   static const char kAborted[] = "\ndtofsim: aborted by a second signal; no outputs written\n";
-  [[maybe_unused]] const ssize_t ignored = ::write(STDERR_FILENO, kAborted, sizeof kAborted - 1);
+  const bool second = g_phase == simulating;
+  [[maybe_unused]] const ssize_t ignored = second ? ::write(STDERR_FILENO, kAborted, sizeof kAborted - 1)
+                                                  : ::write(STDERR_FILENO, kBefore, sizeof kBefore - 1);
   _exit(128 + sig);
 }
-
-struct SignalGuard {
-  struct sigaction old_int {}, old_term {};
-  SignalGuard() {
-    g_signal = 0;
-    struct sigaction sa {};
-    sa.sa_handler = on_signal;
-    sa.sa_flags = SA_RESTART;  // no EINTR in our I/O
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int);
-    sigaction(SIGTERM, &sa, &old_term);
-  }
-  ~SignalGuard() {
-    sigaction(SIGINT, &old_int, nullptr);
-    sigaction(SIGTERM, &old_term, nullptr);
-    g_cleanup = nullptr;
-  }
-};
-
-// Holds SIGINT/SIGTERM back while the outputs are written, so that a run
-// leaves either all of them or none; a held signal then finds the run done.
-struct SignalBlock {
-  sigset_t old{};
-  SignalBlock() {
-    sigset_t set;
-    sigemptyset(&set);
-    sigaddset(&set, SIGINT);
-    sigaddset(&set, SIGTERM);
-    sigprocmask(SIG_BLOCK, &set, &old);
-  }
-  ~SignalBlock() { sigprocmask(SIG_SETMASK, &old, nullptr); }
-};
 
 // ---------------------------------------------------------------- run
 
@@ -357,22 +279,19 @@ std::string gtkw_path(const Args& a) {
   return fs::path(a.run.vcd_path).replace_extension(".gtkw").string();
 }
 
-// The temporary files a run writes: its outputs', the VCD's, its .gtkw's and
-// the shot log's.
-std::vector<std::string> run_partials(const Args& a) {
-  std::vector<std::string> out = trace_partials(a.run);
-  for (const char* f : kOutputs) out.push_back((fs::path(a.out_dir) / f).string() + ".partial");
-  if (!a.run.vcd_path.empty()) out.push_back(gtkw_path(a) + ".partial");
-  return out;
-}
-
-// On an error: the run's temporary files, and every "*.partial" of the output
-// directory (those an earlier, killed run left too).
-void remove_partials(const Args& a) {
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(a.out_dir, ec))
-    if (e.path().extension() == ".partial") fs::remove(e.path(), ec);
-  for (const std::string& p : run_partials(a)) fs::remove(p, ec);  // best effort
+// Every file the run will write gets its temporary now, before the
+// simulation: a bad path fails at once, not after the run. The simulation
+// writes the VCD and the shot log into theirs (`opt` names them).
+void prepare_outputs(const Args& a, OutputSet& out, RunOptions& opt) {
+  out.directory("--out", a.out_dir);
+  if (!a.run.vcd_path.empty()) {
+    opt.vcd_path = out.add("--vcd", a.run.vcd_path);
+    out.add("--vcd", gtkw_path(a));
+  }
+  if (!a.run.shot_log_path.empty()) opt.shot_log_path = out.add("--shot-log", a.run.shot_log_path);
+  for (const char* f : kOutputs)
+    if (f != std::string("convergence.csv") || a.run.convergence.rel_error > 0)
+      out.add("--out", (fs::path(a.out_dir) / f).string());  // summary.json last: the set's marker
 }
 
 std::string duration_text(double s) {
@@ -401,9 +320,9 @@ struct ProgressLine {
   }
 };
 
-int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& paths,
+
+int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, RunOptions opt,
                        const Provenance& provenance) {
-  RunOptions opt = a.run;
   opt.stop_flag = &g_signal;
   const bool terminal = isatty(STDERR_FILENO) != 0;
   const bool show_progress = !a.quiet && (a.progress || terminal);
@@ -412,26 +331,25 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
     opt.progress = progress;
     opt.progress_interval_s = terminal ? 0.25 : 1.0;  // a log gets fewer lines
   }
+  g_phase = simulating;
   const RunResult r = run_pixel(s, opt);
   if (show_progress) progress.clear();
-  const SignalBlock hold;
   const std::string stopped =
       fmt::format("dtofsim: interrupted after {} of {} shots", r.shots_run, r.shots_planned);
+  const SignalBlock hold;  // a signal now finds the run written, or discarded
   if (g_signal == SIGTERM || (r.interrupted && r.measurements == 0)) {
-    discard_traces(opt);
-    paths.remove_created();
+    out.discard();
     std::fputs((stopped + (g_signal == SIGTERM ? "" : ", before the first measurement was complete") +
                 "; no outputs written\n")
                    .c_str(),
                stderr);
     return 128 + static_cast<int>(g_signal);
   }
-  if (r.interrupted) keep_traces(opt);
 
   const std::string dir = a.out_dir + "/";
   std::vector<std::string> wrote;  // every file, for the "wrote ..." line
   const auto write = [&](const std::string& path, const std::string& content) {
-    write_file_atomic(path, content);
+    out.write(path, content);
     wrote.push_back(path);
   };
   if (!a.run.vcd_path.empty()) {
@@ -445,13 +363,14 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
   write(dir + "histogram.csv", histogram_csv(r));
   write(dir + "measurements.csv", r.measurements_csv);
   if (a.run.convergence.rel_error > 0) write(dir + "convergence.csv", r.convergence_csv);
-  // Outputs of an earlier run in DIR that this one does not rewrite would
-  // contradict its summary: remove them.
-  std::error_code ignored;
-  if (!(a.run.convergence.rel_error > 0)) fs::remove(dir + "convergence.csv", ignored);
-  for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
-    fs::remove(dir + png, ignored);
   write(dir + "summary.json", summary_json(s, r, provenance).dump(2) + "\n");
+  // Outputs of an earlier run in DIR that this one does not rewrite would
+  // contradict its summary.
+  if (!(a.run.convergence.rel_error > 0)) out.obsolete(dir + "convergence.csv");
+  for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
+    out.obsolete(dir + png);
+  out.commit();
+  g_phase = written;
   if (!a.quiet) {
     std::fputs(summary_text(s, r).c_str(), stdout);
     std::fputs(fmt::format("wrote {}\n", fmt::join(wrote, ", ")).c_str(), stdout);
@@ -467,30 +386,19 @@ int simulate_and_write(const Args& a, const scene::Scene& s, const OutputPaths& 
 }
 
 int run(const Args& a, const Provenance& provenance) {
-  const SignalGuard signals;  // from here on a signal stops the run before its first shot
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
   const std::uint64_t shots = s.acquisition.shots * s.acquisition.measurements;
   if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
     throw UsageError(fmt::format("--vcd-shots picks shot {}, but the run has shots 0 to {}",
                                  a.run.vcd_shots.last(), shots - 1));
-  OutputPaths paths;
-  try {
-    paths.directory("--out", a.out_dir);
-    if (!a.run.vcd_path.empty()) paths.file("--vcd", a.run.vcd_path);
-    if (!a.run.shot_log_path.empty()) paths.file("--shot-log", a.run.shot_log_path);
-  } catch (...) {
-    paths.remove_created();
-    throw;
-  }
-  const AbortCleanup cleanup{run_partials(a), {paths.created().rbegin(), paths.created().rend()}};
-  g_cleanup = &cleanup;
-  try {
-    return simulate_and_write(a, s, paths, provenance);
-  } catch (...) {  // no temporary file and no directory of ours stays behind
-    remove_partials(a);
-    paths.remove_created();
-    throw;
-  }
+  OutputSet out;  // on any error its destructor removes the temporaries and directories
+  g_leftovers = &out.leftovers();
+  struct Forget {
+    ~Forget() { g_leftovers = nullptr; }
+  } forget;
+  RunOptions opt = a.run;
+  prepare_outputs(a, out, opt);
+  return simulate_and_write(a, s, out, opt, provenance);
 }
 
 // ---------------------------------------------------------------- plot
@@ -590,6 +498,18 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
 
 }  // namespace
 
+void install_signal_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sa.sa_flags = SA_RESTART;  // while simulating, no EINTR in our I/O; before, the handler exits
+  sigemptyset(&sa.sa_mask);
+  sigaddset(&sa.sa_mask, SIGINT);  // one handler at a time
+  sigaddset(&sa.sa_mask, SIGTERM);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  sigprocmask(SIG_UNBLOCK, &sa.sa_mask, nullptr);  // a parent's mask must not hold them back
+}
+
 int run_cli(int argc, char** argv) {
   Args a;
   const std::unique_ptr<CLI::App> app = make_app(a);
@@ -615,6 +535,9 @@ int run_cli(int argc, char** argv) {
     std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());
     return 2;
   } catch (const InputError& e) {
+    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
+    return 2;
+  } catch (const OutputPathError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
     return 2;
   } catch (const scene::SceneError& e) {

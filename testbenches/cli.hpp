@@ -8,4 +8,8 @@ namespace dtof::tb {
 // measurements written, "complete": false) or SIGTERM (nothing written).
 int run_cli(int argc, char** argv);
 
+// SIGINT/SIGTERM handling for the whole process; main() calls it first, so a
+// signal in the first milliseconds gets the documented exit code and message.
+void install_signal_handlers();
+
 }  // namespace dtof::tb

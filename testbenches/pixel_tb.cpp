@@ -87,11 +87,7 @@ struct PixelConfigs {
   SequencerConfig sequencer;
 };
 
-// The temporary names of the traces while they are written.
-std::string vcd_partial(const RunOptions& o) { return o.vcd_path + ".partial"; }
-std::string shot_log_partial(const RunOptions& o) { return o.shot_log_path + ".partial"; }
-
-// Writes one CSV row per shot: what the TDC saw. Through a temporary file.
+// Writes one CSV row per shot: what the TDC saw.
 class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
  public:
   ShotLog(sc_core::sc_module_name name, std::string path, std::uint64_t shots_per_measurement)
@@ -112,6 +108,7 @@ class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
   // An interrupted run keeps the rows of its completed measurements only.
   void close(bool interrupted) {
     out_.close();
+    if (!out_) throw std::runtime_error("error writing the shot log " + path_);
     if (interrupted) std::filesystem::resize_file(path_, static_cast<std::uintmax_t>(completed_bytes_));
   }
 
@@ -312,14 +309,13 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   sequencer.done(histogrammer);
   std::unique_ptr<ShotLog> shot_log;
   if (!opt.shot_log_path.empty()) {
-    shot_log = std::make_unique<ShotLog>("shot_log", shot_log_partial(opt), s.acquisition.shots);
+    shot_log = std::make_unique<ShotLog>("shot_log", opt.shot_log_path, s.acquisition.shots);
     sequencer.done(*shot_log);
   }
 
-  const std::string vcd_tmp = vcd_partial(opt);
   WaveConfig wave;
   if (!opt.vcd_path.empty()) {
-    wave.vcd_path = vcd_tmp;
+    wave.vcd_path = opt.vcd_path;
     wave.shots = opt.vcd_shots;
     wave.spads = cfg.spads;
     wave.coincidence = cfg.has_coincidence();
@@ -354,7 +350,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.shots_planned = planned;
   r.interrupted = interrupted() && r.shots_run < planned;
   if (shot_log) shot_log->close(r.interrupted);
-  if (!r.interrupted) keep_traces(opt);
 
   if (shot_pixel)
     for (const auto& m : shot_pixel->spad) r.spad_events_examined += m.events_examined();
@@ -395,23 +390,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.runtime_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   return r;
-}
-
-void keep_traces(const RunOptions& o) {
-  if (!o.vcd_path.empty()) std::filesystem::rename(vcd_partial(o), o.vcd_path);
-  if (!o.shot_log_path.empty()) std::filesystem::rename(shot_log_partial(o), o.shot_log_path);
-}
-
-std::vector<std::string> trace_partials(const RunOptions& o) {
-  std::vector<std::string> out;
-  if (!o.vcd_path.empty()) out.push_back(vcd_partial(o));
-  if (!o.shot_log_path.empty()) out.push_back(shot_log_partial(o));
-  return out;
-}
-
-void discard_traces(const RunOptions& o) {
-  std::error_code ignored;  // best effort: a file may not exist yet
-  for (const std::string& p : trace_partials(o)) std::filesystem::remove(p, ignored);
 }
 
 }  // namespace dtof::tb

@@ -20,6 +20,7 @@ enum class Level { shot, pin };
 
 struct RunOptions {
   Level level = Level::shot;
+  // Written in place (the command line gives temporaries and renames them).
   std::string vcd_path;  // empty: no tracing is elaborated
   pixel::ShotSelection vcd_shots;  // the traced shots (default: the first)
   std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
@@ -40,8 +41,7 @@ struct RunResult {
   double window_s = 0;  // observation window = TDC range
   std::uint64_t shots = 0, events = 0;
   // Stopped by stop_flag after shots_run shots: every figure then covers the
-  // completed measurements only (`shots` of them), and the VCD and shot log
-  // stay temporary files for keep_traces or discard_traces.
+  // completed measurements only (`shots` of them), and so does the shot log.
   bool interrupted = false;
   std::uint64_t shots_run = 0, shots_planned = 0;
   double runtime_s = 0;
@@ -69,12 +69,5 @@ struct RunResult {
 };
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);
-
-// After an interrupted run: renames the temporary VCD and shot log (the latter
-// holds the completed measurements' shots) to their names, or removes them.
-void keep_traces(const RunOptions& options);
-void discard_traces(const RunOptions& options);
-// Those temporary files (they exist while the run writes them).
-std::vector<std::string> trace_partials(const RunOptions& options);
 
 }  // namespace dtof::tb

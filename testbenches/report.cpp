@@ -262,16 +262,4 @@ std::string summary_text(const scene::Scene& s, const RunResult& r) {
       r.budget.tof_s * 1e9, r.budget.tof_s / s.tdc.lsb_s, r.runtime_s, r.events, readout_text(r));
 }
 
-void write_file_atomic(const std::string& path, const std::string& content) {
-  const std::string tmp = path + ".partial";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error("cannot write " + tmp);
-    out << content;
-    out.flush();
-    if (!out) throw std::runtime_error("error while writing " + tmp);
-  }
-  std::filesystem::rename(tmp, path);
-}
-
 }  // namespace dtof::tb

@@ -25,8 +25,4 @@ std::string histogram_csv(const RunResult& result);
 std::string budget_text(const phys::Budget& budget);
 std::string summary_text(const scene::Scene& scene, const RunResult& result);
 
-// Writes through a temporary file in the same directory and renames it, so a
-// reader never sees a half-written output.
-void write_file_atomic(const std::string& path, const std::string& content);
-
 }  // namespace dtof::tb

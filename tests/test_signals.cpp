@@ -8,12 +8,14 @@
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <sstream>
 #include <string>
@@ -216,14 +218,16 @@ TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
   expect_nothing_written(root);
 }
 
-// A run that fails removes the temporary files an earlier, killed run left,
-// and the output directory it created.
-TEST(Signals, FailedRunRemovesStalePartialsAndItsDirectories) {
-  const std::string stale = write_temp_file("failed/histogram.csv.partial", "code,count\n");
+// A run that fails removes its own temporaries and the directories it
+// created; a file it did not create (it may be a concurrent run's temporary)
+// stays.
+TEST(Signals, FailedRunRemovesItsTemporariesAndDirectories) {
+  const std::string other = write_temp_file("failed/.histogram.csv.AbC123", "code,count\n");
   const CliResult r = run_cli({"run", kTable1, "--set", "acquisition.shots=1000000000000", "--set",
-                               "acquisition.measurements=1", "--out", temp_dir() + "/failed"});
-  EXPECT_EQ(r.exit_code, 2) << r.err;  // beyond SystemC's time range
-  EXPECT_FALSE(fs::exists(stale));
+                               "acquisition.measurements=1", "--out", temp_dir() + "/failed",
+                               "--shot-log", temp_dir() + "/failed/shots.csv"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;  // beyond SystemC's time range, after the temporaries exist
+  EXPECT_EQ(files_under(temp_dir() + "/failed"), std::vector<std::string>{".histogram.csv.AbC123"});
 
   const std::string root = temp_dir() + "/failed_new";
   const CliResult f = run_cli({"run", kTable1, "--set", "emitter.repetition_period=1 ns", "--out",
@@ -231,6 +235,135 @@ TEST(Signals, FailedRunRemovesStalePartialsAndItsDirectories) {
   EXPECT_EQ(f.exit_code, 2) << f.err;
   EXPECT_NE(f.err.find("emitter.repetition_period"), std::string::npos) << f.err;
   EXPECT_FALSE(fs::exists(root)) << ::testing::PrintToString(files_under(root));
+}
+
+// ---------------------------------------------------------------- before the simulation
+
+struct Spawned {
+  pid_t pid = -1;
+  std::string err_path;
+};
+
+// Starts `dtofsim ARGS` (stderr to a file); `blocked`: with SIGINT and SIGTERM
+// blocked, as a parent may leave them, so that a signal sent at once stays
+// pending until dtofsim's first instructions take it.
+Spawned spawn(const std::string& tag, const std::vector<std::string>& args, bool blocked = false) {
+  Spawned s{-1, temp_dir() + "/" + tag + ".err"};
+  std::vector<std::string> a{DTOFSIM_EXE};
+  a.insert(a.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (std::string& x : a) argv.push_back(x.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 2, s.err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+                                   0644);
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t mask;
+  sigemptyset(&mask);
+  if (blocked) {
+    sigaddset(&mask, SIGINT);
+    sigaddset(&mask, SIGTERM);
+  }
+  posix_spawnattr_setsigmask(&attr, &mask);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK);
+  const int rc = posix_spawn(&s.pid, DTOFSIM_EXE, &actions, &attr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attr);
+  EXPECT_EQ(rc, 0);
+  return s;
+}
+
+// Waits up to `limit` for the child; its exit code (128 + signal if killed),
+// -1 (and killed) if it did not end in time.
+int wait_for(pid_t pid, std::chrono::duration<double> limit, bool* exited = nullptr) {
+  int status = 0;
+  for (const auto deadline = Clock::now() + limit; waitpid(pid, &status, WNOHANG) == 0;) {
+    if (Clock::now() > deadline) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      return -1;
+    }
+    std::this_thread::sleep_for(5ms);
+  }
+  if (exited) *exited = WIFEXITED(status);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+// True once the child sleeps in open() of a FIFO (Linux: wchan wait_for_partner).
+bool blocked_on_fifo(pid_t pid) {
+  for (const auto deadline = Clock::now() + 10s; Clock::now() < deadline;) {
+    if (read_file("/proc/" + std::to_string(pid) + "/wchan") == "wait_for_partner") return true;
+    std::this_thread::sleep_for(10ms);
+  }
+  return false;
+}
+
+const std::string kBeforeTheRun =
+    "dtofsim: interrupted before the simulation started; no outputs written\n";
+
+// A FIFO nobody writes, as the scene or as a data file the scene names: open()
+// blocks; the signal must still end the run at once, with its documented exit.
+TEST(Signals, ASignalEndsARunBlockedOpeningAFifo) {
+  const std::string root = temp_dir() + "/fifo";
+  fs::create_directories(root);
+  ASSERT_EQ(mkfifo((root + "/scene.toml").c_str(), 0600), 0);
+  ASSERT_EQ(mkfifo((root + "/pulse.csv").c_str(), 0600), 0);
+  const std::string scene = write_temp_file("fifo/pulse_scene.toml",
+                                            "[emitter]\npulse = { file = \"pulse.csv\" }\n");
+  struct Case {
+    std::string scene;
+    int signal;
+  };
+  for (const Case& c : {Case{root + "/scene.toml", SIGTERM}, Case{root + "/scene.toml", SIGINT},
+                        Case{scene, SIGTERM}, Case{scene, SIGINT}}) {
+    SCOPED_TRACE(c.scene + " " + strsignal(c.signal));
+    const Spawned p = spawn("fifo", {"run", c.scene, "--out", root + "/out"});
+    ASSERT_TRUE(blocked_on_fifo(p.pid)) << "dtofsim did not reach open() of the FIFO";
+    const auto sent = Clock::now();
+    kill(p.pid, c.signal);
+    const int code = wait_for(p.pid, 5s);
+    EXPECT_LT(std::chrono::duration<double>(Clock::now() - sent).count(), 1.0);
+    EXPECT_EQ(code, 128 + c.signal);
+    EXPECT_EQ(read_file(p.err_path), kBeforeTheRun);
+    EXPECT_FALSE(fs::exists(root + "/out"));
+  }
+}
+
+// A signal in the first instant of the process: sent before dtofsim runs a
+// single instruction of its own (held pending by the inherited mask), it must
+// give the documented code and message; sent a few milliseconds after the
+// spawn, the same once dtofsim's handler is in place (before that, the
+// loader's default action kills it by the same signal: exit 128 + signal).
+TEST(Signals, ASignalRightAfterTheStartGivesTheDocumentedExit) {
+  const std::string root = temp_dir() + "/early";
+  const std::vector<std::string> args{"run", kTable1, "--out", root + "/out", "--shot-log",
+                                      root + "/log/shots.csv"};
+  for (int sig : {SIGTERM, SIGINT}) {
+    SCOPED_TRACE(strsignal(sig));
+    const Spawned p = spawn("early", args, true);
+    kill(p.pid, sig);
+    EXPECT_EQ(wait_for(p.pid, 5s), 128 + sig);
+    EXPECT_EQ(read_file(p.err_path), kBeforeTheRun);
+    expect_nothing_written(root);
+  }
+  for (int ms : {2, 5, 10, 20, 50}) {
+    SCOPED_TRACE(std::to_string(ms) + " ms");
+    const Spawned p = spawn("early", args);
+    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+    kill(p.pid, SIGTERM);
+    bool exited = false;
+    EXPECT_EQ(wait_for(p.pid, 5s, &exited), 143);
+    const std::string err = read_file(p.err_path);
+    if (exited) {
+      EXPECT_TRUE(err == kBeforeTheRun ||
+                  err.find(" shots; no outputs written\n") != std::string::npos)
+          << err;
+    }
+    expect_nothing_written(root);
+  }
 }
 
 }  // namespace
