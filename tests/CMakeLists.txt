@@ -41,6 +41,8 @@ dtof_test(test_cli test_cli.cpp)  # the command line: help, errors, output paths
 target_link_libraries(test_cli PRIVATE dtof_cli_test)
 dtof_test(test_signals test_signals.cpp)  # interrupted `dtofsim run`
 target_link_libraries(test_signals PRIVATE dtof_cli_test)
+dtof_test(test_output_paths test_output_paths.cpp)  # issue 9: only regular files replaced, all-or-none
+target_link_libraries(test_output_paths PRIVATE dtof_cli_test)
 dtof_test(test_scene_text test_scene_text.cpp)  # load_scene_text, hostile scene input
 target_link_libraries(test_scene_text PRIVATE dtof_cli_test)
 dtof_test(test_readout_run test_readout_run.cpp)  # issue 4 acceptance: readout of whole runs, plot

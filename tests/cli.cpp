@@ -53,34 +53,42 @@ std::string slurp(const std::string& path) {
 
 }  // namespace
 
-CliResult run_cli(const std::vector<std::string>& args) {
+Process start_process(const std::vector<std::string>& args) {
   static int calls = 0;
   const std::string stem = temp_dir() + "/cli" + std::to_string(++calls);
-  const std::string out_path = stem + ".out", err_path = stem + ".err";
-
+  Process p{-1, stem + ".out", stem + ".err"};
   // stdout and stderr go to files: no pipes to drain concurrently.
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+  posix_spawn_file_actions_addopen(&actions, 1, p.out_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
                                    0644);
-  posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
+  posix_spawn_file_actions_addopen(&actions, 2, p.err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
                                    0644);
-  std::vector<std::string> argv_s{DTOFSIM_EXE};
-  argv_s.insert(argv_s.end(), args.begin(), args.end());
+  std::vector<std::string> argv_s = args;
   std::vector<char*> argv;
   for (std::string& a : argv_s) argv.push_back(a.data());
   argv.push_back(nullptr);
-
   pid_t pid = 0;
-  const int rc = posix_spawn(&pid, DTOFSIM_EXE, &actions, nullptr, argv.data(), environ);
+  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
   if (rc != 0)
-    throw std::runtime_error("cannot run " DTOFSIM_EXE ": " + std::string(std::strerror(rc)));
+    throw std::runtime_error("cannot run " + args[0] + ": " + std::string(std::strerror(rc)));
+  p.pid = pid;
+  return p;
+}
+
+CliResult finish_process(const Process& p) {
   int status = 0;
-  while (waitpid(pid, &status, 0) < 0)
+  while (waitpid(p.pid, &status, 0) < 0)
     if (errno != EINTR) throw std::runtime_error("waitpid: " + std::string(std::strerror(errno)));
   const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return {code, slurp(out_path), slurp(err_path)};
+  return {code, slurp(p.out_path), slurp(p.err_path)};
+}
+
+CliResult run_cli(const std::vector<std::string>& args) {
+  std::vector<std::string> argv{DTOFSIM_EXE};
+  argv.insert(argv.end(), args.begin(), args.end());
+  return finish_process(start_process(argv));
 }
 
 std::vector<std::string> set_args(std::initializer_list<std::string> overrides) {

@@ -14,6 +14,16 @@ struct CliResult {
 // Runs DTOFSIM_EXE with args (no shell, so no quoting issues); waits for it.
 CliResult run_cli(const std::vector<std::string>& args);
 
+// The same in two steps, for a program running while a test acts:
+// start_process(argv) starts argv[0] with stdout and stderr to files;
+// finish_process waits for it.
+struct Process {
+  int pid = -1;
+  std::string out_path, err_path;
+};
+Process start_process(const std::vector<std::string>& argv);
+CliResult finish_process(const Process& process);
+
 // Writes text to NAME (may contain '/') under a temp dir private to this
 // process, removed at exit unless DTOFSIM_KEEP_TEMP is set; returns the path.
 std::string write_temp_file(const std::string& name, const std::string& text);
