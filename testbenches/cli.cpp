@@ -391,11 +391,11 @@ int run(const Args& a, const Provenance& provenance) {
   if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
     throw UsageError(fmt::format("--vcd-shots picks shot {}, but the run has shots 0 to {}",
                                  a.run.vcd_shots.last(), shots - 1));
-  OutputSet out;  // on any error its destructor removes the temporaries and directories
-  g_leftovers = &out.leftovers();
   struct Forget {
     ~Forget() { g_leftovers = nullptr; }
-  } forget;
+  } forget;  // destroyed after `out`: the handler sees its leftovers until they are gone
+  OutputSet out;  // on any error its destructor removes the temporaries and directories
+  g_leftovers = &out.leftovers();
   RunOptions opt = a.run;
   prepare_outputs(a, out, opt);
   return simulate_and_write(a, s, out, opt, provenance);
