@@ -1,5 +1,6 @@
 #include "pixel_tb.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -69,11 +70,19 @@ struct PixelConfigs {
   bool has_coincidence() const { return coincidence.photons > 1; }
   // How long after the window a shot can still be busy (pulses falling, the
   // OR-tree deciding): the next shot must not start before.
-  double settling_s() const {
+  double settling_s() const { return settling().first + 1e-12; }
+  // What sets settling_s, for the message when the repetition period is too short.
+  std::string settling_cause() const { return settling().second; }
+  std::pair<double, std::string> settling() const {
     double skew = 0;
     for (double x : or_tree.skew_s) skew = std::max(skew, x);
-    return std::max({skew + or_tree.pulse_width_s + or_tree.latency_s(), spad.dead_time_s,
-                     sequencer.laser_width_s}) + 1e-12;
+    const std::pair<double, std::string> causes[] = {
+        {skew + or_tree.pulse_width_s + or_tree.latency_s(),
+         "the OR-tree: or_tree.pulse_width, or_tree.skew and its latency"},
+        {spad.dead_time_s, "pixel.dead_time"},
+        {sequencer.laser_width_s, "the laser pulse, emitter.pulse: 2.355 x its standard deviation"}};
+    return *std::max_element(std::begin(causes), std::end(causes),
+                             [](const auto& a, const auto& b) { return a.first < b.first; });
   }
 
   phys::Envelope envelope;
@@ -273,12 +282,14 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.window_s = cfg.window_s;
   r.or_tree_latency_s = cfg.or_tree.latency_s();
   const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
-  if (s.emitter.repetition_period_s < cfg.window_s + cfg.settling_s())
+  // Written so that a NaN fails too.
+  if (!(s.emitter.repetition_period_s >= cfg.window_s + cfg.settling_s()))
     throw scene::SceneError(
         s.source, 0, "emitter.repetition_period",
         fmt::format("{} s is shorter than the observation window ({} s) plus the time the pixel "
-                    "needs to settle after it ({} s: dead time, OR-tree pulses and skews)",
-                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s()));
+                    "needs to settle after it ({} s, set by {})",
+                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s(),
+                    cfg.settling_cause()));
   if (static_cast<double>(planned) * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
     throw scene::SceneError(s.source, 0, "acquisition.shots",
                             "shots x measurements x emitter.repetition_period exceeds the "

@@ -136,16 +136,9 @@ nlohmann::json assessment_json(const readout::Assessment& a) {
 }
 
 nlohmann::json budget_json(const phys::Budget& b) {
-  return {{"photon_energy_j", b.photon_energy_j},
-          {"tof_s", b.tof_s},
-          {"f_number", b.f_number},
-          {"signal_energy_per_pulse_j", b.signal_energy_per_pulse_j},
-          {"signal_photons_per_pulse", b.signal_photons_per_pulse},
-          {"signal_detections_per_pulse", b.signal_detections_per_pulse},
-          {"background_power_w", b.background_power_w},
-          {"background_photon_rate_hz", b.background_photon_rate_hz},
-          {"background_detection_rate_hz", b.background_detection_rate_hz},
-          {"dark_count_rate_hz", b.dark_count_rate_hz}};
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& [name, x] : b.fields()) j[name] = x;
+  return j;
 }
 
 nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Provenance& p) {
@@ -251,14 +244,17 @@ std::string summary_text(const scene::Scene& s, const RunResult& r) {
       "OR-tree pulses   {}  ({} merged, {} suppressed in all)\n"
       "triggers         {}\n"
       "TDC              {} codes, {} overflows, {} underflows, {} without stop\n"
-      "histogram peak   code {} ({} counts); time of flight {:.4g} ns = code {:.1f}\n"
+      "histogram peak   {}; time of flight {:.4g} ns = code {:.1f}\n"
       "run time         {:.3f} s for {} events\n"
       "{}",
       s.source, r.shots, s.acquisition.measurements, s.acquisition.shots, s.acquisition.seed,
       fraction_text(r.detected_fraction, "shots"), rate(r.photon_rate_hz),
       rate(r.spad_detection_rate_hz), rate(r.or_tree_pulse_rate_hz), r.or_tree_merged,
       r.or_tree_suppressed, rate(r.trigger_rate_hz), r.tdc_codes, r.tdc_overflows,
-      r.tdc_underflows, r.no_stop, peak - r.histogram.begin(), r.histogram.empty() ? 0 : *peak,
+      r.tdc_underflows, r.no_stop,
+      peak == r.histogram.end() || *peak == 0
+          ? std::string("n/a (empty histogram)")
+          : fmt::format("code {} ({} counts)", peak - r.histogram.begin(), *peak),
       r.budget.tof_s * 1e9, r.budget.tof_s / s.tdc.lsb_s, r.runtime_s, r.events, readout_text(r));
 }
 

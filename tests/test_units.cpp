@@ -401,7 +401,8 @@ TEST(LoadScene, SolarBackgroundWithDefaultAndRelativeSpectrum) {
   EXPECT_EQ(s.resolved.at("background.spectrum"),
             DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv");
 
-  write_temp_file("solar2/my.csv", "x\n");  // only its existence is checked here
+  // load_scene reads it (the power budget is checked finite): two rows around 405 nm.
+  write_temp_file("solar2/my.csv", "nm,am0,global,direct\n300,1,1,1\n500,1,1,1\n");
   s = load_scene(write_temp_file(
       "solar2/scene.toml",
       "[background]\nsolar = \"extraterrestrial\"\nsolar_scale = 0.5\nspectrum = \"my.csv\"\n"));

@@ -11,6 +11,19 @@ double Budget::spad_event_rate_hz() const {
   return (background_detection_rate_hz + dark_count_rate_hz) / spads;
 }
 
+std::vector<std::pair<const char*, double>> Budget::fields() const {
+  return {{"photon_energy_j", photon_energy_j},
+          {"tof_s", tof_s},
+          {"f_number", f_number},
+          {"signal_energy_per_pulse_j", signal_energy_per_pulse_j},
+          {"signal_photons_per_pulse", signal_photons_per_pulse},
+          {"signal_detections_per_pulse", signal_detections_per_pulse},
+          {"background_power_w", background_power_w},
+          {"background_photon_rate_hz", background_photon_rate_hz},
+          {"background_detection_rate_hz", background_detection_rate_hz},
+          {"dark_count_rate_hz", dark_count_rate_hz}};
+}
+
 // tau_opt * rho * FF * A_pix / (F#^2 (4 z^2 + d^2)): common to Eq. 9 and 10.
 static double common_factor(const scene::Scene& s) {
   const double z = s.target.distance_m, d = s.optics.aperture_diameter_m;

@@ -1,6 +1,9 @@
 // Optical power budget of one pixel (seed Eq. 1-10) and the rates it implies.
 #pragma once
 
+#include <utility>
+#include <vector>
+
 #include "scene/scene.hpp"
 
 namespace dtof::phys {
@@ -19,6 +22,8 @@ struct Budget {
   // Per-SPAD rate of avalanche-capable events (background detections + dark counts):
   // the rate that the SPAD's dead-time process sees outside the echo.
   double spad_event_rate_hz() const;
+  // Every quantity above by its summary.json name ("signal_photons_per_pulse").
+  std::vector<std::pair<const char*, double>> fields() const;
   int spads = 1;
 };
 

@@ -25,21 +25,25 @@ Envelope::Envelope(const scene::Pulse& pulse) : shape_(pulse.shape) {
       if (t_.size() < 2 || t_.size() != p_.size())
         throw std::invalid_argument("envelope: need at least 2 (time, power) samples");
       cum_.assign(t_.size(), 0.0);
+      // Moments in units u = (t - t_front) / span on [0, 1], so that no square
+      // of a time overflows (an envelope may lie at 1e200 s).
+      const double span = t_.back() - t_.front();
       double m1 = 0, m2 = 0;
       for (std::size_t i = 1; i < t_.size(); ++i) {
-        const double h = t_[i] - t_[i - 1], a = p_[i - 1], b = p_[i], t0 = t_[i - 1];
+        const double h = t_[i] - t_[i - 1], a = p_[i - 1], b = p_[i];
+        const double u0 = (t_[i - 1] - t_.front()) / span, u1 = (t_[i] - t_.front()) / span;
         cum_[i] = cum_[i - 1] + 0.5 * h * (a + b);
-        // moments of the linear piece a + (b - a) s / h on [t0, t0 + h]
-        m1 += h * (a * (2 * t0 + t_[i]) + b * (t0 + 2 * t_[i])) / 6.0;
-        m2 += h * (a * (3 * t0 * t0 + 2 * t0 * t_[i] + t_[i] * t_[i]) +
-                   b * (t0 * t0 + 2 * t0 * t_[i] + 3 * t_[i] * t_[i])) / 12.0;
+        // moments of the linear piece a + (b - a) s / h on [u0, u1], times span
+        m1 += h * (a * (2 * u0 + u1) + b * (u0 + 2 * u1)) / 6.0;
+        m2 += h * (a * (3 * u0 * u0 + 2 * u0 * u1 + u1 * u1) + b * (u0 * u0 + 2 * u0 * u1 + 3 * u1 * u1)) / 12.0;
       }
       const double area = cum_.back();
-      if (!(area > 0)) throw std::invalid_argument("envelope: zero area");
+      if (!(area > 0) || !std::isfinite(area) || !std::isfinite(span))
+        throw std::invalid_argument("envelope: the area and span must be finite and > 0");
       for (double& c : cum_) c /= area;
       for (double& p : p_) p /= area;
-      const double mean = m1 / area;
-      sigma_ = std::sqrt(std::max(0.0, m2 / area - mean * mean));
+      const double mean_u = m1 / area;
+      sigma_ = span * std::sqrt(std::max(0.0, m2 / area - mean_u * mean_u));
       break;
     }
   }

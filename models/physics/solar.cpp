@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fmt/format.h>
 #include <fstream>
 #include <sstream>
 #include <vector>
@@ -59,9 +60,18 @@ BandIntegral integrate_solar(const std::string& file, scene::SolarColumn column,
   const Spectrum sp = read_spectrum(file, column);
   const auto& x = sp.wavelength_m;
   const auto& y = sp.irradiance_w_m3;
-  if (lo < x.front() || hi > x.back())
-    throw scene::SceneError(file, 0, "optics.filter_center",
-                            "the filter band lies outside the tabulated spectrum");
+  if (!(lo >= x.front() && hi <= x.back())) {
+    // A band wider than the table on both sides, or around a centre inside the
+    // table, is the width's fault; else the centre's.
+    const double centre = lo + 0.5 * (hi - lo);
+    const bool centre_out = (lo >= x.front() || hi <= x.back()) &&
+                            !(centre >= x.front() && centre <= x.back());
+    throw scene::SceneError(
+        file, 0, centre_out ? "optics.filter_center" : "optics.filter_fwhm",
+        fmt::format("the filter band [{:.6g} m, {:.6g} m] lies outside the tabulated spectrum "
+                    "[{:.6g} m, {:.6g} m]",
+                    lo, hi, x.front(), x.back()));
+  }
   auto value_at = [&](double w) {
     const auto it = std::upper_bound(x.begin(), x.end(), w);
     const std::size_t i = std::min<std::size_t>(std::max<std::ptrdiff_t>(it - x.begin(), 1), x.size() - 1);

@@ -2,6 +2,8 @@
 
 #include <cctype>
 #include <charconv>
+#include <cstdint>
+#include <cstdlib>
 #include <cmath>
 #include <fmt/format.h>
 #include <string_view>
@@ -72,7 +74,7 @@ bool lookup_unit(std::string u, Dimension& dim, int& exp10, bool& is_deg) {
 Quantity parse(const std::string& raw, bool allow_bare) {
   const std::string text = trim(raw);
   if (text.empty()) throw UnitError("empty value");
-  const auto quoted = [&] { return "'" + text + "'"; };
+  const auto quoted = [&] { return phys::quoted(text); };
 
   std::size_t i = 0;
   if (text[i] == '+' || text[i] == '-') ++i;
@@ -120,8 +122,10 @@ Quantity parse(const std::string& raw, bool allow_bare) {
   double value = 0;
   const auto [end, ec] =
       std::from_chars(normalized.data(), normalized.data() + normalized.size(), value);
-  if (ec == std::errc::result_out_of_range) throw UnitError("number out of range: " + quoted());
-  if (ec != std::errc() || end != normalized.data() + normalized.size())
+  // Too small rounds to 0 (or a subnormal) as TOML's bare 1e-400 does; too large is inf, refused below.
+  if (ec == std::errc::result_out_of_range)
+    value = std::strtod(normalized.c_str(), nullptr);  // the C locale: '.' is the decimal point
+  else if (ec != std::errc() || end != normalized.data() + normalized.size())
     throw UnitError("not a number: " + quoted());
   if (is_deg) value = value * kPi / 180.0;
   if (!std::isfinite(value)) throw UnitError("number out of range: " + quoted());
@@ -132,6 +136,37 @@ Quantity parse(const std::string& raw, bool allow_bare) {
 
 Quantity parse_quantity(const std::string& text) { return parse(text, false); }
 Quantity parse_quantity_or_number(const std::string& text) { return parse(text, true); }
+
+std::string quoted(std::string_view text, std::size_t max_chars) {
+  std::string out = "'";
+  std::size_t i = 0, chars = 0;
+  for (; i < text.size() && chars < max_chars; ++chars) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    // Length and code point of a well-formed UTF-8 sequence; 0: not one.
+    std::size_t len = c < 0x80 ? 1 : (c >> 5) == 6 ? 2 : (c >> 4) == 14 ? 3 : (c >> 3) == 30 ? 4 : 0;
+    std::uint32_t cp = len == 1 ? c : len == 2 ? c & 0x1f : len == 3 ? c & 0x0f : c & 0x07;
+    for (std::size_t k = 1; k < len; ++k) {
+      const auto d = i + k < text.size() ? static_cast<unsigned char>(text[i + k]) : 0;
+      if ((d >> 6) != 2) { len = 0; break; }
+      cp = cp << 6 | (d & 0x3f);
+    }
+    if (len == 0) {  // invalid UTF-8: the byte
+      out += fmt::format("\\x{:02x}", c);
+      ++i;
+      continue;
+    }
+    const bool control = cp < 0x20 || cp == 0x7f || (cp >= 0x80 && cp < 0xa0);
+    const bool bidi = cp == 0x061c || cp == 0x200e || cp == 0x200f ||
+                      (cp >= 0x202a && cp <= 0x202e) || (cp >= 0x2066 && cp <= 0x2069);
+    if (control && cp < 0x80) out += fmt::format("\\x{:02x}", cp);
+    else if (control || bidi) out += fmt::format("\\u{:04x}", cp);
+    else out.append(text.substr(i, len));
+    i += len;
+  }
+  out += "'";
+  if (i < text.size()) out.insert(out.size() - 1, "...") += fmt::format(" ({} bytes in all)", text.size());
+  return out;
+}
 
 std::string format_quantity(double si, Dimension dim) {
   if (dim == Dimension::dimensionless) return fmt::format("{}", si);

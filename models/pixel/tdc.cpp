@@ -30,11 +30,14 @@ std::vector<double> edges_from_even_odd(std::int64_t codes, double dnl_even) {
 }
 
 std::vector<double> edges_from_dnl(const std::vector<double>& dnl_lsb) {
-  double total = 0;
-  for (double d : dnl_lsb) total += 1.0 + d;
-  const double scale = static_cast<double>(dnl_lsb.size()) / total;
+  // Sums in long double: 2^24 codes would otherwise add up 2^24 roundings, more
+  // than the narrowest code the scene allows (1e-6 LSB); each edge is rounded once.
+  long double total = 0;
+  for (double d : dnl_lsb) total += 1.0L + d;
+  const long double scale = dnl_lsb.size() / total;
   std::vector<double> e{0.0};
-  for (double d : dnl_lsb) e.push_back(e.back() + (1.0 + d) * scale);
+  long double edge = 0;
+  for (double d : dnl_lsb) e.push_back(static_cast<double>(edge += (1.0L + d) * scale));
   e.back() = static_cast<double>(dnl_lsb.size());
   return e;
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -13,6 +14,7 @@
 #include <sstream>
 #include <string_view>
 
+#include "physics/budget.hpp"
 #include "physics/units.hpp"
 #include "scene/sha256.hpp"
 #include "scene/toml.hpp"
@@ -143,7 +145,7 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
       {"tdc.jitter_fwhm", Qty, D::time, "[0 s, 1 ms]", "0 s",
        [](Scene& s, V v) { s.tdc.jitter_fwhm_s = v.x; }},
-      {"tdc.dnl_even_odd", Qty, N, "(-1, 1)", "0",
+      {"tdc.dnl_even_odd", Qty, N, "[-0.999999, 0.999999]", "0",
        [](Scene& s, V v) { s.tdc.dnl_even_odd = v.x; }, kTdcLinearity, 0},
       {"tdc.dnl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.dnl_file = v.s; },
        kTdcLinearity, 1},
@@ -241,6 +243,8 @@ std::string_view leaf(std::string_view name) {
 // Closest candidate, or "" if none is plausibly meant. The same last component
 // in another table ("distance" -> "target.distance") counts as close.
 std::string nearest(const std::string& name, const std::vector<std::string>& candidates) {
+  // No key is near one this long, and the distance costs its length times each key's.
+  if (name.size() > 64) return "";
   std::string best;
   std::size_t best_d = std::max<std::size_t>(1, (leaf(name).size() + 2) / 3) + 1;
   for (const std::string& c : candidates) {
@@ -255,7 +259,7 @@ std::string unknown(const std::string& name, bool as_table) {
   std::vector<std::string> keys;
   for (const Key& k : schema()) keys.push_back(k.name);
   const std::string guess = nearest(name, as_table ? tables() : keys);
-  std::string msg = fmt::format("unknown {} '{}'", as_table ? "table" : "key", name);
+  std::string msg = fmt::format("unknown {} {}", as_table ? "table" : "key", phys::quoted(name));
   if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
   // No close match: list the keys of its table, or the top-level tables.
   const auto dot = name.rfind('.');
@@ -270,7 +274,7 @@ std::string unknown(const std::string& name, bool as_table) {
 
 // A value as the user wrote it, for messages: 'text', 3, 2.5, true.
 std::string shown(const toml::node& n) {
-  if (auto s = n.as_string()) return "'" + s->get() + "'";
+  if (auto s = n.as_string()) return phys::quoted(s->get());
   if (auto i = n.as_integer()) return std::to_string(i->get());
   if (auto b = n.as_boolean()) return b->get() ? "true" : "false";
   if (auto f = n.as_floating_point()) {
@@ -351,12 +355,14 @@ std::vector<std::string> choices(std::string_view spec) {
   }
 }
 
+std::string quoted_path(const fs::path& p) { return phys::quoted(p.string(), PATH_MAX); }
+
 // Empty if the file can be read, else why not.
 std::string unreadable(const fs::path& p) {
   std::error_code ec;
-  if (!fs::exists(p, ec)) return "file not found: '" + p.string() + "'";
-  if (fs::is_directory(p, ec)) return "is a directory: '" + p.string() + "'";
-  if (!std::ifstream(p)) return "cannot read file: '" + p.string() + "'";
+  if (!fs::exists(p, ec)) return "file not found: " + quoted_path(p);
+  if (fs::is_directory(p, ec)) return "is a directory: " + quoted_path(p);
+  if (!std::ifstream(p)) return "cannot read file: " + quoted_path(p);
   return "";
 }
 
@@ -368,15 +374,15 @@ constexpr std::size_t kMaxFileBytes = std::size_t{64} << 20;
 // The file's text into `text`; empty, or why not.
 std::string read_bounded(const fs::path& p, std::string& text) {
   std::ifstream in(p, std::ios::binary);
-  if (!in) return "cannot read file: '" + p.string() + "'";
+  if (!in) return "cannot read file: " + quoted_path(p);
   text.clear();
   char buf[1 << 16];
   while (in.read(buf, sizeof buf) || in.gcount() > 0) {
     text.append(buf, static_cast<std::size_t>(in.gcount()));
     if (text.size() > kMaxFileBytes)
-      return fmt::format("file larger than {} MiB: '{}'", kMaxFileBytes >> 20, p.string());
+      return fmt::format("file larger than {} MiB: {}", kMaxFileBytes >> 20, quoted_path(p));
   }
-  if (in.bad()) return "cannot read file: '" + p.string() + "'";
+  if (in.bad()) return "cannot read file: " + quoted_path(p);
   return "";
 }
 
@@ -421,6 +427,21 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
       // An integral number in any notation counts (shots = 1e6, 1.0e3): TOML
       // reads those as floats, and they hold the integer exactly.
       const auto f = n.as_floating_point();
+      // A --set integer beyond TOML's 64-bit range arrives as a string.
+      if (const auto str = n.as_string()) {
+        const std::string& t = str->get();
+        const std::size_t plus = !t.empty() && t[0] == '+';
+        std::int64_t ignored = 0;
+        const auto [end, ec] = std::from_chars(t.data() + plus, t.data() + t.size(), ignored);
+        if (ec == std::errc::result_out_of_range && end == t.data() + t.size()) {
+          const std::string range = outside(t[0] == '-' ? -0x1p80 : 0x1p80, k.spec);
+          bad(fmt::format("must be an integer {}, got {}",
+                          range.empty() ? "within TOML's 64-bit range (<= 2^63 - 1 = "
+                                          "9223372036854775807)"
+                                        : range,
+                          shown(n)));
+        }
+      }
       if (!n.is_integer() && !(f && std::isfinite(f->get()) && f->get() == std::floor(f->get())))
         bad("expected an integer, got " + described(n));
       const double x = f ? f->get() : static_cast<double>(n.as_integer()->get());
@@ -542,8 +563,8 @@ std::string csv_number(const std::string& field, double& x) {
   const char* b = field.data() + (field.size() > 1 && field[0] == '+');
   const auto [end, ec] = std::from_chars(b, field.data() + field.size(), x);
   if (ec != std::errc() || end != field.data() + field.size() || field.empty())
-    return "not a number: '" + field + "'";
-  if (!std::isfinite(x)) return "not a finite number: '" + field + "'";
+    return "not a number: " + phys::quoted(field);
+  if (!std::isfinite(x)) return "not a finite number: " + phys::quoted(field);
   return "";
 }
 
@@ -579,7 +600,7 @@ void read_csv(const std::string& file, const char* key, std::size_t columns, con
       bad(lineno, fmt::format("expected {} columns ({}), got {}", columns, what, cols.size()));
     for (std::size_t c = 0; c < columns; ++c)
       if (auto why = csv_number(cols[c], values[c]); !why.empty()) bad(lineno, why);
-    if (auto why = row(values); !why.empty()) bad(lineno, why);
+    if (auto why = row(lineno, values); !why.empty()) bad(lineno, why);
   }
 }
 
@@ -588,7 +609,7 @@ void read_envelope(Pulse& pulse) {
   auto& t = pulse.file_time_s;
   auto& p = pulse.file_power;
   read_csv(pulse.file, "emitter.pulse.file", 2, "time in s, power",
-           [&](const std::vector<double>& v) -> std::string {
+           [&](int, const std::vector<double>& v) -> std::string {
              if (!t.empty() && !(v[0] > t.back()))
                return fmt::format("time must be strictly increasing, got {} s after {} s", v[0],
                                   t.back());
@@ -602,26 +623,113 @@ void read_envelope(Pulse& pulse) {
   };
   const std::size_t n = t.size();
   if (n < 2) bad(fmt::format("need at least 2 rows (time in s, power), got {}", n));
+  // The envelope's moments are taken relative to its span, which must be a number.
+  if (!std::isfinite(t.back() - t.front()))
+    bad(fmt::format("the times span {} s to {} s, beyond the range of a double", t.front(), t.back()));
   double area = 0;
   for (std::size_t i = 1; i < n; ++i) area += 0.5 * (t[i] - t[i - 1]) * (p[i] + p[i - 1]);
+  if (!std::isfinite(area)) bad("the total power (time x power) is beyond the range of a double");
   if (!(area > 0)) bad("zero total power (the envelope has no area)");
 }
 
-// A per-code TDC table: "code, value in LSB" for every code 0 .. codes-1 in order.
-std::vector<double> read_code_table(const std::string& file, const char* key, std::int64_t codes) {
+// A per-code TDC table: "code, value in LSB" for every code 0 .. codes-1 in
+// order; lines[k] is the line of code k.
+std::vector<double> read_code_table(const std::string& file, const char* key, std::int64_t codes,
+                                    std::vector<int>& lines) {
   std::vector<double> out;
-  read_csv(file, key, 2, "code, value in LSB", [&](const std::vector<double>& v) -> std::string {
+  const bool dnl = std::string_view(key) == "tdc.dnl_file";
+  read_csv(file, key, 2, "code, value in LSB", [&](int line, const std::vector<double>& v) -> std::string {
     if (v[0] != static_cast<double>(out.size()))
       return fmt::format("expected code {}, got {}", out.size(), v[0]);
     if (static_cast<std::int64_t>(out.size()) >= codes)
       return fmt::format("more rows than the {} codes of tdc.bits", codes);
+    if (dnl && !(v[1] > -1)) return fmt::format("a DNL must be > -1 LSB, got {}", v[1]);
     out.push_back(v[1]);
+    lines.push_back(line);
     return "";
   });
   if (static_cast<std::int64_t>(out.size()) != codes)
     throw SceneError(file, 0, key,
                      fmt::format("{} rows for the {} codes of tdc.bits", out.size(), codes));
   return out;
+}
+
+// The narrowest code a TDC table may give (LSB): edges then stay strictly
+// increasing in double arithmetic up to 2^24 codes (spacing 4e-9 LSB there).
+// tdc.dnl_even_odd has the same bound in its range.
+constexpr double kMinCodeLsb = 1e-6;
+
+// Widths of the codes the TDC kernel derives from a DNL or INL table (same
+// arithmetic as pixel::edges_from_dnl / edges_from_inl).
+std::vector<double> code_widths(const Tdc& tdc) {
+  std::vector<double> w;
+  if (!tdc.dnl_lsb.empty()) {
+    long double total = 0;
+    for (double d : tdc.dnl_lsb) total += 1.0L + d;
+    for (double d : tdc.dnl_lsb)
+      w.push_back(static_cast<double>((1.0L + d) * (tdc.dnl_lsb.size() / total)));
+  }
+  const auto& inl = tdc.inl_lsb;
+  for (std::size_t k = 0; k < inl.size(); ++k) {  // code 0 starts at 0, the last ends at codes
+    const double lo = k == 0 ? 0.0 : static_cast<double>(k) + inl[k];
+    const double hi = k + 1 == inl.size() ? static_cast<double>(k + 1) : static_cast<double>(k + 1) + inl[k + 1];
+    w.push_back(hi - lo);
+  }
+  return w;
+}
+
+// Every code of a DNL or INL table at least kMinCodeLsb wide; the error names
+// the line that makes the code too narrow.
+void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
+  const std::vector<double> w = code_widths(tdc);
+  const bool dnl = !tdc.dnl_lsb.empty();
+  for (std::size_t k = 0; k < w.size(); ++k) {
+    if (w[k] >= kMinCodeLsb) continue;
+    if (dnl) {
+      const auto widest = std::max_element(tdc.dnl_lsb.begin(), tdc.dnl_lsb.end()) - tdc.dnl_lsb.begin();
+      throw SceneError(tdc.dnl_file, lines[k], "tdc.dnl_file",
+                       fmt::format("code {} would be {:.3g} LSB wide once the table is scaled to span "
+                                   "the {} codes (the widest, code {} at line {}, has DNL {}); every "
+                                   "code must be at least {} LSB wide",
+                                   k, w[k], w.size(), widest, lines[widest], tdc.dnl_lsb[widest], kMinCodeLsb));
+    }
+    const std::size_t row = k + 1 < w.size() ? k + 1 : k;
+    throw SceneError(tdc.inl_file, lines[row], "tdc.inl_file",
+                     fmt::format("code {} would be {:.3g} LSB wide (INL {} at code {}, {} at code "
+                                 "{}); every code must be at least {} LSB wide",
+                                 k, w[k], k == 0 ? 0.0 : tdc.inl_lsb[k], k,
+                                 row == k ? 0.0 : tdc.inl_lsb[row], k + 1, kMinCodeLsb));
+  }
+}
+
+// In-range values can still overflow the power budget (seed Eq. 1-10) or
+// divide by one that underflowed to 0: every derived quantity must be finite.
+// The blamed key is the first one given (schema order) whose default makes
+// that quantity finite again.
+void check_budget(const Scene& scene, const Entries& entries) {
+  const auto value_of = [](const phys::Budget& b, std::string_view name) {
+    for (const auto& [n, x] : b.fields())
+      if (name == n) return x;
+    return 0.0;
+  };
+  for (const auto& [name, x] : phys::compute_budget(scene).fields()) {
+    if (std::isfinite(x)) continue;
+    for (const Key& k : schema()) {
+      const auto e = entries.find(k.name);
+      if (k.kind != Kind::quantity || !k.def || e == entries.end() || e->second.origin.is_default)
+        continue;
+      const toml::table def = value_table(k.def);
+      Scene trial = scene;
+      k.set(trial, convert(k, *def.get("v"), {}, {}));
+      if (std::isfinite(value_of(phys::compute_budget(trial), name)))
+        fail(e->second.origin, k.name,
+             fmt::format("{} overflows the power budget (seed Eq. 1-10): {} = {}",
+                         shown(*e->second.node), name, std::isnan(x) ? "NaN" : "inf"));
+    }
+    fail({scene.source}, "",
+         fmt::format("the power budget (seed Eq. 1-10) overflows: {} = {}", name,
+                     std::isnan(x) ? "NaN" : "inf"));
+  }
 }
 
 std::string where(const std::string& file, int line, const std::string& key,
@@ -650,10 +758,10 @@ SceneError::SceneError(std::string file_, int line_, std::string key_, std::stri
 Override parse_override(const std::string& arg) {
   const auto eq = arg.find('=');
   if (eq == std::string::npos)
-    throw SceneError("--set", 0, "", "expected KEY=VALUE, got '" + arg + "'");
+    throw SceneError("--set", 0, "", "expected KEY=VALUE, got " + phys::quoted(arg));
   Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1)), arg};
   if (o.key.empty())
-    throw SceneError("--set", 0, "", "missing KEY in '" + arg + "' (expected KEY=VALUE)");
+    throw SceneError("--set", 0, "", "missing KEY in " + phys::quoted(arg) + " (expected KEY=VALUE)");
   return o;
 }
 
@@ -810,23 +918,17 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   }
   if (scene.emitter.pulse.shape == PulseShape::file) read_envelope(scene.emitter.pulse);
   const std::int64_t codes = std::int64_t{1} << scene.tdc.bits;
+  std::vector<int> table_lines;
   if (!scene.tdc.dnl_file.empty())
-    scene.tdc.dnl_lsb = read_code_table(scene.tdc.dnl_file, "tdc.dnl_file", codes);
+    scene.tdc.dnl_lsb = read_code_table(scene.tdc.dnl_file, "tdc.dnl_file", codes, table_lines);
   if (!scene.tdc.inl_file.empty())
-    scene.tdc.inl_lsb = read_code_table(scene.tdc.inl_file, "tdc.inl_file", codes);
-  for (double dnl : scene.tdc.dnl_lsb)
-    if (!(dnl > -1))
-      fail({scene.tdc.dnl_file}, "tdc.dnl_file", fmt::format("a DNL must be > -1 LSB, got {}", dnl));
+    scene.tdc.inl_lsb = read_code_table(scene.tdc.inl_file, "tdc.inl_file", codes, table_lines);
+  check_code_widths(scene.tdc, table_lines);
   if (scene.pixel.start_state == StartState::offset_trick &&
       scene.pixel.quenching != Quenching::active)
     fail(entries.at("pixel.start_state").origin, "pixel.start_state",
          "the offset trick (seed Section 4.2) is defined for active quenching only");
-  for (std::size_t k = 1; k < scene.tdc.inl_lsb.size(); ++k)
-    if (!(k + scene.tdc.inl_lsb[k] > k - 1 + scene.tdc.inl_lsb[k - 1]))
-      fail({scene.tdc.inl_file}, "tdc.inl_file",
-           fmt::format("code {} would start before code {}: INL may drop by less than 1 LSB "
-                       "from one code to the next",
-                       k, k - 1));
+  check_budget(scene, entries);
   // N coincident photons need N SPADs.
   if (scene.coincidence.photons > scene.pixel.spads) {
     const Entry& n = entries.at("coincidence.photons");
