@@ -19,7 +19,7 @@ struct Case {
   const char* scene;              // text of scene.toml; nullptr: the scene file does not exist
   std::vector<std::string> args;  // after the scene path: "--set", "K=V", ...
   // Start of the message. "scene.toml" / "env.csv" stand for the files in the
-  // case's dir; "{dir}" is that dir; "--set" messages are taken as they are.
+  // case's dir; "{dir}" is that dir; "--set" messages and absolute paths are taken as they are.
   const char* expected;
   std::vector<std::pair<std::string, std::string>> files = {};  // extra files next to the scene
 };
@@ -28,6 +28,15 @@ struct Case {
 void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
 
 const char* kEnvHeader = "time_s,power\n";
+
+// A per-code table of tdc.bits = 8 (256 codes), 0 everywhere but at `code`.
+std::string code_table(int code, const char* value) {
+  std::string t = "code,value\n";
+  for (int k = 0; k < 256; ++k) t += std::to_string(k) + "," + (k == code ? value : "0") + "\n";
+  return t;
+}
+const std::string kLongValue = "[target]\ndistance = \"" + std::string(10'000'000, 'x') + "\"\n";
+const std::string kLongKey = "[target]\n" + std::string(1'000'000, 'd') + " = 1\n";
 
 // clang-format off
 const std::vector<Case> kCases = {
@@ -230,6 +239,76 @@ const std::vector<Case> kCases = {
      "scene.toml:3: TOML syntax error: "},
     {"toml_integer_overflow", "[acquisition]\nshots = 99999999999999999999\n", {},
      "scene.toml:2: TOML syntax error: "},
+    // --- overflow of quantities derived from in-range values (issue 9)
+    {"budget_divergence_tiny", "", {"--set", "emitter.divergence=1e-300 deg"},
+     "--set: emitter.divergence: '1e-300 deg' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = inf"},
+    {"budget_focal_length_tiny", "[optics]\nfocal_length = \"1e-300 m\"\n", {},
+     "scene.toml:2: optics.focal_length: '1e-300 m' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = inf"},
+    {"budget_aperture_huge", "", {"--set", "optics.aperture_diameter=1e300 m"},
+     "--set: optics.aperture_diameter: '1e300 m' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = NaN"},
+    {"budget_aperture_1e160", "", {"--set", "optics.aperture_diameter=1e160 m"},
+     "--set: optics.aperture_diameter: '1e160 m' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = NaN"},
+    {"budget_pixel_area_huge", "[background]\nirradiance = \"6.9 W/m^2\"\n", {"--set", "pixel.area=1e300 m^2"},
+     "--set: pixel.area: '1e300 m^2' overflows the power budget (seed Eq. 1-10): "
+     "background_photon_rate_hz = inf"},
+    {"budget_solar_scale_huge", "[background]\nsolar = \"global\"\nsolar_scale = 1e300\n", {},
+     "scene.toml:3: background.solar_scale: 1e+300 overflows the power budget (seed Eq. 1-10): "
+     "background_photon_rate_hz = inf"},
+    {"filter_fwhm_beyond_spectrum", "[background]\nsolar = \"global\"\n",
+     {"--set", "optics.filter_fwhm=1e300 m"},
+     DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv: optics.filter_fwhm: the filter band "
+     "[-5e+299 m, 5e+299 m] lies outside the tabulated spectrum [2.8e-07 m, 4e-06 m]"},
+    {"filter_center_beyond_spectrum", "[background]\nsolar = \"global\"\n",
+     {"--set", "optics.filter_center=19 um"},
+     DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv: optics.filter_center: the filter "
+     "band [1.8995e-05 m, 1.9005e-05 m] lies outside"},
+    {"dnl_even_odd_next_to_1", "", {"--set", "tdc.dnl_even_odd=0.9999999999999999"},
+     "--set: tdc.dnl_even_odd: must be >= -0.999999 and <= 0.999999, got 0.9999999999999999"},
+    {"dnl_row_huge", "[tdc]\ndnl_file = \"dnl.csv\"\n", {},
+     "dnl.csv:2: tdc.dnl_file: code 0 would be 2.56e-14 LSB wide once the table is scaled to span the "
+     "256 codes, squeezed by code 5 (line 7) with DNL 1e+16; every code must be at least 1e-06 LSB wide",
+     {{"dnl.csv", code_table(5, "1e16")}}},
+    {"dnl_row_next_to_minus_1", "[tdc]\ndnl_file = \"dnl.csv\"\n", {},
+     "dnl.csv:9: tdc.dnl_file: code 7 would be 1.11e-16 LSB wide; every code must be at least 1e-06 LSB wide",
+     {{"dnl.csv", code_table(7, "-0.9999999999999999")}}},
+    {"dnl_row_minus_1", "[tdc]\ndnl_file = \"dnl.csv\"\n", {},
+     "dnl.csv:12: tdc.dnl_file: a DNL must be > -1 LSB, got -1",
+     {{"dnl.csv", code_table(10, "-1")}}},
+    {"inl_last_code_beyond_range", "[tdc]\ninl_file = \"inl.csv\"\n", {},
+     "inl.csv:257: tdc.inl_file: code 255 would be -4 LSB wide; every code must be at least 1e-06 LSB wide",
+     {{"inl.csv", code_table(255, "5")}}},
+    {"inl_code_0_ends_before_it_starts", "[tdc]\ninl_file = \"inl.csv\"\n", {},
+     "inl.csv:3: tdc.inl_file: code 0 would be -1 LSB wide; every code must be at least 1e-06 LSB wide",
+     {{"inl.csv", code_table(1, "-2")}}},
+    {"envelope_span_beyond_double", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv: emitter.pulse.file: the times span -1e+308 s to 1e+308 s, beyond the range of a double",
+     {{"env.csv", std::string(kEnvHeader) + "-1e308,0\n0,1\n1e308,0\n"}}},
+    {"envelope_area_beyond_double", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv: emitter.pulse.file: the total power (time x power) is beyond the range of a double",
+     {{"env.csv", std::string(kEnvHeader) + "0,0\n1e300,1e300\n2e300,0\n"}}},
+    // --- messages (issue 9)
+    {"seed_beyond_int64", "", {"--set", "acquisition.seed=18446744073709551615"},
+     "--set: acquisition.seed: must be an integer within TOML's 64-bit range (<= 2^63 - 1 = "
+     "9223372036854775807), got '18446744073709551615'"},
+    {"spads_beyond_int64", "", {"--set", "pixel.spads=-99999999999999999999"},
+     "--set: pixel.spads: must be an integer >= 1 and <= 4096, got '-99999999999999999999'"},
+    {"long_value_cut", kLongValue.c_str(), {},
+     "scene.toml:2: target.distance: not a number: '"
+     "xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...' "
+     "(10000000 bytes in all); expected a length"},
+    {"long_key_no_suggestion", kLongKey.c_str(), {},
+     "scene.toml:2: unknown key 'target.ddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddd...' "
+     "(1000007 bytes in all) (valid: target.distance, target.reflectivity, target.attenuation)"},
+    {"control_and_bidi_escaped", "[pixel]\nquenching = \"\\u001b[31m\\u202eevil\\u0085\"\n", {},
+     "scene.toml:2: pixel.quenching: must be one of 'active', 'passive', got '\\x1b[31m\\u202eevil\\u0085'"},
+    {"set_control_escaped", "", {"--set", "target.distance=\x1b]0;x\x07 m"},
+     "--set: target.distance: not a number: '\\x1b]0;x\\x07 m'"},
+    {"set_invalid_utf8_escaped", "", {"--set", "pixel.pdp=\xff\xfe"},
+     "--set: pixel.pdp: not a number: '\\xff\\xfe'"},
     // --- --set
     {"set_without_equals", "", {"--set", "target.distance"},
      "--set: expected KEY=VALUE, got 'target.distance'"},
@@ -281,7 +360,8 @@ class SceneErrors : public ::testing::TestWithParam<Case> {
     const Case& c = GetParam();
     const std::string dir = temp_dir() + "/" + c.name;
     const std::string e = c.expected;
-    return replace_all(e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 ? e : "{dir}/" + e,
+    const bool as_is = e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 || e[0] == '/';
+    return replace_all(as_is ? e : "{dir}/" + e,
                        "{dir}", dir);
   }
 };

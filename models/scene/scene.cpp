@@ -685,20 +685,20 @@ void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
   const bool dnl = !tdc.dnl_lsb.empty();
   for (std::size_t k = 0; k < w.size(); ++k) {
     if (w[k] >= kMinCodeLsb) continue;
+    const std::string rule = fmt::format("every code must be at least {} LSB wide", kMinCodeLsb);
     if (dnl) {
+      // Narrow by itself, or squeezed when the table is scaled to the range by a wide code.
+      std::string why = fmt::format("code {} would be {:.3g} LSB wide", k, w[k]);
       const auto widest = std::max_element(tdc.dnl_lsb.begin(), tdc.dnl_lsb.end()) - tdc.dnl_lsb.begin();
-      throw SceneError(tdc.dnl_file, lines[k], "tdc.dnl_file",
-                       fmt::format("code {} would be {:.3g} LSB wide once the table is scaled to span "
-                                   "the {} codes (the widest, code {} at line {}, has DNL {}); every "
-                                   "code must be at least {} LSB wide",
-                                   k, w[k], w.size(), widest, lines[widest], tdc.dnl_lsb[widest], kMinCodeLsb));
+      if (1 + tdc.dnl_lsb[k] >= kMinCodeLsb)
+        why += fmt::format(" once the table is scaled to span the {} codes, squeezed by code {} "
+                           "(line {}) with DNL {}", w.size(), widest, lines[widest], tdc.dnl_lsb[widest]);
+      throw SceneError(tdc.dnl_file, lines[k], "tdc.dnl_file", why + "; " + rule);
     }
+    // Code k starts at its own INL row and ends at the next one (the last at the range end).
     const std::size_t row = k + 1 < w.size() ? k + 1 : k;
     throw SceneError(tdc.inl_file, lines[row], "tdc.inl_file",
-                     fmt::format("code {} would be {:.3g} LSB wide (INL {} at code {}, {} at code "
-                                 "{}); every code must be at least {} LSB wide",
-                                 k, w[k], k == 0 ? 0.0 : tdc.inl_lsb[k], k,
-                                 row == k ? 0.0 : tdc.inl_lsb[row], k + 1, kMinCodeLsb));
+                     fmt::format("code {} would be {:.3g} LSB wide; {}", k, w[k], rule));
   }
 }
 
