@@ -156,6 +156,27 @@ TEST(Outputs, OneMeasurementGivesNoPrecision) {
   }
 }
 
+// No detection at all (PDP 0, no dark counts, so no stop): distance, precision
+// and accuracy are undefined, null with a reason, never 0 +- 0 (issue 9).
+TEST(Outputs, NoDetectionGivesNullFigures) {
+  const RunOut none = run(kTable1, "no_detection", {"--set", "pixel.pdp=0", "--set", "pixel.dcr=0 Hz"});
+  ASSERT_EQ(none.summary["counts"]["triggers"], 0) << none.cli.err;
+  for (const auto& [name, a] : none.summary["readout"].items()) {
+    SCOPED_TRACE(name);
+    EXPECT_EQ(a["detected_fraction"]["count"], 0);
+    EXPECT_EQ(a["distance_m"], json({{"value", nullptr}, {"stderr", nullptr}, {"reason", "no detected measurement"}}));
+    EXPECT_EQ(a["accuracy_m"], a["distance_m"]);
+    EXPECT_EQ(a["precision_m"],
+              json({{"value", nullptr}, {"stderr", nullptr}, {"reason", "needs at least 2 detected measurements"}}));
+  }
+  EXPECT_NE(none.cli.out.find("n/a (no detected measurement), n/a (needs at least 2 detected measurements), "
+                              "n/a (no detected measurement)"),
+            std::string::npos)
+      << none.cli.out;
+  EXPECT_NE(none.cli.out.find("histogram peak   n/a (empty histogram)"), std::string::npos) << none.cli.out;
+  EXPECT_EQ(none.cli.out.find("+- 0 "), std::string::npos) << none.cli.out;
+}
+
 // ---------------------------------------------------------- provenance ----
 
 TEST(Outputs, SummaryRecordsProvenance) {

@@ -3,6 +3,9 @@
 // directly and through `dtofsim budget`.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <filesystem>
+
 #include <ostream>
 #include <set>
 #include <string>
@@ -395,6 +398,89 @@ INSTANTIATE_TEST_SUITE_P(Cases, SceneErrors, ::testing::ValuesIn(kCases),
                          [](const ::testing::TestParamInfo<Case>& info) {
                            return std::string(info.param.name);
                          });
+
+// `budget --json` and `run` refuse a budget overflow the same way: exit 2, the
+// key named, nothing on stdout and no output written (was null/inf, and an
+// "internal error" at run).
+TEST(BadInput, BudgetOverflowRefusedByEveryCommand) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  const std::string out = temp_dir() + "/overflow_run";
+  for (const char* set : {"emitter.divergence=1e-300 deg", "optics.focal_length=1e-300 m",
+                          "optics.aperture_diameter=1e300 m", "pixel.area=1e300 m^2",
+                          "optics.aperture_diameter=1e160 m"}) {
+    SCOPED_TRACE(set);
+    const std::string key = std::string(set).substr(0, std::string(set).find('='));
+    for (const std::vector<std::string>& args :
+         {std::vector<std::string>{"budget", scene, "--json", "--set", set},
+          std::vector<std::string>{"budget", scene, "--set", set},
+          std::vector<std::string>{"run", scene, "--out", out, "--set", set}}) {
+      const CliResult r = run_cli(args);
+      EXPECT_EQ(r.exit_code, 2) << r.err;
+      EXPECT_EQ(r.err.rfind("dtofsim: error: --set: " + key + ": ", 0), 0u) << r.err;
+      EXPECT_NE(r.err.find("overflows the power budget"), std::string::npos) << r.err;
+      EXPECT_EQ(r.out, "");
+    }
+    EXPECT_FALSE(std::filesystem::exists(out));
+  }
+}
+
+// An envelope far from 0 used to overflow its moments (>= 1e154 s, or -1e300 s
+// first) and pass the repetition-period check; at 1e150 s the message blamed
+// the dead time and OR-tree. Now its width is computed and blamed.
+TEST(BadInput, EnvelopeLongerThanThePeriodIsBlamed) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  for (const char* rows : {"0,0\n1e-9,1\n1e150,0\n", "0,0\n1e-9,1\n1e154,0\n",
+                           "0,0\n1e-9,1\n1e300,0\n", "-1e300,0\n1e-9,1\n2e-9,0\n"}) {
+    SCOPED_TRACE(rows);
+    const std::string env = write_temp_file("far_env.csv", std::string(kEnvHeader) + rows);
+    const CliResult r = run_cli({"run", scene, "--out", temp_dir() + "/far_env", "--set",
+                                 "emitter.pulse.file=" + env, "--set", "acquisition.shots=10"});
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find("emitter.repetition_period: 1e-05 s is shorter than the observation window"),
+              std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("set by the laser pulse, emitter.pulse"), std::string::npos) << r.err;
+  }
+}
+
+// The messages stay short whatever was given, and a long key costs no edit
+// distance (a 1 MB key took 2.4 s).
+TEST(BadInput, LongInputGivesShortQuickMessages) {
+  for (const std::string* text : {&kLongValue, &kLongKey}) {
+    const CliResult r = run_cli({"budget", write_temp_file("long.toml", *text)});
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_LT(r.err.size(), 400u) << r.err.substr(0, 400);
+  }
+  // The unknown key costs about what parsing a scene of its size does (a
+  // comment as long), not seconds more.
+  const auto seconds_to_load = [](const std::string& text) {
+    const std::string path = write_temp_file("timed.toml", text);
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      dtof::scene::load_scene(path);
+    } catch (const dtof::scene::SceneError&) {
+    }
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  const double parse = seconds_to_load("#" + std::string(kLongKey.size(), 'd') + "\n");
+  EXPECT_LT(seconds_to_load(kLongKey), 3 * parse + 0.3);
+}
+
+// A number too small for a double is 0, with or without a unit (TOML reads a
+// bare 1e-400 as 0; "1e-400 s" was refused): then the key's range decides.
+TEST(BadInput, UnderflowIsZeroWithOrWithoutUnit) {
+  for (const char* set : {"pixel.pdp=1e-400", "pixel.pdp=1e-400 %", "pixel.dead_time=1e-400 s"}) {
+    const CliResult r = run_cli({"budget", write_temp_file("base_u.toml", ""), "--json", "--set", set});
+    EXPECT_EQ(r.exit_code, 0) << set << ": " << r.err;
+  }
+  const auto s = dtof::scene::load_scene(write_temp_file("base_u.toml", ""),
+                                         {dtof::scene::parse_override("pixel.dead_time=1e-400 s"),
+                                          dtof::scene::parse_override("pixel.pdp=1e-400")});
+  EXPECT_EQ(s.pixel.dead_time_s, 0.0);
+  EXPECT_EQ(s.pixel.pdp, 0.0);
+  const CliResult area = run_cli({"budget", write_temp_file("base_u.toml", ""), "--set", "pixel.area=1e-400 m^2"});
+  EXPECT_EQ(area.exit_code, 2);
+  EXPECT_NE(area.err.find("pixel.area: must be > 0 m^2, got '1e-400 m^2'"), std::string::npos) << area.err;
+}
 
 // The cases are distinct, and a scene with none of their faults is accepted.
 TEST(SceneErrorsTable, NamesAreUniqueAndBaseSceneLoads) {
