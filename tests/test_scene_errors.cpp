@@ -261,6 +261,9 @@ const std::vector<Case> kCases = {
     {"budget_solar_scale_huge", "[background]\nsolar = \"global\"\nsolar_scale = 1e300\n", {},
      "scene.toml:3: background.solar_scale: 1e+300 overflows the power budget (seed Eq. 1-10): "
      "background_photon_rate_hz = inf"},
+    {"budget_irradiance_huge", "[background]\nirradiance = \"1e308 W/m^2\"\n", {},
+     "scene.toml:2: background.irradiance: '1e308 W/m^2' overflows the power budget (seed Eq. 1-10): "
+     "background_photon_rate_hz = inf"},
     {"filter_fwhm_beyond_spectrum", "[background]\nsolar = \"global\"\n",
      {"--set", "optics.filter_fwhm=1e300 m"},
      DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv: optics.filter_fwhm: the filter band "

@@ -390,6 +390,26 @@ TEST(LoadScene, PulseEnvelopeFromCsvRelativeToTheScene) {
   EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "");
 }
 
+TEST(Units, UnderflowRoundsToZeroOrSubnormal) {
+  EXPECT_EQ(dtof::phys::parse_quantity("1e-400 s").value_si, 0.0);
+  EXPECT_TRUE(std::signbit(dtof::phys::parse_quantity("-1e-400 s").value_si));
+  EXPECT_EQ(dtof::phys::parse_quantity_or_number("1e-400").value_si, 0.0);
+  EXPECT_EQ(dtof::phys::parse_quantity("1e-305 fs").value_si, 1e-320);  // subnormal, as strtod rounds
+  EXPECT_THROW(dtof::phys::parse_quantity("1e308 km"), dtof::phys::UnitError);
+}
+
+TEST(Units, QuotedEscapesAndCuts) {
+  const auto quoted = [](const std::string& t, std::size_t n = 80) { return dtof::phys::quoted(t, n); };
+  EXPECT_EQ(quoted("250 ps"), "'250 ps'");
+  EXPECT_EQ(quoted("3 \xC2\xB5s"), "'3 \xC2\xB5s'");  // UTF-8 passes through
+  EXPECT_EQ(quoted("\x1b[31m\t\x7f"), "'\\x1b[31m\\x09\\x7f'");
+  EXPECT_EQ(quoted("a\xE2\x80\xAE" "b\xE2\x81\xA6\xC2\x85"), "'a\\u202eb\\u2066\\u0085'");
+  EXPECT_EQ(quoted("\xff\xC2"), "'\\xff\\xc2'");  // invalid and truncated UTF-8
+  EXPECT_EQ(quoted(std::string(80, 'x')), "'" + std::string(80, 'x') + "'");
+  EXPECT_EQ(quoted(std::string(81, 'x')), "'" + std::string(80, 'x') + "...' (81 bytes in all)");
+  EXPECT_EQ(quoted(std::string(5, 'x'), 3), "'xxx...' (5 bytes in all)");
+}
+
 TEST(LoadScene, SolarBackgroundWithDefaultAndRelativeSpectrum) {
   Scene s = load_scene(write_temp_file("solar1.toml", "[background]\nsolar = \"direct\"\n"));
   EXPECT_EQ(s.background.kind, BackgroundKind::solar);

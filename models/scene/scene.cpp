@@ -704,24 +704,27 @@ void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
 
 // In-range values can still overflow the power budget (seed Eq. 1-10) or
 // divide by one that underflowed to 0: every derived quantity must be finite.
-// The blamed key is the first one given (schema order) whose default makes
-// that quantity finite again.
+// The blamed key is the first one given (schema order) whose default (0, the
+// key's absence, for one without) makes that quantity finite again.
 void check_budget(const Scene& scene, const Entries& entries) {
-  const auto value_of = [](const phys::Budget& b, std::string_view name) {
-    for (const auto& [n, x] : b.fields())
-      if (name == n) return x;
-    return 0.0;
+  const auto finite_with = [&](const Key& k, std::string_view name) {
+    Value v;  // x = 0
+    if (k.def) v = convert(k, *value_table(k.def).get("v"), {}, {});
+    Scene trial = scene;
+    k.set(trial, v);
+    try {
+      for (const auto& [n, x] : phys::compute_budget(trial).fields())
+        if (name == n) return std::isfinite(x);
+    } catch (const SceneError&) {  // e.g. a filter band off the spectrum: not this key
+    }
+    return false;
   };
   for (const auto& [name, x] : phys::compute_budget(scene).fields()) {
     if (std::isfinite(x)) continue;
     for (const Key& k : schema()) {
       const auto e = entries.find(k.name);
-      if (k.kind != Kind::quantity || !k.def || e == entries.end() || e->second.origin.is_default)
-        continue;
-      const toml::table def = value_table(k.def);
-      Scene trial = scene;
-      k.set(trial, convert(k, *def.get("v"), {}, {}));
-      if (std::isfinite(value_of(phys::compute_budget(trial), name)))
+      if (k.kind != Kind::quantity || e == entries.end() || e->second.origin.is_default) continue;
+      if (finite_with(k, name))
         fail(e->second.origin, k.name,
              fmt::format("{} overflows the power budget (seed Eq. 1-10): {} = {}",
                          shown(*e->second.node), name, std::isnan(x) ? "NaN" : "inf"));
