@@ -704,34 +704,40 @@ void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
 
 // In-range values can still overflow the power budget (seed Eq. 1-10) or
 // divide by one that underflowed to 0: every derived quantity must be finite.
-// The blamed key is the first one given (schema order) whose default (0, the
-// key's absence, for one without) makes that quantity finite again.
+// Of the given keys whose default makes that quantity finite again, the one
+// farthest from its default (in decades) is blamed; a key without a default
+// is tried at 0 (its absence) and blamed only when no key with one helps.
 void check_budget(const Scene& scene, const Entries& entries) {
-  const auto finite_with = [&](const Key& k, std::string_view name) {
-    Value v;  // x = 0
-    if (k.def) v = convert(k, *value_table(k.def).get("v"), {}, {});
+  const auto finite_with = [&](const Key& k, double x, std::string_view name) {
     Scene trial = scene;
+    Value v;
+    v.x = x;
     k.set(trial, v);
     try {
-      for (const auto& [n, x] : phys::compute_budget(trial).fields())
-        if (name == n) return std::isfinite(x);
+      for (const auto& [n, y] : phys::compute_budget(trial).fields())
+        if (name == n) return std::isfinite(y);
     } catch (const SceneError&) {  // e.g. a filter band off the spectrum: not this key
     }
     return false;
   };
   for (const auto& [name, x] : phys::compute_budget(scene).fields()) {
     if (std::isfinite(x)) continue;
+    const Key* blamed = nullptr;
+    double worst = -1;
     for (const Key& k : schema()) {
       const auto e = entries.find(k.name);
       if (k.kind != Kind::quantity || e == entries.end() || e->second.origin.is_default) continue;
-      if (finite_with(k, name))
-        fail(e->second.origin, k.name,
-             fmt::format("{} overflows the power budget (seed Eq. 1-10): {} = {}",
-                         shown(*e->second.node), name, std::isnan(x) ? "NaN" : "inf"));
+      const double def = k.def ? convert(k, *value_table(k.def).get("v"), {}, {}).x : 0;
+      if (!finite_with(k, def, name)) continue;
+      const double given = convert(k, *e->second.node, e->second.origin, {}).x;
+      const double decades = k.def ? std::fabs(std::log10(std::fabs(given) / std::fabs(def))) : -0.5;
+      if (blamed == nullptr || !(decades <= worst)) blamed = &k, worst = decades;
     }
-    fail({scene.source}, "",
-         fmt::format("the power budget (seed Eq. 1-10) overflows: {} = {}", name,
-                     std::isnan(x) ? "NaN" : "inf"));
+    const std::string what = fmt::format("the power budget (seed Eq. 1-10): {} = {}", name,
+                                         std::isnan(x) ? "NaN" : "inf");
+    if (!blamed) fail({scene.source}, "", "overflow in " + what);
+    const Entry& e = entries.at(blamed->name);
+    fail(e.origin, blamed->name, shown(*e.node) + " overflows " + what);
   }
 }
 
