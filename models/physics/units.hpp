@@ -47,7 +47,7 @@ std::string format_quantity(double si, Dimension dim);
 // User text for a message, quoted: 'text'. Control, C1 and bidi characters
 // and invalid UTF-8 are escaped (\x1b, \u202e) so that the terminal shows
 // what was given; beyond max_chars characters the text is cut: '<max_chars
-// characters>...' (N bytes in all). Paths get PATH_MAX, so they are never cut.
+// characters>...' (N bytes in all). Paths get 4096 (PATH_MAX), so they are never cut.
 std::string quoted(std::string_view text, std::size_t max_chars = 80);
 
 const char* dimension_name(Dimension dim);     // "a length", "an area", ..., "a number"

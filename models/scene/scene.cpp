@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <charconv>
-#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -355,7 +354,8 @@ std::vector<std::string> choices(std::string_view spec) {
   }
 }
 
-std::string quoted_path(const fs::path& p) { return phys::quoted(p.string(), PATH_MAX); }
+// Paths are escaped but not cut (4096 is PATH_MAX on Linux).
+std::string quoted_path(const fs::path& p) { return phys::quoted(p.string(), 4096); }
 
 // Empty if the file can be read, else why not.
 std::string unreadable(const fs::path& p) {
