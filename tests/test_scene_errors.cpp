@@ -3,6 +3,9 @@
 // directly and through `dtofsim budget`.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <filesystem>
+
 #include <ostream>
 #include <set>
 #include <string>
@@ -19,7 +22,7 @@ struct Case {
   const char* scene;              // text of scene.toml; nullptr: the scene file does not exist
   std::vector<std::string> args;  // after the scene path: "--set", "K=V", ...
   // Start of the message. "scene.toml" / "env.csv" stand for the files in the
-  // case's dir; "{dir}" is that dir; "--set" messages are taken as they are.
+  // case's dir; "{dir}" is that dir; "--set" messages and absolute paths are taken as they are.
   const char* expected;
   std::vector<std::pair<std::string, std::string>> files = {};  // extra files next to the scene
 };
@@ -28,6 +31,15 @@ struct Case {
 void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
 
 const char* kEnvHeader = "time_s,power\n";
+
+// A per-code table of tdc.bits = 8 (256 codes), 0 everywhere but at `code`.
+std::string code_table(int code, const char* value) {
+  std::string t = "code,value\n";
+  for (int k = 0; k < 256; ++k) t += std::to_string(k) + "," + (k == code ? value : "0") + "\n";
+  return t;
+}
+const std::string kLongValue = "[target]\ndistance = \"" + std::string(10'000'000, 'x') + "\"\n";
+const std::string kLongKey = "[target]\n" + std::string(1'000'000, 'd') + " = 1\n";
 
 // clang-format off
 const std::vector<Case> kCases = {
@@ -230,6 +242,79 @@ const std::vector<Case> kCases = {
      "scene.toml:3: TOML syntax error: "},
     {"toml_integer_overflow", "[acquisition]\nshots = 99999999999999999999\n", {},
      "scene.toml:2: TOML syntax error: "},
+    // --- overflow of quantities derived from in-range values (issue 9)
+    {"budget_divergence_tiny", "", {"--set", "emitter.divergence=1e-300 deg"},
+     "--set: emitter.divergence: '1e-300 deg' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = inf"},
+    {"budget_focal_length_tiny", "[optics]\nfocal_length = \"1e-300 m\"\n", {},
+     "scene.toml:2: optics.focal_length: '1e-300 m' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = inf"},
+    {"budget_aperture_huge", "", {"--set", "optics.aperture_diameter=1e300 m"},
+     "--set: optics.aperture_diameter: '1e300 m' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = NaN"},
+    {"budget_aperture_1e160", "", {"--set", "optics.aperture_diameter=1e160 m"},
+     "--set: optics.aperture_diameter: '1e160 m' overflows the power budget (seed Eq. 1-10): "
+     "signal_energy_per_pulse_j = NaN"},
+    {"budget_pixel_area_huge", "[background]\nirradiance = \"6.9 W/m^2\"\n", {"--set", "pixel.area=1e300 m^2"},
+     "--set: pixel.area: '1e300 m^2' overflows the power budget (seed Eq. 1-10): "
+     "background_photon_rate_hz = inf"},
+    {"budget_solar_scale_huge", "[background]\nsolar = \"global\"\nsolar_scale = 1e300\n", {},
+     "scene.toml:3: background.solar_scale: 1e+300 overflows the power budget (seed Eq. 1-10): "
+     "background_photon_rate_hz = inf"},
+    {"budget_irradiance_huge", "[background]\nirradiance = \"1e308 W/m^2\"\n", {},
+     "scene.toml:2: background.irradiance: '1e308 W/m^2' overflows the power budget (seed Eq. 1-10): "
+     "background_photon_rate_hz = inf"},
+    {"filter_fwhm_beyond_spectrum", "[background]\nsolar = \"global\"\n",
+     {"--set", "optics.filter_fwhm=1e300 m"},
+     DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv: optics.filter_fwhm: the filter band "
+     "[-5e+299 m, 5e+299 m] lies outside the tabulated spectrum [2.8e-07 m, 4e-06 m]"},
+    {"filter_center_beyond_spectrum", "[background]\nsolar = \"global\"\n",
+     {"--set", "optics.filter_center=19 um"},
+     DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv: optics.filter_center: the filter "
+     "band [1.8995e-05 m, 1.9005e-05 m] lies outside"},
+    {"dnl_even_odd_next_to_1", "", {"--set", "tdc.dnl_even_odd=0.9999999999999999"},
+     "--set: tdc.dnl_even_odd: must be >= -0.999999 and <= 0.999999, got 0.9999999999999999"},
+    {"dnl_row_huge", "[tdc]\ndnl_file = \"dnl.csv\"\n", {},
+     "dnl.csv:2: tdc.dnl_file: code 0 would be 2.56e-14 LSB wide once the table is scaled to span the "
+     "256 codes, squeezed by code 5 (line 7) with DNL 1e+16; every code must be at least 1e-06 LSB wide",
+     {{"dnl.csv", code_table(5, "1e16")}}},
+    {"dnl_row_next_to_minus_1", "[tdc]\ndnl_file = \"dnl.csv\"\n", {},
+     "dnl.csv:9: tdc.dnl_file: code 7 would be 1.11e-16 LSB wide; every code must be at least 1e-06 LSB wide",
+     {{"dnl.csv", code_table(7, "-0.9999999999999999")}}},
+    {"dnl_row_minus_1", "[tdc]\ndnl_file = \"dnl.csv\"\n", {},
+     "dnl.csv:12: tdc.dnl_file: a DNL must be > -1 LSB, got -1",
+     {{"dnl.csv", code_table(10, "-1")}}},
+    {"inl_last_code_beyond_range", "[tdc]\ninl_file = \"inl.csv\"\n", {},
+     "inl.csv:257: tdc.inl_file: code 255 would be -4 LSB wide; every code must be at least 1e-06 LSB wide",
+     {{"inl.csv", code_table(255, "5")}}},
+    {"inl_code_0_ends_before_it_starts", "[tdc]\ninl_file = \"inl.csv\"\n", {},
+     "inl.csv:3: tdc.inl_file: code 0 would be -1 LSB wide; every code must be at least 1e-06 LSB wide",
+     {{"inl.csv", code_table(1, "-2")}}},
+    {"envelope_span_beyond_double", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv: emitter.pulse.file: the times span -1e+308 s to 1e+308 s, beyond the range of a double",
+     {{"env.csv", std::string(kEnvHeader) + "-1e308,0\n0,1\n1e308,0\n"}}},
+    {"envelope_area_beyond_double", "[emitter]\npulse = { file = \"env.csv\" }\n", {},
+     "env.csv: emitter.pulse.file: the total power (time x power) is beyond the range of a double",
+     {{"env.csv", std::string(kEnvHeader) + "0,0\n1e300,1e300\n2e300,0\n"}}},
+    // --- messages (issue 9)
+    {"seed_beyond_int64", "", {"--set", "acquisition.seed=18446744073709551615"},
+     "--set: acquisition.seed: must be an integer within TOML's 64-bit range (<= 2^63 - 1 = "
+     "9223372036854775807), got '18446744073709551615'"},
+    {"spads_beyond_int64", "", {"--set", "pixel.spads=-99999999999999999999"},
+     "--set: pixel.spads: must be an integer >= 1 and <= 4096, got '-99999999999999999999'"},
+    {"long_value_cut", kLongValue.c_str(), {},
+     "scene.toml:2: target.distance: not a number: '"
+     "xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...' "
+     "(10000000 bytes in all); expected a length"},
+    {"long_key_no_suggestion", kLongKey.c_str(), {},
+     "scene.toml:2: unknown key 'target.ddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddd...' "
+     "(1000007 bytes in all) (valid: target.distance, target.reflectivity, target.attenuation)"},
+    {"control_and_bidi_escaped", "[pixel]\nquenching = \"\\u001b[31m\\u202eevil\\u0085\"\n", {},
+     "scene.toml:2: pixel.quenching: must be one of 'active', 'passive', got '\\x1b[31m\\u202eevil\\u0085'"},
+    {"set_control_escaped", "", {"--set", "target.distance=\x1b]0;x\x07 m"},
+     "--set: target.distance: not a number: '\\x1b]0;x\\x07 m'"},
+    {"set_invalid_utf8_escaped", "", {"--set", "pixel.pdp=\xff\xfe"},
+     "--set: pixel.pdp: not a number: '\\xff\\xfe'"},
     // --- --set
     {"set_without_equals", "", {"--set", "target.distance"},
      "--set: expected KEY=VALUE, got 'target.distance'"},
@@ -281,7 +366,8 @@ class SceneErrors : public ::testing::TestWithParam<Case> {
     const Case& c = GetParam();
     const std::string dir = temp_dir() + "/" + c.name;
     const std::string e = c.expected;
-    return replace_all(e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 ? e : "{dir}/" + e,
+    const bool as_is = e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 || e[0] == '/';
+    return replace_all(as_is ? e : "{dir}/" + e,
                        "{dir}", dir);
   }
 };
@@ -315,6 +401,89 @@ INSTANTIATE_TEST_SUITE_P(Cases, SceneErrors, ::testing::ValuesIn(kCases),
                          [](const ::testing::TestParamInfo<Case>& info) {
                            return std::string(info.param.name);
                          });
+
+// `budget --json` and `run` refuse a budget overflow the same way: exit 2, the
+// key named, nothing on stdout and no output written (was null/inf, and an
+// "internal error" at run).
+TEST(BadInput, BudgetOverflowRefusedByEveryCommand) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  const std::string out = temp_dir() + "/overflow_run";
+  for (const char* set : {"emitter.divergence=1e-300 deg", "optics.focal_length=1e-300 m",
+                          "optics.aperture_diameter=1e300 m", "pixel.area=1e300 m^2",
+                          "optics.aperture_diameter=1e160 m"}) {
+    SCOPED_TRACE(set);
+    const std::string key = std::string(set).substr(0, std::string(set).find('='));
+    for (const std::vector<std::string>& args :
+         {std::vector<std::string>{"budget", scene, "--json", "--set", set},
+          std::vector<std::string>{"budget", scene, "--set", set},
+          std::vector<std::string>{"run", scene, "--out", out, "--set", set}}) {
+      const CliResult r = run_cli(args);
+      EXPECT_EQ(r.exit_code, 2) << r.err;
+      EXPECT_EQ(r.err.rfind("dtofsim: error: --set: " + key + ": ", 0), 0u) << r.err;
+      EXPECT_NE(r.err.find("overflows the power budget"), std::string::npos) << r.err;
+      EXPECT_EQ(r.out, "");
+    }
+    EXPECT_FALSE(std::filesystem::exists(out));
+  }
+}
+
+// An envelope far from 0 used to overflow its moments (>= 1e154 s, or -1e300 s
+// first) and pass the repetition-period check; at 1e150 s the message blamed
+// the dead time and OR-tree. Now its width is computed and blamed.
+TEST(BadInput, EnvelopeLongerThanThePeriodIsBlamed) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  for (const char* rows : {"0,0\n1e-9,1\n1e150,0\n", "0,0\n1e-9,1\n1e154,0\n",
+                           "0,0\n1e-9,1\n1e300,0\n", "-1e300,0\n1e-9,1\n2e-9,0\n"}) {
+    SCOPED_TRACE(rows);
+    const std::string env = write_temp_file("far_env.csv", std::string(kEnvHeader) + rows);
+    const CliResult r = run_cli({"run", scene, "--out", temp_dir() + "/far_env", "--set",
+                                 "emitter.pulse.file=" + env, "--set", "acquisition.shots=10"});
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find("emitter.repetition_period: 1e-05 s is shorter than the observation window"),
+              std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("set by the laser pulse, emitter.pulse"), std::string::npos) << r.err;
+  }
+}
+
+// The messages stay short whatever was given, and a long key costs no edit
+// distance (a 1 MB key took 2.4 s).
+TEST(BadInput, LongInputGivesShortQuickMessages) {
+  for (const std::string* text : {&kLongValue, &kLongKey}) {
+    const CliResult r = run_cli({"budget", write_temp_file("long.toml", *text)});
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_LT(r.err.size(), 400u) << r.err.substr(0, 400);
+  }
+  // The unknown key costs about what parsing a scene of its size does (a
+  // comment as long), not seconds more.
+  const auto seconds_to_load = [](const std::string& text) {
+    const std::string path = write_temp_file("timed.toml", text);
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      dtof::scene::load_scene(path);
+    } catch (const dtof::scene::SceneError&) {
+    }
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  const double parse = seconds_to_load("#" + std::string(kLongKey.size(), 'd') + "\n");
+  EXPECT_LT(seconds_to_load(kLongKey), 3 * parse + 0.3);
+}
+
+// A number too small for a double is 0, with or without a unit (TOML reads a
+// bare 1e-400 as 0; "1e-400 s" was refused): then the key's range decides.
+TEST(BadInput, UnderflowIsZeroWithOrWithoutUnit) {
+  for (const char* set : {"pixel.pdp=1e-400", "pixel.pdp=1e-400 %", "pixel.dead_time=1e-400 s"}) {
+    const CliResult r = run_cli({"budget", write_temp_file("base_u.toml", ""), "--json", "--set", set});
+    EXPECT_EQ(r.exit_code, 0) << set << ": " << r.err;
+  }
+  const auto s = dtof::scene::load_scene(write_temp_file("base_u.toml", ""),
+                                         {dtof::scene::parse_override("pixel.dead_time=1e-400 s"),
+                                          dtof::scene::parse_override("pixel.pdp=1e-400")});
+  EXPECT_EQ(s.pixel.dead_time_s, 0.0);
+  EXPECT_EQ(s.pixel.pdp, 0.0);
+  const CliResult area = run_cli({"budget", write_temp_file("base_u.toml", ""), "--set", "pixel.area=1e-400 m^2"});
+  EXPECT_EQ(area.exit_code, 2);
+  EXPECT_NE(area.err.find("pixel.area: must be > 0 m^2, got '1e-400 m^2'"), std::string::npos) << area.err;
+}
 
 // The cases are distinct, and a scene with none of their faults is accepted.
 TEST(SceneErrorsTable, NamesAreUniqueAndBaseSceneLoads) {
