@@ -13,6 +13,7 @@
 #include "physics/envelope.hpp"
 #include "pixel/modules.hpp"
 #include "pixel/pin.hpp"
+#include "pixel/timegrid.hpp"
 #include "pixel/trace.hpp"
 
 namespace dtof::tb {
@@ -87,6 +88,80 @@ struct PixelConfigs {
   SequencerConfig sequencer;
 };
 
+// What one shot may cost. Above these the scene is refused before it runs, with
+// the reason, instead of running for hours (docs/robustness.md).
+constexpr double kMaxStreamPoints = 1125899906842624.0;  // 2^50: Poisson slots stay exact integers
+constexpr double kMaxWorkPerShot = 2e8;   // shot level: events examined per shot, all SPADs
+constexpr double kMaxPinEventsPerShot = 1e7;  // pin level: one activation per photon and dark count
+constexpr double kMaxPerBinBins = 1e6;    // per-bin echo sampling: one draw per bin and SPAD
+
+// The key to blame for a too-high rate: the larger of background and dark counts.
+const char* rate_key(const phys::Budget& b) {
+  return b.dark_count_rate_hz >= b.background_detection_rate_hz ? "pixel.dcr" : "background";
+}
+
+// Expected events the shot-level kernel examines per SPAD and shot (docs/stress.md):
+// an active SPAD with a dead time looks at its detections only, a paralysed
+// passive one stops at once, otherwise every event is a step (merged on the 1 fs grid).
+double spad_work_per_shot(const PixelConfigs& c) {
+  const double w = c.window_s, lambda = c.spad.stationary_rate_hz, tau = c.spad.dead_time_s;
+  double work = std::min(lambda * w + c.source.echo.detections_per_pulse, w / kGridS);
+  const bool paralysed = lambda * tau > std::log(1e30) + std::log1p(lambda * w) + 1;
+  if (c.spad.quenching == scene::Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
+  else if (c.spad.quenching == scene::Quenching::passive && paralysed) work = std::min(work, 2.0);
+  return work;
+}
+
+// Time slices of a shot at shot level, so that a slice holds about this many
+// detections per SPAD at most (exactly at most one more for an active SPAD with
+// a dead time: a slice of length L holds <= L / tau + 1).
+constexpr double kDetectionsPerSlice = 65536;
+std::uint64_t shot_slices(const PixelConfigs& c) {
+  return static_cast<std::uint64_t>(std::max(1.0, std::ceil(spad_work_per_shot(c) / kDetectionsPerSlice)));
+}
+
+// Refuses scenes whose shots cannot be simulated in bounded work (per SPAD and
+// window W, lambda the rate outside the echo, n the echo's mean detections).
+void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& c, Level level) {
+  const double w = c.window_s, lambda = c.spad.stationary_rate_hz, n = c.source.echo.detections_per_pulse;
+  const double tau = c.spad.dead_time_s;
+  const auto refuse = [&](const std::string& key, const std::string& reason) {
+    throw scene::SceneError(s.source, 0, key, reason);
+  };
+  if (!(lambda * w < kMaxStreamPoints))
+    refuse(rate_key(b), fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
+                                    "exceed 2^50, beyond what the Poisson streams index exactly",
+                                    lambda * w, w));
+  if (!(n < kMaxStreamPoints))
+    refuse("emitter.pulse_energy",
+           fmt::format("{:.3g} signal detections per pulse and SPAD (from the pulse energy, target, "
+                       "optics and pixel area) exceed 2^50, beyond what the echo stream indexes exactly",
+                       n));
+  const double bins = c.source.echo.per_bin_s > 0 ? per_bin_count(c.envelope, c.source.echo.per_bin_s) : 0;
+  if (bins > kMaxPerBinBins)
+    refuse("emitter.sampling_bin",
+           fmt::format("{} s cuts the envelope into {:.3g} bins, one draw each per SPAD and shot; at "
+                       "most 1e6 (use a wider bin, or 0 s for exact sampling)",
+                       c.source.echo.per_bin_s, bins));
+  const double events = lambda * w + n;  // expected raw events per SPAD and shot
+  if (level == Level::pin) {
+    if (events * c.spads > kMaxPinEventsPerShot)
+      refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(b),
+             fmt::format("the pin level schedules every photon and dark count: {:.3g} per shot, "
+                         "above the 1e7 it can simulate per shot (use --level shot)",
+                         events * c.spads));
+    return;
+  }
+  double work = spad_work_per_shot(c);
+  work = (work + bins) * c.spads;
+  if (work > kMaxWorkPerShot)
+    refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(b),
+           fmt::format("about {:.3g} SPAD events per shot would each cost a step ({}; the "
+                       "{:.3g} s window), above the 2e8 one shot can be simulated in: lower the "
+                       "rate or the window, or give the SPAD an active-quenched dead time",
+                       work, tau > 0 ? "passive quenching" : "dead time 0 s", w));
+}
+
 // The temporary names of the traces while they are written.
 std::string vcd_partial(const RunOptions& o) { return o.vcd_path + ".partial"; }
 std::string shot_log_partial(const RunOptions& o) { return o.shot_log_path + ".partial"; }
@@ -158,7 +233,8 @@ class ProgressTicker {
 // The blocks of one level; only what the scene needs is elaborated.
 struct ShotLevelPixel {
   ShotLevelPixel(const PixelConfigs& c, Sequencer& seq)
-      : source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging),
+      : source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s,
+               shot_slices(c)),
         spad("spad", static_cast<std::size_t>(c.spads),
              [&](const char* name, std::size_t) { return new SpadModule(name, c.spad, c.window_s); }),
         or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
@@ -284,6 +360,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "shots x measurements x emitter.repetition_period exceeds the "
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
+  check_simulable(s, r.budget, cfg, opt.level);
   r.level = opt.level;
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
@@ -358,6 +435,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
 
   if (shot_pixel)
     for (const auto& m : shot_pixel->spad) r.spad_events_examined += m.events_examined();
+  if (pin_pixel)
+    for (const auto& m : pin_pixel->spad) r.spad_events_examined += m.events_examined();
   // Interrupted: the completed measurements only.
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;

@@ -46,10 +46,11 @@ void Sequencer::fire() {
 PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name,
                                        const phys::Envelope& envelope,
                                        PhotonSourceConfig per_spad, int spads,
-                                       double mean_impinging_per_shot)
+                                       double mean_impinging_per_shot, double window_s,
+                                       std::uint64_t slices)
     : sc_module(name), out("out", static_cast<std::size_t>(spads)),
       streams_(static_cast<std::size_t>(spads), PhotonStream(envelope, per_spad)),
-      mean_impinging_(mean_impinging_per_shot) {}
+      mean_impinging_(mean_impinging_per_shot), window_s_(window_s), slices_(std::max<std::uint64_t>(slices, 1)) {}
 
 void PhotonSourceModule::put(const ShotInfo& shot) {
   shot.counts->photons = impinging_photons(shot, mean_impinging_);
@@ -57,7 +58,15 @@ void PhotonSourceModule::put(const ShotInfo& shot) {
     rng::StreamKey k = shot.key;
     k.spad = static_cast<std::uint64_t>(i);
     streams_[i].reset(k);
-    put_all(out[i], SpadPhotons{&shot, i, &streams_[i]});
+  }
+  ShotInfo slice = shot;
+  for (std::uint64_t j = 1; j <= slices_; ++j) {
+    slice.first_slice = j == 1;
+    slice.last_slice = j == slices_;
+    slice.slice_to = slice.last_slice ? window_s_
+                                      : on_grid(window_s_ * static_cast<double>(j) / static_cast<double>(slices_));
+    for (int i = 0; i < static_cast<int>(streams_.size()); ++i)
+      put_all(out[i], SpadPhotons{&slice, i, &streams_[i]});
   }
 }
 
@@ -65,12 +74,15 @@ SpadModule::SpadModule(sc_core::sc_module_name name, SpadConfig config, double w
     : sc_module(name), kernel_(config), window_s_(window_s) {}
 
 void SpadModule::put(const SpadPhotons& in) {
-  rng::StreamKey k = in.shot->key;
-  k.spad = static_cast<std::uint64_t>(in.spad);
-  kernel_.start_window(k);
+  if (in.shot->first_slice) {
+    rng::StreamKey k = in.shot->key;
+    k.spad = static_cast<std::uint64_t>(in.spad);
+    kernel_.start_window(k);
+    in.shot->counts->detections[static_cast<std::size_t>(in.spad)] = 0;
+  }
   times_.clear();
-  kernel_.run_window(*in.photons, window_s_, times_);
-  in.shot->counts->detections[static_cast<std::size_t>(in.spad)] = times_.size();
+  kernel_.run_until(*in.photons, in.shot->slice_to, window_s_, times_);
+  in.shot->counts->detections[static_cast<std::size_t>(in.spad)] += times_.size();
   put_all(out, SpadPulses{in.shot, in.spad, &times_});
 }
 
@@ -78,16 +90,24 @@ OrTreeModule::OrTreeModule(sc_core::sc_module_name name, OrTreeConfig config, in
     : sc_module(name), kernel_(std::move(config)), inputs_(inputs) {}
 
 void OrTreeModule::put(const SpadPulses& in) {
-  if (received_ == 0) starts_.clear();
+  if (received_ == 0 && in.shot->first_slice) {
+    starts_.clear();
+    kernel_.reset();
+  }
   const double skew = kernel_.config().skew(in.spad);
   for (double t : *in.times) starts_.push_back(on_grid(t + skew));
   if (++received_ < inputs_) return;
   received_ = 0;
   std::sort(starts_.begin(), starts_.end());
-  kernel_.reset();
+  // Every later detection comes at or after the slice end (skews are >= 0), so
+  // the starts before it are final; the others wait for the next slice.
+  const auto due = in.shot->last_slice
+                       ? starts_.end()
+                       : std::lower_bound(starts_.begin(), starts_.end(), in.shot->slice_to);
   edges_.clear();
-  for (double s : starts_) kernel_.push(s, edges_);
-  kernel_.flush(edges_);
+  for (auto it = starts_.begin(); it != due; ++it) kernel_.push(*it, edges_);
+  starts_.erase(starts_.begin(), due);
+  if (in.shot->last_slice) kernel_.flush(edges_);
   in.shot->counts->or_tree = kernel_.counts();
   put_all(out, OrOutput{in.shot, &edges_});
 }
@@ -96,7 +116,7 @@ CoincidenceModule::CoincidenceModule(sc_core::sc_module_name name, CoincidenceCo
     : sc_module(name), kernel_(config) {}
 
 void CoincidenceModule::put(const OrOutput& in) {
-  kernel_.reset();
+  if (in.shot->first_slice) kernel_.reset();
   triggers_.clear();
   counts_.clear();
   for (const Edge& e : *in.edges) {
@@ -106,7 +126,7 @@ void CoincidenceModule::put(const OrOutput& in) {
     if (kernel_.push(e.t, &stamp)) triggers_.push_back({e.t, stamp});
     counts_.emplace_back(e.t, kernel_.count());
   }
-  kernel_.advance(kNever, counts_);  // the last edges leave the window
+  if (in.shot->last_slice) kernel_.advance(kNever, counts_);  // the last edges leave the window
   in.shot->counts->triggers = kernel_.triggers();
   put_all(out, CoincidenceOutput{in.shot, &triggers_, &counts_});
 }
@@ -115,16 +135,20 @@ TdcModule::TdcModule(sc_core::sc_module_name name, TdcConfig config)
     : sc_module(name), kernel_(std::move(config)) {}
 
 void TdcModule::put(const OrOutput& in) {
-  std::uint64_t rises = 0;
-  double first = kNever;
+  if (in.shot->first_slice) {
+    rises_ = 0;
+    first_ = kNever;
+  }
   for (const Edge& e : *in.edges)
-    if (e.rising && rises++ == 0) first = e.t;
-  in.shot->counts->triggers = rises;
-  stop(*in.shot, first);
+    if (e.rising && rises_++ == 0) first_ = e.t;
+  in.shot->counts->triggers = rises_;
+  if (in.shot->last_slice) stop(*in.shot, first_);
 }
 
 void TdcModule::put(const CoincidenceOutput& in) {
-  stop(*in.shot, in.triggers->empty() ? kNever : in.triggers->front().stamp);
+  if (in.shot->first_slice) first_ = kNever;
+  if (first_ == kNever && !in.triggers->empty()) first_ = in.triggers->front().stamp;
+  if (in.shot->last_slice) stop(*in.shot, first_);
 }
 
 void TdcModule::stop(const ShotInfo& shot, double stamp) {

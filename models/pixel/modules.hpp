@@ -36,6 +36,11 @@ struct ShotInfo {
   std::uint64_t measurement = 0;  // which histogram it belongs to
   rng::StreamKey key;             // seed, pixel and shot filled in
   ShotCounts* counts = nullptr;
+  // Shot level: the window runs through the chain in consecutive time slices so
+  // that no block holds more than one slice's detections; a transaction covers
+  // the slice ending at slice_to (the window end for the last one).
+  double slice_to = 0;
+  bool first_slice = true, last_slice = true;
 };
 
 struct SpadPhotons {
@@ -47,12 +52,12 @@ struct SpadPhotons {
 struct SpadPulses {
   const ShotInfo* shot;
   int spad;
-  const std::vector<double>* times;  // detections in the window, ascending
+  const std::vector<double>* times;  // detections in the slice, ascending
 };
 
 struct OrOutput {
   const ShotInfo* shot;
-  const std::vector<Edge>* edges;  // OR-tree output, in time order
+  const std::vector<Edge>* edges;  // OR-tree output decided in the slice, in time order
 };
 
 struct Trigger {
@@ -128,12 +133,14 @@ class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
   // One stream per SPAD; mean_impinging_per_shot counts every photon on the
   // pixel in the window (detectable or not) for the photon-rate statistic.
   PhotonSourceModule(sc_core::sc_module_name name, const phys::Envelope& envelope,
-                     PhotonSourceConfig per_spad, int spads, double mean_impinging_per_shot);
+                     PhotonSourceConfig per_spad, int spads, double mean_impinging_per_shot,
+                     double window_s, std::uint64_t slices = 1);
   void put(const ShotInfo& shot) override;
 
  private:
   std::vector<PhotonStream> streams_;
-  double mean_impinging_;
+  double mean_impinging_, window_s_;
+  std::uint64_t slices_;
 };
 
 class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
@@ -158,7 +165,7 @@ class OrTreeModule : public sc_core::sc_module, public sink_if<SpadPulses> {
  private:
   OrTreeKernel kernel_;
   int inputs_, received_ = 0;
-  std::vector<double> starts_;
+  std::vector<double> starts_;  // of this slice, and those of the last one not yet due
   std::vector<Edge> edges_;
 };
 
@@ -188,6 +195,8 @@ class TdcModule : public sc_core::sc_module,
  private:
   void stop(const ShotInfo& shot, double stamp);
   TdcKernel kernel_;
+  std::uint64_t rises_ = 0;  // over the slices so far
+  double first_ = kNever;     // the first stop candidate so far
 };
 
 // One finished measurement: its own histogram and the measured time of each

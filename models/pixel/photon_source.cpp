@@ -35,11 +35,15 @@ double PoissonStream::next_after(double x, double limit) {
   return kNever;
 }
 
+double per_bin_count(const phys::Envelope& envelope, double per_bin_s) {
+  return std::ceil((envelope.quantile(1 - 1e-9) - envelope.quantile(1e-9)) / per_bin_s);
+}
+
 EchoStream::EchoStream(const phys::Envelope& envelope, EchoConfig config)
     : env_(&envelope), cfg_(config) {
-  if (cfg_.per_bin_s > 0) {  // bins over all but 1e-9 of the envelope at each end
+  if (cfg_.per_bin_s > 0) {
     first_bin_s_ = env_->quantile(1e-9);
-    bins_ = static_cast<std::int64_t>(std::ceil((env_->quantile(1 - 1e-9) - first_bin_s_) / cfg_.per_bin_s));
+    bins_ = static_cast<std::int64_t>(per_bin_count(envelope, cfg_.per_bin_s));
   }
 }
 

@@ -50,6 +50,10 @@ struct EchoConfig {
   double per_bin_s = 0;
 };
 
+// Per-bin method: how many bins of width per_bin_s cover the envelope (all but
+// 1e-9 of it at each end); one draw each per shot.
+double per_bin_count(const phys::Envelope& envelope, double per_bin_s);
+
 // The echo: a unit-rate Poisson process in "cumulative intensity" u in
 // [0, detections_per_pulse), mapped to time through the envelope's quantile.
 class EchoStream {

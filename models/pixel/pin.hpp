@@ -57,6 +57,8 @@ class PinSpad : public sc_core::sc_module {
   sc_core::sc_out<bool> out{"out"};  // high while the SPAD is dead
   PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index, SpadConfig config,
           double window_s);
+  // Every photon and dark count it was fed (one activation each).
+  std::uint64_t events_examined() const { return kernel_.events_examined(); }
 
  private:
   void on_laser();

@@ -24,6 +24,8 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
   forced_ = kNever;
+  last_ = 0;
+  paralysed_ = false;
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
   if (cfg_.start_state == StartState::offset_trick) {
     // Seed Section 4.2: the train's first arrival T0 ~ Exp(lambda) is shifted by
@@ -54,25 +56,26 @@ double SpadKernel::next_dark_after(double t, double limit) {
 }
 
 bool SpadKernel::push(double t) {
+  ++events_examined_;
   const bool fires = t >= dead_until_;
   if (fires || cfg_.quenching == scene::Quenching::passive) dead_until_ = t + cfg_.dead_time_s;
   return fires;
 }
 
-void SpadKernel::run_window(PhotonStream& photons, double window_s, std::vector<double>& out) {
+void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
+                           std::vector<double>& out) {
   auto next_event = [&](double x) {
-    return std::min(photons.next_after(x, window_s), next_dark_after(x, window_s));
-  };
-  // An event exactly at the recharge fires (push: t >= dead_until), so the
-  // search starts just below it, but after the last detection (dead time 0).
-  double last = 0;
-  auto recharge = [&] {
-    return std::max(last, std::nextafter(std::max(0.0, dead_until_), -kNever));
+    return std::min(photons.next_after(x, to), next_dark_after(x, to));
   };
   if (cfg_.quenching == scene::Quenching::active) {
     // Nothing that arrives while dead matters: jump straight to the recharge.
+    // An event exactly at the recharge fires (push: t >= dead_until), so the
+    // search starts just below it, but after the last detection (dead time 0).
+    auto recharge = [&] {
+      return std::max(last_, std::nextafter(std::max(0.0, dead_until_), -kNever));
+    };
     for (double t = next_event(recharge()); t != kNever; t = next_event(recharge())) {
-      last = t;
+      last_ = t;
       ++events_examined_;
       out.push_back(t);
       dead_until_ = t + cfg_.dead_time_s;
@@ -80,10 +83,14 @@ void SpadKernel::run_window(PhotonStream& photons, double window_s, std::vector<
   } else {
     // Every event while dead extends the dead time. A paralysed SPAD would cost
     // one step per photon; stop once it can no longer recover in the window.
-    for (double t = next_event(0.0); t != kNever; t = next_event(t)) {
-      ++events_examined_;
+    if (paralysed_) return;
+    for (double t = next_event(last_); t != kNever; t = next_event(t)) {
+      last_ = t;
       if (push(t)) out.push_back(t);
-      else if (cannot_recover(t, window_s)) break;
+      else if (cannot_recover(t, window_s)) {
+        paralysed_ = true;
+        break;
+      }
     }
   }
 }

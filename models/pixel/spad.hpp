@@ -44,7 +44,13 @@ class SpadKernel {
   // Shot level: every detection in (0, window_s), photons taken from `photons`
   // and dark counts from the SPAD's own stream, appended to `out`. Photons that
   // reach an active-quenched SPAD while it is dead are skipped, not generated.
-  void run_window(PhotonStream& photons, double window_s, std::vector<double>& out);
+  void run_window(PhotonStream& photons, double window_s, std::vector<double>& out) {
+    run_until(photons, window_s, window_s, out);
+  }
+  // The same in consecutive slices: the detections before `to` (on the 1 fs
+  // grid, or window_s for the last slice) not yet delivered since start_window.
+  // Slicing changes nothing but how many detections are held at once.
+  void run_until(PhotonStream& photons, double to, double window_s, std::vector<double>& out);
 
   // The next dark count after t (for pin-level stimulus and traces). The offset
   // trick's first detection is delivered as one too.
@@ -52,8 +58,8 @@ class SpadKernel {
 
   // Until when the SPAD is dead (<= 0 means alive at the window start).
   double dead_until() const { return dead_until_; }
-  // Photons and dark counts the shot-level kernel looked at, over its lifetime:
-  // the work it did (skipped photons cost none).
+  // Photons and dark counts the kernel looked at, over its lifetime: the work it
+  // did (shot level: skipped photons cost none; pin level: every pushed event).
   std::uint64_t events_examined() const { return events_examined_; }
 
  private:
@@ -62,6 +68,8 @@ class SpadKernel {
   double dead_until_ = 0;
   double forced_ = kNever;  // offset trick: the first detection, placed by hand
   std::uint64_t events_examined_ = 0;
+  double last_ = 0;        // active: the last detection; passive: the last event
+  bool paralysed_ = false;  // passive: stopped, it cannot recover in this window
   bool cannot_recover(double t, double window_s) const;
 };
 

@@ -5,6 +5,7 @@
 // kernel used: both levels take the same decisions to the last bit.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -14,13 +15,27 @@ inline constexpr double kGridS = 1e-15;
 
 inline double on_grid(double t) { return std::isfinite(t) ? std::round(t / kGridS) * kGridS : t; }
 
+// The largest double that on_grid() rounds onto a time <= max(x, 0): every raw
+// point up to it is passed over by next_on_grid.
+inline double last_raw_at_or_before(double x) {
+  if (!(x < 1e15 * kGridS)) return x;  // grid indices beyond exact integer steps: no skip
+  double m = std::max(0.0, std::floor(x / kGridS));  // the last grid index <= x (or 0)
+  while ((m + 1) * kGridS <= x) m += 1;
+  while (m > 0 && m * kGridS > x) m -= 1;
+  double c = (m + 0.5) * kGridS;
+  while (std::round(c / kGridS) > m) c = std::nextafter(c, -1.0);
+  return c;
+}
+
 // First on-grid time strictly after x, after 0 and before limit, from a stream's
 // raw next_after(x): points that round onto or before x (or onto the laser fire
-// at 0) are passed over.
+// at 0) are passed over. The search restarts after the last raw value that rounds
+// there, so a rate of many points per grid step costs a few draws, not one per point.
 template <class RawNext>
 double next_on_grid(double x, double limit, RawNext raw_next) {
+  const double skip_to = last_raw_at_or_before(x);
   for (double raw = x;;) {
-    raw = raw_next(raw);
+    raw = raw_next(std::max(raw, skip_to));
     if (!std::isfinite(raw)) return raw;
     const double t = on_grid(raw);
     if (t >= limit) return std::numeric_limits<double>::infinity();

@@ -113,7 +113,9 @@ bool Tracer::enter(const ShotInfo& shot) {
 }
 
 void Tracer::put(const SpadPulses& in) {
-  if (enter(*in.shot)) detections_[static_cast<std::size_t>(in.spad)] = *in.times;
+  if (!enter(*in.shot)) return;
+  auto& d = detections_[static_cast<std::size_t>(in.spad)];
+  d.insert(d.end(), in.times->begin(), in.times->end());  // slices come in time order
 }
 
 void Tracer::put(const OrOutput& in) {
