@@ -30,7 +30,8 @@ add_library(dtof_pixel STATIC
   pixel/pin.cpp
   pixel/trace.cpp
   pixel/wave.cpp)
-target_link_libraries(dtof_pixel PUBLIC dtof_physics PkgConfig::SystemC)
+# The histogrammer hands each measurement over in the readout's own form (TimeSums).
+target_link_libraries(dtof_pixel PUBLIC dtof_physics dtof_readout PkgConfig::SystemC)
 
 add_library(dtof_readout STATIC
   readout/estimators.cpp

@@ -379,6 +379,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   Sequencer sequencer("sequencer", cfg.sequencer);
   HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes(), s.acquisition.shots);
   histogrammer.keep_times = readout.needs_times();
+  histogrammer.lsb_s = cfg.tdc.lsb_s;
   std::optional<ShotTotals> completed;  // as of the last completed measurement
   histogrammer.measurement_done = [&](const MeasurementDone& m) {
     const double elapsed =

@@ -62,7 +62,7 @@ ReadoutRunner::ReadoutRunner(const scene::Scene& s, double laser_sigma_s, double
 
 void ReadoutRunner::add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far,
                         double runtime_s) {
-  readout::Measurement meas{*m.counts, lsb_s_, m.shots, *m.measured_s};
+  readout::Measurement meas{*m.counts, lsb_s_, m.shots, {}, m.times};
   const auto d = readout::distances_m(meas, estimator_, config_);
   for (std::size_t e = 0; e < estimators_.size(); ++e) distances_[e].push_back(d[e]);
   shots_.push_back(m.shots);

@@ -176,15 +176,18 @@ void HistogrammerModule::put(const ShotDone& in) {
   underflows += c.tdc.kind == TdcSample::Kind::underflow;
   if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
   if (!measurement_done) return;
-  if (measurement_.empty()) measurement_.assign(total_.size(), 0);
+  if (measurement_.empty()) {
+    measurement_.assign(total_.size(), 0);
+    if (keep_times) times_ = readout::TimeSums(total_.size(), lsb_s);
+  }
   if (c.tdc.kind == TdcSample::Kind::code) {
     ++measurement_[static_cast<std::size_t>(c.tdc.code)];
-    if (keep_times) measured_s_.push_back(c.tdc.measured_s);
+    if (keep_times) times_.add(c.tdc.measured_s);
   }
   if ((in.shot->index + 1) % shots_per_measurement_ != 0) return;
-  measurement_done({in.shot->measurement, shots_per_measurement_, &measurement_, &measured_s_});
+  measurement_done({in.shot->measurement, shots_per_measurement_, &measurement_, &times_});
   std::fill(measurement_.begin(), measurement_.end(), 0);
-  measured_s_.clear();
+  times_.clear();
 }
 
 }  // namespace dtof::pixel

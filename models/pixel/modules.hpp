@@ -18,6 +18,7 @@
 #include "pixel/spad.hpp"
 #include "pixel/stats.hpp"
 #include "pixel/tdc.hpp"
+#include "readout/estimators.hpp"
 
 namespace dtof::pixel {
 
@@ -199,12 +200,12 @@ class TdcModule : public sc_core::sc_module,
   double first_ = kNever;     // the first stop candidate so far
 };
 
-// One finished measurement: its own histogram and the measured time of each
-// histogrammed shot (for histogram-less estimators).
+// One finished measurement: its own histogram and its measured times summed
+// per bin (for the mean-timestamp estimator; empty without keep_times).
 struct MeasurementDone {
   std::uint64_t index = 0, shots = 0;
   const std::vector<std::uint64_t>* counts;
-  const std::vector<double>* measured_s;
+  const readout::TimeSums* times;
 };
 
 // Per-shot statistics, the TDC histogram of the run, and one histogram per
@@ -215,9 +216,10 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
                      std::uint64_t shots_per_measurement);
   void put(const ShotDone& in) override;
   std::function<void(const MeasurementDone&)> measurement_done;
-  // Keep each measurement's measured times (8 bytes per stop) for the
-  // histogram-less estimator; without it memory does not grow with shots.
+  // Sum each measurement's measured times per bin for the mean-timestamp
+  // estimator (16 bytes per bin, nothing per shot).
   bool keep_times = false;
+  double lsb_s = 0;  // the TDC's nominal LSB: the bins of the time sums
 
   CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
   std::vector<CountStat> detections;  // per SPAD
@@ -230,7 +232,7 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
   std::vector<std::uint64_t> total_;  // summed over all measurements
   std::uint64_t shots_per_measurement_;
   std::vector<std::uint64_t> measurement_;  // the measurement being filled
-  std::vector<double> measured_s_;
+  readout::TimeSums times_;
 };
 
 }  // namespace dtof::pixel

@@ -132,22 +132,46 @@ std::optional<double> estimate_matched_filter(const Histogram& h, const Estimato
   return (static_cast<double>(k) + 0.5 + offset) * h.lsb_s;
 }
 
+void TimeSums::add(double t) {
+  if (!(t >= 0) || !(lsb_s_ > 0)) return;
+  // The bin whose edges, computed as the estimator computes them, hold t.
+  double k = std::floor(t / lsb_s_);
+  if (k * lsb_s_ > t) k -= 1;
+  else if ((k + 1) * lsb_s_ <= t) k += 1;
+  if (!(k >= 0 && k < static_cast<double>(count.size()))) return;
+  sum_s[static_cast<std::size_t>(k)] += t;
+  ++count[static_cast<std::size_t>(k)];
+}
+
+void TimeSums::clear() {
+  std::fill(sum_s.begin(), sum_s.end(), 0.0);
+  std::fill(count.begin(), count.end(), 0);
+}
+
 std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s, const Histogram& h,
+                                              const EstimatorConfig& config) {
+  TimeSums sums(h.counts.size(), h.lsb_s);
+  for (double t : times_s) sums.add(t);
+  return estimate_mean_timestamp(sums, h, config);
+}
+
+std::optional<double> estimate_mean_timestamp(const TimeSums& times, const Histogram& h,
                                               const EstimatorConfig& config) {
   check_lsb(h);
   validate(config);
+  if (times.count.size() != h.counts.size())
+    throw std::invalid_argument("mean_timestamp: time sums and histogram differ in bins");
   const auto k = peak_bin(h.counts);
-  if (!k || times_s.empty()) return std::nullopt;
+  if (!k) return std::nullopt;
   const Window win = window_around(*k, h, config);
   const double begin = static_cast<double>(win.first) * h.lsb_s;
   const double end = static_cast<double>(win.last + 1) * h.lsb_s;
   double in_range = 0, inside = 0, sum = 0;
-  for (double t : times_s) {
-    if (!(t >= 0 && t < h.range_s())) continue;  // not in the histogram either
-    in_range += 1;
-    if (t >= begin && t < end) {
-      inside += 1;
-      sum += t;
+  for (std::size_t i = 0; i < times.count.size(); ++i) {
+    in_range += static_cast<double>(times.count[i]);
+    if (i >= win.first && i <= win.last) {
+      inside += static_cast<double>(times.count[i]);
+      sum += times.sum_s[i];
     }
   }
   // As the centroid: a uniform background with the rate of the times outside the
@@ -183,11 +207,18 @@ std::vector<Estimator> expand(Estimator e) {
 
 std::optional<double> estimate_tof_s(Estimator e, const Histogram& h, const std::vector<double>& times_s,
                                      const EstimatorConfig& config) {
+  TimeSums sums(e == Estimator::mean_timestamp ? h.counts.size() : 0, h.lsb_s);
+  for (double t : times_s) sums.add(t);
+  return estimate_tof_summed_s(e, h, sums, config);
+}
+
+std::optional<double> estimate_tof_summed_s(Estimator e, const Histogram& h, const TimeSums& times,
+                                     const EstimatorConfig& config) {
   switch (e) {
     case Estimator::peak: return estimate_peak(h);
     case Estimator::centroid: return estimate_centroid(h, config);
     case Estimator::matched_filter: return estimate_matched_filter(h, config);
-    case Estimator::mean_timestamp: return estimate_mean_timestamp(times_s, h, config);
+    case Estimator::mean_timestamp: return estimate_mean_timestamp(times, h, config);
     case Estimator::all: break;
   }
   throw std::invalid_argument("estimate_tof_s: run each of expand(Estimator::all)");

@@ -16,6 +16,7 @@ struct Measurement {
   double lsb_s = 0;
   std::uint64_t shots = 0;      // all laser shots, with or without a stop in range
   std::vector<double> times_s;  // measured time of each histogrammed shot; may be empty
+  const TimeSums* time_sums = nullptr;  // if set, used instead of times_s (the run's bounded form)
 };
 
 struct ReadoutConfig {
