@@ -21,7 +21,9 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <functional>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
@@ -823,6 +825,105 @@ TEST(StressOrTree, LongPulsesMatchTheMergeFormula) {
 
 // ---------------------------------------------------------------------------
 // 1e7 shots in one run: counters exact, memory independent of the shots.
+
+// ---------------------------------------------------------------------------
+// Bounded memory and work per shot whatever the input (issue 9). Each case has a
+// memory bound (the address-space cap and peak_rss_mb) and a generous wall-time
+// bound for this shared 2-core machine; a regression used to take gigabytes or
+// never finish.
+
+double wall_s(const std::function<void()>& f) {
+  const auto t0 = std::chrono::steady_clock::now();
+  f();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// Table 1 through a 1 us x 2^18 = 0.26 s window: 4.9e7 SPAD detections in one
+// shot, streamed in slices; every estimator. Used to keep 57 B per detection (2.9 GB).
+TEST(StressBounds, FiftyMillionDetectionsInOneShotAreNotStored) {
+  Outcome o;
+  const double t = wall_s([&] {
+    o = run("huge_shot", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
+                               "acquisition.shots=1", "acquisition.measurements=1"}));
+  });
+  SCOPED_TRACE(o.command);
+  check_run(o);  // peak_rss_mb < 64 + 5 x 8 B x 2^18 = 74 MiB
+  if (!o.ok()) return;
+  EXPECT_GT(count(o, "spad_detections"), 40000000u) << "the case must hold tens of millions of detections";
+  expect_bounded_work(o, "active", 15e-9, 0, 1e300);
+  EXPECT_LT(t, 150.0) << "wall seconds";
+}
+
+// Memory independent of the shots for every estimator (mean_timestamp used to
+// keep 8 B per stop: +15 MB per 1e6 shots).
+TEST(StressBounds, EveryEstimatorsMemoryIsIndependentOfShots) {
+  const auto scene = sets({"pixel.spads=1", "background.rate=0 Hz", "pixel.dcr=0 Hz",
+                           "acquisition.measurements=1", "readout.estimator=all"});
+  const Outcome small = run("est_small", scene + sets({"acquisition.shots=10000"}));
+  const Outcome big = run("est_big", scene + sets({"acquisition.shots=3000000"}));
+  check_run(small);
+  check_run(big);
+  if (!small.ok() || !big.ok() || kAsan) return;
+  const double grow = num(big.s["peak_rss_mb"]) - num(small.s["peak_rss_mb"]);
+  EXPECT_LT(grow, 4.0) << "peak_rss_mb " << num(small.s["peak_rss_mb"]) << " at 1e4 shots, "
+                       << num(big.s["peak_rss_mb"]) << " at 3e6 shots";
+}
+
+struct BoundCase {
+  const char* name;
+  std::vector<std::string> args;
+  const char* refused_key;  // nullptr: must run, within the work bound
+  double tau = 15e-9;
+  const char* quenching = "active";
+};
+void PrintTo(const BoundCase& c, std::ostream* os) { *os << c.name; }
+
+class Bounds : public ::testing::TestWithParam<BoundCase> {};
+
+TEST_P(Bounds, RunBoundedOrRefusedWithTheReason) {
+  const BoundCase& c = GetParam();
+  Outcome o;
+  const double t = wall_s([&] {
+    o = run(c.name, c.args + sets({"acquisition.shots=10", "acquisition.measurements=1"}));
+  });
+  SCOPED_TRACE(o.command);
+  EXPECT_LT(t, 10.0) << "wall seconds (about 0.1 s each; the unbounded 5e14 echo took 14 s)";
+  if (c.refused_key) {
+    check_refused(o, c.refused_key);
+    return;
+  }
+  check_run(o);
+  if (o.ok()) expect_bounded_work(o, c.quenching, c.tau, 0, 1e300);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Stress, Bounds,
+    ::testing::Values(
+        // 6.4e16 events per SPAD and window: beyond exact stream indices.
+        BoundCase{"dcr_1e24", sets({"pixel.dcr=1e24 Hz"}), "pixel.dcr"},
+        BoundCase{"dcr_1e25", sets({"pixel.dcr=1e25 Hz"}), "pixel.dcr"},
+        // Saturated: one draw per detection, floor(W / tau) + 1 per SPAD.
+        BoundCase{"dcr_1e22", sets({"pixel.dcr=1e22 Hz"}), nullptr},
+        // 5e14 signal detections per pulse (Table 1: 0.104 at 6.2 pJ).
+        BoundCase{"signal_5e14", sets({"emitter.pulse_energy=29.87 mJ"}), nullptr},
+        BoundCase{"divergence_1e_8deg", sets({"emitter.divergence=1e-8 deg"}), nullptr},
+        BoundCase{"1J_at_1cm", sets({"emitter.pulse_energy=1 J", "target.distance=1 cm"}), nullptr},
+        BoundCase{"1J_attenuation_1", sets({"emitter.pulse_energy=1 J", "target.attenuation=1"}),
+                  "emitter.pulse_energy"},
+        // The overflowing budget names its key (budget checks); here: refused, exit 2.
+        BoundCase{"area_1e300", sets({"pixel.area=1e300 m^2"}), ""},
+        BoundCase{"sampling_bin_1fs_1us_pulse",
+                  sets({"emitter.sampling_bin=1 fs", "emitter.pulse={shape=\"gaussian\", fwhm=\"1 us\"}"}),
+                  "emitter.sampling_bin"},
+        // Dead time 0: every event is a step; 6.4e9 per SPAD and shot.
+        BoundCase{"dead_time_0_dcr_1e17", sets({"pixel.dead_time=0 s", "pixel.dcr=1e17 Hz"}), "pixel.dcr"},
+        // Passive in a huge echo: every photon extends the dead time.
+        BoundCase{"passive_signal_5e14", sets({"pixel.quenching=passive", "emitter.pulse_energy=29.87 mJ"}),
+                  "emitter.pulse_energy", 15e-9, "passive"},
+        // Pin level: one activation per event, refused past 1e7 per shot.
+        BoundCase{"pin_dcr_1e21", sets({"pixel.dcr=1e21 Hz"}) + std::vector<std::string>{"--level", "pin"},
+                  "pixel.dcr"}),
+    [](const auto& info) { return std::string(info.param.name); });
 
 TEST(StressShots, TenMillionShotsInOneRun) {
   const auto scene = sets({"pixel.spads=1", "background.rate=0 Hz", "pixel.dcr=0 Hz",
