@@ -94,6 +94,7 @@ constexpr double kMaxStreamPoints = 1125899906842624.0;  // 2^50: Poisson slots 
 constexpr double kMaxWorkPerShot = 2e8;   // shot level: events examined per shot, all SPADs
 constexpr double kMaxPinEventsPerShot = 1e7;  // pin level: one activation per photon and dark count
 constexpr double kMaxPerBinBins = 1e6;    // per-bin echo sampling: one draw per bin and SPAD
+constexpr double kMaxTracedEventsPerShot = 1e6;  // --vcd: a traced shot's events are held to draw it
 
 // The key to blame for a too-high rate: the larger of background and dark counts.
 const char* rate_key(const phys::Budget& b) {
@@ -361,6 +362,15 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
   check_simulable(s, r.budget, cfg, opt.level);
+  const double traced_events =
+      (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) * cfg.spads;
+  if (!opt.vcd_path.empty() && traced_events > kMaxTracedEventsPerShot)
+    throw scene::SceneError(
+        s.source, 0, "--vcd",
+        fmt::format("a traced shot would hold about {:.3g} photons and dark counts to draw them, "
+                    "above the 1e6 a waveform is limited to (trace a scene with a lower rate or a "
+                    "shorter window)",
+                    traced_events));
   r.level = opt.level;
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;

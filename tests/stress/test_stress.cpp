@@ -925,6 +925,20 @@ INSTANTIATE_TEST_SUITE_P(
                   "pixel.dcr"}),
     [](const auto& info) { return std::string(info.param.name); });
 
+// A traced shot holds its events to draw them: capped at 1e6 per shot.
+TEST(StressBounds, TracingAHugeShotIsRefused) {
+  const std::string vcd = temp_dir() + "/huge.vcd";
+  const Outcome o = run("huge_vcd", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
+                                          "acquisition.shots=1", "acquisition.measurements=1"}) +
+                                        std::vector<std::string>{"--vcd", vcd});
+  SCOPED_TRACE(o.command);
+  check_refused(o, "--vcd");
+  EXPECT_FALSE(std::filesystem::exists(vcd)) << "a refused trace leaves no VCD";
+  const Outcome small = run("small_vcd", sets({"acquisition.shots=10", "acquisition.measurements=1"}) +
+                                             std::vector<std::string>{"--vcd", temp_dir() + "/small.vcd"});
+  EXPECT_EQ(small.cli.exit_code, 0) << small.cli.err;
+}
+
 TEST(StressShots, TenMillionShotsInOneRun) {
   const auto scene = sets({"pixel.spads=1", "background.rate=0 Hz", "pixel.dcr=0 Hz",
                            "acquisition.measurements=1", "readout.estimator=centroid"});
