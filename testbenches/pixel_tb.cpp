@@ -97,8 +97,13 @@ constexpr double kMaxPerBinBins = 1e6;    // per-bin echo sampling: one draw per
 constexpr double kMaxTracedEventsPerShot = 1e6;  // --vcd: a traced shot's events are held to draw it
 
 // The key to blame for a too-high rate: the larger of background and dark counts.
-const char* rate_key(const phys::Budget& b) {
-  return b.dark_count_rate_hz >= b.background_detection_rate_hz ? "pixel.dcr" : "background";
+const char* rate_key(const scene::Scene& s, const phys::Budget& b) {
+  if (b.dark_count_rate_hz >= b.background_detection_rate_hz) return "pixel.dcr";
+  switch (s.background.kind) {
+    case scene::BackgroundKind::rate: return "background.rate";
+    case scene::BackgroundKind::solar: return "background.solar_scale";
+    default: return "background.irradiance";
+  }
 }
 
 // Expected events the shot-level kernel examines per SPAD and shot (docs/stress.md):
@@ -130,7 +135,7 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
     throw scene::SceneError(s.source, 0, key, reason);
   };
   if (!(lambda * w < kMaxStreamPoints))
-    refuse(rate_key(b), fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
+    refuse(rate_key(s, b), fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
                                     "exceed 2^50, beyond what the Poisson streams index exactly",
                                     lambda * w, w));
   if (!(n < kMaxStreamPoints))
@@ -147,7 +152,7 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
   const double events = lambda * w + n;  // expected raw events per SPAD and shot
   if (level == Level::pin) {
     if (events * c.spads > kMaxPinEventsPerShot)
-      refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(b),
+      refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(s, b),
              fmt::format("the pin level schedules every photon and dark count: {:.3g} per shot, "
                          "above the 1e7 it can simulate per shot (use --level shot)",
                          events * c.spads));
@@ -156,7 +161,7 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
   double work = spad_work_per_shot(c);
   work = (work + bins) * c.spads;
   if (work > kMaxWorkPerShot)
-    refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(b),
+    refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(s, b),
            fmt::format("about {:.3g} SPAD events per shot would each cost a step ({}; the "
                        "{:.3g} s window), above the 2e8 one shot can be simulated in: lower the "
                        "rate or the window, or give the SPAD an active-quenched dead time",

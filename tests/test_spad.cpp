@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "pixel/spad.hpp"
+#include "pixel/timegrid.hpp"
 
 namespace {
 
@@ -59,6 +60,38 @@ TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
         if (b.push(t)) pin_level.push_back(t);
       ASSERT_EQ(shot_level, pin_level) << "shot " << shot;
     }
+  }
+}
+
+// A window run in slices (the shot level's bounded memory) gives exactly the
+// detections and the work of one run, at any slice count and for both
+// quenchings, with dead time 0 and at a rate of many photons per 1 fs step.
+TEST(Spad, SlicedWindowEqualsOneRun) {
+  struct Case { Quenching q; double tau, rate; };
+  for (const Case c : {Case{Quenching::active, 15e-9, 2e8}, Case{Quenching::passive, 15e-9, 2e8},
+                       Case{Quenching::active, 0.0, 2e8}, Case{Quenching::active, 15e-9, 1e18}}) {
+    const double window = 200e-9;
+    PhotonSourceConfig src;
+    src.background_rate_hz = c.rate;
+    std::size_t detections = 0;
+    for (std::uint64_t shot = 0; shot < 50; ++shot) {
+      dtof::rng::StreamKey key{9, 0, 0, shot};
+      PhotonStream one(kNoEcho, src), sliced(kNoEcho, src);
+      one.reset(key);
+      sliced.reset(key);
+      SpadKernel a(SpadConfig{c.tau, c.q, 1e7, c.rate + 1e7}), b(a.config());
+      a.start_window(key);
+      b.start_window(key);
+      std::vector<double> whole, parts;
+      a.run_window(one, window, whole);
+      const int slices = 1 + static_cast<int>(shot % 37);
+      for (int j = 1; j <= slices; ++j)
+        b.run_until(sliced, j == slices ? window : dtof::pixel::on_grid(window * j / slices), window, parts);
+      ASSERT_EQ(whole, parts) << "shot " << shot << ", " << slices << " slices";
+      ASSERT_EQ(a.events_examined(), b.events_examined());
+      detections += whole.size();
+    }
+    EXPECT_GT(detections, 50u) << "the case must detect something";
   }
 }
 
