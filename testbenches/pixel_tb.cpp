@@ -94,7 +94,7 @@ constexpr double kMaxStreamPoints = 1125899906842624.0;  // 2^50: Poisson slots 
 constexpr double kMaxWorkPerShot = 2e8;   // shot level: events examined per shot, all SPADs
 constexpr double kMaxPinEventsPerShot = 1e7;  // pin level: one activation per photon and dark count
 constexpr double kMaxPerBinBins = 1e6;    // per-bin echo sampling: one draw per bin and SPAD
-constexpr double kMaxTracedEventsPerShot = 1e6;  // --vcd: a traced shot's events are held to draw it
+constexpr double kMaxTracedEventsPerShot = 1e7;  // --vcd: a traced shot's events are held to draw it
 
 // The key to blame for a too-high rate: the larger of background and dark counts.
 const char* rate_key(const scene::Scene& s, const phys::Budget& b) {
@@ -373,7 +373,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     throw scene::SceneError(
         s.source, 0, "--vcd",
         fmt::format("a traced shot would hold about {:.3g} photons and dark counts to draw them, "
-                    "above the 1e6 a waveform is limited to (trace a scene with a lower rate or a "
+                    "above the 1e7 a waveform is limited to (trace a scene with a lower rate or a "
                     "shorter window)",
                     traced_events));
   r.level = opt.level;

@@ -925,7 +925,7 @@ INSTANTIATE_TEST_SUITE_P(
                   "pixel.dcr"}),
     [](const auto& info) { return std::string(info.param.name); });
 
-// A traced shot holds its events to draw them: capped at 1e6 per shot.
+// A traced shot holds its events to draw them: capped at 1e7 per shot.
 TEST(StressBounds, TracingAHugeShotIsRefused) {
   const std::string vcd = temp_dir() + "/huge.vcd";
   const Outcome o = run("huge_vcd", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
