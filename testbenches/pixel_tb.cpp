@@ -209,19 +209,6 @@ class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
   std::streamoff completed_bytes_ = 0;
 };
 
-// The histogrammer's per-shot statistics; an interrupted run reports them as
-// they were at the end of its last completed measurement.
-struct ShotTotals {
-  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
-  std::vector<CountStat> detections;
-  std::uint64_t overflows = 0, underflows = 0;
-};
-
-ShotTotals totals_of(const HistogrammerModule& h) {
-  return {h.photons, h.or_pulses,  h.or_merged, h.or_suppressed, h.or_lost,
-          h.triggers, h.stopped, h.detections, h.overflows, h.underflows};
-}
-
 // Calls RunOptions::progress at most every progress_interval_s; tick() runs
 // before every shot (reading the clock costs far less than a shot).
 class ProgressTicker {
@@ -408,7 +395,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
     readout.add(m, (m.index + 1) * m.shots, elapsed);
-    if (opt.stop_flag) completed = totals_of(histogrammer);
+    if (opt.stop_flag) completed = histogrammer.stats;
   };
   sequencer.done(histogrammer);
   std::unique_ptr<ShotLog> shot_log;
@@ -462,7 +449,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   // Interrupted: the completed measurements only.
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;
-  const ShotTotals h = !r.interrupted ? totals_of(histogrammer) : completed.value_or(ShotTotals{});
+  const ShotTotals h = !r.interrupted ? histogrammer.stats : completed.value_or(ShotTotals{});
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
   for (const auto& d : h.detections) {

@@ -158,22 +158,24 @@ void TdcModule::stop(const ShotInfo& shot, double stamp) {
 
 HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, int spads,
                                        std::int64_t codes, std::uint64_t shots_per_measurement)
-    : sc_module(name), detections(static_cast<std::size_t>(spads)),
-      total_(static_cast<std::size_t>(codes), 0), shots_per_measurement_(shots_per_measurement) {}
+    : sc_module(name), total_(static_cast<std::size_t>(codes), 0), shots_per_measurement_(shots_per_measurement) {
+  stats.detections.resize(static_cast<std::size_t>(spads));
+}
 
 void HistogrammerModule::put(const ShotDone& in) {
   const ShotCounts& c = *in.counts;
-  photons.add(static_cast<double>(c.photons));
-  for (std::size_t i = 0; i < detections.size(); ++i)
-    detections[i].add(static_cast<double>(c.detections[i]));
-  or_pulses.add(static_cast<double>(c.or_tree.pulses));
-  or_merged.add(static_cast<double>(c.or_tree.merged));
-  or_suppressed.add(static_cast<double>(c.or_tree.suppressed));
-  or_lost.add(static_cast<double>(c.or_tree.merged + c.or_tree.suppressed));
-  triggers.add(static_cast<double>(c.triggers));
-  stopped.add(c.tdc.kind == TdcSample::Kind::no_stop ? 0.0 : 1.0);
-  overflows += c.tdc.kind == TdcSample::Kind::overflow;
-  underflows += c.tdc.kind == TdcSample::Kind::underflow;
+  ShotTotals& s = stats;
+  s.photons.add(static_cast<double>(c.photons));
+  for (std::size_t i = 0; i < s.detections.size(); ++i)
+    s.detections[i].add(static_cast<double>(c.detections[i]));
+  s.or_pulses.add(static_cast<double>(c.or_tree.pulses));
+  s.or_merged.add(static_cast<double>(c.or_tree.merged));
+  s.or_suppressed.add(static_cast<double>(c.or_tree.suppressed));
+  s.or_lost.add(static_cast<double>(c.or_tree.merged + c.or_tree.suppressed));
+  s.triggers.add(static_cast<double>(c.triggers));
+  s.stopped.add(c.tdc.kind == TdcSample::Kind::no_stop ? 0.0 : 1.0);
+  s.overflows += c.tdc.kind == TdcSample::Kind::overflow;
+  s.underflows += c.tdc.kind == TdcSample::Kind::underflow;
   if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
   if (!measurement_done) return;
   if (measurement_.empty()) {

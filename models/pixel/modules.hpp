@@ -208,6 +208,13 @@ struct MeasurementDone {
   const readout::TimeSums* times;
 };
 
+// The per-shot statistics of a run, stage by stage.
+struct ShotTotals {
+  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
+  std::vector<CountStat> detections;  // per SPAD
+  std::uint64_t overflows = 0, underflows = 0;
+};
+
 // Per-shot statistics, the TDC histogram of the run, and one histogram per
 // measurement handed to `measurement_done` (the readout) when it is complete.
 class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
@@ -221,9 +228,7 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
   bool keep_times = false;
   double lsb_s = 0;  // the TDC's nominal LSB: the bins of the time sums
 
-  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
-  std::vector<CountStat> detections;  // per SPAD
-  std::uint64_t overflows = 0, underflows = 0;
+  ShotTotals stats;
   const std::vector<std::uint64_t>& total() const { return total_; }
   // The codes of the measurement being filled (empty without measurement_done).
   const std::vector<std::uint64_t>& filling() const { return measurement_; }
