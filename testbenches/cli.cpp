@@ -283,9 +283,6 @@ extern "C" void on_signal(int sig) {
 
 // ---------------------------------------------------------------- run
 
-constexpr const char* kOutputs[] = {"histogram.csv", "measurements.csv", "convergence.csv",
-                                    "summary.json"};
-
 std::string gtkw_path(const Args& a) {
   return fs::path(a.run.vcd_path).replace_extension(".gtkw").string();
 }
@@ -300,9 +297,12 @@ void prepare_outputs(const Args& a, OutputSet& out, RunOptions& opt) {
     out.add("--vcd", gtkw_path(a));
   }
   if (!a.run.shot_log_path.empty()) opt.shot_log_path = out.add("--shot-log", a.run.shot_log_path);
-  for (const char* f : kOutputs)
-    if (f != std::string("convergence.csv") || a.run.convergence.rel_error > 0)
-      out.add("--out", (fs::path(a.out_dir) / f).string());  // summary.json last: the set's marker
+  const auto in_out = [&](const char* f) { return (fs::path(a.out_dir) / f).string(); };
+  out.add("--out", in_out("histogram.csv"));
+  opt.readout_files.measurements_csv = out.add("--out", in_out("measurements.csv"));
+  if (a.run.convergence.rel_error > 0)
+    opt.readout_files.convergence_csv = out.add("--out", in_out("convergence.csv"));
+  out.add("--out", in_out("summary.json"));  // last: the set's marker
 }
 
 std::string duration_text(double s) {
@@ -372,8 +372,8 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
   }
   if (!a.run.shot_log_path.empty()) wrote.push_back(a.run.shot_log_path);  // by run_pixel
   write(dir + "histogram.csv", histogram_csv(r));
-  write(dir + "measurements.csv", r.measurements_csv);
-  if (a.run.convergence.rel_error > 0) write(dir + "convergence.csv", r.convergence_csv);
+  wrote.push_back(dir + "measurements.csv");  // by run_pixel, as is convergence.csv
+  if (a.run.convergence.rel_error > 0) wrote.push_back(dir + "convergence.csv");
   write(dir + "summary.json", summary_json(s, r, provenance).dump(2) + "\n");
   // Outputs of an earlier run in DIR that this one does not rewrite would
   // contradict its summary.

@@ -379,7 +379,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
               r.warnings);
 
   ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
-                        cfg.or_tree.latency_s(), opt.convergence);
+                        cfg.or_tree.latency_s(), opt.convergence, opt.readout_files);
   const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
   ProgressTicker progress(opt, planned);
   cfg.sequencer.should_stop = [&] {
@@ -472,8 +472,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     for (std::size_t i = 0; i < histogrammer.filling().size(); ++i)
       r.histogram[i] -= histogrammer.filling()[i];
   r.readout = readout.results();
-  r.measurements_csv = readout.measurements_csv();
-  r.convergence_csv = readout.convergence_csv();
+  readout.close();
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;

@@ -24,6 +24,7 @@ struct RunOptions {
   std::string vcd_path;  // empty: no tracing is elaborated
   pixel::ShotSelection vcd_shots;  // the traced shots (default: the first)
   std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
+  ReadoutFiles readout_files;   // measurements.csv, convergence.csv; empty: none
   const volatile std::sig_atomic_t* stop_flag = nullptr;  // set: stop at the next shot
   ConvergenceTarget convergence;  // keep adding measurements until reached
   // Called at most every progress_interval_s of wall time during the run with
@@ -62,7 +63,6 @@ struct RunResult {
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;  // per estimator
   ConvergenceTarget convergence;  // as asked (rel_error 0: none)
-  std::string measurements_csv, convergence_csv;  // convergence: only with a target
   // With a VCD: the shots it holds, in order, one every wave_stride_s.
   std::vector<std::uint64_t> traced_shots;
   double wave_stride_s = 0;

@@ -4,6 +4,7 @@
 // reached it.
 #pragma once
 
+#include <fstream>
 #include <optional>
 #include <string>
 #include <vector>
@@ -30,16 +31,23 @@ struct EstimatorResult {
   readout::Assessment assessment;
 };
 
+// Where the per-measurement tables go, row by row as the run goes (empty: nowhere).
+struct ReadoutFiles {
+  std::string measurements_csv;  // one row per measurement: its shots and each estimator's distance
+  std::string convergence_csv;   // with a target: each check of the target figure
+};
+
+// Memory does not grow with the measurements (but for the blind method's bins,
+// readout::Assessor): rows go to the files as they come.
 class ReadoutRunner {
  public:
   ReadoutRunner(const scene::Scene& scene, double laser_sigma_s, double jitter_sigma_s,
-                double lsb_s, double latency_s, ConvergenceTarget target);
+                double lsb_s, double latency_s, ConvergenceTarget target, const ReadoutFiles& files);
   void add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far, double runtime_s);
   bool converged() const { return converged_; }
   bool needs_times() const;  // the histogram-less estimator is among them
   std::vector<EstimatorResult> results() const;
-  std::string measurements_csv() const;
-  const std::string& convergence_csv() const { return convergence_csv_; }
+  void close();  // flushes the files; throws if a write failed
 
  private:
   readout::ReadoutConfig config_;
@@ -48,9 +56,10 @@ class ReadoutRunner {
   std::vector<readout::Estimator> estimators_;
   double lsb_s_;
   ConvergenceTarget target_;
-  std::vector<std::uint64_t> shots_;                         // per measurement
-  std::vector<std::vector<std::optional<double>>> distances_;  // [estimator][measurement]
-  std::string convergence_csv_ = "shots,runtime_s,estimator,value,stderr\n";
+  std::vector<readout::Assessor> assessors_;  // one per estimator
+  std::uint64_t next_blind_check_ = 0;        // the target is the blind fraction: when to look again
+  ReadoutFiles paths_;
+  std::ofstream measurements_, convergence_;
   bool converged_ = false;
 };
 

@@ -1,6 +1,12 @@
 #include "readout/assessment.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -17,37 +23,114 @@ double bin_width_m(const AssessmentConfig& c) {
   return c.blind_bin_width_m > 0 ? c.blind_bin_width_m : 0.5 * c.required_precision_m;
 }
 
-// Sample mean and standard deviation, and the standard error of that standard
-// deviation from the sample fourth moment (no normality assumed: outliers make
-// the spread of the spread larger than sigma / sqrt(2 (M - 1))).
-struct Spread {
-  Figure mean, sd;
+// The blind method's histogram (seed Section 4.3): bins of width w anchored at
+// multiples of w, so the result does not depend on the data's order or extent;
+// sparse, as outliers can be far. The highest bin is kept as counts grow.
+class BlindBins {
+ public:
+  explicit BlindBins(const AssessmentConfig& c)
+      : w_(bin_width_m(c)),
+        // N bins cover +- 3 required sigma (the 1e-9 keeps 3 sigma / (sigma / 2) at 6).
+        n_(static_cast<std::int64_t>(std::ceil(3.0 * c.required_precision_m / w_ - 1e-9))) {}
+  void add(double x) {
+    // Clamped: a distance beyond 2^62 bins is an outlier wherever it lands.
+    const double b = std::clamp(std::floor(x / w_), -0x1p62, 0x1p62);
+    const auto key = static_cast<std::int64_t>(b);
+    const std::uint64_t c = ++bins_[key];
+    if (c > highest_count_ || (c == highest_count_ && key < highest_))  // the lowest bin on a tie
+      highest_ = key, highest_count_ = c;
+  }
+  bool empty() const { return bins_.empty(); }
+  // The centroid over +- 2N bins around the highest bin (the seed relaxes sigma here).
+  double centroid() const {
+    double count = 0, moment = 0;
+    for (auto it = bins_.lower_bound(highest_ - 2 * n_); it != bins_.end() && it->first <= highest_ + 2 * n_; ++it) {
+      count += static_cast<double>(it->second);
+      moment += static_cast<double>(it->second) * (static_cast<double>(it->first) + 0.5) * w_;
+    }
+    return moment / count;  // count >= the highest bin's count > 0
+  }
+  // The measurements within +- N bin widths of the centroid count as correct:
+  // with the default w this is +- 3 sigma exactly, the ground-truth criterion
+  // with the truth replaced by the centroid, and it does not depend on where
+  // the bin edges fall.
+  double half_width() const { return static_cast<double>(n_) * w_; }
+
+ private:
+  double w_;
+  std::int64_t n_;
+  std::map<std::int64_t, std::uint64_t> bins_;
+  std::int64_t highest_ = 0;
+  std::uint64_t highest_count_ = 0;
 };
 
-Spread spread_of(const std::vector<double>& x) {
-  Spread s;
-  const auto m = static_cast<double>(x.size());
-  if (x.empty()) return s;
-  double sum = 0;
-  for (double v : x) sum += v;
-  s.mean.value = sum / m;
-  if (x.size() < 2) return s;
-  double m2 = 0, m4 = 0;  // central moments, 1/M normalised
-  for (double v : x) {
-    const double d2 = (v - s.mean.value) * (v - s.mean.value);
-    m2 += d2 / m;
-    m4 += d2 * d2 / m;
+std::string errno_text() { return std::strerror(errno); }
+
+// An unnamed scratch file in $TMPDIR (or /tmp): nothing is left behind, even
+// when the process is killed.
+int scratch_file() {
+  const char* env = std::getenv("TMPDIR");
+  const std::string dir = env && *env ? env : "/tmp";
+  int fd = ::open(dir.c_str(), O_TMPFILE | O_RDWR | O_CLOEXEC, 0600);
+  if (fd < 0) {  // a file system without O_TMPFILE: a named one, unlinked at once
+    std::string name = dir + "/dtofsim-distances.XXXXXX";
+    fd = ::mkstemp(name.data());
+    if (fd >= 0) ::unlink(name.c_str());
   }
-  const double var = m2 * m / (m - 1.0);  // unbiased s^2
-  s.sd.value = std::sqrt(var);
-  s.mean.stderr = std::sqrt(var / m);
-  // Var(s^2) = mu4 / M - sigma^4 (M - 3) / (M (M - 1)); stderr(s) = stderr(s^2) / (2 s).
-  const double var_of_var = std::max(0.0, m4 / m - var * var * (m - 3.0) / (m * (m - 1.0)));
-  if (s.sd.value > 0) s.sd.stderr = std::sqrt(var_of_var) / (2.0 * s.sd.value);
-  return s;
+  if (fd < 0)
+    throw std::runtime_error("cannot create a scratch file for the distances in " + dir + ": " +
+                             errno_text());
+  return fd;
 }
 
 }  // namespace
+
+// Every detected distance, on disk, for the blind count's second pass.
+struct Assessor::Blind {
+  explicit Blind(const AssessmentConfig& c) : bins(c), fd(scratch_file()) {}
+  ~Blind() { ::close(fd); }
+  void add(double x) {
+    bins.add(x);
+    buffer.push_back(x);
+    if (buffer.size() == kBuffer) flush();
+  }
+  void flush() {
+    const auto* p = reinterpret_cast<const char*>(buffer.data());
+    for (std::size_t left = buffer.size() * sizeof(double); left > 0;) {
+      const ssize_t n = ::write(fd, p, left);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) throw std::runtime_error("cannot write the scratch file of the distances: " + errno_text());
+      p += n;
+      left -= static_cast<std::size_t>(n);
+    }
+    stored += buffer.size();
+    buffer.clear();
+  }
+  std::uint64_t count_correct() {
+    if (bins.empty()) return 0;
+    flush();
+    const double c = bins.centroid(), h = bins.half_width();
+    const auto correct = [&](double x) { return std::fabs(x - c) <= h; };
+    std::uint64_t count = 0;
+    std::vector<double> chunk(kBuffer);
+    for (std::uint64_t done = 0; done < stored;) {
+      const std::size_t want = static_cast<std::size_t>(std::min<std::uint64_t>(kBuffer, stored - done));
+      const ssize_t n = ::pread(fd, chunk.data(), want * sizeof(double), static_cast<off_t>(done * sizeof(double)));
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0 || n % sizeof(double) != 0)
+        throw std::runtime_error("cannot read the scratch file of the distances: " + errno_text());
+      const auto got = static_cast<std::size_t>(n) / sizeof(double);
+      count += static_cast<std::uint64_t>(std::count_if(chunk.begin(), chunk.begin() + got, correct));
+      done += got;
+    }
+    return count;
+  }
+  static constexpr std::size_t kBuffer = 8192;
+  BlindBins bins;
+  int fd;
+  std::vector<double> buffer;
+  std::uint64_t stored = 0;  // in the file
+};
 
 double distance_m(double tof_s, double calibration_offset_m) {
   return 0.5 * phys::kSpeedOfLight * tof_s - calibration_offset_m;
@@ -75,53 +158,70 @@ void validate(const AssessmentConfig& c) {
 
 std::uint64_t blind_correct_count(const std::vector<double>& d, const AssessmentConfig& config) {
   validate(config);
-  if (d.empty()) return 0;
-  const double w = bin_width_m(config);
-  // N bins cover +- 3 required sigma (the 1e-9 keeps 3 sigma / (sigma / 2) at 6).
-  const auto n = static_cast<std::int64_t>(std::ceil(3.0 * config.required_precision_m / w - 1e-9));
-  // Histogram of the measurements, bins anchored at multiples of w so the result
-  // does not depend on the data's order or extent; sparse, as outliers can be far.
-  std::map<std::int64_t, std::uint64_t> bins;
-  for (double x : d) ++bins[static_cast<std::int64_t>(std::floor(x / w))];
-  const auto highest = std::max_element(bins.begin(), bins.end(), [](const auto& a, const auto& b) {
-                         return a.second < b.second;  // first (lowest) bin on a tie
-                       })->first;
-  // Centroid over +- 2N bins around the highest bin (the seed relaxes sigma here).
-  double count = 0, moment = 0;
-  for (auto it = bins.lower_bound(highest - 2 * n); it != bins.end() && it->first <= highest + 2 * n; ++it) {
-    count += static_cast<double>(it->second);
-    moment += static_cast<double>(it->second) * (static_cast<double>(it->first) + 0.5) * w;
-  }
-  const double centroid = moment / count;  // count >= the highest bin's count > 0
-  // The measurements within +- N bin widths of the centroid: with the default w
-  // this is +- 3 sigma exactly, the ground-truth criterion with the truth replaced
-  // by the centroid, and it does not depend on where the bin edges fall.
-  const double half_width = static_cast<double>(n) * w;
+  BlindBins bins(config);
+  for (double x : d) bins.add(x);
+  if (bins.empty()) return 0;
+  const double c = bins.centroid(), h = bins.half_width();
   return static_cast<std::uint64_t>(
-      std::count_if(d.begin(), d.end(), [&](double x) { return std::fabs(x - centroid) <= half_width; }));
+      std::count_if(d.begin(), d.end(), [&](double x) { return std::fabs(x - c) <= h; }));
+}
+
+Assessor::Assessor(const AssessmentConfig& config) : config_(config) {
+  validate(config_);
+  blind_ = std::make_unique<Blind>(config_);
+}
+Assessor::Assessor(Assessor&&) noexcept = default;
+Assessor& Assessor::operator=(Assessor&&) noexcept = default;
+Assessor::~Assessor() = default;
+
+void Assessor::add(std::optional<double> d) {
+  ++measurements_;
+  if (!d) return;
+  const double x = *d;
+  // Running central sums (Pebay 2008), stable where raw power sums cancel.
+  const auto n1 = static_cast<double>(detected_++);
+  const auto n = n1 + 1.0;
+  const double delta = x - mean_, dn = delta / n, dn2 = dn * dn, term = delta * dn * n1;
+  mean_ += dn;
+  m4_ += term * dn2 * (n * n - 3.0 * n + 3.0) + 6.0 * dn2 * m2_ - 4.0 * dn * m3_;
+  m3_ += term * dn * (n - 2.0) - 3.0 * dn * m2_;
+  m2_ += term;
+  sum_ += x;
+  if (config_.truth_m && std::fabs(x - *config_.truth_m) <= 3.0 * config_.required_precision_m)
+    ++correct_truth_;
+  blind_->add(x);
+}
+
+Assessment Assessor::result(bool with_blind) const {
+  Assessment a;
+  a.measurements = measurements_;
+  a.detected_fraction = make_fraction(detected_, measurements_);
+  const auto m = static_cast<double>(detected_);
+  // Over the detected: the mean, the standard deviation and the standard error
+  // of that standard deviation from the sample fourth moment (no normality
+  // assumed: outliers make the spread of the spread larger than sigma / sqrt(2 (M - 1))).
+  if (detected_ > 0) a.mean_m.value = sum_ / m;
+  if (detected_ > 1) {
+    const double var = m2_ / (m - 1.0);  // unbiased s^2
+    a.precision_m.value = std::sqrt(var);
+    a.mean_m.stderr = std::sqrt(var / m);
+    // Var(s^2) = mu4 / M - sigma^4 (M - 3) / (M (M - 1)); stderr(s) = stderr(s^2) / (2 s).
+    const double var_of_var = std::max(0.0, m4_ / m / m - var * var * (m - 3.0) / (m * (m - 1.0)));
+    if (a.precision_m.value > 0) a.precision_m.stderr = std::sqrt(var_of_var) / (2.0 * a.precision_m.value);
+  }
+  if (config_.truth_m) {
+    // No detection, no accuracy: 0 +- 0 rather than minus the truth.
+    a.accuracy_m = detected_ == 0 ? Figure{} : Figure{a.mean_m.value - *config_.truth_m, a.mean_m.stderr};
+    a.correct_fraction_truth = make_fraction(correct_truth_, measurements_);
+  }
+  a.correct_fraction_blind = with_blind ? make_fraction(blind_->count_correct(), measurements_) : make_fraction(0, 0);
+  return a;
 }
 
 Assessment assess(const std::vector<std::optional<double>>& distances_m, const AssessmentConfig& config) {
-  validate(config);
-  std::vector<double> detected;
-  for (const auto& d : distances_m)
-    if (d) detected.push_back(*d);
-  Assessment a;
-  a.measurements = distances_m.size();
-  a.detected_fraction = make_fraction(detected.size(), a.measurements);
-  const Spread s = spread_of(detected);
-  a.mean_m = s.mean;
-  a.precision_m = s.sd;
-  if (config.truth_m) {
-    // No detection, no accuracy: 0 +- 0 rather than minus the truth.
-    a.accuracy_m = detected.empty() ? Figure{} : Figure{s.mean.value - *config.truth_m, s.mean.stderr};
-    const double tolerance = 3.0 * config.required_precision_m;
-    const auto correct = std::count_if(detected.begin(), detected.end(),
-                                       [&](double x) { return std::fabs(x - *config.truth_m) <= tolerance; });
-    a.correct_fraction_truth = make_fraction(static_cast<std::uint64_t>(correct), a.measurements);
-  }
-  a.correct_fraction_blind = make_fraction(blind_correct_count(detected, config), a.measurements);
-  return a;
+  Assessor a(config);
+  for (const auto& d : distances_m) a.add(d);
+  return a.result();
 }
 
 double relative_stderr(const Assessment& a, std::string_view figure) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string_view>
 #include <vector>
@@ -40,6 +41,31 @@ struct Assessment {
   std::optional<Figure> accuracy_m;                // mean - truth
   std::optional<Fraction> correct_fraction_truth;  // |d - truth| <= 3 required sigma, of all M
   Fraction correct_fraction_blind;                 // seed Section 4.3, of all M
+};
+
+// The assessment of measurements given one at a time. Memory does not grow
+// with them, except for the blind method's histogram (one entry per occupied
+// bin of the blind bin width) and a scratch file in $TMPDIR holding every
+// detected distance (8 B each): the blind count needs all of them, read back in
+// one pass per result().
+class Assessor {
+ public:
+  explicit Assessor(const AssessmentConfig& config);  // validates
+  Assessor(Assessor&&) noexcept;
+  Assessor& operator=(Assessor&&) noexcept;
+  ~Assessor();
+  void add(std::optional<double> distance_m);  // nullopt: no estimate
+  // `with_blind` false: correct_fraction_blind is left out (no information,
+  // [0, 1]), which costs O(1) instead of a pass over the distances.
+  Assessment result(bool with_blind = true) const;
+  std::uint64_t measurements() const { return measurements_; }
+
+ private:
+  struct Blind;
+  AssessmentConfig config_;
+  std::uint64_t measurements_ = 0, detected_ = 0, correct_truth_ = 0;
+  double sum_ = 0, mean_ = 0, m2_ = 0, m3_ = 0, m4_ = 0;  // running central sums (Pebay)
+  std::unique_ptr<Blind> blind_;
 };
 
 // distances_m: one entry per measurement, nullopt where the estimator gave none.
