@@ -209,6 +209,39 @@ class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
   std::streamoff completed_bytes_ = 0;
 };
 
+// Pin level: a shot runs event by event, up to 1e7 events. Where it holds
+// many, the watch looks at the stop flag kEventsPerCheck expected events apart
+// through the window, so that a signal ends the run within a fraction of a
+// second (the shot level looks between its slices). Back to the laser after
+// the last check of a shot.
+constexpr double kEventsPerCheck = 65536;
+class ShotWatch : public sc_core::sc_module {
+ public:
+  sc_core::sc_in<bool> laser{"laser"};
+  ShotWatch(sc_core::sc_module_name name, double window_s, std::uint64_t checks,
+            std::function<bool()> abandon)
+      : sc_module(name), step_(window_s / static_cast<double>(checks), sc_core::SC_SEC),
+        checks_(checks), abandon_(std::move(abandon)) {
+    SC_HAS_PROCESS(ShotWatch);
+    SC_METHOD(check);
+    sensitive << laser.pos();
+    dont_initialize();
+  }
+
+ private:
+  void check() {
+    if (abandon_()) {
+      sc_core::sc_stop();  // the shot is never committed
+      return;
+    }
+    if (left_ == 0) left_ = checks_;       // woken by the laser: a new shot
+    if (--left_ > 0) next_trigger(step_);  // else back to the laser
+  }
+  sc_core::sc_time step_;
+  std::uint64_t checks_, left_ = 0;
+  std::function<bool()> abandon_;
+};
+
 // Calls RunOptions::progress at most every progress_interval_s; tick() runs
 // before every shot (reading the clock costs far less than a shot).
 class ProgressTicker {
@@ -362,15 +395,16 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                             "simulated-time range of SystemC at 1 fs (18000 s)");
 
   check_simulable(s, r.budget, cfg, opt.level);
-  const double traced_events =
+  // Expected photons and dark counts of a shot, all SPADs.
+  const double shot_events =
       (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) * cfg.spads;
-  if (!opt.vcd_path.empty() && traced_events > kMaxTracedEventsPerShot)
+  if (!opt.vcd_path.empty() && shot_events > kMaxTracedEventsPerShot)
     throw scene::SceneError(
         s.source, 0, "--vcd",
         fmt::format("a traced shot would hold about {:.3g} photons and dark counts to draw them, "
                     "above the 1e7 a waveform is limited to (trace a scene with a lower rate or a "
                     "shorter window)",
-                    traced_events));
+                    shot_events));
   r.level = opt.level;
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
@@ -431,6 +465,16 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   } else {
     pin_pixel = std::make_unique<PinLevelPixel>(cfg, sequencer);
     if (!opt.vcd_path.empty()) pin_pixel->trace(wave, sequencer);
+  }
+
+  // A signal must not wait for the end of a long shot.
+  std::unique_ptr<ShotWatch> watch;
+  if (opt.stop_flag && shot_pixel) shot_pixel->source.abandon_when(interrupted);
+  if (opt.stop_flag && pin_pixel && shot_events > kEventsPerCheck) {
+    watch = std::make_unique<ShotWatch>("shot_watch", cfg.window_s,
+                                        static_cast<std::uint64_t>(std::ceil(shot_events / kEventsPerCheck)),
+                                        interrupted);
+    watch->laser(sequencer.laser);
   }
 
   sc_core::sc_start();

@@ -41,6 +41,30 @@ TEST_P(Levels, IdenticalTdcResultForEveryShot) {
   EXPECT_TRUE(shot == pin) << "pin and shot level differ";
 }
 
+// At 1e13 Hz of dark counts (5e6 per shot, in range) a dark count falls on the
+// very femtosecond of a recharge several times per shot: the pin-level SPAD used
+// to write its line twice in one delta cycle (SystemC E115, an internal error),
+// and a same-delta low-high would hide the edge from the OR-tree.
+TEST(LevelsExtreme, DarkCountAtTheRechargeInstantKeepsItsEdge) {
+  std::string log[2];
+  nlohmann::json counts[2];
+  const char* levels[] = {"shot", "pin"};
+  for (int i = 0; i < 2; ++i) {
+    const std::string dir = temp_dir() + "/recharge_" + levels[i];
+    const CliResult r = run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml",
+                                 "--level", levels[i], "--out", dir, "--shot-log", dir + "/shots.csv",
+                                 "--set", "pixel.dcr=1e13 Hz", "--set", "acquisition.shots=4",
+                                 "--set", "acquisition.measurements=1", "--quiet"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    log[i] = read_file(dir + "/shots.csv");
+    counts[i] = nlohmann::json::parse(read_file(dir + "/summary.json"))["counts"];
+    counts[i].erase("spad_events_examined");  // the levels' work differs by design
+  }
+  EXPECT_EQ(log[0], log[1]);
+  EXPECT_EQ(counts[0], counts[1]);
+  EXPECT_GT(counts[0]["spad_detections"].get<std::uint64_t>(), 100u);
+}
+
 const std::vector<std::string> kOrTree = {"or_tree.pulse_width=500 ps", "or_tree.min_pulse=150 ps",
                                           "or_tree.min_gap=100 ps"};
 

@@ -198,26 +198,6 @@ TEST(Signals, SigtermStopsTheRunAndWritesNothing) {
   expect_nothing_written(root);
 }
 
-// The first SIGINT waits for the end of a shot; at pin level with a 262 us
-// window full of background one shot takes seconds, and a second SIGINT
-// aborts in the middle of it.
-TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
-  const std::string root = temp_dir() + "/int_twice";
-  fs::create_directories(root);
-  const Interrupted r = interrupt_run(
-      "int_twice",
-      with(with({"--level", "pin"},
-                set_args({"tdc.bits=20", "emitter.repetition_period=1 ms", "background.rate=1e10 Hz",
-                          "acquisition.shots=1", "acquisition.measurements=1000"})),
-           outputs_into(root)),
-      {SIGINT, SIGINT}, 200ms);
-  EXPECT_EQ(r.exit_code, 130) << r.err;
-  EXPECT_NE(r.err.find("dtofsim: aborted by a second signal; no outputs written"),
-            std::string::npos)
-      << r.err;
-  expect_nothing_written(root);
-}
-
 // A run that fails removes its own temporaries and the directories it
 // created; a file it did not create (it may be a concurrent run's temporary)
 // stays.
@@ -363,6 +343,82 @@ TEST(Signals, ASignalRightAfterTheStartGivesTheDocumentedExit) {
           << err;
     }
     expect_nothing_written(root);
+  }
+}
+
+// True once `sig` is no longer pending for the process: its handler has run.
+bool delivered(pid_t pid, int sig) {
+  for (const auto deadline = Clock::now() + 5s; Clock::now() < deadline;) {
+    std::istringstream status(read_file("/proc/" + std::to_string(pid) + "/status"));
+    bool pending = false;
+    for (std::string line; std::getline(status, line);)
+      if (line.rfind("SigPnd:", 0) == 0 || line.rfind("ShdPnd:", 0) == 0)
+        pending = pending || (std::stoull(line.substr(7), nullptr, 16) >> (sig - 1) & 1);
+    if (!pending) return true;
+    std::this_thread::sleep_for(100us);
+  }
+  return false;
+}
+
+// A second signal aborts at once while the first is still ending the run. The
+// first one ends even a long pin-level shot within one check (65536 events,
+// tens of ms), so the child is held stopped around each signal: the second is
+// sent only once the first's handler has run, before the child can act on it.
+TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
+  const std::string root = temp_dir() + "/int_twice";
+  fs::create_directories(root);
+  const std::vector<std::string> args =
+      with(with({"run", kTable1, "--level", "pin"},
+                set_args({"tdc.bits=20", "emitter.repetition_period=1 ms", "background.rate=1e10 Hz",
+                          "acquisition.shots=1", "acquisition.measurements=1000"})),
+           outputs_into(root));
+  int aborted = 0;
+  for (int attempt = 0; attempt < 3 && aborted == 0; ++attempt) {
+    const Spawned p = spawn("int_twice", args);
+    std::this_thread::sleep_for(500ms);  // simulating: the handler is in place
+    kill(p.pid, SIGSTOP);
+    kill(p.pid, SIGINT);
+    kill(p.pid, SIGCONT);
+    ASSERT_TRUE(delivered(p.pid, SIGINT));
+    kill(p.pid, SIGSTOP);
+    kill(p.pid, SIGINT);
+    kill(p.pid, SIGCONT);
+    EXPECT_EQ(wait_for(p.pid, 10s), 130);
+    const std::string err = read_file(p.err_path);
+    // The rare attempt whose first signal had already ended the run: try again.
+    if (err.find("dtofsim: aborted by a second signal; no outputs written") != std::string::npos) ++aborted;
+    else EXPECT_NE(err.find("no outputs written"), std::string::npos) << err;
+    expect_nothing_written(root);
+  }
+  EXPECT_EQ(aborted, 1) << "no attempt saw the second signal abort";
+}
+
+// A long shot does not delay a signal: the shot level looks between the slices
+// of a shot (about 65536 detections per SPAD each), the pin level every 65536
+// expected events. One shot of each takes seconds here.
+TEST(Signals, ASignalEndsALongShotWithinASecond) {
+  struct Case {
+    const char* level;
+    std::vector<std::string> sets;
+  };
+  for (const Case& c : {Case{"shot", {"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s"}},
+                        Case{"pin", {"pixel.dcr=4e10 Hz", "tdc.bits=16", "emitter.repetition_period=20 us"}}}) {
+    for (int sig : {SIGINT, SIGTERM}) {
+      SCOPED_TRACE(std::string(c.level) + " " + strsignal(sig));
+      const std::string root = temp_dir() + "/long_shot";
+      std::vector<std::string> args{"run", kTable1, "--level", c.level, "--out", root + "/out"};
+      for (const std::string& x : with(c.sets, {"acquisition.shots=2", "acquisition.measurements=1"}))
+        args.insert(args.end(), {"--set", x});
+      const Spawned p = spawn("long_shot", args);
+      std::this_thread::sleep_for(1s);  // inside the first shot
+      const auto sent = Clock::now();
+      kill(p.pid, sig);
+      EXPECT_EQ(wait_for(p.pid, 10s), 128 + sig);
+      EXPECT_LT(std::chrono::duration<double>(Clock::now() - sent).count(), 1.0);
+      EXPECT_NE(read_file(p.err_path).find("interrupted after 0 of 2 shots"), std::string::npos)
+          << read_file(p.err_path);
+      expect_nothing_written(root);
+    }
   }
 }
 

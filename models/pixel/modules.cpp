@@ -61,6 +61,10 @@ void PhotonSourceModule::put(const ShotInfo& shot) {
   }
   ShotInfo slice = shot;
   for (std::uint64_t j = 1; j <= slices_; ++j) {
+    if (j > 1 && abandon_ && abandon_()) {
+      sc_core::sc_stop();
+      return;
+    }
     slice.first_slice = j == 1;
     slice.last_slice = j == slices_;
     slice.slice_to = slice.last_slice ? window_s_

@@ -137,11 +137,15 @@ class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
                      PhotonSourceConfig per_spad, int spads, double mean_impinging_per_shot,
                      double window_s, std::uint64_t slices = 1);
   void put(const ShotInfo& shot) override;
+  // Asked between slices: true abandons the shot and stops the simulation (a
+  // signal must not wait for a long shot). The shot is never committed.
+  void abandon_when(std::function<bool()> abandon) { abandon_ = std::move(abandon); }
 
  private:
   std::vector<PhotonStream> streams_;
   double mean_impinging_, window_s_;
   std::uint64_t slices_;
+  std::function<bool()> abandon_;
 };
 
 class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {

@@ -90,6 +90,9 @@ PinSpad::PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index,
   SC_METHOD(on_recharged);
   sensitive << recharged_;
   dont_initialize();
+  SC_METHOD(on_rise);
+  sensitive << rise_;
+  dont_initialize();
 }
 
 void PinSpad::on_laser() {
@@ -113,7 +116,10 @@ void PinSpad::event(double t) {
   const double dead_before = kernel_.dead_until();
   if (kernel_.push(t)) {
     ++shot_.counts->detections[static_cast<std::size_t>(index_)];
-    out.write(true);
+    // A recharge due at this very instant writes false in this delta cycle:
+    // rise one delta later, so that the line shows the edge (and has one writer per delta).
+    if (t0_ + seconds(dead_before) == sc_core::sc_time_stamp()) rise_.notify(sc_core::SC_ZERO_TIME);
+    else out.write(true);
   }
   if (kernel_.dead_until() != dead_before)
     notify_at(recharged_, t0_ + seconds(std::max(t, kernel_.dead_until())));

@@ -65,6 +65,7 @@ class PinSpad : public sc_core::sc_module {
   void on_photon() { event(now()); }
   void on_dark();
   void on_recharged() { out.write(false); }
+  void on_rise() { out.write(true); }
   void event(double t);
   double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
   const ShotInfo& shot_;
@@ -72,7 +73,7 @@ class PinSpad : public sc_core::sc_module {
   SpadKernel kernel_;
   double window_s_, next_dark_ = kNever;
   sc_core::sc_time t0_;
-  sc_core::sc_event dark_, recharged_;
+  sc_core::sc_event dark_, recharged_, rise_;
 };
 
 class PinOrTree : public sc_core::sc_module {

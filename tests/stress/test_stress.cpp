@@ -869,6 +869,22 @@ TEST(StressBounds, EveryEstimatorsMemoryIsIndependentOfShots) {
                        << num(big.s["peak_rss_mb"]) << " at 3e6 shots";
 }
 
+// Memory independent of the measurements for every estimator: the rows go to
+// measurements.csv as they come and the assessment keeps running sums (the
+// blind count's distances wait in a scratch file). Used to grow 280 B per measurement.
+TEST(StressBounds, EveryEstimatorsMemoryIsIndependentOfMeasurements) {
+  const auto scene = sets({"pixel.spads=1", "acquisition.shots=10", "readout.estimator=all"});
+  const Outcome small = run("meas_small", scene + sets({"acquisition.measurements=1000"}));
+  const Outcome big = run("meas_big", scene + sets({"acquisition.measurements=100000"}));
+  check_run(small);
+  check_run(big);
+  if (!small.ok() || !big.ok() || kAsan) return;
+  EXPECT_EQ(big.s["measurements"].get<std::uint64_t>(), 100000u);
+  const double grow = num(big.s["peak_rss_mb"]) - num(small.s["peak_rss_mb"]);
+  EXPECT_LT(grow, 4.0) << "peak_rss_mb " << num(small.s["peak_rss_mb"]) << " at 1e3 measurements, "
+                       << num(big.s["peak_rss_mb"]) << " at 1e5 measurements (28 MB before)";
+}
+
 struct BoundCase {
   const char* name;
   std::vector<std::string> args;
