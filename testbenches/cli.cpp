@@ -29,6 +29,7 @@
 #include "gtkw.hpp"
 #include "output_set.hpp"
 #include "report.hpp"
+#include "physics/units.hpp"
 
 extern char** environ;
 
@@ -64,7 +65,7 @@ CLI::Validator one_of(std::vector<std::string> valid, const std::string& what) {
   return CLI::Validator(
       [valid, what](std::string& v) {
         if (std::find(valid.begin(), valid.end(), v) != valid.end()) return std::string();
-        return fmt::format("unknown {} '{}' (valid: {})", what, v, fmt::join(valid, ", "));
+        return fmt::format("unknown {} {} (valid: {})", what, phys::quoted(v), fmt::join(valid, ", "));
       },
       "");
 }
@@ -191,13 +192,13 @@ void refuse_extras(const CLI::App& app, const CLI::App* command) {
   if (extra.empty()) return;
   const std::string& x = extra.front();
   if (x.size() > 1 && x[0] == '-')
-    throw UsageError(fmt::format("unknown option '{}'{} (valid: {})", x,
+    throw UsageError(fmt::format("unknown option {}{} (valid: {})", phys::quoted(x),
                                  command ? " for '" + command->get_name() + "'" : "",
                                  fmt::join(options_of(where), ", ")));
   if (!command)
-    throw UsageError(fmt::format("unknown command '{}' (valid: {})", x,
+    throw UsageError(fmt::format("unknown command {} (valid: {})", phys::quoted(x),
                                  fmt::join(command_names(app), ", ")));
-  throw UsageError(fmt::format("unexpected argument '{}' for '{}'", x, command->get_name()));
+  throw UsageError(fmt::format("unexpected argument {} for '{}'", phys::quoted(x), command->get_name()));
 }
 
 // What the options mean beyond their syntax.
@@ -213,7 +214,7 @@ void finish_args(Args& a, const CLI::App& command) {
     char* end = nullptr;
     const double x = std::strtod(t.c_str(), &end);
     if (end == t.c_str() || *end || !(x > 0) || !std::isfinite(x))
-      throw UsageError(fmt::format("--target-rel-error needs a number > 0, got '{}'", t));
+      throw UsageError(fmt::format("--target-rel-error needs a number > 0, got {}", phys::quoted(t)));
     a.run.convergence.rel_error = x;
   }
   // --vcd-shots: which shots the VCD traces.
@@ -222,9 +223,9 @@ void finish_args(Args& a, const CLI::App& command) {
     try {
       a.run.vcd_shots = pixel::parse_shot_selection(n);
     } catch (const std::invalid_argument& e) {
-      throw UsageError(fmt::format("--vcd-shots '{}': {}; give N (the first N shots) or shots "
+      throw UsageError(fmt::format("--vcd-shots {}: {}; give N (the first N shots) or shots "
                                    "and ranges like 0,17,250 or 10-20",
-                                   n, e.what()));
+                                   phys::quoted(n), e.what()));
     }
   }
 }
@@ -552,8 +553,8 @@ int run_cli(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     std::fputs((std::string(e.what()) + "\n").c_str(), stdout);
     return 0;
-  } catch (const CLI::ParseError& e) {
-    std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());
+  } catch (const CLI::ParseError& e) {  // CLI11 echoes arguments raw
+    std::fprintf(stderr, "dtofsim: error: %s\n%s\n", phys::printable(e.what()).c_str(), help_hint().c_str());
     return 2;
   } catch (const UsageError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());

@@ -1,9 +1,12 @@
-// The files a run writes, all or none. Every output gets a unique temporary
-// (".NAME.XXXXXX" next to it) before the simulation starts; commit() fsyncs
-// them all and only then renames them into place, summary.json (added last)
-// last. An output only ever replaces a regular file or creates a new one: a
-// directory, device, FIFO, socket or symlink at its path is refused, before
-// the run and again at rename time.
+// The files a run writes, all or none. Every output gets a temporary before
+// the simulation starts: an unnamed file in its directory (O_TMPFILE, written
+// through /proc/self/fd/N), so that even a killed run leaves nothing behind;
+// where the file system lacks O_TMPFILE, a unique ".NAME.XXXXXX" next to it.
+// commit() fsyncs them all and only then names and renames them into place,
+// summary.json (added last) last, holding a lock on each directory so that
+// concurrent runs into one directory leave one run's whole set. An output only
+// ever replaces a regular file or creates a new one: a directory, device, FIFO,
+// socket or symlink at its path is refused, before the run and again at rename time.
 #pragma once
 
 #include <signal.h>
@@ -42,6 +45,7 @@ class OutputSet {
   OutputSet(const OutputSet&) = delete;
   OutputSet& operator=(const OutputSet&) = delete;
   ~OutputSet() { discard(); }
+  // (Leftovers are the named temporaries only: an unnamed one goes with the process.)
 
   // The output directory of `option`: created if missing.
   void directory(const char* option, const std::string& dir);
@@ -61,7 +65,9 @@ class OutputSet {
 
  private:
   struct Output {
-    std::string option, path, temporary;
+    std::string option, path, temporary;  // temporary: where the run writes it
+    int fd = -1;                          // the temporary, open until commit or discard
+    bool unnamed = false;                 // O_TMPFILE: named only at commit
   };
   Output& find(const std::string& path);
   void make_dirs(const char* option, const std::string& path, const std::string& dir);

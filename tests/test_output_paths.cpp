@@ -6,7 +6,11 @@
 // concurrent runs do not share temporaries; unwritable places are exit 2.
 #include <gtest/gtest.h>
 
+#include <sys/file.h>
+
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/mount.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
@@ -278,6 +282,45 @@ TEST(AllOrNone, ConcurrentRunsDoNotShareTemporaries) {
     EXPECT_TRUE(log == log_a || log == log_b) << "the log is neither run's (" << log.size() << " B)";
     EXPECT_TRUE(temporaries_in(shared).empty()) << ::testing::PrintToString(temporaries_in(shared));
   }
+}
+
+// Two runs into one directory must leave one run's whole set: each renames its
+// set in under an exclusive flock() of the directory. Held here by the test for
+// longer than a run waits (1 s), the lock makes the run fail at its commit with
+// nothing renamed: the earlier set stays whole.
+TEST(AllOrNone, ARunRenamesItsSetUnderTheDirectoryLock) {
+  const std::string dir = temp_dir() + "/aon_lock";
+  ASSERT_EQ(run_cli(run_args(dir, 1, dir + "/shots.csv")).exit_code, 0);
+  const auto before = snapshot(dir);
+  const int lock = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);  // not inherited
+  ASSERT_GE(lock, 0);
+  ASSERT_EQ(::flock(lock, LOCK_EX), 0);
+  const CliResult r = run_cli(run_args(dir, 2, dir + "/shots.csv"));
+  ::close(lock);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("stayed locked by another process for 1 s; nothing was renamed"), std::string::npos)
+      << r.err;
+  EXPECT_EQ(snapshot(dir), before) << "the earlier set changed";
+  // Unlocked, the same run goes through.
+  EXPECT_EQ(run_cli(run_args(dir, 2, dir + "/shots.csv")).exit_code, 0);
+  EXPECT_NE(snapshot(dir).at("shots.csv"), before.at("shots.csv"));
+}
+
+// A run killed by SIGKILL leaves no temporary: they are unnamed (O_TMPFILE)
+// until the commit names and renames them in one step.
+TEST(AllOrNone, AKilledRunLeavesNoTemporary) {
+  const std::string dir = temp_dir() + "/aon_kill";
+  std::vector<std::string> argv{DTOFSIM_EXE};
+  for (const std::string& a : run_args(dir, 1, dir + "/shots.csv")) argv.push_back(a);
+  argv.insert(argv.end(), {"--vcd", dir + "/vcd/pixel.vcd", "--set", "acquisition.measurements=100000"});
+  const Process p = start_process(argv);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // simulating, temporaries open
+  ::kill(p.pid, SIGKILL);
+  EXPECT_EQ(finish_process(p).exit_code, 128 + SIGKILL);
+  std::vector<std::string> files;  // the directories it made stay: a killed process cannot tidy
+  for (const auto& [name, content] : snapshot(dir))
+    if (content != "(not a file)") files.push_back(name);
+  EXPECT_TRUE(files.empty()) << ::testing::PrintToString(files);
 }
 
 }  // namespace

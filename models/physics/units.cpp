@@ -113,7 +113,7 @@ Quantity parse(const std::string& raw, bool allow_bare) {
   if (unit.empty()) {
     if (!allow_bare) throw UnitError("missing unit in " + quoted());
   } else if (!lookup_unit(unit, dim, unit_exp, is_deg)) {
-    throw UnitError("unknown unit '" + unit + "' in " + quoted());
+    throw UnitError("unknown unit " + phys::quoted(unit) + " in " + quoted());
   }
 
   const std::size_t sign_skip = text[0] == '+' ? 1 : 0;
@@ -137,8 +137,12 @@ Quantity parse(const std::string& raw, bool allow_bare) {
 Quantity parse_quantity(const std::string& text) { return parse(text, false); }
 Quantity parse_quantity_or_number(const std::string& text) { return parse(text, true); }
 
-std::string quoted(std::string_view text, std::size_t max_chars) {
-  std::string out = "'";
+namespace {
+
+// The text with control, C1 and bidi characters and invalid UTF-8 escaped, cut
+// after max_chars characters ("..." then marks the cut).
+std::string escape(std::string_view text, std::size_t max_chars, bool* cut = nullptr) {
+  std::string out;
   std::size_t i = 0, chars = 0;
   for (; i < text.size() && chars < max_chars; ++chars) {
     const auto c = static_cast<unsigned char>(text[i]);
@@ -163,10 +167,21 @@ std::string quoted(std::string_view text, std::size_t max_chars) {
     else out.append(text.substr(i, len));
     i += len;
   }
-  out += "'";
-  if (i < text.size()) out.insert(out.size() - 1, "...") += fmt::format(" ({} bytes in all)", text.size());
+  if (i < text.size()) out += "...";
+  if (cut) *cut = i < text.size();
   return out;
 }
+
+}  // namespace
+
+std::string quoted(std::string_view text, std::size_t max_chars) {
+  bool cut = false;
+  std::string out = "'" + escape(text, max_chars, &cut) + "'";
+  if (cut) out += fmt::format(" ({} bytes in all)", text.size());
+  return out;
+}
+
+std::string printable(std::string_view text, std::size_t max_chars) { return escape(text, max_chars); }
 
 std::string format_quantity(double si, Dimension dim) {
   if (dim == Dimension::dimensionless) return fmt::format("{}", si);

@@ -49,6 +49,9 @@ std::string format_quantity(double si, Dimension dim);
 // what was given; beyond max_chars characters the text is cut: '<max_chars
 // characters>...' (N bytes in all). Paths get 4096 (PATH_MAX), so they are never cut.
 std::string quoted(std::string_view text, std::size_t max_chars = 80);
+// The same escaping without the quotes, for a whole message that embeds user
+// text (a parser's): cut after max_chars characters with "...".
+std::string printable(std::string_view text, std::size_t max_chars = 400);
 
 const char* dimension_name(Dimension dim);     // "a length", "an area", ..., "a number"
 const char* dimension_example(Dimension dim);  // "\"1.9 m\"", ..., "0.25 or \"25 %\"" (TOML text)
