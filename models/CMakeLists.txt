@@ -1,4 +1,9 @@
-# One static library per layer; data flows physics -> pixel -> readout, scene feeds them all.
+# One static library per layer. Each layer includes and links only the layers
+# below it (tests/layers.cmake checks the includes against the same order):
+#   physics <- readout <- pixel <- scene
+# pixel uses readout because the histogrammer hands each measurement over in
+# the readout's own form (TimeSums); scene uses pixel for the enums and the
+# physics layer for the parameter structs it converts a scene into.
 add_library(dtof_physics STATIC
   physics/units.cpp
   physics/budget.cpp
@@ -8,17 +13,12 @@ add_library(dtof_physics STATIC
 target_include_directories(dtof_physics PUBLIC ${PROJECT_SOURCE_DIR}/models)
 target_link_libraries(dtof_physics PUBLIC Boost::headers fmt::fmt)
 
-add_library(dtof_scene STATIC
-  scene/scene.cpp
-  scene/sha256.cpp)
-target_link_libraries(dtof_scene PUBLIC dtof_physics)
-if(DTOFSIM_TOML_HEADER_ONLY)
-  target_compile_definitions(dtof_scene PRIVATE TOML_HEADER_ONLY=1)
-else()
-  target_link_libraries(dtof_scene PRIVATE tomlplusplus::tomlplusplus)
-endif()
-target_compile_definitions(dtof_scene PRIVATE
-  DTOFSIM_DATA_DIR="${PROJECT_SOURCE_DIR}/stimuli")
+add_library(dtof_readout STATIC
+  readout/estimators.cpp
+  readout/pileup.cpp
+  readout/assessment.cpp
+  readout/readout.cpp)
+target_link_libraries(dtof_readout PUBLIC dtof_physics)
 
 add_library(dtof_pixel STATIC
   pixel/spad.cpp
@@ -30,12 +30,21 @@ add_library(dtof_pixel STATIC
   pixel/pin.cpp
   pixel/trace.cpp
   pixel/wave.cpp)
-# The histogrammer hands each measurement over in the readout's own form (TimeSums).
 target_link_libraries(dtof_pixel PUBLIC dtof_physics dtof_readout PkgConfig::SystemC)
 
-add_library(dtof_readout STATIC
-  readout/estimators.cpp
-  readout/pileup.cpp
-  readout/assessment.cpp
-  readout/readout.cpp)
-target_link_libraries(dtof_readout PUBLIC dtof_physics)
+add_library(dtof_scene STATIC
+  scene/scene.cpp
+  scene/schema.cpp
+  scene/convert.cpp
+  scene/files.cpp
+  scene/validate.cpp
+  scene/budget.cpp
+  scene/sha256.cpp)
+target_link_libraries(dtof_scene PUBLIC dtof_physics dtof_pixel)
+if(DTOFSIM_TOML_HEADER_ONLY)
+  target_compile_definitions(dtof_scene PRIVATE TOML_HEADER_ONLY=1)
+else()
+  target_link_libraries(dtof_scene PRIVATE tomlplusplus::tomlplusplus)
+endif()
+target_compile_definitions(dtof_scene PRIVATE
+  DTOFSIM_DATA_DIR="${PROJECT_SOURCE_DIR}/stimuli")

@@ -49,7 +49,7 @@ struct PixelConfigs {
     spad.quenching = s.pixel.quenching;
     spad.dcr_hz = s.pixel.dcr_hz;
     spad.stationary_rate_hz = b.spad_event_rate_hz();
-    spad.start_state = static_cast<StartState>(s.pixel.start_state);
+    spad.start_state = s.pixel.start_state;
 
     or_tree.pulse_width_s = s.or_tree.pulse_width_s;
     or_tree.min_pulse_s = s.or_tree.min_pulse_s;
@@ -58,8 +58,7 @@ struct PixelConfigs {
 
     coincidence.photons = s.coincidence.photons;
     coincidence.window_s = s.coincidence.window_s;
-    coincidence.timestamp =
-        s.coincidence.timestamp == scene::Timestamp::first ? Timestamp::first : Timestamp::last;
+    coincidence.timestamp = s.coincidence.timestamp;
 
     sequencer.repetition_period_s = s.emitter.repetition_period_s;
     sequencer.laser_width_s = std::max(1e-12, phys::kFwhmPerSigma * envelope.sigma_s());
@@ -122,8 +121,8 @@ double spad_work_per_shot(const PixelConfigs& c) {
   const double w = c.window_s, lambda = c.spad.stationary_rate_hz, tau = c.spad.dead_time_s;
   double work = std::min(lambda * w + c.source.echo.detections_per_pulse, w / kGridS);
   const bool paralysed = lambda * tau > std::log(1e30) + std::log1p(lambda * w) + 1;
-  if (c.spad.quenching == scene::Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
-  else if (c.spad.quenching == scene::Quenching::passive && paralysed) work = std::min(work, 2.0);
+  if (c.spad.quenching == Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
+  else if (c.spad.quenching == Quenching::passive && paralysed) work = std::min(work, 2.0);
   return work;
 }
 
@@ -343,7 +342,7 @@ std::uint64_t total(const CountStat& c) { return static_cast<std::uint64_t>(c.su
 RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   const auto wall_start = std::chrono::steady_clock::now();
   RunResult r;
-  r.budget = phys::compute_budget(s);
+  r.budget = scene::power_budget(s);
   PixelConfigs cfg(s, r.budget);
   r.window_s = cfg.window_s;
   r.or_tree_latency_s = cfg.or_tree.latency_s();

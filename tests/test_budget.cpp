@@ -114,12 +114,13 @@ TEST(Docs, ScenesPageListsEverySchemaKey) {
 
 namespace {
 
+// The spectrum is read like every data file: bounded, with the same message.
 TEST(Budget, SpectrumThatIsNotAFileIsRefused) {
   const std::string scene =
       write_temp_file("zero.toml", "[background]\nsolar = \"global\"\nspectrum = \"/dev/zero\"\n");
   const CliResult r = run_cli({"budget", scene});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("/dev/zero: background.spectrum: not a regular file of at most 64 MiB"),
+  EXPECT_NE(r.err.find("/dev/zero: background.spectrum: file larger than 64 MiB: '/dev/zero'"),
             std::string::npos)
       << r.err;
 }

@@ -33,7 +33,7 @@ TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
 
 // Pure background on one SPAD: the mean output rate over the window equals the
 // dead-time formula from t = 0 on, because the window opens on the stationary state.
-void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
+void check_dead_time_rate(const char* quenching, dtof::pixel::Quenching q) {
   const double tau = 15e-9;
   for (double x : {0.01, 0.1, 1.0, 10.0, 100.0}) {
     SCOPED_TRACE(std::string(quenching) + " lambda*tau = " + std::to_string(x));
@@ -57,8 +57,8 @@ void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
   }
 }
 
-TEST(PixelRun, ActiveDeadTimeRate) { check_dead_time_rate("active", dtof::scene::Quenching::active); }
-TEST(PixelRun, PassiveDeadTimeRate) { check_dead_time_rate("passive", dtof::scene::Quenching::passive); }
+TEST(PixelRun, ActiveDeadTimeRate) { check_dead_time_rate("active", dtof::pixel::Quenching::active); }
+TEST(PixelRun, PassiveDeadTimeRate) { check_dead_time_rate("passive", dtof::pixel::Quenching::passive); }
 
 TEST(PixelRun, SameSeedSameOutputs) {
   const auto a = run_summary("seed_a", set_args({"acquisition.measurements=3"}));

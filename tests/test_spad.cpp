@@ -15,9 +15,9 @@ using dtof::pixel::PhotonSourceConfig;
 using dtof::pixel::PhotonStream;
 using dtof::pixel::SpadConfig;
 using dtof::pixel::SpadKernel;
-using dtof::scene::Quenching;
+using dtof::pixel::Quenching;
 
-const dtof::phys::Envelope kNoEcho{dtof::scene::Pulse{}};
+const dtof::phys::Envelope kNoEcho{dtof::phys::EnvelopeParams{}};
 
 TEST(Spad, ActiveIgnoresEventsWhileDead) {
   SpadKernel spad(SpadConfig{10e-9, Quenching::active, 0, 0});

@@ -49,7 +49,7 @@ TEST(Streams, SkippingAheadGivesTheSamePhotons) {
   PhotonSourceConfig cfg;
   cfg.background_rate_hz = 1e9;
   cfg.echo = {50.0, 20e-9};
-  const dtof::phys::Envelope env{dtof::scene::Pulse{}};
+  const dtof::phys::Envelope env{dtof::phys::EnvelopeParams{}};
   PhotonStream a(env, cfg), b(env, cfg);
   const dtof::rng::StreamKey key{3, 1, 2, 4};
   a.reset(key);
@@ -66,7 +66,7 @@ TEST(Streams, SkippingAheadGivesTheSamePhotons) {
 TEST(Streams, PhotonsAreTaggedWithTheStreamTheyCameFrom) {
   // The merged stream is the union of a background-only and an echo-only one
   // (same keys), and each photon carries the kind of the stream it came from.
-  const dtof::phys::Envelope env{dtof::scene::Pulse{}};
+  const dtof::phys::Envelope env{dtof::phys::EnvelopeParams{}};
   PhotonSourceConfig both, background, echo;
   both.background_rate_hz = background.background_rate_hz = 2e8;
   both.echo = echo.echo = {20.0, 20e-9};
@@ -92,7 +92,7 @@ TEST(Streams, PhotonsAreTaggedWithTheStreamTheyCameFrom) {
 TEST(Streams, EchoTimesFollowTheEnvelope) {
   // One-sample Kolmogorov-Smirnov test of echo arrival times against the
   // Gaussian envelope delayed by the time of flight.
-  dtof::scene::Pulse pulse;
+  dtof::phys::EnvelopeParams pulse;
   pulse.fwhm_s = 250e-12;
   const dtof::phys::Envelope env(pulse);
   PhotonSourceConfig cfg;
@@ -115,8 +115,8 @@ TEST(Streams, EchoTimesFollowTheEnvelope) {
 }
 
 TEST(Streams, EnvelopeFromSamplesInvertsItsCdf) {
-  dtof::scene::Pulse pulse;
-  pulse.shape = dtof::scene::PulseShape::file;
+  dtof::phys::EnvelopeParams pulse;
+  pulse.shape = dtof::phys::PulseShape::file;
   pulse.file_time_s = {0, 1e-10, 3e-10, 6e-10};
   pulse.file_power = {0, 2, 1, 0};
   const dtof::phys::Envelope env(pulse);

@@ -25,61 +25,60 @@ std::vector<std::pair<const char*, double>> Budget::fields() const {
 }
 
 // tau_opt * rho * FF * A_pix / (F#^2 (4 z^2 + d^2)): common to Eq. 9 and 10.
-static double common_factor(const scene::Scene& s) {
-  const double z = s.target.distance_m, d = s.optics.aperture_diameter_m;
-  const double fnum = s.optics.focal_length_m / d;
-  return s.optics.transmittance * s.target.reflectivity * s.pixel.fill_factor * s.pixel.area_m2 /
+static double common_factor(const BudgetParams& s) {
+  const double z = s.distance_m, d = s.aperture_diameter_m;
+  const double fnum = s.focal_length_m / d;
+  return s.transmittance * s.reflectivity * s.fill_factor * s.area_m2 /
          (fnum * fnum * (4.0 * z * z + d * d));
 }
 
-double signal_transfer(const scene::Scene& s) {
-  const double t = std::tan(s.emitter.divergence_rad / 2.0);
-  const double spot = s.emitter.spot == scene::SpotShape::circular ? kPi : 4.0;
+double signal_transfer(const BudgetParams& s) {
+  const double t = std::tan(s.divergence_rad / 2.0);
+  const double spot = s.spot == SpotShape::circular ? kPi : 4.0;
   return common_factor(s) / (spot * t * t);
 }
 
-double background_transfer(const scene::Scene& s) {
-  const double z = s.target.distance_m;
+double background_transfer(const BudgetParams& s) {
+  const double z = s.distance_m;
   return common_factor(s) * z * z;
 }
 
-Budget compute_budget(const scene::Scene& s) {
+Budget compute_budget(const BudgetParams& s) {
   Budget b;
-  b.spads = s.pixel.spads;
-  b.photon_energy_j = photon_energy_j(s.emitter.wavelength_m);
-  b.tof_s = 2.0 * s.target.distance_m / kSpeedOfLight;
-  b.f_number = s.optics.focal_length_m / s.optics.aperture_diameter_m;
+  b.spads = s.spads;
+  b.photon_energy_j = photon_energy_j(s.wavelength_m);
+  b.tof_s = 2.0 * s.distance_m / kSpeedOfLight;
+  b.f_number = s.focal_length_m / s.aperture_diameter_m;
   // Eq. 9 with the pulse energy in place of the power, or a given attenuation.
-  b.signal_energy_per_pulse_j = s.target.attenuation > 0
-                                    ? s.emitter.pulse_energy_j / s.target.attenuation
-                                    : signal_transfer(s) * s.emitter.pulse_energy_j;
+  b.signal_energy_per_pulse_j = s.attenuation > 0
+                                    ? s.pulse_energy_j / s.attenuation
+                                    : signal_transfer(s) * s.pulse_energy_j;
   b.signal_photons_per_pulse = b.signal_energy_per_pulse_j / b.photon_energy_j;
-  b.signal_detections_per_pulse = b.signal_photons_per_pulse * s.pixel.pdp;
-  b.dark_count_rate_hz = s.pixel.dcr_hz * s.pixel.spads;
+  b.signal_detections_per_pulse = b.signal_photons_per_pulse * s.pdp;
+  b.dark_count_rate_hz = s.dcr_hz * s.spads;
 
-  const auto& bg = s.background;
-  switch (bg.kind) {
-    case scene::BackgroundKind::none:
+  switch (s.background) {
+    case BackgroundKind::none:
       break;
-    case scene::BackgroundKind::irradiance:
-      b.background_power_w = background_transfer(s) * bg.irradiance_w_m2;
+    case BackgroundKind::irradiance:
+      b.background_power_w = background_transfer(s) * s.irradiance_w_m2;
       b.background_photon_rate_hz = b.background_power_w / b.photon_energy_j;
-      b.background_detection_rate_hz = b.background_photon_rate_hz * s.pixel.pdp;
+      b.background_detection_rate_hz = b.background_photon_rate_hz * s.pdp;
       break;
-    case scene::BackgroundKind::solar: {
+    case BackgroundKind::solar: {
       // Each wavelength converts to photons with its own photon energy.
-      const double lo = s.optics.filter_center_m - s.optics.filter_fwhm_m / 2.0;
-      const double hi = s.optics.filter_center_m + s.optics.filter_fwhm_m / 2.0;
-      const BandIntegral band = integrate_solar(bg.spectrum_file, bg.solar, lo, hi);
-      b.background_power_w = background_transfer(s) * band.irradiance_w_m2 * bg.solar_scale;
-      b.background_photon_rate_hz = background_transfer(s) * band.photon_flux_m2 * bg.solar_scale;
-      b.background_detection_rate_hz = b.background_photon_rate_hz * s.pixel.pdp;
+      const double lo = s.filter_center_m - s.filter_fwhm_m / 2.0;
+      const double hi = s.filter_center_m + s.filter_fwhm_m / 2.0;
+      const BandIntegral band = integrate_solar(s.spectrum, lo, hi);
+      b.background_power_w = background_transfer(s) * band.irradiance_w_m2 * s.solar_scale;
+      b.background_photon_rate_hz = background_transfer(s) * band.photon_flux_m2 * s.solar_scale;
+      b.background_detection_rate_hz = b.background_photon_rate_hz * s.pdp;
       break;
     }
-    case scene::BackgroundKind::rate:
+    case BackgroundKind::rate:
       // A detected rate given directly: the budget is bypassed.
-      b.background_detection_rate_hz = bg.rate_hz;
-      b.background_photon_rate_hz = s.pixel.pdp > 0 ? bg.rate_hz / s.pixel.pdp : 0.0;
+      b.background_detection_rate_hz = s.rate_hz;
+      b.background_photon_rate_hz = s.pdp > 0 ? s.rate_hz / s.pdp : 0.0;
       b.background_power_w = b.background_photon_rate_hz * b.photon_energy_j;
       break;
   }

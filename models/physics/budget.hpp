@@ -4,9 +4,29 @@
 #include <utility>
 #include <vector>
 
-#include "scene/scene.hpp"
+#include "physics/solar.hpp"
 
 namespace dtof::phys {
+
+enum class SpotShape { circular, square };
+enum class BackgroundKind { none, irradiance, rate, solar };
+
+// What the budget is computed from (the scene layer fills it).
+struct BudgetParams {
+  double wavelength_m = 0, pulse_energy_j = 0, divergence_rad = 0;  // full angle
+  SpotShape spot = SpotShape::circular;
+  double focal_length_m = 0, aperture_diameter_m = 0, transmittance = 0;
+  double filter_center_m = 0, filter_fwhm_m = 0;
+  double distance_m = 0, reflectivity = 0;
+  double attenuation = 0;  // > 0: emitted / returned photons, replacing Eq. 9 for the echo
+  double area_m2 = 0, fill_factor = 0, pdp = 0, dcr_hz = 0;  // dcr per SPAD
+  int spads = 1;
+  BackgroundKind background = BackgroundKind::none;
+  double irradiance_w_m2 = 0;  // irradiance: in-band power density on the target
+  double rate_hz = 0;          // rate: detected rate per pixel (all SPADs)
+  double solar_scale = 1;      // solar: multiplies the spectrum
+  Spectrum spectrum;           // solar: the chosen column
+};
 
 struct Budget {
   double photon_energy_j = 0;             // at the emitter wavelength
@@ -27,11 +47,12 @@ struct Budget {
   int spads = 1;
 };
 
-Budget compute_budget(const scene::Scene& scene);
+// Throws BandOutsideSpectrum for a solar background whose filter band is off the spectrum.
+Budget compute_budget(const BudgetParams& params);
 
 // Geometric transfer of Eq. 9 and 10 without the source term: multiply by the
 // pulse energy (signal) or by the in-band irradiance on the target (background).
-double signal_transfer(const scene::Scene& scene);
-double background_transfer(const scene::Scene& scene);
+double signal_transfer(const BudgetParams& params);
+double background_transfer(const BudgetParams& params);
 
 }  // namespace dtof::phys

@@ -9,17 +9,17 @@
 
 namespace dtof::phys {
 
-Envelope::Envelope(const scene::Pulse& pulse) : shape_(pulse.shape) {
+Envelope::Envelope(const EnvelopeParams& pulse) : shape_(pulse.shape) {
   switch (shape_) {
-    case scene::PulseShape::gaussian:
+    case PulseShape::gaussian:
       width_ = pulse.fwhm_s / kFwhmPerSigma;
       sigma_ = width_;
       break;
-    case scene::PulseShape::rectangular:
+    case PulseShape::rectangular:
       width_ = pulse.fwhm_s;
       sigma_ = width_ / std::sqrt(12.0);
       break;
-    case scene::PulseShape::file: {
+    case PulseShape::file: {
       t_ = pulse.file_time_s;
       p_ = pulse.file_power;
       if (t_.size() < 2 || t_.size() != p_.size())
@@ -51,11 +51,11 @@ Envelope::Envelope(const scene::Pulse& pulse) : shape_(pulse.shape) {
 
 double Envelope::cdf(double t) const {
   switch (shape_) {
-    case scene::PulseShape::gaussian:
+    case PulseShape::gaussian:
       return 0.5 * std::erfc(-t / (width_ * std::sqrt(2.0)));
-    case scene::PulseShape::rectangular:
+    case PulseShape::rectangular:
       return std::clamp(t / width_ + 0.5, 0.0, 1.0);
-    case scene::PulseShape::file: {
+    case PulseShape::file: {
       if (t <= t_.front()) return 0.0;
       if (t >= t_.back()) return 1.0;
       const std::size_t i = std::upper_bound(t_.begin(), t_.end(), t) - t_.begin();
@@ -69,11 +69,11 @@ double Envelope::cdf(double t) const {
 
 double Envelope::quantile(double p) const {
   switch (shape_) {
-    case scene::PulseShape::gaussian:
+    case PulseShape::gaussian:
       return -width_ * std::sqrt(2.0) * boost::math::erfc_inv(2.0 * p);
-    case scene::PulseShape::rectangular:
+    case PulseShape::rectangular:
       return (p - 0.5) * width_;
-    case scene::PulseShape::file: {
+    case PulseShape::file: {
       // Find the piece, then solve a + slope s / 2 = (p - cum) / s for s exactly.
       std::size_t i = std::upper_bound(cum_.begin(), cum_.end(), p) - cum_.begin();
       i = std::clamp<std::size_t>(i, 1, t_.size() - 1);

@@ -5,20 +5,30 @@
 
 #include <vector>
 
-#include "scene/scene.hpp"
 
 namespace dtof::phys {
 
+enum class PulseShape { gaussian, rectangular, file };
+
+// What the envelope is made from.
+struct EnvelopeParams {
+  PulseShape shape = PulseShape::gaussian;
+  double fwhm_s = 250e-12;  // gaussian, rectangular
+  // shape == file: time [s] relative to the envelope origin, power in arbitrary
+  // units (normalised here).
+  std::vector<double> file_time_s, file_power;
+};
+
 class Envelope {
  public:
-  explicit Envelope(const scene::Pulse& pulse);
+  explicit Envelope(const EnvelopeParams& pulse);
 
   double cdf(double t) const;       // P(T <= t)
   double quantile(double p) const;  // inverse of cdf, p in (0, 1)
   double sigma_s() const { return sigma_; }  // standard deviation of the shape
 
  private:
-  scene::PulseShape shape_;
+  PulseShape shape_;
   double width_ = 0;  // gaussian: sigma; rectangular: full width
   // File shape: piecewise-linear density on knots t_, cumulative area at knots.
   std::vector<double> t_, p_, cum_;

@@ -1,63 +1,14 @@
 #include "physics/solar.hpp"
 
 #include <algorithm>
-#include <filesystem>
 #include <fmt/format.h>
-#include <fstream>
-#include <sstream>
 #include <vector>
 
 #include "physics/constants.hpp"
 
 namespace dtof::phys {
 
-namespace {
-
-struct Spectrum {
-  std::vector<double> wavelength_m, irradiance_w_m3;  // E_lambda in W m^-2 m^-1
-};
-
-Spectrum read_spectrum(const std::string& file, scene::SolarColumn column) {
-  // A device or a runaway file fails with a message instead of exhausting memory.
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(file, ec) ||
-      std::filesystem::file_size(file, ec) > (std::uintmax_t{64} << 20))
-    throw scene::SceneError(file, 0, "background.spectrum",
-                            "not a regular file of at most 64 MiB");
-  std::ifstream in(file);
-  if (!in) throw scene::SceneError(file, 0, "background.spectrum", "cannot open the spectrum file");
-  const int col = 1 + static_cast<int>(column);  // columns: wavelength, AM0, global, direct
-  Spectrum sp;
-  std::string line;
-  int lineno = 0;
-  while (std::getline(in, line)) {
-    ++lineno;
-    if (line.empty() || !(std::isdigit(static_cast<unsigned char>(line[0])) || line[0] == '.'))
-      continue;  // header lines
-    std::replace(line.begin(), line.end(), ',', ' ');
-    std::istringstream fields(line);
-    double v[4];
-    for (double& x : v)
-      if (!(fields >> x))
-        throw scene::SceneError(file, lineno, "background.spectrum", "expected 4 numeric columns");
-    const double wl = v[0] * 1e-9, e = v[col] * 1e9;  // nm -> m, W m^-2 nm^-1 -> W m^-3
-    if (!sp.wavelength_m.empty() && wl <= sp.wavelength_m.back())
-      throw scene::SceneError(file, lineno, "background.spectrum", "wavelengths must increase");
-    if (!(e >= 0))
-      throw scene::SceneError(file, lineno, "background.spectrum", "negative irradiance");
-    sp.wavelength_m.push_back(wl);
-    sp.irradiance_w_m3.push_back(e);
-  }
-  if (sp.wavelength_m.size() < 2)
-    throw scene::SceneError(file, 0, "background.spectrum", "fewer than 2 spectrum rows");
-  return sp;
-}
-
-}  // namespace
-
-BandIntegral integrate_solar(const std::string& file, scene::SolarColumn column, double lo,
-                             double hi) {
-  const Spectrum sp = read_spectrum(file, column);
+BandIntegral integrate_solar(const Spectrum& sp, double lo, double hi) {
   const auto& x = sp.wavelength_m;
   const auto& y = sp.irradiance_w_m3;
   if (!(lo >= x.front() && hi <= x.back())) {
@@ -66,11 +17,11 @@ BandIntegral integrate_solar(const std::string& file, scene::SolarColumn column,
     const double centre = lo + 0.5 * (hi - lo);
     const bool centre_out = (lo >= x.front() || hi <= x.back()) &&
                             !(centre >= x.front() && centre <= x.back());
-    throw scene::SceneError(
-        file, 0, centre_out ? "optics.filter_center" : "optics.filter_fwhm",
+    throw BandOutsideSpectrum(
         fmt::format("the filter band [{:.6g} m, {:.6g} m] lies outside the tabulated spectrum "
                     "[{:.6g} m, {:.6g} m]",
-                    lo, hi, x.front(), x.back()));
+                    lo, hi, x.front(), x.back()),
+        centre_out);
   }
   auto value_at = [&](double w) {
     const auto it = std::upper_bound(x.begin(), x.end(), w);

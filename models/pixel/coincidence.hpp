@@ -15,8 +15,6 @@
 #include <utility>
 #include <vector>
 
-#include "scene/scene.hpp"
-
 namespace dtof::pixel {
 
 enum class Timestamp { first, last };

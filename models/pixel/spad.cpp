@@ -37,7 +37,7 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
     return;
   }
   if (!(tau > 0)) return;
-  if (cfg_.quenching == scene::Quenching::active) {
+  if (cfg_.quenching == Quenching::active) {
     // Renewal intervals tau + Exp(lambda): a random instant falls in a dead time
     // with probability lambda tau / (1 + lambda tau), uniformly within it.
     const double p_dead = lambda * tau / (1.0 + lambda * tau);
@@ -58,7 +58,7 @@ double SpadKernel::next_dark_after(double t, double limit) {
 bool SpadKernel::push(double t) {
   ++events_examined_;
   const bool fires = t >= dead_until_;
-  if (fires || cfg_.quenching == scene::Quenching::passive) dead_until_ = t + cfg_.dead_time_s;
+  if (fires || cfg_.quenching == Quenching::passive) dead_until_ = t + cfg_.dead_time_s;
   return fires;
 }
 
@@ -67,7 +67,7 @@ void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
   auto next_event = [&](double x) {
     return std::min(photons.next_after(x, to), next_dark_after(x, to));
   };
-  if (cfg_.quenching == scene::Quenching::active) {
+  if (cfg_.quenching == Quenching::active) {
     // Nothing that arrives while dead matters: jump straight to the recharge.
     // An event exactly at the recharge fires (push: t >= dead_until), so the
     // search starts just below it, but after the last detection (dead time 0).
@@ -106,15 +106,15 @@ bool SpadKernel::cannot_recover(double t, double window_s) const {
   return log_p < std::log(1e-30);
 }
 
-double dead_time_output_rate(scene::Quenching q, double lambda, double tau) {
-  return q == scene::Quenching::active ? lambda / (1.0 + lambda * tau)
+double dead_time_output_rate(Quenching q, double lambda, double tau) {
+  return q == Quenching::active ? lambda / (1.0 + lambda * tau)
                                        : lambda * std::exp(-lambda * tau);
 }
 
-FirstDetectionDistribution::FirstDetectionDistribution(scene::Quenching q, double lambda,
+FirstDetectionDistribution::FirstDetectionDistribution(Quenching q, double lambda,
                                                        double tau, double t_max)
     : q_(q), lambda_(lambda), tau_(tau) {
-  if (q_ == scene::Quenching::active) return;
+  if (q_ == Quenching::active) return;
   const double c = lambda * std::exp(-lambda * tau);
   // Grid of at most ~4000 steps per dead time and ~4e6 in all (trapezoid error ~h^2).
   const auto per_tau = static_cast<std::size_t>(std::clamp(4e6 * tau / t_max, 64.0, 4000.0));
@@ -133,7 +133,7 @@ FirstDetectionDistribution::FirstDetectionDistribution(scene::Quenching q, doubl
 
 double FirstDetectionDistribution::cdf(double t) const {
   if (t <= 0) return 0.0;
-  if (q_ == scene::Quenching::active) {
+  if (q_ == Quenching::active) {
     if (t <= tau_) return lambda_ * t / (1.0 + lambda_ * tau_);
     return (lambda_ * tau_ - std::expm1(-lambda_ * (t - tau_))) / (1.0 + lambda_ * tau_);
   }

@@ -7,9 +7,11 @@
 
 #include "physics/random.hpp"
 #include "pixel/photon_source.hpp"
-#include "scene/scene.hpp"
 
 namespace dtof::pixel {
+
+// Active: non-paralysable dead time; passive: paralysable.
+enum class Quenching { active, passive };
 
 // The SPAD's state when the observation window opens.
 enum class StartState {
@@ -20,7 +22,7 @@ enum class StartState {
 
 struct SpadConfig {
   double dead_time_s = 0;
-  scene::Quenching quenching = scene::Quenching::active;
+  Quenching quenching = Quenching::active;
   double dcr_hz = 0;
   // Rate of avalanche-capable events outside the echo (background + dark): sets
   // the free-running state at the window start.
@@ -80,17 +82,17 @@ class SpadKernel {
 // the survival of f (a delay equation, integrated by the method of steps).
 class FirstDetectionDistribution {
  public:
-  FirstDetectionDistribution(scene::Quenching q, double lambda, double tau, double t_max);
+  FirstDetectionDistribution(Quenching q, double lambda, double tau, double t_max);
   double cdf(double t) const;
   double probability(double a, double b) const { return cdf(b) - cdf(a); }
 
  private:
-  scene::Quenching q_;
+  Quenching q_;
   double lambda_, tau_, h_ = 0;
   std::vector<double> survival_;  // passive: S on a grid of step h_
 };
 
 // Mean output rate of a dead-time process fed with Poisson events of rate lambda.
-double dead_time_output_rate(scene::Quenching q, double lambda, double tau);
+double dead_time_output_rate(Quenching q, double lambda, double tau);
 
 }  // namespace dtof::pixel

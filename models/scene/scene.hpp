@@ -8,22 +8,27 @@
 #include <string>
 #include <vector>
 
+#include "physics/budget.hpp"
+#include "physics/envelope.hpp"
+#include "pixel/coincidence.hpp"
+#include "pixel/spad.hpp"
+
 namespace dtof::scene {
 
-enum class SpotShape { circular, square };
-enum class Quenching { active, passive };
-enum class StartState { stationary, offset_trick, synchronous };
-enum class PulseShape { gaussian, rectangular, file };
-enum class BackgroundKind { none, irradiance, rate, solar };
-enum class SolarColumn { extraterrestrial, global, direct };
+// Each enum is defined once, by the lowest layer that uses it; the scene names
+// them here (their TOML names: scene/convert.cpp).
+using phys::BackgroundKind;
+using phys::PulseShape;
+using phys::SpotShape;
+using pixel::Quenching;
+using pixel::StartState;
+using pixel::Timestamp;
+enum class SolarColumn { extraterrestrial, global, direct };  // of the ASTM G173 table
 
-struct Pulse {
-  PulseShape shape = PulseShape::gaussian;
-  double fwhm_s = 250e-12;  // gaussian, rectangular
-  std::string file;         // shape == file: resolved path of a CSV (time, power)
-  // Envelope samples read from `file`: time [s] relative to the envelope origin,
-  // power in arbitrary units (normalised by the user of the envelope).
-  std::vector<double> file_time_s, file_power;
+// The envelope's parameters; shape == file: the samples are read from `file`
+// (the resolved path of a CSV of time, power).
+struct Pulse : phys::EnvelopeParams {
+  std::string file;
 };
 
 struct Emitter {
@@ -58,6 +63,7 @@ struct Background {
   SolarColumn solar = SolarColumn::global;  // kind == solar
   double solar_scale = 1.0;                 // kind == solar: multiplies the spectrum
   std::string spectrum_file;                // kind == solar: resolved path of the ASTM G173 CSV
+  phys::Spectrum spectrum;                  // kind == solar: column `solar` read from that file
 };
 
 struct Pixel {
@@ -76,8 +82,6 @@ struct OrTree {
   double min_pulse_s = 0, min_gap_s = 0;  // bandwidth limit
   std::vector<double> skew_s;    // per input; fewer entries than SPADs: the rest 0
 };
-
-enum class Timestamp { first, last };
 
 struct Coincidence {
   int photons = 1;  // N; 1 = no coincidence block
@@ -132,6 +136,8 @@ struct Scene {
   struct Written {
     std::string text;    // a string's content ("250 ps"), else the TOML value (1000, true)
     std::string origin;  // "FILE:LINE" or "--set"
+    std::string file;    // FILE or "--set"
+    int line = 0;        // 0 for --set
   };
   std::map<std::string, Written> written;  // every key the file or a --set gave; the last wins
   std::vector<std::string> sets;           // each --set as given, in order
@@ -149,6 +155,15 @@ class SceneError : public std::runtime_error {
   const std::string file, key, reason;
   const int line;
 };
+
+// A SceneError about `key`, naming where the key's value came from: the file
+// and line, or --set; the scene file for a default.
+SceneError key_error(const Scene& scene, const std::string& key, const std::string& reason);
+
+// The scene's power budget (physics/budget.hpp). A filter band off the solar
+// spectrum is a SceneError naming the filter key.
+phys::BudgetParams budget_params(const Scene& scene);
+phys::Budget power_budget(const Scene& scene);
 
 struct Override {
   std::string key;    // dotted, e.g. "target.distance"

@@ -1,0 +1,273 @@
+#include "scene/schema.hpp"
+
+#include <algorithm>
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "scene/convert.hpp"
+
+namespace dtof::scene::detail {
+
+// Keys of one group with different `alt` exclude each other; the group text is the hint.
+constexpr const char* kPulse = "a pulse is either a shape with a fwhm or a file";
+constexpr const char* kTdcLinearity =
+    "give at most one of tdc.dnl_even_odd, tdc.dnl_file and tdc.inl_file";
+constexpr const char* kBackground =
+    "give at most one of background.irradiance, background.rate and background.solar";
+
+using D = phys::Dimension;
+constexpr Kind Bool = Kind::boolean;
+constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer, Choice = Kind::choice, Path = Kind::path;
+constexpr D N = D::dimensionless;  // for keys that are not quantities
+
+const std::vector<Key>& schema() {
+  static const std::vector<Key> keys = {
+      {"emitter.wavelength", Qty, D::length, "[100 nm, 20 um]", "405 nm",
+       [](Scene& s, V v) { s.emitter.wavelength_m = v.x; }},
+      {"emitter.pulse_energy", Qty, D::energy, "(0 J, 1 J]", "6.2 pJ",
+       [](Scene& s, V v) { s.emitter.pulse_energy_j = v.x; }},
+      {"emitter.pulse.shape", Choice, N, choice_spec(kPulseShapes), "gaussian",
+       [](Scene& s, V v) { s.emitter.pulse.shape = named(kPulseShapes, v.s); }, kPulse, 0},
+      {"emitter.pulse.fwhm", Qty, D::time, "(0 s, 1 us]", "250 ps",
+       [](Scene& s, V v) { s.emitter.pulse.fwhm_s = v.x; }, kPulse, 0},
+      {"emitter.pulse.file", Path, N, "", nullptr,
+       [](Scene& s, V v) {
+         s.emitter.pulse.shape = PulseShape::file;
+         s.emitter.pulse.file = v.s;
+       },
+       kPulse, 1},
+      {"emitter.divergence", Qty, D::angle, "(0 deg, 180 deg)", "1.7 deg",
+       [](Scene& s, V v) { s.emitter.divergence_rad = v.x; }},
+      {"emitter.spot", Choice, N, choice_spec(kSpotShapes), "circular",
+       [](Scene& s, V v) { s.emitter.spot = named(kSpotShapes, v.s); }},
+      {"emitter.repetition_period", Qty, D::time, "(0 s, )", "10 us",
+       [](Scene& s, V v) { s.emitter.repetition_period_s = v.x; }},
+      {"emitter.sampling_bin", Qty, D::time, "[0 s, 1 ns]", "0 s",
+       [](Scene& s, V v) { s.emitter.sampling_bin_s = v.x; }},
+      {"optics.focal_length", Qty, D::length, "(0 m, )", "6 mm",
+       [](Scene& s, V v) { s.optics.focal_length_m = v.x; }},
+      {"optics.aperture_diameter", Qty, D::length, "(0 m, )", "5 mm",
+       [](Scene& s, V v) { s.optics.aperture_diameter_m = v.x; }},
+      {"optics.transmittance", Qty, N, "[0, 1]", "66 %",
+       [](Scene& s, V v) { s.optics.transmittance = v.x; }},
+      // No default: it follows emitter.wavelength (see load_scene).
+      {"optics.filter_center", Qty, D::length, "[100 nm, 20 um]", nullptr,
+       [](Scene& s, V v) { s.optics.filter_center_m = v.x; }},
+      {"optics.filter_fwhm", Qty, D::length, "(0 m, )", "10 nm",
+       [](Scene& s, V v) { s.optics.filter_fwhm_m = v.x; }},
+      {"target.distance", Qty, D::length, "(0 m, 1e6 m]", "1.9 m",
+       [](Scene& s, V v) { s.target.distance_m = v.x; }},
+      {"target.reflectivity", Qty, N, "[0, 1]", "75 %",
+       [](Scene& s, V v) { s.target.reflectivity = v.x; }},
+      {"target.attenuation", Qty, N, "[1, 1e30]", nullptr,
+       [](Scene& s, V v) { s.target.attenuation = v.x; }},
+      {"background.irradiance", Qty, D::irradiance, "[0 W/m^2, )", nullptr,
+       [](Scene& s, V v) {
+         s.background.kind = BackgroundKind::irradiance;
+         s.background.irradiance_w_m2 = v.x;
+       },
+       kBackground, 0},
+      {"background.rate", Qty, D::frequency, "[0 Hz, )", nullptr,
+       [](Scene& s, V v) {
+         s.background.kind = BackgroundKind::rate;
+         s.background.rate_hz = v.x;
+       },
+       kBackground, 1},
+      {"background.solar", Choice, N, choice_spec(kSolarColumns), nullptr,
+       [](Scene& s, V v) {
+         s.background.kind = BackgroundKind::solar;
+         s.background.solar = named(kSolarColumns, v.s);
+       },
+       kBackground, 2},
+      {"background.solar_scale", Qty, N, "[0, )", "1",
+       [](Scene& s, V v) { s.background.solar_scale = v.x; }, kBackground, 2, "background.solar"},
+      {"background.spectrum", Path, N, "", DTOFSIM_DATA_DIR "/spectra/astm_g173.csv",
+       [](Scene& s, V v) { s.background.spectrum_file = v.s; }, kBackground, 2, "background.solar"},
+      {"pixel.area", Qty, D::area, "(0 m^2, )", "3600 um^2",
+       [](Scene& s, V v) { s.pixel.area_m2 = v.x; }},
+      {"pixel.fill_factor", Qty, N, "(0, 1]", "26.5 %",
+       [](Scene& s, V v) { s.pixel.fill_factor = v.x; }},
+      {"pixel.spads", Int, N, "[1, 4096]", "8",
+       [](Scene& s, V v) { s.pixel.spads = static_cast<int>(v.i); }},
+      {"pixel.pdp", Qty, N, "[0, 1]", "25 %", [](Scene& s, V v) { s.pixel.pdp = v.x; }},
+      {"pixel.dcr", Qty, D::frequency, "[0 Hz, )", "6.8 kHz",
+       [](Scene& s, V v) { s.pixel.dcr_hz = v.x; }},
+      {"pixel.dead_time", Qty, D::time, "[0 s, 1 ms]", "15 ns",
+       [](Scene& s, V v) { s.pixel.dead_time_s = v.x; }},
+      {"pixel.quenching", Choice, N, choice_spec(kQuenchings), "active",
+       [](Scene& s, V v) { s.pixel.quenching = named(kQuenchings, v.s); }},
+      {"pixel.start_state", Choice, N, choice_spec(kStartStates), "stationary",
+       [](Scene& s, V v) { s.pixel.start_state = named(kStartStates, v.s); }},
+      {"tdc.lsb", Qty, D::time, "[1 fs, 1 us]", "250 ps", [](Scene& s, V v) { s.tdc.lsb_s = v.x; }},
+      {"tdc.bits", Int, N, "[1, 24]", "8",
+       [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
+      {"tdc.jitter_fwhm", Qty, D::time, "[0 s, 1 ms]", "0 s",
+       [](Scene& s, V v) { s.tdc.jitter_fwhm_s = v.x; }},
+      {"tdc.dnl_even_odd", Qty, N, "[-0.999999, 0.999999]", "0",
+       [](Scene& s, V v) { s.tdc.dnl_even_odd = v.x; }, kTdcLinearity, 0},
+      {"tdc.dnl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.dnl_file = v.s; },
+       kTdcLinearity, 1},
+      {"tdc.inl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.inl_file = v.s; },
+       kTdcLinearity, 2},
+      {"or_tree.pulse_width", Qty, D::time, "[1 fs, 1 us]", "1 ps",
+       [](Scene& s, V v) { s.or_tree.pulse_width_s = v.x; }},
+      {"or_tree.min_pulse", Qty, D::time, "[0 s, 1 us]", "0 s",
+       [](Scene& s, V v) { s.or_tree.min_pulse_s = v.x; }},
+      {"or_tree.min_gap", Qty, D::time, "[0 s, 1 us]", "0 s",
+       [](Scene& s, V v) { s.or_tree.min_gap_s = v.x; }},
+      {"or_tree.skew", QtyList, D::time, "[0 s, 1 us]", "[]",
+       [](Scene& s, V v) { s.or_tree.skew_s = v.list; }},
+      {"coincidence.photons", Int, N, "[1, 4096]", "1",
+       [](Scene& s, V v) { s.coincidence.photons = static_cast<int>(v.i); }},
+      {"coincidence.window", Qty, D::time, "[0 s, 1 ms]", "2.3 ns",
+       [](Scene& s, V v) { s.coincidence.window_s = v.x; }},
+      {"coincidence.timestamp", Choice, N, choice_spec(kTimestamps), "first",
+       [](Scene& s, V v) { s.coincidence.timestamp = named(kTimestamps, v.s); }},
+      {"readout.estimator", Choice, N, "peak|centroid|matched_filter|mean_timestamp|all", "all",
+       [](Scene& s, V v) { s.readout.estimator = v.s; }},
+      {"readout.pileup_correction", Bool, N, "", "false",
+       [](Scene& s, V v) { s.readout.pileup_correction = v.i != 0; }},
+      {"readout.calibration_offset", Qty, D::length, "[-1e6 m, 1e6 m]", "0 m",
+       [](Scene& s, V v) { s.readout.calibration_offset_m = v.x; }},
+      {"readout.required_precision", Qty, D::length, "(0 m, 1e6 m]", "1 cm",
+       [](Scene& s, V v) { s.readout.required_precision_m = v.x; }},
+      {"readout.blind_bin_width", Qty, D::length, "[0 m, 1e6 m]", "0 m",
+       [](Scene& s, V v) { s.readout.blind_bin_width_m = v.x; }},
+      {"readout.window_sigmas", Qty, N, "(0, 100]", "4",
+       [](Scene& s, V v) { s.readout.window_sigmas = v.x; }},
+      {"acquisition.shots", Int, N, "[1, 1e12]", "1000",
+       [](Scene& s, V v) { s.acquisition.shots = static_cast<std::uint64_t>(v.i); }},
+      {"acquisition.measurements", Int, N, "[1, )", "1",
+       [](Scene& s, V v) { s.acquisition.measurements = static_cast<std::uint64_t>(v.i); }},
+      {"acquisition.seed", Int, N, "[0, )", "1",
+       [](Scene& s, V v) { s.acquisition.seed = static_cast<std::uint64_t>(v.i); }},
+  };
+  return keys;
+}
+
+const Key* find_key(std::string_view name) {
+  for (const Key& k : schema())
+    if (name == k.name) return &k;
+  return nullptr;
+}
+
+const std::vector<std::string>& tables() {
+  static const std::vector<std::string> t = [] {
+    std::vector<std::string> out;
+    for (const Key& k : schema()) {
+      const std::string name = k.name;
+      for (auto dot = name.find('.'); dot != std::string::npos; dot = name.find('.', dot + 1))
+        if (std::find(out.begin(), out.end(), name.substr(0, dot)) == out.end())
+          out.push_back(name.substr(0, dot));
+    }
+    return out;
+  }();
+  return t;
+}
+
+bool is_table(const std::string& name) {
+  return std::find(tables().begin(), tables().end(), name) != tables().end();
+}
+
+namespace {
+
+std::size_t edit_distance(std::string_view a, std::string_view b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diag = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diag + (a[i - 1] != b[j - 1])});
+      diag = up;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string_view leaf(std::string_view name) {
+  const auto dot = name.rfind('.');
+  return dot == std::string_view::npos ? name : name.substr(dot + 1);
+}
+
+// Closest candidate, or "" if none is plausibly meant. The same last component
+// in another table ("distance" -> "target.distance") counts as close.
+std::string nearest(const std::string& name, const std::vector<std::string>& candidates) {
+  // No key is near one this long, and the distance costs its length times each key's.
+  if (name.size() > 64) return "";
+  std::string best;
+  std::size_t best_d = std::max<std::size_t>(1, (leaf(name).size() + 2) / 3) + 1;
+  for (const std::string& c : candidates) {
+    std::size_t d = edit_distance(name, c);
+    if (leaf(c) == leaf(name)) d = std::min<std::size_t>(d, 1);
+    if (d < best_d) best = c, best_d = d;
+  }
+  return best;
+}
+
+}  // namespace
+
+std::string unknown(const std::string& name, bool as_table) {
+  std::vector<std::string> keys;
+  for (const Key& k : schema()) keys.push_back(k.name);
+  const std::string guess = nearest(name, as_table ? tables() : keys);
+  std::string msg = fmt::format("unknown {} {}", as_table ? "table" : "key", phys::quoted(name));
+  if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
+  // No close match: list the keys of its table, or the top-level tables.
+  const auto dot = name.rfind('.');
+  const std::string section = dot == std::string::npos ? "" : name.substr(0, dot);
+  const bool in_table = is_table(section);
+  std::vector<std::string> valid;
+  for (const std::string& k : in_table ? keys : tables())
+    if (in_table ? k.rfind(section + ".", 0) == 0 : k.find('.') == std::string::npos)
+      valid.push_back(k);
+  return msg + fmt::format(" (valid: {})", fmt::join(valid, ", "));
+}
+
+bool conflicts(const Key& a, const Key& b) {
+  return a.group && b.group && std::string_view(a.group) == b.group && a.alt != b.alt;
+}
+
+}  // namespace dtof::scene::detail
+
+namespace dtof::scene {
+
+using namespace detail;
+
+std::vector<KeyDescription> describe_schema() {
+  std::vector<KeyDescription> out;
+  for (const Key& k : schema()) {
+    std::string takes;
+    switch (k.kind) {
+      case Kind::quantity:
+        takes = k.dim == D::dimensionless ? std::string("number ") + k.spec
+                                          : fmt::format("{} {}", phys::dimension_name(k.dim), k.spec);
+        break;
+      case Kind::quantity_list: takes = fmt::format("array of {} {}", phys::dimension_name(k.dim), k.spec); break;
+      case Kind::integer: takes = std::string("integer ") + k.spec; break;
+      case Kind::boolean: takes = "true | false"; break;
+      case Kind::choice: takes = fmt::format("{}", fmt::join(choices(k.spec), " | ")); break;
+      case Kind::path: takes = "file path"; break;
+    }
+    if (k.group) takes += fmt::format(" ({})", k.group);
+    if (k.needs) takes += fmt::format(" (only with {})", k.needs);
+    out.push_back({k.name, takes, k.def ? k.def : "(none)"});
+  }
+  return out;
+}
+
+std::vector<std::string> schema_sections() {
+  std::vector<std::string> out;
+  for (const std::string& t : tables())
+    if (t.find('.') == std::string::npos) out.push_back(t);
+  return out;
+}
+
+std::vector<std::string> schema_keys() {
+  std::vector<std::string> out;
+  for (const Key& k : schema()) out.push_back(k.name);
+  return out;
+}
+
+}  // namespace dtof::scene

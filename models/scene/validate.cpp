@@ -1,0 +1,88 @@
+#include "scene/validate.hpp"
+
+#include <cmath>
+#include <fmt/format.h>
+#include <string_view>
+
+#include "physics/units.hpp"
+
+namespace dtof::scene::detail {
+
+namespace {
+
+// In-range values can still overflow the power budget (seed Eq. 1-10) or
+// divide by one that underflowed to 0: every derived quantity must be finite.
+// Of the given keys whose default makes that quantity finite again, the one
+// farthest from its default (in decades) is blamed; a key without a default
+// is tried at 0 (its absence) and blamed only when no key with one helps.
+void check_budget(const Scene& scene, const Entries& entries) {
+  const auto finite_with = [&](const Key& k, double x, std::string_view name) {
+    Scene trial = scene;
+    Value v;
+    v.x = x;
+    k.set(trial, v);
+    try {
+      for (const auto& [n, y] : power_budget(trial).fields())
+        if (name == n) return std::isfinite(y);
+    } catch (const SceneError&) {  // e.g. a filter band off the spectrum: not this key
+    }
+    return false;
+  };
+  for (const auto& [name, x] : power_budget(scene).fields()) {
+    if (std::isfinite(x)) continue;
+    const Key* blamed = nullptr;
+    double worst = -1;
+    for (const Key& k : schema()) {
+      const auto e = entries.find(k.name);
+      if (k.kind != Kind::quantity || e == entries.end() || e->second.origin.is_default) continue;
+      const double def = k.def ? convert(k, *value_table(k.def).get("v"), {}, {}).x : 0;
+      if (!finite_with(k, def, name)) continue;
+      const double given = convert(k, *e->second.node, e->second.origin, {}).x;
+      const double decades = k.def ? std::fabs(std::log10(std::fabs(given) / std::fabs(def))) : -0.5;
+      if (blamed == nullptr || !(decades <= worst)) blamed = &k, worst = decades;
+    }
+    const std::string what = fmt::format("the power budget (seed Eq. 1-10): {} = {}", name,
+                                         std::isnan(x) ? "NaN" : "inf");
+    if (!blamed) fail({scene.source}, "", "overflow in " + what);
+    const Entry& e = entries.at(blamed->name);
+    fail(e.origin, blamed->name, shown(*e.node) + " overflows " + what);
+  }
+}
+
+}  // namespace
+
+void validate(const Scene& scene, const Entries& entries) {
+  // Every TDC code must fit in one repetition period.
+  const Entry& period = entries.at("emitter.repetition_period");
+  if (scene.emitter.repetition_period_s < scene.tdc.range_s() * (1 - 1e-12)) {
+    fail(period.origin, "emitter.repetition_period",
+         fmt::format("{} must be >= the TDC range tdc.lsb * 2^tdc.bits = {} * 2^{} = {}",
+                     period.origin.is_default
+                         ? "the default " + scene.resolved.at("emitter.repetition_period")
+                         : shown(*period.node),
+                     scene.resolved.at("tdc.lsb"), scene.tdc.bits,
+                     phys::format_quantity(scene.tdc.range_s(), phys::Dimension::time)));
+  }
+  // The run length in shots must stay far from 64-bit wrap-around.
+  if (static_cast<double>(scene.acquisition.shots) *
+          static_cast<double>(scene.acquisition.measurements) > 1e12) {
+    const Entry& m = entries.at("acquisition.measurements");
+    fail(m.origin, "acquisition.measurements",
+         fmt::format("acquisition.shots x acquisition.measurements must be <= 1e12, got {} x {}",
+                     scene.acquisition.shots, scene.acquisition.measurements));
+  }
+  if (scene.pixel.start_state == StartState::offset_trick &&
+      scene.pixel.quenching != Quenching::active)
+    fail(entries.at("pixel.start_state").origin, "pixel.start_state",
+         "the offset trick (seed Section 4.2) is defined for active quenching only");
+  check_budget(scene, entries);
+  // N coincident photons need N SPADs.
+  if (scene.coincidence.photons > scene.pixel.spads) {
+    const Entry& n = entries.at("coincidence.photons");
+    fail(n.origin, "coincidence.photons",
+         fmt::format("N = {} coincident photons needs at least N SPADs, pixel.spads = {}",
+                     scene.coincidence.photons, scene.pixel.spads));
+  }
+}
+
+}  // namespace dtof::scene::detail
