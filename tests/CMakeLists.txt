@@ -79,3 +79,14 @@ foreach(t test_wave test_waveforms)
 endforeach()
 dtof_test(test_compare test_compare.cpp)  # issue 8: dtofsim compare DIR_A DIR_B
 target_link_libraries(test_compare PRIVATE dtof_cli_test)
+
+# Layers one way (models/CMakeLists.txt): no include from a lower layer into a
+# higher one; the twin shows the check refuses a planted upward include.
+add_test(NAME Layers.IncludesRunOneWay
+         COMMAND ${CMAKE_COMMAND} -DMODELS=${PROJECT_SOURCE_DIR}/models
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_includes.cmake)
+add_test(NAME Layers.AnUpwardIncludeFails
+         COMMAND ${CMAKE_COMMAND} -DMODELS=${CMAKE_CURRENT_SOURCE_DIR}/layers/upward
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_includes.cmake)
+# Passes only on the refusal naming the file and the include (exit code aside).
+set_tests_properties(Layers.AnUpwardIncludeFails PROPERTIES PASS_REGULAR_EXPRESSION "physics/upward.hpp: #include \"scene/scene.hpp\" \\(layer physics may include: physics\\)")
