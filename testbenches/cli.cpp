@@ -398,6 +398,7 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
 
 int run(const Args& a, const Provenance& provenance) {
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  validate(s, a.run.level);
   const std::uint64_t shots = s.acquisition.shots * s.acquisition.measurements;
   if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
     throw UsageError(fmt::format("--vcd-shots picks shot {}, but the run has shots 0 to {}",

@@ -140,7 +140,7 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
   const double w = c.window_s, lambda = c.spad.stationary_rate_hz, n = c.source.echo.detections_per_pulse;
   const double tau = c.spad.dead_time_s;
   const auto refuse = [&](const std::string& key, const std::string& reason) {
-    throw scene::SceneError(s.source, 0, key, reason);
+    throw scene::key_error(s, key, reason);
   };
   if (!(lambda * w < kMaxStreamPoints))
     refuse(rate_key(s, b), fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
@@ -174,6 +174,24 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
                        "{:.3g} s window), above the 2e8 one shot can be simulated in: lower the "
                        "rate or the window, or give the SPAD an active-quenched dead time",
                        work, tau > 0 ? "passive quenching" : "dead time 0 s", w));
+}
+
+// The scene checks that need the blocks' configuration; see validate().
+void check_scene(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& cfg, Level level) {
+  // Written so that a NaN fails too.
+  if (!(s.emitter.repetition_period_s >= cfg.window_s + cfg.settling_s()))
+    throw scene::key_error(
+        s, "emitter.repetition_period",
+        fmt::format("{} s is shorter than the observation window ({} s) plus the time the pixel "
+                    "needs to settle after it ({} s, set by {})",
+                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s(),
+                    cfg.settling_cause()));
+  const double shots = static_cast<double>(s.acquisition.shots * s.acquisition.measurements);
+  if (shots * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
+    throw scene::key_error(s, "acquisition.shots",
+                           "shots x measurements x emitter.repetition_period exceeds the "
+                           "simulated-time range of SystemC at 1 fs (18000 s)");
+  check_simulable(s, b, cfg, level);
 }
 
 // Writes one CSV row per shot: what the TDC saw.
@@ -339,6 +357,11 @@ std::uint64_t total(const CountStat& c) { return static_cast<std::uint64_t>(c.su
 
 }  // namespace
 
+void validate(const scene::Scene& s, Level level) {
+  const phys::Budget b = scene::power_budget(s);
+  check_scene(s, b, PixelConfigs(s, b), level);
+}
+
 RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   const auto wall_start = std::chrono::steady_clock::now();
   RunResult r;
@@ -347,20 +370,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.window_s = cfg.window_s;
   r.or_tree_latency_s = cfg.or_tree.latency_s();
   const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
-  // Written so that a NaN fails too.
-  if (!(s.emitter.repetition_period_s >= cfg.window_s + cfg.settling_s()))
-    throw scene::SceneError(
-        s.source, 0, "emitter.repetition_period",
-        fmt::format("{} s is shorter than the observation window ({} s) plus the time the pixel "
-                    "needs to settle after it ({} s, set by {})",
-                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s(),
-                    cfg.settling_cause()));
-  if (static_cast<double>(planned) * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
-    throw scene::SceneError(s.source, 0, "acquisition.shots",
-                            "shots x measurements x emitter.repetition_period exceeds the "
-                            "simulated-time range of SystemC at 1 fs (18000 s)");
-
-  check_simulable(s, r.budget, cfg, opt.level);
+  check_scene(s, r.budget, cfg, opt.level);
   const double traced_events =
       (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) * cfg.spads;
   if (!opt.vcd_path.empty() && traced_events > kMaxTracedEventsPerShot)

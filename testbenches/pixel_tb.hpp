@@ -68,6 +68,13 @@ struct RunResult {
   double wave_stride_s = 0;
 };
 
+// The checks of a loaded scene that need the pixel's block configuration (the
+// repetition period against the window and the settling time, the SystemC
+// time range, the work one shot may cost at `level`): a SceneError naming
+// where the blamed key came from. Called right after load_scene, before any
+// output is prepared; run_pixel makes the same checks.
+void validate(const scene::Scene& scene, Level level);
+
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);
 
 }  // namespace dtof::tb

@@ -427,6 +427,45 @@ TEST(BadInput, BudgetOverflowRefusedByEveryCommand) {
   }
 }
 
+// The checks `run` makes on a loaded scene (the work per shot, the settling
+// time, the SystemC time range) name where the blamed key came from: the --set
+// that gave it, the file and line, or the scene file for a default. Each is
+// refused before any output is prepared.
+TEST(BadInput, RunRefusalNamesWhereTheKeyCameFrom) {
+  const std::string table1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  const std::string in_file = write_temp_file("origin/dcr.toml", "[pixel]\ndcr = \"1e25 Hz\"\n");
+  const std::string settle = write_temp_file(
+      "origin/settle.toml", "[tdc]\nlsb = \"10 ns\"\nbits = 4\n[emitter]\nrepetition_period = \"160 ns\"\n");
+  const std::string out = temp_dir() + "/origin_run";
+  struct Refusal {
+    std::vector<std::string> args;
+    std::string start;  // of the message
+  };
+  const std::vector<Refusal> refusals = {
+      {{table1, "--set", "pixel.dcr=1e25 Hz"}, "--set: pixel.dcr: "},
+      {{in_file}, in_file + ":2: pixel.dcr: "},
+      {{settle}, settle + ":5: emitter.repetition_period: "},
+      {{settle, "--set", "emitter.repetition_period=160 ns"}, "--set: emitter.repetition_period: "},
+      {{table1, "--set", "acquisition.shots=1e9", "--set", "emitter.repetition_period=1 ms"},
+       "--set: acquisition.shots: "},
+      // acquisition.shots defaulted (1000): the scene file is named.
+      {{in_file, "--set", "pixel.dcr=0 Hz", "--set", "acquisition.measurements=100000", "--set",
+        "emitter.repetition_period=1 s"},
+       in_file + ": acquisition.shots: "},
+  };
+  for (const Refusal& f : refusals) {
+    std::vector<std::string> args = {"run"};
+    args.insert(args.end(), f.args.begin(), f.args.end());
+    args.insert(args.end(), {"--out", out});
+    SCOPED_TRACE(::testing::PrintToString(args));
+    const CliResult r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_EQ(r.err.rfind("dtofsim: error: " + f.start, 0), 0u) << r.err;
+    EXPECT_EQ(r.out, "");
+    EXPECT_FALSE(std::filesystem::exists(out));
+  }
+}
+
 // An envelope far from 0 used to overflow its moments (>= 1e154 s, or -1e300 s
 // first) and pass the repetition-period check; at 1e150 s the message blamed
 // the dead time and OR-tree. Now its width is computed and blamed.

@@ -194,7 +194,9 @@ void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
 // The ASTM G173 CSV of background.spectrum: wavelength in nm, then the
 // extraterrestrial, global and direct irradiance in W m^-2 nm^-1.
 phys::Spectrum read_spectrum(const std::string& file, SolarColumn column) {
-  const auto col = 1 + static_cast<std::size_t>(column);  // the table's column order
+  const std::size_t col = column == SolarColumn::extraterrestrial ? 1
+                          : column == SolarColumn::global         ? 2
+                                                                  : 3;
   phys::Spectrum sp;
   read_csv(file, "background.spectrum", 4, "wavelength in nm, extraterrestrial, global, direct", 2,
            [&](int, const std::vector<double>& v) -> std::string {
