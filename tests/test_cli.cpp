@@ -124,8 +124,11 @@ TEST(Cli, OptionsWithoutEffectAreRefused) {
 TEST(Cli, OutputPathsAreCheckedBeforeTheRun) {
   const std::string file = write_temp_file("paths/regular.txt", "x\n");
   const std::string root = temp_dir() + "/paths";
-  // Would run for minutes: a refusal must come before the first shot.
-  const std::vector<std::string> long_run{"run", kTable1, "--set", "acquisition.shots=1e8"};
+  // Would run for minutes: a refusal must come before the first shot. (One
+  // measurement: 250 of them exceed SystemC's time range, a scene error that
+  // comes before the outputs are checked.)
+  const std::vector<std::string> long_run{"run", kTable1, "--set", "acquisition.shots=1e8",
+                                          "--set", "acquisition.measurements=1"};
   struct Case {
     std::vector<std::string> args;
     std::string message;

@@ -32,9 +32,12 @@ using namespace std::chrono_literals;
 const std::string kTable1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 const std::string kOnlyRegular = "; an output only replaces a regular file";
 
-// Would run for minutes: a refusal must come before the first shot.
+// Would run for minutes: a refusal must come before the first shot. (One
+// measurement: 250 of them exceed SystemC's time range, a scene error that
+// comes before the outputs are checked.)
 std::vector<std::string> long_run(const std::vector<std::string>& extra) {
-  std::vector<std::string> a{"run", kTable1, "--set", "acquisition.shots=1e8", "--quiet"};
+  std::vector<std::string> a{"run", kTable1, "--set", "acquisition.shots=1e8",
+                             "--set", "acquisition.measurements=1", "--quiet"};
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
 }
