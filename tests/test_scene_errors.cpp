@@ -339,6 +339,23 @@ const std::vector<Case> kCases = {
      "--set: emitter.pulse.file: cannot be combined with emitter.pulse.shape"},
     {"set_table_with_unknown_key", "", {"--set", "emitter.pulse={ shap = \"gaussian\" }"},
      "--set: unknown key 'emitter.pulse.shap' (did you mean 'emitter.pulse.shape'?)"},
+    // --- the spectrum, read by the one CSV reader of data files (two header lines)
+    {"spectrum_wavelengths_decrease", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:4: background.spectrum: wavelengths must increase",
+     {{"sp.csv", "title,,,\nnm,am0,global,direct\n400,1,1,1\n399,1,1,1\n"}}},
+    {"spectrum_negative_irradiance", "[background]\nsolar = \"direct\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:3: background.spectrum: negative irradiance",
+     {{"sp.csv", "nm,am0,global,direct\n400,1,1,1\n401,1,1,-1\n"}}},
+    {"spectrum_short_row", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:2: background.spectrum: expected 4 columns (wavelength in nm, extraterrestrial, "
+     "global, direct), got 3",
+     {{"sp.csv", "# a comment\n400,1,1\n"}}},
+    {"spectrum_third_header_line", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:3: background.spectrum: not a number: 'nm'",
+     {{"sp.csv", "title,,,\nunits,,,\nnm,am0,global,direct\n400,1,1,1\n"}}},
+    {"spectrum_one_row", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv: background.spectrum: fewer than 2 spectrum rows",
+     {{"sp.csv", "nm,am0,global,direct\n400,1,1,1\n"}}},
     {"set_overrides_valid_file_value", "[tdc]\nbits = 8\n", {"--set", "tdc.bits=30"},
      "--set: tdc.bits: must be an integer >= 1 and <= 24, got 30"},
 };
