@@ -108,11 +108,11 @@ bool SpadKernel::cannot_recover(double t, double window_s) const {
 
 double dead_time_output_rate(Quenching q, double lambda, double tau) {
   return q == Quenching::active ? lambda / (1.0 + lambda * tau)
-                                       : lambda * std::exp(-lambda * tau);
+                                : lambda * std::exp(-lambda * tau);
 }
 
-FirstDetectionDistribution::FirstDetectionDistribution(Quenching q, double lambda,
-                                                       double tau, double t_max)
+FirstDetectionDistribution::FirstDetectionDistribution(Quenching q, double lambda, double tau,
+                                                       double t_max)
     : q_(q), lambda_(lambda), tau_(tau) {
   if (q_ == Quenching::active) return;
   const double c = lambda * std::exp(-lambda * tau);

@@ -16,7 +16,7 @@
 namespace dtof::scene {
 
 // Each enum is defined once, by the lowest layer that uses it; the scene names
-// them here (their TOML names: scene/convert.cpp).
+// them here (their TOML names: scene/convert.hpp).
 using phys::BackgroundKind;
 using phys::PulseShape;
 using phys::SpotShape;
