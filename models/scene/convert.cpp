@@ -47,7 +47,6 @@ std::string described(const toml::node& n) {
   return names.at(n.type()) + (value.empty() ? "" : " " + value);
 }
 
-
 [[noreturn]] void fail(const Origin& o, const std::string& key, const std::string& reason) {
   throw SceneError(o.file, o.line, key, reason);
 }
