@@ -49,7 +49,7 @@ struct PixelConfigs {
     spad.quenching = s.pixel.quenching;
     spad.dcr_hz = s.pixel.dcr_hz;
     spad.stationary_rate_hz = b.spad_event_rate_hz();
-    spad.start_state = static_cast<StartState>(s.pixel.start_state);
+    spad.start_state = s.pixel.start_state;
 
     or_tree.pulse_width_s = s.or_tree.pulse_width_s;
     or_tree.min_pulse_s = s.or_tree.min_pulse_s;
@@ -58,8 +58,7 @@ struct PixelConfigs {
 
     coincidence.photons = s.coincidence.photons;
     coincidence.window_s = s.coincidence.window_s;
-    coincidence.timestamp =
-        s.coincidence.timestamp == scene::Timestamp::first ? Timestamp::first : Timestamp::last;
+    coincidence.timestamp = s.coincidence.timestamp;
 
     sequencer.repetition_period_s = s.emitter.repetition_period_s;
     sequencer.laser_width_s = std::max(1e-12, phys::kFwhmPerSigma * envelope.sigma_s());
@@ -122,8 +121,8 @@ double spad_work_per_shot(const PixelConfigs& c) {
   const double w = c.window_s, lambda = c.spad.stationary_rate_hz, tau = c.spad.dead_time_s;
   double work = std::min(lambda * w + c.source.echo.detections_per_pulse, w / kGridS);
   const bool paralysed = lambda * tau > std::log(1e30) + std::log1p(lambda * w) + 1;
-  if (c.spad.quenching == scene::Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
-  else if (c.spad.quenching == scene::Quenching::passive && paralysed) work = std::min(work, 2.0);
+  if (c.spad.quenching == Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
+  else if (c.spad.quenching == Quenching::passive && paralysed) work = std::min(work, 2.0);
   return work;
 }
 
@@ -141,7 +140,7 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
   const double w = c.window_s, lambda = c.spad.stationary_rate_hz, n = c.source.echo.detections_per_pulse;
   const double tau = c.spad.dead_time_s;
   const auto refuse = [&](const std::string& key, const std::string& reason) {
-    throw scene::SceneError(s.source, 0, key, reason);
+    throw scene::key_error(s, key, reason);
   };
   if (!(lambda * w < kMaxStreamPoints))
     refuse(rate_key(s, b), fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
@@ -175,6 +174,24 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
                        "{:.3g} s window), above the 2e8 one shot can be simulated in: lower the "
                        "rate or the window, or give the SPAD an active-quenched dead time",
                        work, tau > 0 ? "passive quenching" : "dead time 0 s", w));
+}
+
+// The scene checks that need the blocks' configuration; see validate().
+void check_scene(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& cfg, Level level) {
+  // Written so that a NaN fails too.
+  if (!(s.emitter.repetition_period_s >= cfg.window_s + cfg.settling_s()))
+    throw scene::key_error(
+        s, "emitter.repetition_period",
+        fmt::format("{} s is shorter than the observation window ({} s) plus the time the pixel "
+                    "needs to settle after it ({} s, set by {})",
+                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s(),
+                    cfg.settling_cause()));
+  const double shots = static_cast<double>(s.acquisition.shots * s.acquisition.measurements);
+  if (shots * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
+    throw scene::key_error(s, "acquisition.shots",
+                           "shots x measurements x emitter.repetition_period exceeds the "
+                           "simulated-time range of SystemC at 1 fs (18000 s)");
+  check_simulable(s, b, cfg, level);
 }
 
 // Writes one CSV row per shot: what the TDC saw.
@@ -373,28 +390,20 @@ std::uint64_t total(const CountStat& c) { return static_cast<std::uint64_t>(c.su
 
 }  // namespace
 
+void validate(const scene::Scene& s, Level level) {
+  const phys::Budget b = scene::power_budget(s);
+  check_scene(s, b, PixelConfigs(s, b), level);
+}
+
 RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   const auto wall_start = std::chrono::steady_clock::now();
   RunResult r;
-  r.budget = phys::compute_budget(s);
+  r.budget = scene::power_budget(s);
   PixelConfigs cfg(s, r.budget);
   r.window_s = cfg.window_s;
   r.or_tree_latency_s = cfg.or_tree.latency_s();
   const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
-  // Written so that a NaN fails too.
-  if (!(s.emitter.repetition_period_s >= cfg.window_s + cfg.settling_s()))
-    throw scene::SceneError(
-        s.source, 0, "emitter.repetition_period",
-        fmt::format("{} s is shorter than the observation window ({} s) plus the time the pixel "
-                    "needs to settle after it ({} s, set by {})",
-                    s.emitter.repetition_period_s, cfg.window_s, cfg.settling_s(),
-                    cfg.settling_cause()));
-  if (static_cast<double>(planned) * s.emitter.repetition_period_s > kMaxSimulatedSeconds)
-    throw scene::SceneError(s.source, 0, "acquisition.shots",
-                            "shots x measurements x emitter.repetition_period exceeds the "
-                            "simulated-time range of SystemC at 1 fs (18000 s)");
-
-  check_simulable(s, r.budget, cfg, opt.level);
+  check_scene(s, r.budget, cfg, opt.level);
   // Expected photons and dark counts of a shot, all SPADs.
   const double shot_events =
       (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) * cfg.spads;

@@ -339,6 +339,23 @@ const std::vector<Case> kCases = {
      "--set: emitter.pulse.file: cannot be combined with emitter.pulse.shape"},
     {"set_table_with_unknown_key", "", {"--set", "emitter.pulse={ shap = \"gaussian\" }"},
      "--set: unknown key 'emitter.pulse.shap' (did you mean 'emitter.pulse.shape'?)"},
+    // --- the spectrum, read by the one CSV reader of data files (two header lines)
+    {"spectrum_wavelengths_decrease", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:4: background.spectrum: wavelengths must increase",
+     {{"sp.csv", "title,,,\nnm,am0,global,direct\n400,1,1,1\n399,1,1,1\n"}}},
+    {"spectrum_negative_irradiance", "[background]\nsolar = \"direct\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:3: background.spectrum: negative irradiance",
+     {{"sp.csv", "nm,am0,global,direct\n400,1,1,1\n401,1,1,-1\n"}}},
+    {"spectrum_short_row", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:2: background.spectrum: expected 4 columns (wavelength in nm, extraterrestrial, "
+     "global, direct), got 3",
+     {{"sp.csv", "# a comment\n400,1,1\n"}}},
+    {"spectrum_third_header_line", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv:3: background.spectrum: not a number: 'nm'",
+     {{"sp.csv", "title,,,\nunits,,,\nnm,am0,global,direct\n400,1,1,1\n"}}},
+    {"spectrum_one_row", "[background]\nsolar = \"global\"\nspectrum = \"sp.csv\"\n", {},
+     "sp.csv: background.spectrum: fewer than 2 spectrum rows",
+     {{"sp.csv", "nm,am0,global,direct\n400,1,1,1\n"}}},
     {"set_overrides_valid_file_value", "[tdc]\nbits = 8\n", {"--set", "tdc.bits=30"},
      "--set: tdc.bits: must be an integer >= 1 and <= 24, got 30"},
 };
@@ -423,6 +440,45 @@ TEST(BadInput, BudgetOverflowRefusedByEveryCommand) {
       EXPECT_NE(r.err.find("overflows the power budget"), std::string::npos) << r.err;
       EXPECT_EQ(r.out, "");
     }
+    EXPECT_FALSE(std::filesystem::exists(out));
+  }
+}
+
+// The checks `run` makes on a loaded scene (the work per shot, the settling
+// time, the SystemC time range) name where the blamed key came from: the --set
+// that gave it, the file and line, or the scene file for a default. Each is
+// refused before any output is prepared.
+TEST(BadInput, RunRefusalNamesWhereTheKeyCameFrom) {
+  const std::string table1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  const std::string in_file = write_temp_file("origin/dcr.toml", "[pixel]\ndcr = \"1e25 Hz\"\n");
+  const std::string settle = write_temp_file(
+      "origin/settle.toml", "[tdc]\nlsb = \"10 ns\"\nbits = 4\n[emitter]\nrepetition_period = \"160 ns\"\n");
+  const std::string out = temp_dir() + "/origin_run";
+  struct Refusal {
+    std::vector<std::string> args;
+    std::string start;  // of the message
+  };
+  const std::vector<Refusal> refusals = {
+      {{table1, "--set", "pixel.dcr=1e25 Hz"}, "--set: pixel.dcr: "},
+      {{in_file}, in_file + ":2: pixel.dcr: "},
+      {{settle}, settle + ":5: emitter.repetition_period: "},
+      {{settle, "--set", "emitter.repetition_period=160 ns"}, "--set: emitter.repetition_period: "},
+      {{table1, "--set", "acquisition.shots=1e9", "--set", "emitter.repetition_period=1 ms"},
+       "--set: acquisition.shots: "},
+      // acquisition.shots defaulted (1000): the scene file is named.
+      {{in_file, "--set", "pixel.dcr=0 Hz", "--set", "acquisition.measurements=100000", "--set",
+        "emitter.repetition_period=1 s"},
+       in_file + ": acquisition.shots: "},
+  };
+  for (const Refusal& f : refusals) {
+    std::vector<std::string> args = {"run"};
+    args.insert(args.end(), f.args.begin(), f.args.end());
+    args.insert(args.end(), {"--out", out});
+    SCOPED_TRACE(::testing::PrintToString(args));
+    const CliResult r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_EQ(r.err.rfind("dtofsim: error: " + f.start, 0), 0u) << r.err;
+    EXPECT_EQ(r.out, "");
     EXPECT_FALSE(std::filesystem::exists(out));
   }
 }
