@@ -229,30 +229,60 @@ class ProgressTicker {
   std::chrono::steady_clock::time_point start_, last_;
 };
 
-// The blocks of one level; only what the scene needs is elaborated.
+// The readout side of the histogrammer: each finished measurement goes to the
+// estimators, and (for an interrupted run) the totals as of it are kept.
+class ReadoutFeed : public sink_if<MeasurementDone> {
+ public:
+  ReadoutFeed(ReadoutRunner& readout, const HistogrammerModule& histogrammer, bool keep_completed,
+              std::chrono::steady_clock::time_point wall_start)
+      : readout_(readout), histogrammer_(histogrammer), keep_completed_(keep_completed),
+        wall_start_(wall_start) {}
+  void put(const MeasurementDone& m) override {
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start_).count();
+    readout_.add(m, (m.index + 1) * m.shots, elapsed);
+    if (keep_completed_) completed = histogrammer_.stats();
+  }
+  std::optional<ShotTotals> completed;  // as of the last completed measurement
+
+ private:
+  ReadoutRunner& readout_;
+  const HistogrammerModule& histogrammer_;
+  bool keep_completed_;
+  std::chrono::steady_clock::time_point wall_start_;
+};
+
+// The blocks of one level; only what the scene needs is elaborated. Their
+// counts go to the recorder, which hands each shot to the monitors.
 struct ShotLevelPixel {
-  ShotLevelPixel(const PixelConfigs& c, Sequencer& seq)
+  ShotLevelPixel(const PixelConfigs& c, Sequencer& seq, ShotRecorder& rec)
       : source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s,
                shot_slices(c)),
         spad("spad", static_cast<std::size_t>(c.spads),
              [&](const char* name, std::size_t) { return new SpadModule(name, c.spad, c.window_s); }),
         or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
     seq.out(source);
+    source.counted(rec);
     for (int i = 0; i < c.spads; ++i) {
       source.out[i](spad[i]);
       spad[i].out(or_tree);
+      spad[i].counted(rec);
     }
+    or_tree.counted(rec);
     if (c.has_coincidence()) {
       coincidence = std::make_unique<CoincidenceModule>("coincidence", c.coincidence);
       or_tree.out(*coincidence);
       coincidence->out(tdc);
+      coincidence->counted(rec);
     } else {
       or_tree.out(tdc);
+      tdc.counted(rec);
     }
+    tdc.out(rec);
   }
-  void trace(const WaveConfig& w, Sequencer& seq) {
+  void trace(const WaveConfig& w, ShotRecorder& rec) {
     tracer = std::make_unique<Tracer>("tracer", w);
-    seq.done(*tracer);
+    rec.out(*tracer);
     for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
     or_tree.out(*tracer);
     if (coincidence) coincidence->out(*tracer);
@@ -266,31 +296,38 @@ struct ShotLevelPixel {
 };
 
 struct PinLevelPixel {
-  PinLevelPixel(const PixelConfigs& c, Sequencer& seq)
+  PinLevelPixel(const PixelConfigs& c, Sequencer& seq, ShotRecorder& rec)
       : photon_line("photon_line", static_cast<std::size_t>(c.spads)),
         spad_out("spad_out", static_cast<std::size_t>(c.spads)),
-        source("photon_source", seq.current(), c.envelope, c.source, c.spads, c.mean_impinging,
-               c.window_s),
+        source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s),
         spad("spad", static_cast<std::size_t>(c.spads),
              [&](const char* name, std::size_t i) {
-               return new PinSpad(name, seq.current(), static_cast<int>(i), c.spad, c.window_s);
+               return new PinSpad(name, static_cast<int>(i), c.spad, c.window_s);
              }),
-        or_tree("or_tree", seq.current(), c.or_tree, c.spads), tdc("tdc", seq.current(), c.tdc) {
+        or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
     source.laser(seq.laser);
+    source.shot(seq);
+    source.counted(rec);
     for (std::size_t i = 0; i < spad.size(); ++i) {
       source.photon[i](photon_line[i]);
       spad[i].laser(seq.laser);
+      spad[i].shot(seq);
       spad[i].photon(photon_line[i]);
       spad[i].out(spad_out[i]);
+      spad[i].counted(rec);
       or_tree.in[i](spad_out[i]);
     }
     or_tree.laser(seq.laser);
     or_tree.out(or_out);
+    or_tree.counted(rec);
     tdc.laser(seq.laser);
+    tdc.shot(seq);
     tdc.code(code);
+    tdc.out(rec);
     if (c.has_coincidence()) {
-      coincidence = std::make_unique<PinCoincidence>("coincidence", seq.current(), c.coincidence);
+      coincidence = std::make_unique<PinCoincidence>("coincidence", c.coincidence);
       coincidence->laser(seq.laser);
+      coincidence->counted(rec);
       coincidence->in(or_out);
       coincidence->trigger(trigger);
       coincidence->stamp(stamp);
@@ -299,9 +336,10 @@ struct PinLevelPixel {
       tdc.stamp(stamp);
     } else {
       tdc.stop(or_out);
+      tdc.counted(rec);
     }
   }
-  void trace(const WaveConfig& w, Sequencer& seq) {
+  void trace(const WaveConfig& w, Sequencer& seq, ShotRecorder& rec) {
     PinProbes p;
     p.laser = &seq.laser;
     for (std::size_t i = 0; i < spad.size(); ++i) {
@@ -313,8 +351,9 @@ struct PinLevelPixel {
       p.trigger = &trigger;
       p.count = &count;
     }
-    tracer = std::make_unique<PinTracer>("tracer", w, seq.current(), p);
-    seq.done(*tracer);
+    tracer = std::make_unique<PinTracer>("tracer", w, p);
+    tracer->shot(seq);
+    rec.out(*tracer);
   }
   // A block may drive a line from more than one of its processes (a SPAD rises
   // on a photon and falls on its recharge).
@@ -387,21 +426,17 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     return interrupted() || readout.converged();
   };
   Sequencer sequencer("sequencer", cfg.sequencer);
-  HistogrammerModule histogrammer("histogrammer", cfg.spads, cfg.tdc.codes(), s.acquisition.shots);
-  histogrammer.keep_times = readout.needs_times();
-  histogrammer.lsb_s = cfg.tdc.lsb_s;
-  std::optional<ShotTotals> completed;  // as of the last completed measurement
-  histogrammer.measurement_done = [&](const MeasurementDone& m) {
-    const double elapsed =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
-    readout.add(m, (m.index + 1) * m.shots, elapsed);
-    if (opt.stop_flag) completed = histogrammer.stats;
-  };
-  sequencer.done(histogrammer);
+  ShotRecorder recorder("recorder", cfg.spads);
+  sequencer.done(recorder);
+  HistogrammerModule histogrammer("histogrammer", {cfg.spads, cfg.tdc.codes(), s.acquisition.shots,
+                                                   readout.needs_times(), cfg.tdc.lsb_s});
+  ReadoutFeed feed(readout, histogrammer, opt.stop_flag != nullptr, wall_start);
+  histogrammer.measurements(feed);
+  recorder.out(histogrammer);
   std::unique_ptr<ShotLog> shot_log;
   if (!opt.shot_log_path.empty()) {
     shot_log = std::make_unique<ShotLog>("shot_log", opt.shot_log_path, s.acquisition.shots);
-    sequencer.done(*shot_log);
+    recorder.out(*shot_log);
   }
 
   WaveConfig wave;
@@ -426,11 +461,11 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   std::unique_ptr<ShotLevelPixel> shot_pixel;
   std::unique_ptr<PinLevelPixel> pin_pixel;
   if (opt.level == Level::shot) {
-    shot_pixel = std::make_unique<ShotLevelPixel>(cfg, sequencer);
-    if (!opt.vcd_path.empty()) shot_pixel->trace(wave, sequencer);
+    shot_pixel = std::make_unique<ShotLevelPixel>(cfg, sequencer, recorder);
+    if (!opt.vcd_path.empty()) shot_pixel->trace(wave, recorder);
   } else {
-    pin_pixel = std::make_unique<PinLevelPixel>(cfg, sequencer);
-    if (!opt.vcd_path.empty()) pin_pixel->trace(wave, sequencer);
+    pin_pixel = std::make_unique<PinLevelPixel>(cfg, sequencer, recorder);
+    if (!opt.vcd_path.empty()) pin_pixel->trace(wave, sequencer, recorder);
   }
 
   sc_core::sc_start();
@@ -449,7 +484,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   // Interrupted: the completed measurements only.
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;
-  const ShotTotals h = !r.interrupted ? histogrammer.stats : completed.value_or(ShotTotals{});
+  const ShotTotals h = !r.interrupted ? histogrammer.stats() : feed.completed.value_or(ShotTotals{});
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
   for (const auto& d : h.detections) {

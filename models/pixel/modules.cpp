@@ -19,13 +19,12 @@ Sequencer::Sequencer(sc_core::sc_module_name name, SequencerConfig config)
   SC_METHOD(laser_off);
   sensitive << laser_off_;
   dont_initialize();
-  shot_.counts = &counts_;
 }
 
 void Sequencer::fire() {
   // Everything of the previous shot is over: commit it.
   if (next_ > committed_) {
-    put_all(done, ShotDone{&shot_, &counts_});
+    put_all(done, ShotOver{&shot_});
     ++committed_;
   }
   const std::uint64_t total = cfg_.shots_per_measurement * cfg_.measurements;
@@ -34,8 +33,6 @@ void Sequencer::fire() {
   shot_.measurement = next_ / cfg_.shots_per_measurement;
   shot_.key = cfg_.run_key;
   shot_.key.shot = next_;
-  counts_ = ShotCounts{};
-  counts_.detections.assign(static_cast<std::size_t>(cfg_.spads), 0);
   ++next_;
   laser.write(true);
   laser_off_.notify(sc_core::sc_time(cfg_.laser_width_s, sc_core::SC_SEC));
@@ -53,7 +50,7 @@ PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name,
       mean_impinging_(mean_impinging_per_shot), window_s_(window_s), slices_(std::max<std::uint64_t>(slices, 1)) {}
 
 void PhotonSourceModule::put(const ShotInfo& shot) {
-  shot.counts->photons = impinging_photons(shot, mean_impinging_);
+  put_all(counted, PhotonCount{impinging_photons(shot, mean_impinging_)});
   for (int i = 0; i < static_cast<int>(streams_.size()); ++i) {
     rng::StreamKey k = shot.key;
     k.spad = static_cast<std::uint64_t>(i);
@@ -78,11 +75,12 @@ void SpadModule::put(const SpadPhotons& in) {
     rng::StreamKey k = in.shot->key;
     k.spad = static_cast<std::uint64_t>(in.spad);
     kernel_.start_window(k);
-    in.shot->counts->detections[static_cast<std::size_t>(in.spad)] = 0;
+    detections_ = 0;
   }
   times_.clear();
   kernel_.run_until(*in.photons, in.shot->slice_to, window_s_, times_);
-  in.shot->counts->detections[static_cast<std::size_t>(in.spad)] += times_.size();
+  detections_ += times_.size();
+  if (in.shot->last_slice) put_all(counted, DetectionCount{in.spad, detections_});
   put_all(out, SpadPulses{in.shot, in.spad, &times_});
 }
 
@@ -94,8 +92,7 @@ void OrTreeModule::put(const SpadPulses& in) {
     starts_.clear();
     kernel_.reset();
   }
-  const double skew = kernel_.config().skew(in.spad);
-  for (double t : *in.times) starts_.push_back(on_grid(t + skew));
+  for (double t : *in.times) starts_.push_back(kernel_.arrival(in.spad, t));
   if (++received_ < inputs_) return;
   received_ = 0;
   std::sort(starts_.begin(), starts_.end());
@@ -107,8 +104,10 @@ void OrTreeModule::put(const SpadPulses& in) {
   edges_.clear();
   for (auto it = starts_.begin(); it != due; ++it) kernel_.push(*it, edges_);
   starts_.erase(starts_.begin(), due);
-  if (in.shot->last_slice) kernel_.flush(edges_);
-  in.shot->counts->or_tree = kernel_.counts();
+  if (in.shot->last_slice) {
+    kernel_.flush(edges_);
+    put_all(counted, kernel_.counts());
+  }
   put_all(out, OrOutput{in.shot, &edges_});
 }
 
@@ -126,8 +125,10 @@ void CoincidenceModule::put(const OrOutput& in) {
     if (kernel_.push(e.t, &stamp)) triggers_.push_back({e.t, stamp});
     counts_.emplace_back(e.t, kernel_.count());
   }
-  if (in.shot->last_slice) kernel_.advance(kNever, counts_);  // the last edges leave the window
-  in.shot->counts->triggers = kernel_.triggers();
+  if (in.shot->last_slice) {
+    kernel_.advance(kNever, counts_);  // the last edges leave the window
+    put_all(counted, TriggerCount{kernel_.triggers()});
+  }
   put_all(out, CoincidenceOutput{in.shot, &triggers_, &counts_});
 }
 
@@ -135,36 +136,46 @@ TdcModule::TdcModule(sc_core::sc_module_name name, TdcConfig config)
     : sc_module(name), kernel_(std::move(config)) {}
 
 void TdcModule::put(const OrOutput& in) {
-  if (in.shot->first_slice) {
-    rises_ = 0;
-    first_ = kNever;
-  }
+  if (in.shot->first_slice) kernel_.start();
   for (const Edge& e : *in.edges)
-    if (e.rising && rises_++ == 0) first_ = e.t;
-  in.shot->counts->triggers = rises_;
-  if (in.shot->last_slice) stop(*in.shot, first_);
+    if (e.rising) kernel_.offer(e.t);
+  if (!in.shot->last_slice) return;
+  put_all(counted, TriggerCount{kernel_.offered()});
+  stop(*in.shot);
 }
 
 void TdcModule::put(const CoincidenceOutput& in) {
-  if (in.shot->first_slice) first_ = kNever;
-  if (first_ == kNever && !in.triggers->empty()) first_ = in.triggers->front().stamp;
-  if (in.shot->last_slice) stop(*in.shot, first_);
+  if (in.shot->first_slice) kernel_.start();
+  for (const Trigger& t : *in.triggers) kernel_.offer(t.stamp);
+  if (in.shot->last_slice) stop(*in.shot);
 }
 
-void TdcModule::stop(const ShotInfo& shot, double stamp) {
-  shot.counts->tdc = kernel_.convert(stamp, shot.key);
-  put_all(out, TdcOutput{&shot, shot.counts->tdc});
+void TdcModule::stop(const ShotInfo& shot) {
+  put_all(out, TdcOutput{&shot, kernel_.convert(kernel_.stop_s(), shot.key)});
 }
 
-HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, int spads,
-                                       std::int64_t codes, std::uint64_t shots_per_measurement)
-    : sc_module(name), total_(static_cast<std::size_t>(codes), 0), shots_per_measurement_(shots_per_measurement) {
-  stats.detections.resize(static_cast<std::size_t>(spads));
+ShotRecorder::ShotRecorder(sc_core::sc_module_name name, int spads) : sc_module(name) {
+  counts_.detections.assign(static_cast<std::size_t>(spads), 0);
+}
+
+void ShotRecorder::put(const ShotOver& in) {
+  put_all(out, ShotDone{in.shot, &counts_});
+  // The next shot's counts start from zero (a block that counts nothing in it
+  // publishes nothing).
+  counts_.photons = counts_.triggers = 0;
+  std::fill(counts_.detections.begin(), counts_.detections.end(), 0);
+  counts_.or_tree = {};
+  counts_.tdc = {};
+}
+
+HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, HistogrammerConfig config)
+    : sc_module(name), cfg_(config), total_(static_cast<std::size_t>(cfg_.codes), 0) {
+  stats_.detections.resize(static_cast<std::size_t>(cfg_.spads));
 }
 
 void HistogrammerModule::put(const ShotDone& in) {
   const ShotCounts& c = *in.counts;
-  ShotTotals& s = stats;
+  ShotTotals& s = stats_;
   s.photons.add(static_cast<double>(c.photons));
   for (std::size_t i = 0; i < s.detections.size(); ++i)
     s.detections[i].add(static_cast<double>(c.detections[i]));
@@ -177,17 +188,17 @@ void HistogrammerModule::put(const ShotDone& in) {
   s.overflows += c.tdc.kind == TdcSample::Kind::overflow;
   s.underflows += c.tdc.kind == TdcSample::Kind::underflow;
   if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
-  if (!measurement_done) return;
+  if (measurements.size() == 0) return;
   if (measurement_.empty()) {
     measurement_.assign(total_.size(), 0);
-    if (keep_times) times_ = readout::TimeSums(total_.size(), lsb_s);
+    if (cfg_.keep_times) times_ = readout::TimeSums(total_.size(), cfg_.lsb_s);
   }
   if (c.tdc.kind == TdcSample::Kind::code) {
     ++measurement_[static_cast<std::size_t>(c.tdc.code)];
-    if (keep_times) times_.add(c.tdc.measured_s);
+    if (cfg_.keep_times) times_.add(c.tdc.measured_s);
   }
-  if ((in.shot->index + 1) % shots_per_measurement_ != 0) return;
-  measurement_done({in.shot->measurement, shots_per_measurement_, &measurement_, &times_});
+  if ((in.shot->index + 1) % cfg_.shots_per_measurement != 0) return;
+  put_all(measurements, MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement, &measurement_, &times_});
   std::fill(measurement_.begin(), measurement_.end(), 0);
   times_.clear();
 }

@@ -4,6 +4,10 @@
 // bound to a port receives the result, so an observer (the tracer) is just one
 // more sink. The behaviour lives in the kernels (spad.hpp, or_tree.hpp, ...),
 // which the pin-level modules (pin.hpp) drive edge by edge instead.
+//
+// What a block counts in a shot leaves it on its `counted` observer port (an
+// analysis port: zero or more sinks); the ShotRecorder collects the counts of
+// both levels and hands each finished shot to the monitors.
 #pragma once
 
 #include <csignal>
@@ -22,13 +26,13 @@
 
 namespace dtof::pixel {
 
-// What each block counted in one shot; filled as the shot runs, committed to
-// the histogrammer when the next shot starts (both levels alike).
+// What each block counted in one shot; collected as the shot runs, handed to
+// the monitors when the next shot starts (both levels alike).
 struct ShotCounts {
   std::uint64_t photons = 0;               // impinging on the pixel
   std::vector<std::uint64_t> detections;   // per SPAD
   OrTreeCounts or_tree;
-  std::uint64_t triggers = 0;              // pulses offered to the TDC as stops
+  std::uint64_t triggers = 0;  // coincidences, or without one the OR pulses offered to the TDC
   TdcSample tdc;
 };
 
@@ -36,7 +40,6 @@ struct ShotInfo {
   std::uint64_t index = 0;        // global shot number in the run
   std::uint64_t measurement = 0;  // which histogram it belongs to
   rng::StreamKey key;             // seed, pixel and shot filled in
-  ShotCounts* counts = nullptr;
   // Shot level: the window runs through the chain in consecutive time slices so
   // that no block holds more than one slice's detections; a transaction covers
   // the slice ending at slice_to (the window end for the last one).
@@ -77,9 +80,26 @@ struct TdcOutput {
   TdcSample sample;
 };
 
+// The sequencer ends a shot (the next one fires, or the run is over).
+struct ShotOver {
+  const ShotInfo* shot;
+};
+
 struct ShotDone {
   const ShotInfo* shot;
   const ShotCounts* counts;
+};
+
+// Per-shot totals so far, each from the block that counts it, on its `counted` port.
+struct PhotonCount {
+  std::uint64_t photons;
+};
+struct DetectionCount {
+  int spad;
+  std::uint64_t detections;
+};
+struct TriggerCount {
+  std::uint64_t triggers;
 };
 
 template <class T>
@@ -90,10 +110,20 @@ struct sink_if : virtual sc_core::sc_interface {
 template <class T, sc_core::sc_port_policy P = sc_core::SC_ONE_OR_MORE_BOUND>
 using out_port = sc_core::sc_port<sink_if<T>, 0, P>;
 
+// An observer port (tlm_analysis_port-like): every bound sink sees each write.
+template <class T>
+using observer_port = out_port<T, sc_core::SC_ZERO_OR_MORE_BOUND>;
+
 template <class T, sc_core::sc_port_policy P>
 void put_all(out_port<T, P>& port, const T& transaction) {
   for (int i = 0; i < port.size(); ++i) port[i]->put(transaction);
 }
+
+// The shot in progress, read through a port by the pin-level blocks when the
+// laser fires (shot-level transactions carry it instead).
+struct shot_if : virtual sc_core::sc_interface {
+  virtual const ShotInfo& current() const = 0;
+};
 
 // Impinging photon count of one shot (exact Poisson total; see photon_source.hpp).
 std::uint64_t impinging_photons(const ShotInfo& shot, double mean);
@@ -107,15 +137,15 @@ struct SequencerConfig {
   std::function<bool()> should_stop;  // asked before each shot: end the run early
 };
 
-// Fires the shots: at each one it commits the previous shot's counts (`done`),
-// then offers the new shot to `out` (shot level) and raises `laser` (pin level).
-class Sequencer : public sc_core::sc_module {
+// Fires the shots: at each one it ends the previous shot (`done`), then offers
+// the new shot to `out` (shot level) and raises `laser` (pin level).
+class Sequencer : public sc_core::sc_module, public shot_if {
  public:
   out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
-  out_port<ShotDone> done{"done"};
+  out_port<ShotOver> done{"done"};
   sc_core::sc_signal<bool, sc_core::SC_MANY_WRITERS> laser{"laser"};  // fire() raises, laser_off() drops
   Sequencer(sc_core::sc_module_name name, SequencerConfig config);
-  const ShotInfo& current() const { return shot_; }
+  const ShotInfo& current() const override { return shot_; }
   std::uint64_t shots_done() const { return committed_; }
 
  private:
@@ -124,13 +154,13 @@ class Sequencer : public sc_core::sc_module {
   SequencerConfig cfg_;
   std::uint64_t next_ = 0, committed_ = 0;
   ShotInfo shot_;
-  ShotCounts counts_;
   sc_core::sc_event laser_off_;
 };
 
 class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
  public:
   sc_core::sc_vector<out_port<SpadPhotons>> out;  // one per SPAD
+  observer_port<PhotonCount> counted{"counted"};
   // One stream per SPAD; mean_impinging_per_shot counts every photon on the
   // pixel in the window (detectable or not) for the photon-rate statistic.
   PhotonSourceModule(sc_core::sc_module_name name, const phys::Envelope& envelope,
@@ -147,6 +177,7 @@ class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
 class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
  public:
   out_port<SpadPulses> out{"out"};
+  observer_port<DetectionCount> counted{"counted"};
   SpadModule(sc_core::sc_module_name name, SpadConfig config, double window_s);
   void put(const SpadPhotons& in) override;
   std::uint64_t events_examined() const { return kernel_.events_examined(); }
@@ -154,12 +185,14 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
  private:
   SpadKernel kernel_;
   double window_s_;
+  std::uint64_t detections_ = 0;  // over the slices so far
   std::vector<double> times_;
 };
 
 class OrTreeModule : public sc_core::sc_module, public sink_if<SpadPulses> {
  public:
   out_port<OrOutput> out{"out"};
+  observer_port<OrTreeCounts> counted{"counted"};
   OrTreeModule(sc_core::sc_module_name name, OrTreeConfig config, int inputs);
   void put(const SpadPulses& in) override;
 
@@ -173,6 +206,7 @@ class OrTreeModule : public sc_core::sc_module, public sink_if<SpadPulses> {
 class CoincidenceModule : public sc_core::sc_module, public sink_if<OrOutput> {
  public:
   out_port<CoincidenceOutput> out{"out"};
+  observer_port<TriggerCount> counted{"counted"};
   CoincidenceModule(sc_core::sc_module_name name, CoincidenceConfig config);
   void put(const OrOutput& in) override;
 
@@ -182,22 +216,46 @@ class CoincidenceModule : public sc_core::sc_module, public sink_if<OrOutput> {
   std::vector<std::pair<double, int>> counts_;
 };
 
-// Stops on the first trigger of the shot: the first OR-tree rising edge when
-// there is no coincidence block, else the first coincidence.
+// Its triggers are the OR-tree's rising edges when there is no coincidence
+// block (it counts them then), else the coincidences.
 class TdcModule : public sc_core::sc_module,
                   public sink_if<OrOutput>,
                   public sink_if<CoincidenceOutput> {
  public:
-  out_port<TdcOutput, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
+  observer_port<TdcOutput> out{"out"};
+  observer_port<TriggerCount> counted{"counted"};  // without a coincidence block
   TdcModule(sc_core::sc_module_name name, TdcConfig config);
   void put(const OrOutput& in) override;
   void put(const CoincidenceOutput& in) override;
 
  private:
-  void stop(const ShotInfo& shot, double stamp);
+  void stop(const ShotInfo& shot);
   TdcKernel kernel_;
-  std::uint64_t rises_ = 0;  // over the slices so far
-  double first_ = kNever;     // the first stop candidate so far
+};
+
+// Collects each block's counts of the shot in progress and hands the shot to
+// the monitors (histogrammer, shot log, tracer) when the sequencer ends it.
+class ShotRecorder : public sc_core::sc_module,
+                     public sink_if<ShotOver>,
+                     public sink_if<PhotonCount>,
+                     public sink_if<DetectionCount>,
+                     public sink_if<OrTreeCounts>,
+                     public sink_if<TriggerCount>,
+                     public sink_if<TdcOutput> {
+ public:
+  out_port<ShotDone> out{"out"};
+  ShotRecorder(sc_core::sc_module_name name, int spads);
+  void put(const ShotOver& in) override;
+  void put(const PhotonCount& in) override { counts_.photons = in.photons; }
+  void put(const DetectionCount& in) override {
+    counts_.detections[static_cast<std::size_t>(in.spad)] = in.detections;
+  }
+  void put(const OrTreeCounts& in) override { counts_.or_tree = in; }
+  void put(const TriggerCount& in) override { counts_.triggers = in.triggers; }
+  void put(const TdcOutput& in) override { counts_.tdc = in.sample; }
+
+ private:
+  ShotCounts counts_;
 };
 
 // One finished measurement: its own histogram and its measured times summed
@@ -215,27 +273,33 @@ struct ShotTotals {
   std::uint64_t overflows = 0, underflows = 0;
 };
 
-// Per-shot statistics, the TDC histogram of the run, and one histogram per
-// measurement handed to `measurement_done` (the readout) when it is complete.
-class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
- public:
-  HistogrammerModule(sc_core::sc_module_name name, int spads, std::int64_t codes,
-                     std::uint64_t shots_per_measurement);
-  void put(const ShotDone& in) override;
-  std::function<void(const MeasurementDone&)> measurement_done;
+struct HistogrammerConfig {
+  int spads = 1;
+  std::int64_t codes = 256;
+  std::uint64_t shots_per_measurement = 1;
   // Sum each measurement's measured times per bin for the mean-timestamp
   // estimator (16 bytes per bin, nothing per shot).
   bool keep_times = false;
   double lsb_s = 0;  // the TDC's nominal LSB: the bins of the time sums
+};
 
-  ShotTotals stats;
+// Per-shot statistics, the TDC histogram of the run, and one histogram per
+// measurement written to `measurements` (the readout) when it is complete.
+class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
+ public:
+  observer_port<MeasurementDone> measurements{"measurements"};
+  HistogrammerModule(sc_core::sc_module_name name, HistogrammerConfig config);
+  void put(const ShotDone& in) override;
+
+  const ShotTotals& stats() const { return stats_; }
   const std::vector<std::uint64_t>& total() const { return total_; }
-  // The codes of the measurement being filled (empty without measurement_done).
+  // The codes of the measurement being filled (empty with `measurements` unbound).
   const std::vector<std::uint64_t>& filling() const { return measurement_; }
 
  private:
+  HistogrammerConfig cfg_;
+  ShotTotals stats_;
   std::vector<std::uint64_t> total_;  // summed over all measurements
-  std::uint64_t shots_per_measurement_;
   std::vector<std::uint64_t> measurement_;  // the measurement being filled
   readout::TimeSums times_;
 };

@@ -44,6 +44,8 @@ class OrTreeKernel {
   const OrTreeConfig& config() const { return cfg_; }  // as resolved to the grid
   void reset();
 
+  // When a firing of input `input` at t reaches the tree: its skew later, on the grid.
+  double arrival(int input, double t) const;
   // A monostable pulse starting at s (already skewed; s non-decreasing).
   // Appends the output edges that became certain; all at or after s.
   void push(double s, std::vector<Edge>& out);

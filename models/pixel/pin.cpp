@@ -38,10 +38,10 @@ void LineScheduler::at(const sc_core::sc_time& when, int line, bool value) {
 
 // ----------------------------------------------------------------- source --
 
-PinPhotonSource::PinPhotonSource(sc_core::sc_module_name name, const ShotInfo& shot,
-                                 const phys::Envelope& envelope, PhotonSourceConfig per_spad,
-                                 int spads, double mean_impinging_per_shot, double window_s)
-    : sc_module(name), photon("photon", static_cast<std::size_t>(spads)), shot_(shot),
+PinPhotonSource::PinPhotonSource(sc_core::sc_module_name name, const phys::Envelope& envelope,
+                                 PhotonSourceConfig per_spad, int spads,
+                                 double mean_impinging_per_shot, double window_s)
+    : sc_module(name), photon("photon", static_cast<std::size_t>(spads)),
       streams_(static_cast<std::size_t>(spads), PhotonStream(envelope, per_spad)),
       level_(static_cast<std::size_t>(spads), false), mean_impinging_(mean_impinging_per_shot),
       window_s_(window_s) {
@@ -55,10 +55,11 @@ PinPhotonSource::PinPhotonSource(sc_core::sc_module_name name, const ShotInfo& s
 }
 
 void PinPhotonSource::on_laser() {
-  shot_.counts->photons = impinging_photons(shot_, mean_impinging_);
+  const ShotInfo& s = shot->current();
+  put_all(counted, PhotonCount{impinging_photons(s, mean_impinging_)});
   const sc_core::sc_time t0 = sc_core::sc_time_stamp();
   for (std::size_t i = 0; i < streams_.size(); ++i) {
-    rng::StreamKey k = shot_.key;
+    rng::StreamKey k = s.key;
     k.spad = i;
     streams_[i].reset(k);
     for (double t : streams_[i].all_before(window_s_)) {
@@ -74,9 +75,8 @@ void PinPhotonSource::on_due() {
 
 // ------------------------------------------------------------------- SPAD --
 
-PinSpad::PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index,
-                 SpadConfig config, double window_s)
-    : sc_module(name), shot_(shot), index_(index), kernel_(config), window_s_(window_s) {
+PinSpad::PinSpad(sc_core::sc_module_name name, int index, SpadConfig config, double window_s)
+    : sc_module(name), index_(index), kernel_(config), window_s_(window_s) {
   SC_HAS_PROCESS(PinSpad);
   SC_METHOD(on_laser);
   sensitive << laser.pos();
@@ -94,9 +94,10 @@ PinSpad::PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index,
 
 void PinSpad::on_laser() {
   t0_ = sc_core::sc_time_stamp();
-  rng::StreamKey k = shot_.key;
+  rng::StreamKey k = shot->current().key;
   k.spad = static_cast<std::uint64_t>(index_);
   kernel_.start_window(k);
+  detections_ = 0;
   next_dark_ = kernel_.next_dark_after(0.0, window_s_);
   dark_.cancel();
   if (next_dark_ != kNever) dark_.notify(seconds(next_dark_));
@@ -110,21 +111,18 @@ void PinSpad::on_dark() {
 }
 
 void PinSpad::event(double t) {
-  const double dead_before = kernel_.dead_until();
-  if (kernel_.push(t)) {
-    ++shot_.counts->detections[static_cast<std::size_t>(index_)];
+  const SpadStep step = kernel_.step(t);
+  if (step.fired) {
+    put_all(counted, DetectionCount{index_, ++detections_});
     out.write(true);
   }
-  if (kernel_.dead_until() != dead_before)
-    notify_at(recharged_, t0_ + seconds(std::max(t, kernel_.dead_until())));
+  if (step.recharge != kNever) notify_at(recharged_, t0_ + seconds(step.recharge));
 }
 
 // ---------------------------------------------------------------- OR-tree --
 
-PinOrTree::PinOrTree(sc_core::sc_module_name name, const ShotInfo& shot, OrTreeConfig config,
-                     int inputs)
-    : sc_module(name), in("in", static_cast<std::size_t>(inputs)), shot_(shot),
-      kernel_(std::move(config)) {
+PinOrTree::PinOrTree(sc_core::sc_module_name name, OrTreeConfig config, int inputs)
+    : sc_module(name), in("in", static_cast<std::size_t>(inputs)), kernel_(std::move(config)) {
   SC_HAS_PROCESS(PinOrTree);
   SC_METHOD(on_laser);
   sensitive << laser.pos();
@@ -154,13 +152,11 @@ void PinOrTree::on_laser() {
   kernel_.reset();
   skewed_ = {};
   deadline_.cancel();
-  shot_.counts->or_tree = kernel_.counts();
 }
 
 void PinOrTree::on_input(int i) {
-  const double skew = kernel_.config().skew(i);
-  const double s = on_grid(now() + skew);
-  if (skew == 0) {
+  const double s = kernel_.arrival(i, now());
+  if (s <= now()) {  // no skew
     edges_.clear();
     kernel_.push(s, edges_);
     after(edges_);
@@ -188,15 +184,14 @@ void PinOrTree::on_deadline() {
 
 void PinOrTree::after(const std::vector<Edge>& edges) {
   for (const Edge& e : edges) lines_.at(t0_ + seconds(e.t), 0, e.rising);
-  shot_.counts->or_tree = kernel_.counts();
+  put_all(counted, kernel_.counts());
   if (kernel_.deadline() != kNever) notify_at(deadline_, t0_ + grid_ceil(kernel_.deadline()));
 }
 
 // ------------------------------------------------------------ coincidence --
 
-PinCoincidence::PinCoincidence(sc_core::sc_module_name name, const ShotInfo& shot,
-                               CoincidenceConfig config)
-    : sc_module(name), shot_(shot), kernel_(config) {
+PinCoincidence::PinCoincidence(sc_core::sc_module_name name, CoincidenceConfig config)
+    : sc_module(name), kernel_(config) {
   SC_HAS_PROCESS(PinCoincidence);
   SC_METHOD(on_laser);
   sensitive << laser.pos();
@@ -234,7 +229,7 @@ void PinCoincidence::on_edge() {
     lines_.at(sc_core::sc_time_stamp() + seconds(kStrobeS), 0, false);
   }
   count_changed();
-  shot_.counts->triggers = kernel_.triggers();
+  put_all(counted, TriggerCount{kernel_.triggers()});
 }
 
 void PinCoincidence::on_leave() {
@@ -250,8 +245,8 @@ void PinCoincidence::count_changed() {
 
 // -------------------------------------------------------------------- TDC --
 
-PinTdc::PinTdc(sc_core::sc_module_name name, const ShotInfo& shot, TdcConfig config)
-    : sc_module(name), shot_(shot), kernel_(std::move(config)) {
+PinTdc::PinTdc(sc_core::sc_module_name name, TdcConfig config)
+    : sc_module(name), kernel_(std::move(config)) {
   SC_HAS_PROCESS(PinTdc);
   SC_METHOD(on_laser);
   sensitive << laser.pos();
@@ -263,16 +258,17 @@ PinTdc::PinTdc(sc_core::sc_module_name name, const ShotInfo& shot, TdcConfig con
 
 void PinTdc::on_laser() {
   t0_ = sc_core::sc_time_stamp();
-  armed_ = true;
+  kernel_.start();
 }
 
 void PinTdc::on_stop() {
-  if (stamp.size() == 0) ++shot_.counts->triggers;  // no coincidence: every OR pulse offers a stop
-  if (!armed_) return;
-  armed_ = false;
-  const double t = stamp.size() ? stamp->read() : (sc_core::sc_time_stamp() - t0_).to_seconds();
-  shot_.counts->tdc = kernel_.convert(t, shot_.key);
-  if (shot_.counts->tdc.kind == TdcSample::Kind::code) code.write(static_cast<int>(shot_.counts->tdc.code));
+  const bool stops = kernel_.offer(stamp.size() ? stamp->read() : (sc_core::sc_time_stamp() - t0_).to_seconds());
+  if (stamp.size() == 0) put_all(counted, TriggerCount{kernel_.offered()});
+  if (!stops) return;
+  const ShotInfo& s = shot->current();
+  const TdcSample sample = kernel_.convert(kernel_.stop_s(), s.key);
+  put_all(out, TdcOutput{&s, sample});
+  if (sample.kind == TdcSample::Kind::code) code.write(static_cast<int>(sample.code));
 }
 
 }  // namespace dtof::pixel

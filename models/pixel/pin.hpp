@@ -2,7 +2,9 @@
 // edge through sc_signal<bool> ports with timed notifications (no clocks). For
 // waveform inspection and small runs; `dtofsim run --level pin`. Photons are
 // toggles of a SPAD's photon line (one activation per photon); every other line
-// carries pulses. All shots are framed by the sequencer's laser line.
+// carries pulses. All shots are framed by the sequencer's laser line; a block
+// that needs the shot's streams reads the shot through its `shot` port when
+// the laser fires. Counts leave on `counted` ports, as at shot level.
 #pragma once
 
 #include <queue>
@@ -37,14 +39,14 @@ class PinPhotonSource : public sc_core::sc_module {
  public:
   sc_core::sc_in<bool> laser{"laser"};
   sc_core::sc_vector<sc_core::sc_out<bool>> photon;  // toggles, one line per SPAD
-  PinPhotonSource(sc_core::sc_module_name name, const ShotInfo& shot,
-                  const phys::Envelope& envelope, PhotonSourceConfig per_spad, int spads,
+  sc_core::sc_port<shot_if> shot{"shot"};
+  observer_port<PhotonCount> counted{"counted"};
+  PinPhotonSource(sc_core::sc_module_name name, const phys::Envelope& envelope, PhotonSourceConfig per_spad, int spads,
                   double mean_impinging_per_shot, double window_s);
 
  private:
   void on_laser();
   void on_due();
-  const ShotInfo& shot_;
   std::vector<PhotonStream> streams_;
   std::vector<bool> level_;
   double mean_impinging_, window_s_;
@@ -55,8 +57,9 @@ class PinSpad : public sc_core::sc_module {
  public:
   sc_core::sc_in<bool> laser{"laser"}, photon{"photon"};
   sc_core::sc_out<bool> out{"out"};  // high while the SPAD is dead
-  PinSpad(sc_core::sc_module_name name, const ShotInfo& shot, int index, SpadConfig config,
-          double window_s);
+  sc_core::sc_port<shot_if> shot{"shot"};
+  observer_port<DetectionCount> counted{"counted"};
+  PinSpad(sc_core::sc_module_name name, int index, SpadConfig config, double window_s);
   // Every photon and dark count it was fed (one activation each).
   std::uint64_t events_examined() const { return kernel_.events_examined(); }
 
@@ -67,9 +70,9 @@ class PinSpad : public sc_core::sc_module {
   void on_recharged() { out.write(false); }
   void event(double t);
   double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
-  const ShotInfo& shot_;
   int index_;
   SpadKernel kernel_;
+  std::uint64_t detections_ = 0;  // this shot
   double window_s_, next_dark_ = kNever;
   sc_core::sc_time t0_;
   sc_core::sc_event dark_, recharged_;
@@ -80,7 +83,8 @@ class PinOrTree : public sc_core::sc_module {
   sc_core::sc_in<bool> laser{"laser"};
   sc_core::sc_vector<sc_core::sc_in<bool>> in;
   sc_core::sc_out<bool> out{"out"};
-  PinOrTree(sc_core::sc_module_name name, const ShotInfo& shot, OrTreeConfig config, int inputs);
+  observer_port<OrTreeCounts> counted{"counted"};
+  PinOrTree(sc_core::sc_module_name name, OrTreeConfig config, int inputs);
 
  private:
   void on_laser();
@@ -89,7 +93,6 @@ class PinOrTree : public sc_core::sc_module {
   void on_deadline();
   void after(const std::vector<Edge>& edges);
   double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
-  const ShotInfo& shot_;
   OrTreeKernel kernel_;
   sc_core::sc_time t0_;
   std::priority_queue<double, std::vector<double>, std::greater<double>> skewed_;
@@ -104,7 +107,8 @@ class PinCoincidence : public sc_core::sc_module {
   sc_core::sc_out<bool> trigger{"trigger"};
   sc_core::sc_out<double> stamp{"stamp"};  // time stamp of the last trigger, s after the laser
   sc_core::sc_out<int> count{"count"};     // edges within the rolling window, now
-  PinCoincidence(sc_core::sc_module_name name, const ShotInfo& shot, CoincidenceConfig config);
+  observer_port<TriggerCount> counted{"counted"};
+  PinCoincidence(sc_core::sc_module_name name, CoincidenceConfig config);
 
  private:
   void on_laser();
@@ -112,7 +116,6 @@ class PinCoincidence : public sc_core::sc_module {
   void on_leave();  // the oldest edge leaves the window: the count decays
   void count_changed();
   double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
-  const ShotInfo& shot_;
   CoincidenceKernel kernel_;
   sc_core::sc_time t0_;
   sc_core::sc_event leave_;
@@ -121,23 +124,25 @@ class PinCoincidence : public sc_core::sc_module {
   LineScheduler lines_;
 };
 
-// Stops on the first rising edge of `stop` after the laser; its time is `stamp`
-// if bound (coincidence), else the edge's own time.
+// Each rising edge of `stop` is a trigger, time-stamped by `stamp` if bound
+// (coincidence), else by its own time; without `stamp` they are the OR-tree's
+// pulses and it counts them.
 class PinTdc : public sc_core::sc_module {
  public:
   sc_core::sc_in<bool> laser{"laser"}, stop{"stop"};
   sc_core::sc_port<sc_core::sc_signal_in_if<double>, 1, sc_core::SC_ZERO_OR_MORE_BOUND> stamp{
       "stamp"};
   sc_core::sc_out<int> code{"code"};
-  PinTdc(sc_core::sc_module_name name, const ShotInfo& shot, TdcConfig config);
+  sc_core::sc_port<shot_if> shot{"shot"};
+  observer_port<TdcOutput> out{"out"};
+  observer_port<TriggerCount> counted{"counted"};  // without `stamp`
+  PinTdc(sc_core::sc_module_name name, TdcConfig config);
 
  private:
   void on_laser();
   void on_stop();
-  const ShotInfo& shot_;
   TdcKernel kernel_;
   sc_core::sc_time t0_;
-  bool armed_ = false;
 };
 
 template <class Write>

@@ -62,6 +62,14 @@ bool SpadKernel::push(double t) {
   return fires;
 }
 
+SpadStep SpadKernel::step(double t) {
+  const double dead_before = dead_until_;
+  const bool fired = push(t);
+  // Dead time 0: the line falls at once. An event that changes nothing (active,
+  // while dead) leaves the pending recharge as it was.
+  return {fired, dead_until_ != dead_before ? std::max(t, dead_until_) : kNever};
+}
+
 void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
                            std::vector<double>& out) {
   auto next_event = [&](double x) {

@@ -28,6 +28,12 @@ struct SpadConfig {
   StartState start_state = StartState::stationary;
 };
 
+// What one event does to the SPAD's output line, which is high while it is dead.
+struct SpadStep {
+  bool fired;       // the line rises at the event
+  double recharge;  // the line falls then, unless a later step moves it (kNever: unchanged)
+};
+
 class SpadKernel {
  public:
   explicit SpadKernel(SpadConfig config);
@@ -40,6 +46,8 @@ class SpadKernel {
   // Pin level: one avalanche-capable event (photon or dark count) at t, in time
   // order. Returns true if it fires the SPAD.
   bool push(double t);
+  // push() as the output line sees it (pin level, and the waveforms drawn from it).
+  SpadStep step(double t);
 
   // Shot level: every detection in (0, window_s), photons taken from `photons`
   // and dark counts from the SPAD's own stream, appended to `out`. Photons that

@@ -1,10 +1,12 @@
-// TDC kernel: started by the laser fire, stopped by the first trigger; Gaussian
+// TDC kernel: started by the laser fire, stopped by the first trigger (a
+// first-event TDC: every trigger of the shot is offered, the first stops); Gaussian
 // jitter on the stop time, then quantisation to 2^bits codes. Non-linearity is a
 // table of code edges: code k covers [edge_k, edge_k+1) LSB, from an even/odd
 // systematic, a per-code DNL table or a per-code INL table.
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "physics/random.hpp"
@@ -40,11 +42,20 @@ class TdcKernel {
   const TdcConfig& config() const { return cfg_; }
   // stop_s: time of the first trigger after the laser fire, or kNever.
   TdcSample convert(double stop_s, const rng::StreamKey& shot_key) const;
+
+  // One shot: start() at the laser fire, then each trigger's time stamp in
+  // time order. offer() is true for the one that stops the TDC.
+  void start();
+  bool offer(double stamp);
+  double stop_s() const { return stop_s_; }  // the stopping trigger's stamp, or kNever
+  std::uint64_t offered() const { return offered_; }  // triggers offered this shot
   // Code of a measured time in LSB units, or -1 below the range / codes() beyond it.
   std::int64_t quantise(double t_lsb) const;
 
  private:
   TdcConfig cfg_;
+  double stop_s_ = std::numeric_limits<double>::infinity();
+  std::uint64_t offered_ = 0;
 };
 
 }  // namespace dtof::pixel

@@ -62,12 +62,12 @@ std::vector<double> ShotDrawer::draw_spad_line(const rng::StreamKey& shot_key, i
       vcd_.set(line, fall, 0);
       fall = kNever;
     }
-    const double dead_before = spad_.dead_until();
-    if (spad_.push(t)) {
+    const SpadStep step = spad_.step(t);
+    if (step.fired) {
       vcd_.set(line, t, 1);
       fired.push_back(t);
     }
-    if (spad_.dead_until() != dead_before) fall = std::max(t, spad_.dead_until());
+    if (step.recharge != kNever) fall = step.recharge;
   }
   if (fall != kNever) vcd_.set(line, fall, 0);
   return fired;
@@ -145,9 +145,8 @@ void Tracer::put(const ShotDone& in) {
 
 // ------------------------------------------------------------- pin level --
 
-PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config,
-                     const ShotInfo& shot, PinProbes probes)
-    : sc_module(name), draw_(config), shot_(shot), probes_(std::move(probes)),
+PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config, PinProbes probes)
+    : sc_module(name), draw_(config), probes_(std::move(probes)),
       toggles_(probes_.photon.size()) {
   SC_HAS_PROCESS(PinTracer);
   SC_METHOD(on_laser);
@@ -159,7 +158,7 @@ PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config,
     opt.spawn_method();
     opt.set_sensitivity(&probes_.photon[i]->value_changed_event());
     opt.dont_initialize();
-    sc_core::sc_spawn([this, i] { if (draw_.drawing(shot_.index)) toggles_[i].push_back(now()); },
+    sc_core::sc_spawn([this, i] { if (draw_.drawing(shot->current().index)) toggles_[i].push_back(now()); },
                       sc_core::sc_gen_unique_name("photon"), &opt);
     watch(*probes_.spad[i], l.spad(static_cast<int>(i)));
   }
@@ -176,7 +175,7 @@ void PinTracer::watch(const sc_core::sc_signal_in_if<T>& line, int signal) {
   opt.dont_initialize();
   sc_core::sc_spawn(
       [this, &line, signal] {
-        if (draw_.drawing(shot_.index)) draw_.vcd().set(signal, now(), line.read());
+        if (draw_.drawing(shot->current().index)) draw_.vcd().set(signal, now(), line.read());
       },
       sc_core::sc_gen_unique_name("watch"), &opt);
 }
@@ -185,12 +184,12 @@ void PinTracer::on_laser() {
   if (probes_.laser->read()) {  // a shot starts
     t0_ = sc_core::sc_time_stamp();
     draw_.end();
-    if (draw_.traced(shot_.index)) {
-      draw_.begin(shot_.index);
+    if (draw_.traced(shot->current().index)) {
+      draw_.begin(shot->current().index);
       for (auto& t : toggles_) t.clear();
     }
   }
-  if (draw_.drawing(shot_.index)) draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
+  if (draw_.drawing(shot->current().index)) draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
 }
 
 void PinTracer::put(const ShotDone& in) {

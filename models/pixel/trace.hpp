@@ -99,8 +99,8 @@ struct PinProbes {
 
 class PinTracer : public sc_core::sc_module, public sink_if<ShotDone> {
  public:
-  PinTracer(sc_core::sc_module_name name, const WaveConfig& config, const ShotInfo& shot,
-            PinProbes probes);
+  sc_core::sc_port<shot_if> shot{"shot"};
+  PinTracer(sc_core::sc_module_name name, const WaveConfig& config, PinProbes probes);
   void put(const ShotDone& in) override;
   std::vector<std::uint64_t> finish() { return draw_.finish(); }
 
@@ -110,7 +110,6 @@ class PinTracer : public sc_core::sc_module, public sink_if<ShotDone> {
   void on_laser();
   double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
   ShotDrawer draw_;
-  const ShotInfo& shot_;
   PinProbes probes_;
   sc_core::sc_time t0_;
   std::vector<std::vector<double>> toggles_;  // per SPAD: its photon line's toggle times
