@@ -31,9 +31,9 @@ std::string gtkw_text(const GtkwLayout& g) {
       group = sig.group;
       s += "@800200\n-" + group + "\n";
     }
-    // Flags: 0x28 binary, 0x24 decimal, 0x424 signed decimal (a TDC code may be -1).
+    // Flags: 0x28 binary, 0x24 decimal, 0x424 signed decimal.
     const bool integer = sig.kind == pixel::WaveKind::integer;
-    s += (integer ? (sig.name == "pixel.tdc.code" ? "@424\n" : "@24\n") : "@28\n") + sig.name + "\n";
+    s += (integer ? (sig.negative ? "@424\n" : "@24\n") : "@28\n") + sig.name + "\n";
   }
   s += "@1000200\n-" + group + "\n";
   return s + "[pattern_trace] 1\n[pattern_trace] 0\n";

@@ -340,16 +340,18 @@ struct PinLevelPixel {
     }
   }
   void trace(const WaveConfig& w, Sequencer& seq, ShotRecorder& rec) {
+    const WaveLayout l(w.spads, w.coincidence);
     PinProbes p;
     p.laser = &seq.laser;
+    p.lines.assign(l.signals().size(), nullptr);
     for (std::size_t i = 0; i < spad.size(); ++i) {
       p.photon.push_back(&photon_line[i]);
-      p.spad.push_back(&spad_out[i]);
+      p.lines[static_cast<std::size_t>(l.spad(static_cast<int>(i)))] = &spad_out[i];
     }
-    p.or_out = &or_out;
+    p.lines[WaveLayout::or_out] = &or_out;
     if (coincidence) {
-      p.trigger = &trigger;
-      p.count = &count;
+      p.lines[WaveLayout::trigger] = &trigger;
+      p.lines[WaveLayout::count] = &count;
     }
     tracer = std::make_unique<PinTracer>("tracer", w, p);
     tracer->shot(seq);

@@ -152,7 +152,6 @@ PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config, Pin
   SC_METHOD(on_laser);
   sensitive << probes_.laser->value_changed_event();
   dont_initialize();
-  const WaveLayout& l = draw_.layout();
   for (std::size_t i = 0; i < probes_.photon.size(); ++i) {
     sc_core::sc_spawn_options opt;
     opt.spawn_method();
@@ -160,11 +159,22 @@ PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config, Pin
     opt.dont_initialize();
     sc_core::sc_spawn([this, i] { if (draw_.drawing(shot->current().index)) toggles_[i].push_back(now()); },
                       sc_core::sc_gen_unique_name("photon"), &opt);
-    watch(*probes_.spad[i], l.spad(static_cast<int>(i)));
   }
-  watch(*probes_.or_out, WaveLayout::or_out);
-  if (probes_.trigger) watch(*probes_.trigger, WaveLayout::trigger);
-  if (probes_.count) watch(*probes_.count, WaveLayout::count);
+  const std::vector<WaveSignal>& signals = draw_.layout().signals();
+  for (std::size_t i = 0; i < probes_.lines.size(); ++i) {
+    if (!probes_.lines[i]) continue;
+    if (signals[i].kind == WaveKind::integer) watch(probe<int>(i), static_cast<int>(i));
+    else watch(probe<bool>(i), static_cast<int>(i));
+  }
+}
+
+template <class T>
+const sc_core::sc_signal_in_if<T>& PinTracer::probe(std::size_t signal) const {
+  const auto* line = dynamic_cast<const sc_core::sc_signal_in_if<T>*>(probes_.lines[signal]);
+  if (!line)
+    throw std::logic_error(fmt::format("pin-level waveform: {} is probed on a line of another type",
+                                       draw_.layout().signals()[signal].name));
+  return *line;
 }
 
 template <class T>

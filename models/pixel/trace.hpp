@@ -88,13 +88,15 @@ class Tracer : public sc_core::sc_module,
   std::vector<std::vector<double>> detections_;  // per SPAD, from the SPAD modules
 };
 
-// The pin signals PinTracer watches; trigger and count only with a coincidence.
+// The pin signals PinTracer watches: the laser (it frames the shots), each
+// SPAD's photon line (toggles, checked against the streams), and for each
+// signal of the WaveLayout table the pin line it shows, if it has one
+// (sc_signal_in_if<int> for integers, <bool> otherwise; null: drawn from the
+// streams and kernels).
 struct PinProbes {
   const sc_core::sc_signal_in_if<bool>* laser = nullptr;
-  std::vector<const sc_core::sc_signal_in_if<bool>*> photon, spad;  // photon: toggles
-  const sc_core::sc_signal_in_if<bool>* or_out = nullptr;
-  const sc_core::sc_signal_in_if<bool>* trigger = nullptr;
-  const sc_core::sc_signal_in_if<int>* count = nullptr;
+  std::vector<const sc_core::sc_signal_in_if<bool>*> photon;
+  std::vector<const sc_core::sc_interface*> lines;  // indexed as WaveLayout::signals()
 };
 
 class PinTracer : public sc_core::sc_module, public sink_if<ShotDone> {
@@ -105,6 +107,8 @@ class PinTracer : public sc_core::sc_module, public sink_if<ShotDone> {
   std::vector<std::uint64_t> finish() { return draw_.finish(); }
 
  private:
+  template <class T>
+  const sc_core::sc_signal_in_if<T>& probe(std::size_t signal) const;
   template <class T>
   void watch(const sc_core::sc_signal_in_if<T>& line, int signal);
   void on_laser();

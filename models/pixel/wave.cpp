@@ -79,7 +79,7 @@ WaveLayout::WaveLayout(int spads, bool coincidence) : spads_(spads), coincidence
               {"pixel.tdc.start", WaveKind::strobe, top},
               {"pixel.tdc.stop_ideal", WaveKind::strobe, top},
               {"pixel.tdc.stop", WaveKind::strobe, top},
-              {"pixel.tdc.code", WaveKind::integer, top},
+              {"pixel.tdc.code", WaveKind::integer, top, true},
               {"pixel.or_tree.out", WaveKind::bit, "OR-tree and coincidence"}};
   if (coincidence) {
     signals_.push_back({"pixel.coincidence.count", WaveKind::integer, "OR-tree and coincidence"});

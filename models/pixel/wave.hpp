@@ -44,6 +44,7 @@ struct WaveSignal {
   std::string name;   // dotted VCD path, e.g. "pixel.tdc.code"
   WaveKind kind;
   std::string group;  // GTKWave group heading
+  bool negative = false;  // an integer that can be negative (a TDC code of -1): shown signed
 };
 
 // The signals of one pixel, in display order (data flow), and their indices.
