@@ -37,6 +37,7 @@ target_link_libraries(test_golden_vcd PRIVATE dtof_cli_test)
 dtof_test(test_or_tree test_or_tree.cpp)
 dtof_test(test_coincidence test_coincidence.cpp)
 dtof_test(test_tdc test_tdc.cpp)
+dtof_test(test_modules test_modules.cpp)  # shot-level monitor modules, in-process
 dtof_test(test_cli test_cli.cpp)  # the command line: help, errors, output paths, progress
 target_link_libraries(test_cli PRIVATE dtof_cli_test)
 dtof_test(test_signals test_signals.cpp)  # interrupted `dtofsim run`

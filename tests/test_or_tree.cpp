@@ -155,6 +155,17 @@ TEST(OrTree, SkewPerInput) {
   EXPECT_THROW(OrTreeKernel(config(1 * ns, 0, -1)), std::invalid_argument);
 }
 
+TEST(OrTree, ArrivalAddsTheInputsSkewOnTheGrid) {
+  OrTreeConfig c = config(1 * ns, 0, 0);
+  c.skew_s = {0, 2.0000004e-12};
+  const OrTreeKernel k(c);
+  const double t = on_grid(7.123456 * ns);
+  EXPECT_EQ(k.arrival(0, t), t);
+  EXPECT_EQ(k.arrival(1, t), on_grid(t + 2e-12));  // the skew itself is on the grid
+  EXPECT_GT(k.arrival(1, t), t);
+  EXPECT_EQ(k.arrival(7, t), t);  // missing inputs have no skew
+}
+
 TEST(OrTree, DeadlineAndAdvance) {
   OrTreeKernel k(config(1 * ns, 0.2 * ns, 0.3 * ns));
   std::vector<Edge> out;

@@ -36,6 +36,31 @@ TEST(Spad, PassiveEventsWhileDeadExtendTheDeadTime) {
   EXPECT_TRUE(spad.push(22e-9));
 }
 
+// The output line (PinSpad and the drawn waveforms): high from a detection to
+// the recharge each step reports; an event that changes nothing reports none.
+TEST(Spad, StepGivesTheRechargeOfTheOutputLine) {
+  using dtof::pixel::kNever;
+  SpadKernel active(SpadConfig{10e-9, Quenching::active, 0, 0});
+  active.start_window({});
+  auto s = active.step(1e-9);
+  EXPECT_TRUE(s.fired);
+  EXPECT_EQ(s.recharge, 1e-9 + 10e-9);
+  s = active.step(5e-9);  // dead: nothing changes
+  EXPECT_FALSE(s.fired);
+  EXPECT_EQ(s.recharge, kNever);
+  SpadKernel passive(SpadConfig{10e-9, Quenching::passive, 0, 0});
+  passive.start_window({});
+  EXPECT_TRUE(passive.step(1e-9).fired);
+  s = passive.step(5e-9);  // dead, but the recharge moves
+  EXPECT_FALSE(s.fired);
+  EXPECT_EQ(s.recharge, 5e-9 + 10e-9);
+  SpadKernel no_dead_time(SpadConfig{0, Quenching::passive, 0, 0});
+  no_dead_time.start_window({});
+  s = no_dead_time.step(3e-9);  // falls at once
+  EXPECT_TRUE(s.fired);
+  EXPECT_EQ(s.recharge, 3e-9);
+}
+
 TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
   for (Quenching q : {Quenching::active, Quenching::passive}) {
     const double tau = 15e-9, rate = 2e8, window = 200e-9;

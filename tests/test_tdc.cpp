@@ -315,4 +315,23 @@ TEST(Tdc, JitterUnderflowAndOverflow) {
   }
 }
 
+// A first-event TDC: the first trigger offered after start() stops it, every
+// one is counted, and start() opens the next shot afresh.
+TEST(Tdc, FirstOfferedTriggerStopsEveryOneCounts) {
+  TdcKernel k(TdcConfig{});
+  k.start();
+  EXPECT_EQ(k.stop_s(), kNever);
+  EXPECT_EQ(k.offered(), 0u);
+  EXPECT_TRUE(k.offer(3e-9));
+  EXPECT_FALSE(k.offer(4e-9));
+  EXPECT_FALSE(k.offer(1e-9));  // a coincidence may stamp an earlier edge: still not the stop
+  EXPECT_EQ(k.stop_s(), 3e-9);
+  EXPECT_EQ(k.offered(), 3u);
+  k.start();
+  EXPECT_EQ(k.stop_s(), kNever);
+  EXPECT_EQ(k.offered(), 0u);
+  EXPECT_TRUE(k.offer(5e-9));
+  EXPECT_EQ(k.stop_s(), 5e-9);
+}
+
 }  // namespace
