@@ -198,7 +198,8 @@ void HistogrammerModule::put(const ShotDone& in) {
     if (cfg_.keep_times) times_.add(c.tdc.measured_s);
   }
   if ((in.shot->index + 1) % cfg_.shots_per_measurement != 0) return;
-  put_all(measurements, MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement, &measurement_, &times_});
+  put_all(measurements,
+          MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement, &measurement_, &times_});
   std::fill(measurement_.begin(), measurement_.end(), 0);
   times_.clear();
 }

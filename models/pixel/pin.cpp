@@ -262,7 +262,8 @@ void PinTdc::on_laser() {
 }
 
 void PinTdc::on_stop() {
-  const bool stops = kernel_.offer(stamp.size() ? stamp->read() : (sc_core::sc_time_stamp() - t0_).to_seconds());
+  const double t = stamp.size() ? stamp->read() : (sc_core::sc_time_stamp() - t0_).to_seconds();
+  const bool stops = kernel_.offer(t);
   if (stamp.size() == 0) put_all(counted, TriggerCount{kernel_.offered()});
   if (!stops) return;
   const ShotInfo& s = shot->current();

@@ -41,8 +41,9 @@ class PinPhotonSource : public sc_core::sc_module {
   sc_core::sc_vector<sc_core::sc_out<bool>> photon;  // toggles, one line per SPAD
   sc_core::sc_port<shot_if> shot{"shot"};
   observer_port<PhotonCount> counted{"counted"};
-  PinPhotonSource(sc_core::sc_module_name name, const phys::Envelope& envelope, PhotonSourceConfig per_spad, int spads,
-                  double mean_impinging_per_shot, double window_s);
+  PinPhotonSource(sc_core::sc_module_name name, const phys::Envelope& envelope,
+                  PhotonSourceConfig per_spad, int spads, double mean_impinging_per_shot,
+                  double window_s);
 
  private:
   void on_laser();

@@ -157,8 +157,11 @@ PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config, Pin
     opt.spawn_method();
     opt.set_sensitivity(&probes_.photon[i]->value_changed_event());
     opt.dont_initialize();
-    sc_core::sc_spawn([this, i] { if (draw_.drawing(shot->current().index)) toggles_[i].push_back(now()); },
-                      sc_core::sc_gen_unique_name("photon"), &opt);
+    sc_core::sc_spawn(
+        [this, i] {
+          if (draw_.drawing(shot->current().index)) toggles_[i].push_back(now());
+        },
+        sc_core::sc_gen_unique_name("photon"), &opt);
   }
   const std::vector<WaveSignal>& signals = draw_.layout().signals();
   for (std::size_t i = 0; i < probes_.lines.size(); ++i) {
@@ -199,7 +202,8 @@ void PinTracer::on_laser() {
       for (auto& t : toggles_) t.clear();
     }
   }
-  if (draw_.drawing(shot->current().index)) draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
+  if (draw_.drawing(shot->current().index))
+    draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
 }
 
 void PinTracer::put(const ShotDone& in) {
