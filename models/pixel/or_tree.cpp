@@ -29,8 +29,6 @@ void OrTreeKernel::reset() {
   counts_ = {};
 }
 
-double OrTreeKernel::arrival(int input, double t) const { return on_grid(t + cfg_.skew(input)); }
-
 void OrTreeKernel::push(double s, std::vector<Edge>& out) {
   advance(s, out);
   ++counts_.inputs;

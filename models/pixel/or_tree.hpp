@@ -12,6 +12,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "pixel/timegrid.hpp"
+
 namespace dtof::pixel {
 
 struct OrTreeConfig {
@@ -45,7 +47,8 @@ class OrTreeKernel {
   void reset();
 
   // When a firing of input `input` at t reaches the tree: its skew later, on the grid.
-  double arrival(int input, double t) const;
+  // (Inline: the shot level calls it once per detection.)
+  double arrival(int input, double t) const { return on_grid(t + cfg_.skew(input)); }
   // A monostable pulse starting at s (already skewed; s non-decreasing).
   // Appends the output edges that became certain; all at or after s.
   void push(double s, std::vector<Edge>& out);

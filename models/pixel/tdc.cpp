@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 
 namespace dtof::pixel {
@@ -20,17 +19,6 @@ TdcKernel::TdcKernel(TdcConfig config) : cfg_(config) {
     for (std::size_t i = 1; i < e.size(); ++i)
       if (!(e[i] > e[i - 1])) throw std::invalid_argument("tdc: code edges must increase");
   }
-}
-
-void TdcKernel::start() {
-  stop_s_ = std::numeric_limits<double>::infinity();
-  offered_ = 0;
-}
-
-bool TdcKernel::offer(double stamp) {
-  if (offered_++ > 0) return false;
-  stop_s_ = stamp;
-  return true;
 }
 
 std::vector<double> edges_from_even_odd(std::int64_t codes, double dnl_even) {

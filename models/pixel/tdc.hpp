@@ -45,8 +45,16 @@ class TdcKernel {
 
   // One shot: start() at the laser fire, then each trigger's time stamp in
   // time order. offer() is true for the one that stops the TDC.
-  void start();
-  bool offer(double stamp);
+  // (Inline: the shot level offers every OR-tree edge.)
+  void start() {
+    stop_s_ = std::numeric_limits<double>::infinity();
+    offered_ = 0;
+  }
+  bool offer(double stamp) {
+    if (offered_++ > 0) return false;
+    stop_s_ = stamp;
+    return true;
+  }
   double stop_s() const { return stop_s_; }  // the stopping trigger's stamp, or kNever
   std::uint64_t offered() const { return offered_; }  // triggers offered this shot
   // Code of a measured time in LSB units, or -1 below the range / codes() beyond it.
