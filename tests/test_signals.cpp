@@ -402,7 +402,7 @@ TEST(Signals, ASignalEndsALongShotWithinASecond) {
     std::vector<std::string> sets;
   };
   for (const Case& c : {Case{"shot", {"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s"}},
-                        Case{"pin", {"pixel.dcr=4e10 Hz", "tdc.bits=16", "emitter.repetition_period=20 us"}}}) {
+                        Case{"pin", {"pixel.dcr=7e10 Hz", "tdc.bits=16", "emitter.repetition_period=20 us"}}}) {
     for (int sig : {SIGINT, SIGTERM}) {
       SCOPED_TRACE(std::string(c.level) + " " + strsignal(sig));
       const std::string root = temp_dir() + "/long_shot";
@@ -410,7 +410,7 @@ TEST(Signals, ASignalEndsALongShotWithinASecond) {
       for (const std::string& x : with(c.sets, {"acquisition.shots=2", "acquisition.measurements=1"}))
         args.insert(args.end(), {"--set", x});
       const Spawned p = spawn("long_shot", args);
-      std::this_thread::sleep_for(1s);  // inside the first shot
+      std::this_thread::sleep_for(500ms);  // inside the first shot (each takes seconds)
       const auto sent = Clock::now();
       kill(p.pid, sig);
       EXPECT_EQ(wait_for(p.pid, 10s), 128 + sig);

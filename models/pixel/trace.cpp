@@ -62,12 +62,12 @@ std::vector<double> ShotDrawer::draw_spad_line(const rng::StreamKey& shot_key, i
       vcd_.set(line, fall, 0);
       fall = kNever;
     }
-    const double dead_before = spad_.dead_until();
-    if (spad_.push(t)) {
+    const SpadStep step = spad_.step(t);
+    if (step.fired) {
       vcd_.set(line, t, 1);
       fired.push_back(t);
     }
-    if (spad_.dead_until() != dead_before) fall = std::max(t, spad_.dead_until());
+    if (step.recharge != kNever) fall = step.recharge;
   }
   if (fall != kNever) vcd_.set(line, fall, 0);
   return fired;
@@ -145,27 +145,39 @@ void Tracer::put(const ShotDone& in) {
 
 // ------------------------------------------------------------- pin level --
 
-PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config,
-                     const ShotInfo& shot, PinProbes probes)
-    : sc_module(name), draw_(config), shot_(shot), probes_(std::move(probes)),
+PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config, PinProbes probes)
+    : sc_module(name), draw_(config), probes_(std::move(probes)),
       toggles_(probes_.photon.size()) {
   SC_HAS_PROCESS(PinTracer);
   SC_METHOD(on_laser);
   sensitive << probes_.laser->value_changed_event();
   dont_initialize();
-  const WaveLayout& l = draw_.layout();
   for (std::size_t i = 0; i < probes_.photon.size(); ++i) {
     sc_core::sc_spawn_options opt;
     opt.spawn_method();
     opt.set_sensitivity(&probes_.photon[i]->value_changed_event());
     opt.dont_initialize();
-    sc_core::sc_spawn([this, i] { if (draw_.drawing(shot_.index)) toggles_[i].push_back(now()); },
-                      sc_core::sc_gen_unique_name("photon"), &opt);
-    watch(*probes_.spad[i], l.spad(static_cast<int>(i)));
+    sc_core::sc_spawn(
+        [this, i] {
+          if (draw_.drawing(shot->current().index)) toggles_[i].push_back(now());
+        },
+        sc_core::sc_gen_unique_name("photon"), &opt);
   }
-  watch(*probes_.or_out, WaveLayout::or_out);
-  if (probes_.trigger) watch(*probes_.trigger, WaveLayout::trigger);
-  if (probes_.count) watch(*probes_.count, WaveLayout::count);
+  const std::vector<WaveSignal>& signals = draw_.layout().signals();
+  for (std::size_t i = 0; i < probes_.lines.size(); ++i) {
+    if (!probes_.lines[i]) continue;
+    if (signals[i].kind == WaveKind::integer) watch(probe<int>(i), static_cast<int>(i));
+    else watch(probe<bool>(i), static_cast<int>(i));
+  }
+}
+
+template <class T>
+const sc_core::sc_signal_in_if<T>& PinTracer::probe(std::size_t signal) const {
+  const auto* line = dynamic_cast<const sc_core::sc_signal_in_if<T>*>(probes_.lines[signal]);
+  if (!line)
+    throw std::logic_error(fmt::format("pin-level waveform: {} is probed on a line of another type",
+                                       draw_.layout().signals()[signal].name));
+  return *line;
 }
 
 template <class T>
@@ -176,7 +188,7 @@ void PinTracer::watch(const sc_core::sc_signal_in_if<T>& line, int signal) {
   opt.dont_initialize();
   sc_core::sc_spawn(
       [this, &line, signal] {
-        if (draw_.drawing(shot_.index)) draw_.vcd().set(signal, now(), line.read());
+        if (draw_.drawing(shot->current().index)) draw_.vcd().set(signal, now(), line.read());
       },
       sc_core::sc_gen_unique_name("watch"), &opt);
 }
@@ -185,12 +197,13 @@ void PinTracer::on_laser() {
   if (probes_.laser->read()) {  // a shot starts
     t0_ = sc_core::sc_time_stamp();
     draw_.end();
-    if (draw_.traced(shot_.index)) {
-      draw_.begin(shot_.index);
+    if (draw_.traced(shot->current().index)) {
+      draw_.begin(shot->current().index);
       for (auto& t : toggles_) t.clear();
     }
   }
-  if (draw_.drawing(shot_.index)) draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
+  if (draw_.drawing(shot->current().index))
+    draw_.vcd().set(WaveLayout::laser, now(), probes_.laser->read());
 }
 
 void PinTracer::put(const ShotDone& in) {
