@@ -1,6 +1,10 @@
-// Mean and standard error of the mean of a per-window count, for the kernel
-// tests' comparisons with closed forms.
+// Sample moments and the k-sigma check of the statistical tests. A check is a
+// function returning an AssertionResult, so that the positive test and its
+// negative twin (the same check on a deliberately wrong model, which must fail)
+// run the very same code.
 #pragma once
+
+#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
@@ -18,3 +22,13 @@ struct Moments {
     return std::sqrt(std::max(0.0, sum2 / n - m * m) / (n - 1));
   }
 };
+
+// |observed - expected| <= k se, with the numbers in the message either way.
+inline ::testing::AssertionResult within_sigmas(double observed, double expected, double se,
+                                                double k = 3) {
+  const double z = (observed - expected) / se;
+  auto result = std::fabs(observed - expected) <= k * se ? ::testing::AssertionSuccess()
+                                                         : ::testing::AssertionFailure();
+  return result << observed << " against " << expected << " +- " << k << " x " << se << " ("
+                << z << " se)";
+}

@@ -21,6 +21,7 @@
 namespace {
 
 using dtof::pixel::Edge;
+using dtof::pixel::grid_ceil;
 using dtof::pixel::kGridS;
 using dtof::pixel::kNever;
 using dtof::pixel::on_grid;
@@ -200,23 +201,21 @@ RandomCase random_case(std::uint64_t trial) {
   return rc;
 }
 
-// The first grid instant at or after t: where a SystemC wrapper can wake up
-// for a deadline at t. (Stepping down as well as up: ceil(t / kGridS) alone can
-// be one step late when the division rounds up, even for an on-grid t.)
-double grid_ceil(double t) {
-  double k = std::ceil(t / kGridS);
-  while (k * kGridS < t) k += 1;
-  while ((k - 1) * kGridS >= t) k -= 1;
-  return k * kGridS;
-}
-
+// The product's grid_ceil (where the pin-level wrapper wakes up for a
+// deadline) against its definition: a grid instant, at or after t, and the grid
+// instant before it is before t. On, just off (1 ulp) and between grid instants.
 TEST(OrTree, GridCeilIsTheFirstGridInstantAtOrAfter) {
   for (std::int64_t i = 1; i < 100000000; i += 7919) {
     const double g = on_grid(static_cast<double>(i) * kGridS);
     ASSERT_EQ(grid_ceil(g), g) << i;
-    const double off = g + 0.3 * kGridS;
-    ASSERT_GE(grid_ceil(off), off);
-    ASSERT_LT(grid_ceil(off) - kGridS, off);
+    for (double t : {std::nextafter(g, 0.0), std::nextafter(g, 1.0), g + 0.3 * kGridS, g + 0.5 * kGridS,
+                     g + 0.7 * kGridS}) {
+      const double c = grid_ceil(t);
+      const double k = std::round(c / kGridS);
+      ASSERT_EQ(c, k * kGridS) << "not a grid instant: i " << i << " t " << t;
+      ASSERT_GE(c, t) << i;
+      ASSERT_LT((k - 1) * kGridS, t) << i;
+    }
   }
 }
 
@@ -405,14 +404,20 @@ PoissonTheory poisson_theory(double lambda, double d, double W) {
   return t;
 }
 
-void check_poisson(double lambda_pw, double gap_over_pw) {
+struct PoissonCheck {
+  ::testing::AssertionResult pulses, lost;
+};
+
+// Pulses and lost counts per window of a kernel with min_gap = kernel_gap_over_pw
+// pulse widths, against the theory for gap_over_pw: within 3 standard errors of
+// the sample mean (20 such checks in this file) when the two agree.
+PoissonCheck poisson_counts_fit(double lambda_pw, double gap_over_pw, double kernel_gap_over_pw) {
   const double pw = 1 * ns, window = 20 * ns;
   const double min_gap = on_grid(gap_over_pw * pw), d = pw + min_gap;
   const double lambda = lambda_pw / pw;
   const int windows = 20000;
-  ASSERT_GE(window, 2 * d);
-  OrTreeConfig cfg = config(pw, 0.5 * pw, min_gap);
-  OrTreeKernel k(cfg);
+  EXPECT_GE(window, 2 * d);
+  OrTreeKernel k(config(pw, 0.5 * pw, on_grid(kernel_gap_over_pw * pw)));
   Rng rng(dtof::rng::hash_words({0x5EED, static_cast<std::uint64_t>(lambda_pw * 1000),
                                  static_cast<std::uint64_t>(gap_over_pw * 1000)}));
   Moments pulses, lost;
@@ -431,8 +436,11 @@ void check_poisson(double lambda_pw, double gap_over_pw) {
     for (double s : starts) k.push(s, out);
     k.flush(out);
     const auto& c = k.counts();
-    ASSERT_EQ(c.suppressed, 0u);
-    ASSERT_EQ(c.inputs, starts.size());
+    if (c.suppressed != 0 || c.inputs != starts.size()) {  // preconditions of the theory
+      ADD_FAILURE() << "window " << w << ": " << c.suppressed << " suppressed, " << c.inputs << " inputs of "
+                    << starts.size();
+      break;
+    }
     pulses.add(static_cast<double>(c.pulses));
     lost.add(static_cast<double>(c.merged + c.suppressed));
     sum_inputs += static_cast<double>(c.inputs);
@@ -441,21 +449,38 @@ void check_poisson(double lambda_pw, double gap_over_pw) {
   const PoissonTheory th = poisson_theory(lambda, d, window);
   const double se_pulses = std::sqrt(th.var_pulses / windows), se_lost = std::sqrt(th.var_lost / windows);
   std::printf(
-      "lambda*pw %5.2f min_gap/pw %.1f: pulses/window %.5f +- %.5f (sample se %.5f; theory %.5f), "
+      "lambda*pw %5.2f min_gap/pw %.1f (kernel %.1f): pulses/window %.5f +- %.5f (sample se %.5f; theory %.5f), "
       "lost %.5f +- %.5f (sample se %.5f; theory %.5f), lost fraction %.5f (theory %.5f)\n",
-      lambda_pw, gap_over_pw, pulses.mean(), se_pulses, pulses.se(), th.pulses, lost.mean(), se_lost, lost.se(),
-      th.lost, 1 - sum_pulses / sum_inputs, 1 - th.pulses / (lambda * window));
-  // 3 standard errors of the sample mean (20 such checks in this file).
-  EXPECT_NEAR(pulses.mean(), th.pulses, 3 * se_pulses) << "lambda*pw " << lambda_pw << " gap " << gap_over_pw;
-  EXPECT_NEAR(lost.mean(), th.lost, 3 * se_lost) << "lambda*pw " << lambda_pw << " gap " << gap_over_pw;
+      lambda_pw, gap_over_pw, kernel_gap_over_pw, pulses.mean(), se_pulses, pulses.se(), th.pulses, lost.mean(),
+      se_lost, lost.se(), th.lost, 1 - sum_pulses / sum_inputs, 1 - th.pulses / (lambda * window));
+  return {within_sigmas(pulses.mean(), th.pulses, se_pulses) << " pulses at lambda*pw " << lambda_pw,
+          within_sigmas(lost.mean(), th.lost, se_lost) << " lost at lambda*pw " << lambda_pw};
+}
+
+void expect_poisson_counts(double lambda_pw, double gap_over_pw) {
+  const PoissonCheck r = poisson_counts_fit(lambda_pw, gap_over_pw, gap_over_pw);
+  EXPECT_TRUE(r.pulses);
+  EXPECT_TRUE(r.lost);
 }
 
 TEST(OrTree, PoissonPulsesAndLostCountsNoGap) {
-  for (double x : {0.01, 0.1, 1.0, 3.0, 10.0}) check_poisson(x, 0.0);
+  for (double x : {0.01, 0.1, 1.0, 3.0, 10.0}) expect_poisson_counts(x, 0.0);
 }
 
 TEST(OrTree, PoissonPulsesAndLostCountsHalfWidthGap) {
-  for (double x : {0.01, 0.1, 1.0, 3.0, 10.0}) check_poisson(x, 0.5);
+  for (double x : {0.01, 0.1, 1.0, 3.0, 10.0}) expect_poisson_counts(x, 0.5);
+}
+
+// The negative twin: a tree without the minimum gap fails the same check against
+// the theory with a half-width gap, both for the pulses and the lost counts.
+// Not at lambda*pw 10: one pulse in nearly every window either way, and the
+// lost counts' spread (~14 per window) hides the 0.008 pulses of difference.
+TEST(OrTree, PoissonCountsDetectAWrongMinimumGap) {
+  for (double x : {0.1, 1.0, 3.0}) {
+    const PoissonCheck r = poisson_counts_fit(x, 0.5, 0.0);
+    EXPECT_FALSE(r.pulses);
+    EXPECT_FALSE(r.lost);
+  }
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 // start, against the analytic forward-recurrence distribution.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <vector>
 
@@ -15,6 +16,7 @@ using dtof::pixel::PhotonSourceConfig;
 using dtof::pixel::PhotonStream;
 using dtof::pixel::SpadConfig;
 using dtof::pixel::SpadKernel;
+using dtof::pixel::StartState;
 using dtof::scene::Quenching;
 
 const dtof::phys::Envelope kNoEcho{dtof::scene::Pulse{}};
@@ -96,8 +98,10 @@ TEST(Spad, SlicedWindowEqualsOneRun) {
 }
 
 // Chi-square of the first detection after the window start against the
-// forward-recurrence distribution; bins of equal expected probability.
-void check_forward_recurrence(Quenching q, double lambda_tau) {
+// forward-recurrence distribution; bins of equal expected probability. The
+// SPAD under test starts its windows in `start`; only `stationary` is right.
+::testing::AssertionResult forward_recurrence_fits(Quenching q, double lambda_tau,
+                                                   StartState start = StartState::stationary) {
   const double tau = 15e-9, lambda = lambda_tau / tau;
   // An overflow bin beyond the window. A paralysed SPAD rarely fires: its window
   // is longer so the flat part and the delay-equation tail both get counts.
@@ -120,7 +124,7 @@ void check_forward_recurrence(Quenching q, double lambda_tau) {
   PhotonSourceConfig src;
   src.background_rate_hz = lambda;
   PhotonStream photons(kNoEcho, src);
-  SpadKernel spad(SpadConfig{tau, q, 0, lambda});
+  SpadKernel spad(SpadConfig{tau, q, 0, lambda, start});
   std::vector<double> det;
   for (int shot = 0; shot < n; ++shot) {
     dtof::rng::StreamKey key{20201205, 0, 0, static_cast<std::uint64_t>(shot)};
@@ -138,36 +142,32 @@ void check_forward_recurrence(Quenching q, double lambda_tau) {
   double chi2 = 0;
   for (int i = 0; i <= bins; ++i) {
     const double expected = n * (i < bins ? dist.probability(edges[i], edges[i + 1]) : 1.0 - p_in);
-    ASSERT_GT(expected, 5.0);
+    EXPECT_GT(expected, 5.0);  // a precondition of the chi-square, not the verdict
     chi2 += (observed[i] - expected) * (observed[i] - expected) / expected;
   }
   const double p_value =
       boost::math::cdf(boost::math::complement(boost::math::chi_squared(bins), chi2));
-  EXPECT_GT(p_value, 1e-3) << "chi2 " << chi2 << " for " << bins << " dof";
+  return (p_value > 1e-3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "chi2 " << chi2 << " for " << bins << " dof, p = " << p_value;
 }
 
 TEST(Spad, ForwardRecurrenceActive) {
-  for (double x : {0.1, 1.0, 10.0}) {
-    SCOPED_TRACE(x);
-    check_forward_recurrence(Quenching::active, x);
-  }
+  for (double x : {0.1, 1.0, 10.0}) EXPECT_TRUE(forward_recurrence_fits(Quenching::active, x)) << x;
 }
 
 TEST(Spad, ForwardRecurrencePassive) {
-  for (double x : {0.1, 1.0, 10.0}) {
-    SCOPED_TRACE(x);
-    check_forward_recurrence(Quenching::passive, x);
-  }
+  for (double x : {0.1, 1.0, 10.0}) EXPECT_TRUE(forward_recurrence_fits(Quenching::passive, x)) << x;
 }
 
+// The negative twin: a SPAD recharged at every window start (a gated SPAD, the
+// wrong start state for a free-running one) fails the same check. Not at
+// lambda tau = 0.1: there the SPAD is dead at a random instant in 9 % of the
+// windows only, below what 1e5 windows resolve (measured p = 0.01).
 TEST(Spad, ForwardRecurrenceDetectsAWrongStartState) {
-  // The test must be able to fail: a SPAD that is always alive at the window
-  // start (synchronous recharge) is rejected at lambda tau = 1.
-  const double tau = 15e-9, lambda = 1.0 / tau;
-  const FirstDetectionDistribution dist(Quenching::active, lambda, tau, 10 * tau);
-  // P(first detection before tau): stationary 1/2, always-alive 1 - e^-1 = 0.632.
-  EXPECT_NEAR(dist.cdf(tau), 0.5, 1e-12);
-  EXPECT_GT(1 - std::exp(-1.0) - dist.cdf(tau), 0.1);
+  for (Quenching q : {Quenching::active, Quenching::passive})
+    for (double x : {1.0, 10.0})
+      EXPECT_FALSE(forward_recurrence_fits(q, x, StartState::synchronous))
+          << (q == Quenching::active ? "active " : "passive ") << x;
 }
 
 }  // namespace

@@ -13,14 +13,6 @@ namespace {
 
 sc_core::sc_time seconds(double t) { return sc_core::sc_time(t, sc_core::SC_SEC); }
 
-// The first grid instant at or after t: a wake-up there sees now >= t. A time
-// already on the grid is its own ceiling (t / kGridS may be k +- 1 ulp).
-sc_core::sc_time grid_ceil(double t) {
-  double k = std::round(t / kGridS);
-  if (k * kGridS < t) k += 1;
-  return sc_core::sc_time(k * kGridS, sc_core::SC_SEC);
-}
-
 void notify_at(sc_core::sc_event& e, const sc_core::sc_time& when) {
   e.cancel();
   e.notify(when - sc_core::sc_time_stamp());
@@ -189,7 +181,7 @@ void PinOrTree::on_deadline() {
 void PinOrTree::after(const std::vector<Edge>& edges) {
   for (const Edge& e : edges) lines_.at(t0_ + seconds(e.t), 0, e.rising);
   shot_.counts->or_tree = kernel_.counts();
-  if (kernel_.deadline() != kNever) notify_at(deadline_, t0_ + grid_ceil(kernel_.deadline()));
+  if (kernel_.deadline() != kNever) notify_at(deadline_, t0_ + seconds(grid_ceil(kernel_.deadline())));
 }
 
 // ------------------------------------------------------------ coincidence --

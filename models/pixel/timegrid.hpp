@@ -15,6 +15,14 @@ inline constexpr double kGridS = 1e-15;
 
 inline double on_grid(double t) { return std::isfinite(t) ? std::round(t / kGridS) * kGridS : t; }
 
+// The first grid instant at or after t: a wake-up there sees now >= t. A time
+// already on the grid is its own ceiling (t / kGridS may be k +- 1 ulp).
+inline double grid_ceil(double t) {
+  double k = std::round(t / kGridS);
+  if (k * kGridS < t) k += 1;
+  return k * kGridS;
+}
+
 // The largest double that on_grid() rounds onto a time <= max(x, 0): every raw
 // point up to it is passed over by next_on_grid.
 inline double last_raw_at_or_before(double x) {
