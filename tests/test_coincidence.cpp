@@ -217,17 +217,9 @@ double expected_triggers_pair(double lambda, double T, double W) {
   return lambda * (T - p / lambda + (W - T) * p);
 }
 
-
-TEST(Coincidence, NumericIntegralMatchesPairClosedForm) {
-  for (double x : {0.01, 0.1, 1.0, 5.0}) {
-    const double T = 1 * ns, W = 20 * ns, lambda = x / T;
-    EXPECT_NEAR(expected_triggers(lambda, T, W, 2), expected_triggers_pair(lambda, T, W),
-                1e-9 * expected_triggers_pair(lambda, T, W));
-  }
-}
-
-// Runs `windows` windows, checks the kernel against the brute-force reference
-// edge by edge, and returns the moments of the triggers per window.
+// Runs `windows` windows through a kernel of window T, checks it against the
+// brute-force reference edge by edge if asked, and returns the moments of the
+// triggers per window.
 Moments run_windows(int n, double lambda, double T, double W, int windows, std::uint64_t seed, bool reference) {
   auto k = make(n, T);
   Rng rng(dtof::rng::hash_words({0xC01C, seed, static_cast<std::uint64_t>(n)}));
@@ -253,32 +245,56 @@ Moments run_windows(int n, double lambda, double T, double W, int windows, std::
   return m;
 }
 
+constexpr double kT = 1 * ns, kW = 20 * ns;
+
+// The mean triggers per window (of Poisson edges at lambda*T = x) against
+// `expected`, the theory: within 3 standard errors of the sample mean.
+::testing::AssertionResult triggers_fit(const Moments& m, double expected, int n, double x) {
+  std::printf("N %d lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", n, x, m.mean(), m.se(),
+              expected, (m.mean() - expected) / m.se());
+  return within_sigmas(m.mean(), expected, m.se()) << " for N " << n << " lambda*T " << x;
+}
+
+Moments pair_windows(double x, double kernel_T) {
+  return run_windows(2, x / kT, kernel_T, kW, 100000, static_cast<std::uint64_t>(x * 1000), false);
+}
+
+Moments brute_force_checked_windows(int n, double x, double kernel_T) {
+  const Moments m = run_windows(n, x / kT, kernel_T, kW, 40000, 1000 + static_cast<std::uint64_t>(x * 1000), true);
+  EXPECT_EQ(m.n, 40000) << "N " << n << " lambda*T " << x;
+  return m;
+}
+
 TEST(Coincidence, PoissonPairTriggersMatchClosedForm) {
-  const double T = 1 * ns, W = 20 * ns;
-  for (double x : {0.01, 0.1, 1.0, 5.0}) {
-    const double lambda = x / T;
-    const Moments m = run_windows(2, lambda, T, W, 100000, static_cast<std::uint64_t>(x * 1000), false);
-    const double e = expected_triggers_pair(lambda, T, W);
-    std::printf("N 2 lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", x, m.mean(), m.se(), e,
-                (m.mean() - e) / m.se());
-    EXPECT_NEAR(m.mean(), e, 3 * m.se()) << "lambda*T " << x;
-  }
+  for (double x : {0.01, 0.1, 1.0, 5.0})
+    EXPECT_TRUE(triggers_fit(pair_windows(x, kT), expected_triggers_pair(x / kT, kT, kW), 2, x));
+}
+
+// The integral that is the reference for N >= 3, at N = 2 where the closed form
+// confirms it: the kernel matches it too.
+TEST(Coincidence, PoissonPairTriggersMatchTheNumericIntegral) {
+  for (double x : {0.01, 0.1, 1.0, 5.0})
+    EXPECT_TRUE(triggers_fit(pair_windows(x, kT), expected_triggers(x / kT, kT, kW, 2), 2, x));
 }
 
 TEST(Coincidence, ThreeAndFourAgainstBruteForceAndIntegral) {
-  const double T = 1 * ns, W = 20 * ns;
-  for (int n : {3, 4}) {
-    for (double x : {0.1, 1.0, 5.0}) {
-      const double lambda = x / T;
-      // Exact, window by window and edge by edge, against the reference.
-      const Moments m = run_windows(n, lambda, T, W, 40000, 1000 + static_cast<std::uint64_t>(x * 1000), true);
-      ASSERT_EQ(m.n, 40000) << "N " << n << " lambda*T " << x;
-      const double e = expected_triggers(lambda, T, W, n);
-      std::printf("N %d lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", n, x, m.mean(), m.se(),
-                  e, (m.mean() - e) / m.se());
-      EXPECT_NEAR(m.mean(), e, 3 * m.se()) << "N " << n << " lambda*T " << x;
-    }
+  for (int n : {3, 4})
+    for (double x : {0.1, 1.0, 5.0})
+      EXPECT_TRUE(triggers_fit(brute_force_checked_windows(n, x, kT), expected_triggers(x / kT, kT, kW, n), n, x));
+}
+
+// The negative twin: a kernel whose window is 10 % too long fails the same
+// checks against the theory for T, at every N (where triggers are frequent
+// enough to resolve 10 %: not N >= 3 at lambda T = 0.1).
+TEST(Coincidence, PoissonTriggersDetectAWrongWindow) {
+  const double wrong_T = 1.1 * kT;
+  for (double x : {0.1, 1.0}) {
+    EXPECT_FALSE(triggers_fit(pair_windows(x, wrong_T), expected_triggers_pair(x / kT, kT, kW), 2, x));
+    EXPECT_FALSE(triggers_fit(pair_windows(x, wrong_T), expected_triggers(x / kT, kT, kW, 2), 2, x));
   }
+  for (int n : {3, 4})
+    for (double x : {1.0, 5.0})
+      EXPECT_FALSE(triggers_fit(brute_force_checked_windows(n, x, wrong_T), expected_triggers(x / kT, kT, kW, n), n, x));
 }
 
 }  // namespace

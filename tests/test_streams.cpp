@@ -7,6 +7,7 @@
 #include <vector>
 #include <cmath>
 
+#include "moments.hpp"
 #include "physics/random.hpp"
 #include "pixel/photon_source.hpp"
 
@@ -27,22 +28,55 @@ using dtof::pixel::PhotonSourceConfig;
 using dtof::pixel::PhotonStream;
 using dtof::pixel::PoissonStream;
 
-TEST(Streams, PoissonCountsHaveMeanAndVarianceOfTheRate) {
-  const double rate = 3.7e8, window = 100e-9, mu = rate * window;  // 37 per window
-  const int n = 20000;
+struct PoissonCheck {
+  ::testing::AssertionResult mean, variance;
+};
+
+// n counts from draw(i) against the mean and the variance of Poisson(mu), each
+// within 3 standard errors: the mean's sqrt(mu / n), the sample variance's
+// ~ sqrt((mu + 2 mu^2) / n).
+template <class Draw>
+PoissonCheck poisson_moments_fit(Draw draw, double mu, int n) {
   double sum = 0, sum_sq = 0;
-  PoissonStream s;
   for (int i = 0; i < n; ++i) {
-    s.reset(rate, dtof::rng::hash_words({1, static_cast<std::uint64_t>(i)}));
-    int k = 0;
-    for (double t = s.next_after(0, window); t != kNever; t = s.next_after(t, window)) ++k;
+    const double k = draw(i);
     sum += k;
-    sum_sq += double(k) * k;
+    sum_sq += k * k;
   }
   const double mean = sum / n, var = sum_sq / n - mean * mean;
-  EXPECT_NEAR(mean, mu, 3 * std::sqrt(mu / n));
-  // Var of the sample variance of a Poisson: ~ (mu + 2 mu^2) / n.
-  EXPECT_NEAR(var, mu, 3 * std::sqrt((mu + 2 * mu * mu) / n));
+  return {within_sigmas(mean, mu, std::sqrt(mu / n)) << " (mean, mu " << mu << ")",
+          within_sigmas(var, mu, std::sqrt((mu + 2 * mu * mu) / n)) << " (variance, mu " << mu << ")"};
+}
+
+// Photons of a PoissonStream in a window, the stream's rate given per window i.
+template <class Rate>
+PoissonCheck stream_counts_fit(Rate rate_of_window) {
+  const double rate = 3.7e8, window = 100e-9;  // 37 per window
+  PoissonStream s;
+  return poisson_moments_fit(
+      [&](int i) {
+        s.reset(rate_of_window(i, rate), dtof::rng::hash_words({1, static_cast<std::uint64_t>(i)}));
+        int k = 0;
+        for (double t = s.next_after(0, window); t != kNever; t = s.next_after(t, window)) ++k;
+        return static_cast<double>(k);
+      },
+      rate * window, 20000);
+}
+
+TEST(Streams, PoissonCountsHaveMeanAndVarianceOfTheRate) {
+  const PoissonCheck r = stream_counts_fit([](int, double rate) { return rate; });
+  EXPECT_TRUE(r.mean);
+  EXPECT_TRUE(r.variance);
+}
+
+// The negative twins: a stream at 2 % more than the rate fails the mean; one
+// whose rate alternates between 0.5 and 1.5 times it (the right mean, the
+// variance of a mixture, mu + mu^2 / 4) fails the variance.
+TEST(Streams, PoissonCountCheckDetectsAWrongRateOrSpread) {
+  EXPECT_FALSE(stream_counts_fit([](int, double rate) { return 1.02 * rate; }).mean);
+  const PoissonCheck mixed = stream_counts_fit([](int i, double rate) { return (i % 2 ? 0.5 : 1.5) * rate; });
+  EXPECT_TRUE(mixed.mean);
+  EXPECT_FALSE(mixed.variance);
 }
 
 TEST(Streams, SkippingAheadGivesTheSamePhotons) {
@@ -89,21 +123,25 @@ TEST(Streams, PhotonsAreTaggedWithTheStreamTheyCameFrom) {
   EXPECT_EQ(tagged, expected);
 }
 
-TEST(Streams, EchoTimesFollowTheEnvelope) {
-  // One-sample Kolmogorov-Smirnov test of echo arrival times against the
-  // Gaussian envelope delayed by the time of flight.
+// One-sample Kolmogorov-Smirnov test of echo arrival times, from a stream of
+// time of flight `tof_s` and pulse FWHM `fwhm_s`, against the Gaussian envelope
+// of 250 ps FWHM delayed by 12.5 ns.
+::testing::AssertionResult echo_times_fit(double tof_s, double fwhm_s) {
   dtof::scene::Pulse pulse;
-  pulse.fwhm_s = 250e-12;
-  const dtof::phys::Envelope env(pulse);
+  pulse.fwhm_s = fwhm_s;
   PhotonSourceConfig cfg;
-  cfg.echo = {3.0, 12.5e-9};
-  PhotonStream s(env, cfg);
+  cfg.echo = {3.0, tof_s};
+  const dtof::phys::Envelope envelope(pulse);  // the stream keeps a reference
+  PhotonStream s(envelope, cfg);
   std::vector<double> t;
   for (std::uint64_t shot = 0; t.size() < 20000; ++shot) {
     s.reset({9, 0, 0, shot});
     for (double x : s.all_before(64e-9)) t.push_back(x);
   }
   std::sort(t.begin(), t.end());
+  dtof::scene::Pulse model;
+  model.fwhm_s = 250e-12;
+  const dtof::phys::Envelope env(model);
   double d = 0;
   const double n = static_cast<double>(t.size());
   for (std::size_t i = 0; i < t.size(); ++i) {
@@ -111,7 +149,16 @@ TEST(Streams, EchoTimesFollowTheEnvelope) {
     d = std::max({d, f - i / n, (i + 1) / n - f});
   }
   const double p_value = ks_p_value(d, n);
-  EXPECT_GT(p_value, 1e-3) << "D = " << d;
+  return (p_value > 1e-3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "D = " << d << ", p = " << p_value;
+}
+
+TEST(Streams, EchoTimesFollowTheEnvelope) { EXPECT_TRUE(echo_times_fit(12.5e-9, 250e-12)); }
+
+// The negative twins: echoes 10 ps late, or of a 10 % wider pulse, fail.
+TEST(Streams, EchoTimesCheckDetectsAWrongDelayOrWidth) {
+  EXPECT_FALSE(echo_times_fit(12.51e-9, 250e-12));
+  EXPECT_FALSE(echo_times_fit(12.5e-9, 275e-12));
 }
 
 TEST(Streams, EnvelopeFromSamplesInvertsItsCdf) {
@@ -124,19 +171,31 @@ TEST(Streams, EnvelopeFromSamplesInvertsItsCdf) {
     EXPECT_NEAR(env.cdf(env.quantile(p)), p, 1e-12) << p;
 }
 
+const double kRegimes[] = {0.3, 4.0, 11.9, 12.0, 250.0, 1e6};
+
+// The exact sampler's counts for mean mu times factor(i), against Poisson(mu).
+template <class Factor>
+PoissonCheck sampler_fits(double mu, Factor factor) {
+  dtof::rng::Rng rng(dtof::rng::hash_words({42, static_cast<std::uint64_t>(mu * 10)}));
+  return poisson_moments_fit([&](int i) { return static_cast<double>(rng.poisson(mu * factor(i))); }, mu, 200000);
+}
+
 TEST(Random, PoissonSamplerMeanAndVarianceAcrossRegimes) {
-  for (double mu : {0.3, 4.0, 11.9, 12.0, 250.0, 1e6}) {
-    dtof::rng::Rng rng(dtof::rng::hash_words({42, static_cast<std::uint64_t>(mu * 10)}));
-    const int n = 200000;
-    double sum = 0, sum_sq = 0;
-    for (int i = 0; i < n; ++i) {
-      const double k = static_cast<double>(rng.poisson(mu));
-      sum += k;
-      sum_sq += k * k;
-    }
-    const double mean = sum / n, var = sum_sq / n - mean * mean;
-    EXPECT_NEAR(mean, mu, 3 * std::sqrt(mu / n)) << mu;
-    EXPECT_NEAR(var, mu, 3 * std::sqrt((mu + 2 * mu * mu) / n)) << mu;
+  for (double mu : kRegimes) {
+    const PoissonCheck r = sampler_fits(mu, [](int) { return 1.0; });
+    EXPECT_TRUE(r.mean);
+    EXPECT_TRUE(r.variance);
+  }
+}
+
+// The negative twins, as for the streams: 2 % too high a mean fails the mean; a
+// mixture of 0.5 and 1.5 times mu fails the variance.
+TEST(Random, PoissonSamplerCheckDetectsAWrongMeanOrSpread) {
+  for (double mu : kRegimes) {
+    EXPECT_FALSE(sampler_fits(mu, [](int) { return 1.02; }).mean);
+    const PoissonCheck mixed = sampler_fits(mu, [](int i) { return i % 2 ? 0.5 : 1.5; });
+    EXPECT_TRUE(mixed.mean);
+    EXPECT_FALSE(mixed.variance);
   }
 }
 

@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "moments.hpp"
 #include "physics/random.hpp"
 #include "pixel/photon_source.hpp"
 #include "pixel/tdc.hpp"
@@ -170,53 +171,87 @@ std::vector<std::uint64_t> uniform_histogram(const TdcKernel& k, int n, std::uin
   return h;
 }
 
-TEST(Tdc, EvenOddDnlRatioUnderUniformIllumination) {
-  for (double d : {0.1, -0.05}) {
-    TdcConfig c;
-    c.bits = 8;
-    c.edges_lsb = edges_from_even_odd(c.codes(), d);
-    const TdcKernel k(c);
-    const int n = 1000000;
-    const auto h = uniform_histogram(k, n, d > 0 ? 1 : 2);
-    double even = 0, odd = 0;
-    for (std::size_t i = 0; i < h.size(); ++i) (i % 2 ? odd : even) += static_cast<double>(h[i]);
-    ASSERT_EQ(even + odd, n);
-    // even ~ Binomial(n, p), p = (1 + d) / 2, odd = n - even; R = even / odd = f(p_hat),
-    // f(p) = p / (1 - p), f'(p) = 1 / (1 - p)^2: se(R) = sqrt(p (1 - p) / n) / (1 - p)^2.
-    const double p = (1 + d) / 2;
-    const double expected = (1 + d) / (1 - d);
-    const double se = std::sqrt(p * (1 - p) / n) / ((1 - p) * (1 - p));
-    const double ratio = even / odd;
-    std::printf("dnl_even %+.2f: even/odd %.5f, theory %.5f, se %.5f (%+.2f se)\n", d, ratio, expected, se,
-                (ratio - expected) / se);
-    EXPECT_NEAR(ratio, expected, 3 * se) << "dnl_even " << d;
-  }
+// The even/odd count ratio of a TDC whose table has even codes wider by
+// kernel_d, against the ratio for d.
+::testing::AssertionResult even_odd_ratio_fits(double kernel_d, double d) {
+  TdcConfig c;
+  c.bits = 8;
+  c.edges_lsb = edges_from_even_odd(c.codes(), kernel_d);
+  const TdcKernel k(c);
+  const int n = 1000000;
+  const auto h = uniform_histogram(k, n, d > 0 ? 1 : 2);
+  double even = 0, odd = 0;
+  for (std::size_t i = 0; i < h.size(); ++i) (i % 2 ? odd : even) += static_cast<double>(h[i]);
+  EXPECT_EQ(even + odd, n);
+  // even ~ Binomial(n, p), p = (1 + d) / 2, odd = n - even; R = even / odd = f(p_hat),
+  // f(p) = p / (1 - p), f'(p) = 1 / (1 - p)^2: se(R) = sqrt(p (1 - p) / n) / (1 - p)^2.
+  const double p = (1 + d) / 2;
+  const double expected = (1 + d) / (1 - d);
+  const double se = std::sqrt(p * (1 - p) / n) / ((1 - p) * (1 - p));
+  const double ratio = even / odd;
+  std::printf("dnl_even %+.2f (kernel %+.2f): even/odd %.5f, theory %.5f, se %.5f (%+.2f se)\n", d, kernel_d, ratio,
+              expected, se, (ratio - expected) / se);
+  return within_sigmas(ratio, expected, se) << " for dnl_even " << d;
 }
 
-TEST(Tdc, PerCodeDnlTableReproducesCodeWidths) {
+TEST(Tdc, EvenOddDnlRatioUnderUniformIllumination) {
+  for (double d : {0.1, -0.05}) EXPECT_TRUE(even_odd_ratio_fits(d, d));
+}
+
+// The negative twin: an ideal TDC fails the same check.
+TEST(Tdc, EvenOddDnlRatioDetectsAMissingDnl) {
+  for (double d : {0.1, -0.05}) EXPECT_FALSE(even_odd_ratio_fits(0.0, d));
+}
+
+struct CodeWidthCheck {
+  ::testing::AssertionResult every_code, chi_square;
+};
+
+// Code counts under uniform illumination of a TDC with the table `kernel_edges`,
+// against the code widths of `edges`: each code within 4 sigma, not 3, as 64
+// codes are tested at once (Bonferroni-style: the chance that any of 64 exceeds
+// 4 sigma is about 64 * 6.3e-5 = 0.4 %), and the chi-square.
+CodeWidthCheck code_widths_fit(const std::vector<double>& kernel_edges, const std::vector<double>& edges) {
   TdcConfig c;
   c.bits = 6;
-  c.edges_lsb = edges_from_dnl(dnl_pattern(64));
+  c.edges_lsb = kernel_edges;
   const TdcKernel k(c);
   const int n = 64 * 20000;
   const auto h = uniform_histogram(k, n, 3);
   double chi2 = 0, worst = 0;
   int worst_code = -1;
   for (std::size_t i = 0; i < h.size(); ++i) {
-    const double p = (c.edges_lsb[i + 1] - c.edges_lsb[i]) / 64.0;
+    const double p = (edges[i + 1] - edges[i]) / 64.0;
     const double mean = n * p, sd = std::sqrt(n * p * (1 - p));
     const double z = (static_cast<double>(h[i]) - mean) / sd;
     chi2 += (static_cast<double>(h[i]) - mean) * (static_cast<double>(h[i]) - mean) / mean;
     if (std::fabs(z) > std::fabs(worst)) worst = z, worst_code = static_cast<int>(i);
-    // 4 sigma per code, not 3: 64 codes tested at once (Bonferroni-style: the
-    // chance that any of 64 exceeds 4 sigma is about 64 * 6.3e-5 = 0.4 %).
-    EXPECT_LT(std::fabs(z), 4.0) << "code " << i << " count " << h[i] << " expected " << mean;
   }
   const boost::math::chi_squared dist(63);  // 64 bins, total fixed
   const double pvalue = boost::math::cdf(boost::math::complement(dist, chi2));
   std::printf("per-code DNL: chi2 %.2f / 63 dof, p = %.4f; worst code %d at %+.2f sigma\n", chi2, pvalue, worst_code,
               worst);
-  EXPECT_GT(pvalue, 1e-3);
+  return {(std::fabs(worst) < 4.0 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+              << "worst code " << worst_code << " at " << worst << " sigma",
+          (pvalue > 1e-3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+              << "chi2 " << chi2 << " / 63 dof, p = " << pvalue};
+}
+
+TEST(Tdc, PerCodeDnlTableReproducesCodeWidths) {
+  const auto table = edges_from_dnl(dnl_pattern(64));
+  const CodeWidthCheck r = code_widths_fit(table, table);
+  EXPECT_TRUE(r.every_code);
+  EXPECT_TRUE(r.chi_square);
+}
+
+// The negative twin: a TDC with another DNL table (the pattern of half the
+// amplitude) fails the same checks.
+TEST(Tdc, PerCodeDnlCheckDetectsAWrongTable) {
+  std::vector<double> half = dnl_pattern(64);
+  for (double& x : half) x /= 2;
+  const CodeWidthCheck r = code_widths_fit(edges_from_dnl(half), edges_from_dnl(dnl_pattern(64)));
+  EXPECT_FALSE(r.every_code);
+  EXPECT_FALSE(r.chi_square);
 }
 
 // ---------------------------------------------------------------- jitter -----
@@ -239,50 +274,72 @@ TEST(Tdc, NoStopAndNoJitter) {
   EXPECT_EQ(k.convert(0.0, key).code, 0);
 }
 
-TEST(Tdc, JitterIsGaussianWithSigma) {
+struct JitterCheck {
+  ::testing::AssertionResult mean, sd;
+};
+
+// Measured minus true stop times of a TDC with jitter kernel_sigma_s whose
+// stops are `delay_s` late, against a zero mean and a spread of sigma_s.
+JitterCheck jitter_fits(double kernel_sigma_s, double delay_s, double sigma_s) {
   TdcConfig c;
-  c.jitter_sigma_s = 100e-12;
+  c.jitter_sigma_s = kernel_sigma_s;
   const TdcKernel k(c);
   const double stop = c.range_s() / 2;
   const int n = 200000;
   double sum = 0, sum2 = 0;
   for (int i = 0; i < n; ++i) {
     const StreamKey key{11, 0, 0, static_cast<std::uint64_t>(i)};
-    const TdcSample s = k.convert(stop, key);
-    ASSERT_EQ(s.kind, Kind::code);
-    ASSERT_EQ(s.trigger_s, stop);
-    ASSERT_EQ(s.code, k.quantise(s.measured_s / c.lsb_s));
+    const TdcSample s = k.convert(stop + delay_s, key);
+    EXPECT_EQ(s.kind, Kind::code);
+    EXPECT_EQ(s.trigger_s, stop + delay_s);
+    EXPECT_EQ(s.code, k.quantise(s.measured_s / c.lsb_s));
     const double x = s.measured_s - stop;
     sum += x;
     sum2 += x * x;
   }
   const double mean = sum / n;
   const double sd = std::sqrt((sum2 - n * mean * mean) / (n - 1));
-  const double sigma = c.jitter_sigma_s;
   // se of the mean sigma / sqrt(n); of the sample sd of a normal, sigma / sqrt(2 (n - 1)).
-  const double se_mean = sigma / std::sqrt(n), se_sd = sigma / std::sqrt(2.0 * (n - 1));
+  const double se_mean = sigma_s / std::sqrt(n), se_sd = sigma_s / std::sqrt(2.0 * (n - 1));
   std::printf("jitter: mean %+.4f ps +- %.4f ps, sd %.4f ps +- %.4f ps (sigma %.1f ps)\n", mean * 1e12,
-              se_mean * 1e12, sd * 1e12, se_sd * 1e12, sigma * 1e12);
-  EXPECT_NEAR(mean, 0.0, 3 * se_mean);
-  EXPECT_NEAR(sd, sigma, 3 * se_sd);
+              se_mean * 1e12, sd * 1e12, se_sd * 1e12, sigma_s * 1e12);
+  return {within_sigmas(mean, 0.0, se_mean) << " (mean)", within_sigmas(sd, sigma_s, se_sd) << " (sd)"};
+}
+
+TEST(Tdc, JitterIsGaussianWithSigma) {
+  const JitterCheck r = jitter_fits(100e-12, 0.0, 100e-12);
+  EXPECT_TRUE(r.mean);
+  EXPECT_TRUE(r.sd);
   // The same key gives the same draw; another shot another.
+  TdcConfig c;
+  c.jitter_sigma_s = 100e-12;
+  const TdcKernel k(c);
+  const double stop = c.range_s() / 2;
   const StreamKey key{11, 0, 0, 5};
   EXPECT_EQ(k.convert(stop, key).measured_s, k.convert(stop, key).measured_s);
   EXPECT_NE(k.convert(stop, key).measured_s, k.convert(stop, StreamKey{11, 0, 0, 6}).measured_s);
 }
 
-// Stops one sigma inside either end of the range: under- and overflows appear
-// with probability Phi(-1) each, within 3 binomial standard errors.
-TEST(Tdc, JitterUnderflowAndOverflow) {
+// The negative twins: 5 % more jitter fails the spread, stops 2 ps (9 se) late
+// fail the mean.
+TEST(Tdc, JitterCheckDetectsAWrongSigmaOrADelay) {
+  EXPECT_FALSE(jitter_fits(105e-12, 0.0, 100e-12).sd);
+  EXPECT_FALSE(jitter_fits(100e-12, 2e-12, 100e-12).mean);
+}
+
+// Stops one sigma_s inside either end of the range of a TDC with jitter
+// kernel_sigma_s: under- and overflows appear with probability Phi(-1) each,
+// within 3 binomial standard errors. The results: underflows, overflows.
+std::vector<::testing::AssertionResult> range_tails_fit(double kernel_sigma_s, double sigma_s) {
   TdcConfig c;
-  c.jitter_sigma_s = 100e-12;
+  c.jitter_sigma_s = kernel_sigma_s;
   const TdcKernel k(c);
-  const double sigma = c.jitter_sigma_s;
   const int n = 100000;
   const double p = boost::math::cdf(boost::math::normal(), -1.0);
   const double se = std::sqrt(n * p * (1 - p));
+  std::vector<::testing::AssertionResult> tails;
   for (bool low : {true, false}) {
-    const double stop = low ? sigma : c.range_s() - sigma;
+    const double stop = low ? sigma_s : c.range_s() - sigma_s;
     int under = 0, over = 0, codes = 0;
     for (int i = 0; i < n; ++i) {
       const StreamKey key{12, 0, 0, static_cast<std::uint64_t>(i)};
@@ -310,9 +367,19 @@ TEST(Tdc, JitterUnderflowAndOverflow) {
     const int tail = low ? under : over;
     std::printf("%s: %d of %d (expected %.1f +- %.1f)\n", low ? "underflow" : "overflow", tail, n, n * p, se);
     EXPECT_EQ(low ? over : under, 0);  // 2.5e3 sigma away from the other end
-    EXPECT_NEAR(tail, n * p, 3 * se);
     EXPECT_EQ(under + over + codes, n);
+    tails.push_back(within_sigmas(tail, n * p, se) << (low ? " underflows" : " overflows"));
   }
+  return tails;
+}
+
+TEST(Tdc, JitterUnderflowAndOverflow) {
+  for (const auto& tail : range_tails_fit(100e-12, 100e-12)) EXPECT_TRUE(tail);
+}
+
+// The negative twin: 10 % more jitter fails the same check at both ends.
+TEST(Tdc, JitterTailsDetectAWrongSigma) {
+  for (const auto& tail : range_tails_fit(110e-12, 100e-12)) EXPECT_FALSE(tail);
 }
 
 }  // namespace
