@@ -9,6 +9,7 @@
 #include <optional>
 #include <vector>
 
+#include "moments.hpp"
 #include "physics/constants.hpp"
 #include "physics/random.hpp"
 #include "readout/assessment.hpp"
@@ -84,6 +85,12 @@ struct Sample {
   double se_sd() const { return sd() / std::sqrt(2.0 * static_cast<double>(x.size() - 1)); }
 };
 
+// The sample's mean within 3 standard errors of the truth (+ rounding: the peak
+// can be the same bin in every measurement, a zero spread).
+::testing::AssertionResult mean_is(const Sample& s, double truth) {
+  return within_sigmas(s.mean(), truth, std::max(s.se_mean(), 1e-9 * kLsb));
+}
+
 // -------------------------------------------------------------- names ------
 
 TEST(Estimators, NamesRoundTripAndAllExpandsToEach) {
@@ -109,29 +116,37 @@ TEST(Estimators, RejectsBadConfig) {
 
 // ------------------------------------------------------- unbiasedness ------
 
-// Each estimator over many synthetic measurements (echo + uniform background):
-// the mean estimate agrees with the true time of flight within 3 standard errors.
-// The truth sits 0.3 LSB into a bin, except for the peak, whose estimate is a bin
-// centre and so is biased by the truth's offset from it (zero only on average).
-void check_unbiased(Estimator e, double tof_s) {
-  SCOPED_TRACE(std::string(estimator_name(e)));
+// Each estimator over many synthetic measurements (echo + uniform background,
+// the echo `delay_s` after tof_s): the mean estimate agrees with the true time
+// of flight tof_s within 3 standard errors. The truth sits 0.3 LSB into a bin,
+// except for the peak, whose estimate is a bin centre and so is biased by the
+// truth's offset from it (zero only on average).
+::testing::AssertionResult unbiased(Estimator e, double tof_s, double delay_s = 0) {
   Rng rng(0x5EED0000 + static_cast<std::uint64_t>(e));
   Sample est;
   for (int m = 0; m < 1000; ++m) {
-    const Synthetic s = synthetic(rng, tof_s, rng.poisson(200), 0.5);
+    const Synthetic s = synthetic(rng, tof_s + delay_s, rng.poisson(200), 0.5);
     const auto t = estimate_tof_s(e, s.histogram, s.times_s, table1_config());
-    ASSERT_TRUE(t.has_value());
+    if (!t) return ::testing::AssertionFailure() << "no estimate";
     est.x.push_back(*t);
   }
   std::printf("%-15s mean - truth = %+.3f ps +- %.3f ps, sd %.2f ps\n", std::string(estimator_name(e)).c_str(),
               (est.mean() - tof_s) * 1e12, est.se_mean() * 1e12, est.sd() * 1e12);
-  EXPECT_NEAR(est.mean(), tof_s, 3 * est.se_mean());
+  return mean_is(est, tof_s) << " for " << estimator_name(e);
 }
 
-TEST(Estimators, PeakIsUnbiasedForATruthAtABinCentre) { check_unbiased(Estimator::peak, 80.5 * kLsb); }
-TEST(Estimators, CentroidIsUnbiased) { check_unbiased(Estimator::centroid, 80.3 * kLsb); }
-TEST(Estimators, MatchedFilterIsUnbiased) { check_unbiased(Estimator::matched_filter, 80.3 * kLsb); }
-TEST(Estimators, MeanTimestampIsUnbiased) { check_unbiased(Estimator::mean_timestamp, 80.3 * kLsb); }
+TEST(Estimators, PeakIsUnbiasedForATruthAtABinCentre) { EXPECT_TRUE(unbiased(Estimator::peak, 80.5 * kLsb)); }
+TEST(Estimators, CentroidIsUnbiased) { EXPECT_TRUE(unbiased(Estimator::centroid, 80.3 * kLsb)); }
+TEST(Estimators, MatchedFilterIsUnbiased) { EXPECT_TRUE(unbiased(Estimator::matched_filter, 80.3 * kLsb)); }
+TEST(Estimators, MeanTimestampIsUnbiased) { EXPECT_TRUE(unbiased(Estimator::mean_timestamp, 80.3 * kLsb)); }
+
+// The negative twins: echoes 20 ps (0.08 LSB) later than the truth fail the
+// same check; for the peak (7 ps of standard error, a bin-centre estimate) 50 ps.
+TEST(Estimators, UnbiasedCheckDetectsAShiftedEcho) {
+  for (Estimator e : {Estimator::centroid, Estimator::matched_filter, Estimator::mean_timestamp})
+    EXPECT_FALSE(unbiased(e, 80.3 * kLsb, 20e-12));
+  EXPECT_FALSE(unbiased(Estimator::peak, 80.5 * kLsb, 50e-12));
+}
 
 // Noise-free echo (the exact expected histogram): the parabolic refinement of the
 // matched filter lands within 0.005 LSB of the truth at any sub-bin position. For
@@ -155,31 +170,40 @@ TEST(Estimators, MatchedFilterRefinesBelowOneBin) {
 
 // No background, exactly n detections per measurement: the centroid and the mean
 // of the timestamps have the spread of a mean of n single shots. The default
-// window of +- 4 echo sigmas cuts 6e-5 of the shots: no visible narrowing.
-void check_precision(Estimator e, bool quantised_times, double single_shot_sigma) {
-  SCOPED_TRACE(std::string(estimator_name(e)) + (quantised_times ? " (bin centres)" : ""));
+// window of +- 4 echo sigmas cuts 6e-5 of the shots: no visible narrowing. The
+// measurements hold `detections` (n unless a twin says otherwise).
+::testing::AssertionResult precision_fits(Estimator e, bool quantised_times, double single_shot_sigma,
+                                          std::uint64_t detections = 200) {
   const std::uint64_t n = 200;
   Rng rng(0xC0FFEE + static_cast<std::uint64_t>(e) * 2 + quantised_times);
   Sample est;
   for (int m = 0; m < 2000; ++m) {
-    const Synthetic s = synthetic(rng, 80.3 * kLsb, n, 0.0);
+    const Synthetic s = synthetic(rng, 80.3 * kLsb, detections, 0.0);
     const auto times = quantised_times ? bin_centres(s.times_s) : s.times_s;
     est.x.push_back(*estimate_tof_s(e, s.histogram, times, table1_config()));
   }
   const double expected = single_shot_sigma / std::sqrt(static_cast<double>(n));
   std::printf("%-15s%s sd = %.3f ps +- %.3f ps, theory %.3f ps\n", std::string(estimator_name(e)).c_str(),
               quantised_times ? " (codes)" : "        ", est.sd() * 1e12, est.se_sd() * 1e12, expected * 1e12);
-  EXPECT_NEAR(est.sd(), expected, 3 * est.se_sd());
+  return within_sigmas(est.sd(), expected, est.se_sd())
+         << " for " << estimator_name(e) << (quantised_times ? " (bin centres)" : "");
 }
 
 TEST(Estimators, CentroidPrecisionIsTheSingleShotSpreadOverRootN) {
-  check_precision(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb));
+  EXPECT_TRUE(precision_fits(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb)));
 }
 TEST(Estimators, MeanTimestampPrecisionIsTheSingleShotSpreadOverRootN) {
   // Of TDC codes: laser, jitter and quantisation; of the unquantised times: no LSB term.
-  check_precision(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb));
-  check_precision(Estimator::mean_timestamp, false,
-                  std::sqrt(kLaserSigma * kLaserSigma + kJitterSigma * kJitterSigma));
+  EXPECT_TRUE(precision_fits(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb)));
+  EXPECT_TRUE(precision_fits(Estimator::mean_timestamp, false,
+                             std::sqrt(kLaserSigma * kLaserSigma + kJitterSigma * kJitterSigma)));
+}
+
+// The negative twin: measurements of 150 detections, not 200, fail the same
+// check (a spread sqrt(4/3) = 1.15 times the expected one).
+TEST(Estimators, PrecisionCheckDetectsAWrongDetectionCount) {
+  EXPECT_FALSE(precision_fits(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb), 150));
+  EXPECT_FALSE(precision_fits(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb), 150));
 }
 
 // Fed the centres of the codes, the mean of the timestamps is the centroid.
@@ -261,8 +285,8 @@ TEST(Coates, CorrectsTheEarlyBiasOfStrongPileUp) {
                 std::string(estimator_name(estimators[i])).c_str(), raw_bias * 1e12, raw[i].se_mean() * 1e12,
                 fixed_bias * 1e12, corrected[i].se_mean() * 1e12);
     EXPECT_LT(raw_bias, -5 * raw[i].se_mean());
-    // + rounding: the peak can be the same bin in every measurement (zero spread).
-    EXPECT_NEAR(fixed_bias, 0, 3 * corrected[i].se_mean() + 1e-9 * kLsb);
+    EXPECT_FALSE(mean_is(raw[i], tof));  // the negative twin of the next check
+    EXPECT_TRUE(mean_is(corrected[i], tof));
   }
 }
 
@@ -322,10 +346,16 @@ TEST(Assessment, DistanceIsHalfTheLightPathMinusTheOffset) {
   EXPECT_DOUBLE_EQ(distance_m(2e-9, 0.1), 0.299792458 - 0.1);
 }
 
-// Gaussian population of distances: every figure agrees with the population
-// value within 3 of its own reported standard errors.
-TEST(Assessment, FiguresOfAGaussianPopulation) {
-  const double truth = 1.5, sigma_r = 0.01, sd = 0.015, bias = 0.002;
+// Gaussian population of distances, 10 % undetected, true distance 1.5 m: every
+// figure of the population with `bias` and `sd` agrees with the figure of the
+// model population (model_bias, model_sd) within 3 of its own reported
+// standard errors.
+struct FigureCheck {
+  ::testing::AssertionResult mean, precision, accuracy, correct_fraction;
+};
+
+FigureCheck gaussian_figures_fit(double bias, double sd, double model_bias, double model_sd) {
+  const double truth = 1.5, sigma_r = 0.01;
   AssessmentConfig c{sigma_r, truth};
   Rng rng(21);
   std::vector<std::optional<double>> d;
@@ -334,13 +364,32 @@ TEST(Assessment, FiguresOfAGaussianPopulation) {
   const Assessment a = assess(d, c);
   EXPECT_EQ(a.measurements, 5000u);
   EXPECT_NEAR(a.detected_fraction.value, 0.9, 1e-12);
-  EXPECT_NEAR(a.mean_m.value, truth + bias, 3 * a.mean_m.stderr);
-  EXPECT_NEAR(a.precision_m.value, sd, 3 * a.precision_m.stderr);
-  EXPECT_NEAR(a.accuracy_m->value, bias, 3 * a.accuracy_m->stderr);
   // P(|x - truth| <= 3 sigma_r) for x ~ N(truth + bias, sd), times the detected 0.9.
-  const double p = 0.9 * 0.5 * (std::erf((3 * sigma_r - bias) / (sd * std::sqrt(2.0))) +
-                                std::erf((3 * sigma_r + bias) / (sd * std::sqrt(2.0))));
-  EXPECT_NEAR(a.correct_fraction_truth->value, p, 3 * a.correct_fraction_truth->stderr);
+  const double p = 0.9 * 0.5 * (std::erf((3 * sigma_r - model_bias) / (model_sd * std::sqrt(2.0))) +
+                                std::erf((3 * sigma_r + model_bias) / (model_sd * std::sqrt(2.0))));
+  return {within_sigmas(a.mean_m.value, truth + model_bias, a.mean_m.stderr) << " (mean)",
+          within_sigmas(a.precision_m.value, model_sd, a.precision_m.stderr) << " (precision)",
+          within_sigmas(a.accuracy_m->value, model_bias, a.accuracy_m->stderr) << " (accuracy)",
+          within_sigmas(a.correct_fraction_truth->value, p, a.correct_fraction_truth->stderr)
+              << " (correct fraction)"};
+}
+
+TEST(Assessment, FiguresOfAGaussianPopulation) {
+  const FigureCheck r = gaussian_figures_fit(0.002, 0.015, 0.002, 0.015);
+  EXPECT_TRUE(r.mean);
+  EXPECT_TRUE(r.precision);
+  EXPECT_TRUE(r.accuracy);
+  EXPECT_TRUE(r.correct_fraction);
+}
+
+// The negative twin: a population 1 mm further (4.5 se) and 10 % wider than the
+// model fails every figure.
+TEST(Assessment, FigureChecksDetectAWrongPopulation) {
+  const FigureCheck r = gaussian_figures_fit(0.003, 0.0165, 0.002, 0.015);
+  EXPECT_FALSE(r.mean);
+  EXPECT_FALSE(r.precision);
+  EXPECT_FALSE(r.accuracy);
+  EXPECT_FALSE(r.correct_fraction);
 }
 
 // The reported standard errors are the spread of the figures over 1000
@@ -377,28 +426,39 @@ Spreads repeat_assessment(bool outliers, int m, std::uint64_t seed) {
   return s;
 }
 
-void expect_stderr_is_spread(const char* name, const Sample& values, const Sample& reported) {
+::testing::AssertionResult stderr_is_spread(const char* name, const Sample& values, const Sample& reported) {
   std::printf("%-24s spread %.5g +- %.2g, mean reported stderr %.5g\n", name, values.sd(), values.se_sd(),
               reported.mean());
-  EXPECT_NEAR(reported.mean(), values.sd(), 3 * values.se_sd()) << name;
+  return within_sigmas(reported.mean(), values.sd(), values.se_sd()) << " " << name;
 }
 
 TEST(Assessment, ReportedStderrsAreTheSpreadOverRepetitions) {
   const Spreads s = repeat_assessment(false, 200, 32);
-  expect_stderr_is_spread("mean", s.mean, s.se_mean);
-  expect_stderr_is_spread("precision", s.precision, s.se_precision);
-  expect_stderr_is_spread("correct_fraction_truth", s.truth_fraction, s.se_truth);
-  expect_stderr_is_spread("correct_fraction_blind", s.blind_fraction, s.se_blind);
+  EXPECT_TRUE(stderr_is_spread("mean", s.mean, s.se_mean));
+  EXPECT_TRUE(stderr_is_spread("precision", s.precision, s.se_precision));
+  EXPECT_TRUE(stderr_is_spread("correct_fraction_truth", s.truth_fraction, s.se_truth));
+  EXPECT_TRUE(stderr_is_spread("correct_fraction_blind", s.blind_fraction, s.se_blind));
+}
+
+// The negative twin: the stderrs reported for M = 150 measurements (sqrt(4/3)
+// = 1.15 times too large) fail against the spread at M = 200.
+TEST(Assessment, StderrCheckDetectsTheStderrsOfAnotherM) {
+  const Spreads s = repeat_assessment(false, 200, 32), wrong = repeat_assessment(false, 150, 34);
+  EXPECT_FALSE(stderr_is_spread("mean", s.mean, wrong.se_mean));
+  EXPECT_FALSE(stderr_is_spread("precision", s.precision, wrong.se_precision));
+  EXPECT_FALSE(stderr_is_spread("correct_fraction_truth", s.truth_fraction, wrong.se_truth));
+  EXPECT_FALSE(stderr_is_spread("correct_fraction_blind", s.blind_fraction, wrong.se_blind));
 }
 
 // The fourth-moment stderr of the precision is an estimate from one sample; with
 // heavy tails it runs low at small M (measured: 0.93 of the spread at M = 200,
-// 0.75 at M = 50, docs/readout.md), hence M = 1000 here.
+// 0.75 at M = 50, docs/readout.md), hence M = 1000 here. The normal-theory
+// sigma / sqrt(2 (M - 1)) is the negative twin: far too small.
 TEST(Assessment, PrecisionStderrHoldsForHeavyTails) {
   const Spreads s = repeat_assessment(true, 1000, 33);
-  expect_stderr_is_spread("mean", s.mean, s.se_mean);
-  expect_stderr_is_spread("precision", s.precision, s.se_precision);
-  std::printf("%-24s mean sigma / sqrt(2 (M - 1)) %.5g\n", "", s.se_precision_normal.mean());
+  EXPECT_TRUE(stderr_is_spread("mean", s.mean, s.se_mean));
+  EXPECT_TRUE(stderr_is_spread("precision", s.precision, s.se_precision));
+  EXPECT_FALSE(stderr_is_spread("precision (normal theory)", s.precision, s.se_precision_normal));
   EXPECT_LT(s.se_precision_normal.mean(), s.precision.sd() - 5 * s.precision.se_sd());
 }
 
@@ -407,6 +467,9 @@ TEST(Assessment, PrecisionStderrHoldsForHeavyTails) {
 struct Fractions {
   Fraction truth, blind;
   double combined_stderr() const { return std::hypot(truth.stderr, blind.stderr); }
+  ::testing::AssertionResult agree() const {
+    return within_sigmas(blind.value, truth.value, combined_stderr()) << " (blind against truth)";
+  }
 };
 
 template <class Draw>
@@ -424,7 +487,7 @@ Fractions fractions_of(Draw draw, std::uint64_t seed) {
 
 TEST(Assessment, BlindAgreesWithTruthOnAGaussianPopulation) {
   const Fractions f = fractions_of([](Rng& rng, double s) { return 1.5 * s * rng.normal(); }, 41);
-  EXPECT_NEAR(f.blind.value, f.truth.value, 3 * f.combined_stderr());
+  EXPECT_TRUE(f.agree());
 }
 
 TEST(Assessment, BlindDiffersWithOneSidedOutliers) {
@@ -432,6 +495,7 @@ TEST(Assessment, BlindDiffersWithOneSidedOutliers) {
   // pull the blind centroid late, and the blind window counts them as correct.
   const Fractions f = fractions_of(
       [](Rng& rng, double s) { return rng.uniform() < 0.5 ? s * rng.normal() : 3 * s * rng.exponential(); }, 42);
+  EXPECT_FALSE(f.agree());  // the negative twin of the Gaussian population
   EXPECT_GT(f.blind.value - f.truth.value, 5 * f.combined_stderr());
 }
 
@@ -439,8 +503,10 @@ TEST(Assessment, BlindLocksOntoTheLargerModeOfABimodalPopulation) {
   // 40 % at the truth, 60 % on a ghost 20 sigma away: the blind method counts the ghost.
   const Fractions f = fractions_of(
       [](Rng& rng, double s) { return (rng.uniform() < 0.4 ? 0.0 : 20 * s) + s * rng.normal(); }, 43);
-  EXPECT_NEAR(f.truth.value, 0.4, 3 * f.truth.stderr);
-  EXPECT_NEAR(f.blind.value, 0.6, 3 * f.blind.stderr);
+  EXPECT_TRUE(within_sigmas(f.truth.value, 0.4, f.truth.stderr));
+  EXPECT_TRUE(within_sigmas(f.blind.value, 0.6, f.blind.stderr));
+  EXPECT_FALSE(within_sigmas(f.blind.value, 0.4, f.blind.stderr));  // it does not find the truth
+  EXPECT_FALSE(f.agree());
 }
 
 TEST(Assessment, EdgeCasesGiveNoNaN) {
