@@ -38,19 +38,25 @@ long long argmax(const std::vector<long long>& v) {
   return std::max_element(v.begin(), v.end()) - v.begin();
 }
 
+// The histogram's maximum within `codes` of the time of flight.
+::testing::AssertionResult maximum_near_tof(const Figure& f, double codes) {
+  const double peak = static_cast<double>(argmax(f.counts));
+  return (std::abs(peak - f.tof_code) <= codes ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "maximum at code " << peak << ", time of flight at code " << f.tof_code << ", tolerance " << codes;
+}
+
+// Fig. 14 is the negative twin of Fig. 15: the same check fails without
+// coincidence, even with 4 times the tolerance.
 TEST(DsipmFigures, Fig14EchoDoesNotStandOutOfThePileUp) {
   const Figure f = run("fig14");
   ASSERT_EQ(f.counts.size(), 256u);
-  const double peak = static_cast<double>(argmax(f.counts));
-  EXPECT_GT(std::abs(peak - f.tof_code), 4 * f.jitter_fwhm_codes) << "maximum at code " << peak;
+  EXPECT_FALSE(maximum_near_tof(f, 4 * f.jitter_fwhm_codes));
 }
 
 TEST(DsipmFigures, Fig15MaximumSitsAtTheTimeOfFlight) {
   const Figure f = run("fig15");
   ASSERT_EQ(f.counts.size(), 256u);
-  const double peak = static_cast<double>(argmax(f.counts));
-  EXPECT_LE(std::abs(peak - f.tof_code), f.jitter_fwhm_codes)
-      << "maximum at code " << peak << ", time of flight at code " << f.tof_code;
+  EXPECT_TRUE(maximum_near_tof(f, f.jitter_fwhm_codes));
 }
 
 }  // namespace

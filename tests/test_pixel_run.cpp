@@ -2,10 +2,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "cli.hpp"
+#include "moments.hpp"
 #include "pixel/spad.hpp"
 
 namespace {
@@ -16,6 +16,16 @@ nlohmann::json run_summary(const std::string& tag, const std::vector<std::string
   return run_scene(kScene, tag, extra).summary;
 }
 
+// A figure of summary.json within 3 of its reported standard errors of `expected`.
+::testing::AssertionResult figure_is(const nlohmann::json& figure, double expected) {
+  const double se = figure["stderr"].get<double>();
+  EXPECT_GT(se, 0);
+  return within_sigmas(figure["value"].get<double>(), expected, se);
+}
+
+// Without background the detected fraction is 1 - e^{-n}, n the signal
+// detections per pulse. The negative twin: the same runs fail the same check
+// for 10 % more signal.
 TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
   for (const char* z : {"0.5 m", "1.0 m", "1.9 m"}) {
     SCOPED_TRACE(z);
@@ -24,17 +34,19 @@ TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
                                     "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
                                     "acquisition.shots=100000", "acquisition.measurements=1"}));
     const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
-    const double p = s["detected_fraction"]["value"].get<double>();
-    const double se = s["detected_fraction"]["stderr"].get<double>();
-    ASSERT_GT(se, 0);
-    EXPECT_NEAR(p, -std::expm1(-n), 3 * se) << "n = " << n;
+    EXPECT_TRUE(figure_is(s["detected_fraction"], -std::expm1(-n))) << "n = " << n;
+    EXPECT_FALSE(figure_is(s["detected_fraction"], -std::expm1(-1.1 * n))) << "1.1 n, n = " << n;
   }
 }
 
 // Pure background on one SPAD: the mean output rate over the window equals the
 // dead-time formula from t = 0 on, because the window opens on the stationary state.
+// The negative twin: where the two quenchings' formulas differ (lambda tau >= 1),
+// the same runs fail the same check against the other quenching's formula.
 void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
   const double tau = 15e-9;
+  const dtof::scene::Quenching other =
+      q == dtof::scene::Quenching::active ? dtof::scene::Quenching::passive : dtof::scene::Quenching::active;
   for (double x : {0.01, 0.1, 1.0, 10.0, 100.0}) {
     SCOPED_TRACE(std::string(quenching) + " lambda*tau = " + std::to_string(x));
     const double lambda = x / tau;
@@ -45,14 +57,15 @@ void check_dead_time_rate(const char* quenching, dtof::scene::Quenching q) {
              "acquisition.shots=50000", "acquisition.measurements=1",
              "background.rate=" + std::to_string(lambda) + " Hz"}));
     const double expected = dtof::pixel::dead_time_output_rate(q, lambda, tau);
-    const double rate = s["rates_hz"]["spad_detections"]["value"].get<double>();
+    const auto& rate = s["rates_hz"]["spad_detections"];
     const double window = s["observation_window_s"].get<double>();
     if (expected * window * 50000 < 1e-3) {
-      EXPECT_EQ(rate, 0.0);  // fully paralysed: no detection is the only outcome
+      EXPECT_EQ(rate["value"].get<double>(), 0.0);  // fully paralysed: no detection is the only outcome
     } else {
-      const double se = s["rates_hz"]["spad_detections"]["stderr"].get<double>();
-      ASSERT_GT(se, 0);
-      EXPECT_NEAR(rate, expected, 3 * se);
+      EXPECT_TRUE(figure_is(rate, expected));
+      if (x >= 1) {
+        EXPECT_FALSE(figure_is(rate, dtof::pixel::dead_time_output_rate(other, lambda, tau)));
+      }
     }
   }
 }

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "cli.hpp"
+#include "moments.hpp"
 
 namespace {
 
@@ -33,14 +34,22 @@ double stderr_of(const nlohmann::json& j) { return j.at("stderr").get<double>();
 double half_width(const nlohmann::json& f) {
   return (f.at("interval_68")[1].get<double>() - f.at("interval_68")[0].get<double>()) / 2;
 }
+// A figure within 3 of its reported standard errors of `expected`.
+::testing::AssertionResult figure_is(const nlohmann::json& f, double expected) {
+  return within_sigmas(value(f), expected, stderr_of(f));
+}
+// The ground-truth and blind correct fractions within 3 combined half-widths.
+::testing::AssertionResult fractions_agree(const nlohmann::json& truth, const nlohmann::json& blind) {
+  return within_sigmas(value(truth), value(blind), std::hypot(half_width(truth), half_width(blind)));
+}
 
 // Mean and variance, in units of sigma and sigma^2, of the first arrival of a
 // Poisson number K (mean n) of arrivals i.i.d. N(0, sigma^2), given K >= 1: its
 // density is n phi(x) exp(-n Phi(x)) / (1 - exp(-n)). Simpson's rule on [-12, 12].
-struct Moments {
+struct ArrivalMoments {
   double mean, variance;
 };
-Moments first_arrival(double n) {
+ArrivalMoments first_arrival(double n) {
   const int steps = 24000;
   const double a = -12, h = 24.0 / steps;
   double m0 = 0, m1 = 0, m2 = 0;
@@ -102,6 +111,8 @@ double mean_inverse_binomial(int shots, double p) {
 // formula) carries. Neglected: the +-4 sigma_e window cuts 2e-5 of the echo
 // (docs/readout.md measured the window effect at 0.997 +- 0.0035), and
 // Sheppard's LSB^2/12 is exact to e^{-2 pi^2 sigma_1^2/LSB^2} ~ 1e-58 here.
+// The negative twin: the same runs fail the same check for a TDC jitter of
+// 1.2 ns FWHM instead of 1.5 ns (the dominant term).
 TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
   struct Case {
     const char* distance;
@@ -120,25 +131,31 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
     ASSERT_TRUE(s.contains("readout"));
     const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
     const double p = -std::expm1(-n);
-    const double sigma_l = 250e-12 / kFwhmPerSigma, sigma_j = 1500e-12 / kFwhmPerSigma,
-                 lsb = 250e-12;
+    const double sigma_l = 250e-12 / kFwhmPerSigma, lsb = 250e-12;
     const double v = first_arrival_variance(n);
     const double inv_k = mean_inverse_binomial(c.shots, p);
-    const double var_times = sigma_l * sigma_l * v + sigma_j * sigma_j;
-    for (const auto& [name, var1] :
-         {std::pair<std::string, double>{"centroid", var_times + lsb * lsb / 12},
-          std::pair<std::string, double>{"mean_timestamp", var_times}}) {
-      const auto& prec = s["readout"][name]["precision_m"];
-      const double expected = kC / 2 * std::sqrt(var1 * inv_k);
-      const double got = value(prec), se = stderr_of(prec);
-      std::printf(
-          "%s %-14s n = %.4f, E[K] = %.2f, E[1/K] = 1/%.3f, v = %.4f: precision %.4f +- %.4f "
-          "mm, expected %.4f mm (%+.2f stderr)\n",
-          c.distance, name.c_str(), n, c.shots * p, 1 / inv_k, v, got * 1e3, se * 1e3,
-          expected * 1e3, (got - expected) / se);
-      EXPECT_EQ(s["readout"][name]["detected_fraction"]["count"].get<int>(), measurements);
-      ASSERT_GT(se, 0);
-      EXPECT_NEAR(got, expected, 3 * se) << name;
+    for (const double jitter_fwhm : {1500e-12, 1200e-12}) {
+      const double sigma_j = jitter_fwhm / kFwhmPerSigma;
+      const double var_times = sigma_l * sigma_l * v + sigma_j * sigma_j;
+      for (const auto& [name, var1] :
+           {std::pair<std::string, double>{"centroid", var_times + lsb * lsb / 12},
+            std::pair<std::string, double>{"mean_timestamp", var_times}}) {
+        const auto& prec = s["readout"][name]["precision_m"];
+        const double expected = kC / 2 * std::sqrt(var1 * inv_k);
+        const double got = value(prec), se = stderr_of(prec);
+        std::printf(
+            "%s %-14s n = %.4f, E[K] = %.2f, E[1/K] = 1/%.3f, v = %.4f, jitter %.0f ps: precision %.4f +- "
+            "%.4f mm, expected %.4f mm (%+.2f stderr)\n",
+            c.distance, name.c_str(), n, c.shots * p, 1 / inv_k, v, jitter_fwhm * 1e12, got * 1e3, se * 1e3,
+            expected * 1e3, (got - expected) / se);
+        EXPECT_EQ(s["readout"][name]["detected_fraction"]["count"].get<int>(), measurements);
+        ASSERT_GT(se, 0);
+        if (jitter_fwhm == 1500e-12) {
+          EXPECT_TRUE(figure_is(prec, expected)) << name;
+        } else {
+          EXPECT_FALSE(figure_is(prec, expected)) << name << ", the wrong jitter";
+        }
+      }
     }
   }
 }
@@ -185,7 +202,7 @@ TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
   // predict: the window cuts less than 1e-4 of its mass, and codes of 0.76 of its sd
   // move a mean by about exp(-2 pi^2 / 0.76^2) = e^-34.
   const auto& raw_acc = raw.summary["readout"]["centroid"]["accuracy_m"];
-  EXPECT_NEAR(value(raw_acc), first_arrival(n).mean * sigma_l * kC / 2, 3 * stderr_of(raw_acc));
+  EXPECT_TRUE(figure_is(raw_acc, first_arrival(n).mean * sigma_l * kC / 2));
   // The Coates-corrected centroid must agree with the truth. Not asserted, only
   // printed: the peak is a code centre, biased by the truth's offset from it
   // (here the truth is at code 13.34: +6 mm); the matched filter's parabola
@@ -195,7 +212,10 @@ TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
   // the pile-up correction.
   const auto& acc = cor.summary["readout"]["centroid"]["accuracy_m"];
   ASSERT_GT(stderr_of(acc), 0);
-  EXPECT_NEAR(value(acc), 0.0, 3 * stderr_of(acc));
+  EXPECT_TRUE(figure_is(acc, 0.0));
+  EXPECT_FALSE(figure_is(raw_acc, 0.0));  // the negative twin: without Coates
+  // and of the first arrival's mean: with no pile-up (one detection per pulse)
+  EXPECT_FALSE(figure_is(raw_acc, first_arrival(1.0).mean * sigma_l * kC / 2));
 }
 
 // Both fractions on one scene where the blind method's assumption (one bell
@@ -219,14 +239,13 @@ TEST(ReadoutRun, BlindAndTruthCorrectFractionsAgreeWithoutBackground) {
   for (const char* e : {"centroid", "matched_filter", "mean_timestamp"}) {
     const auto& t = r.summary["readout"][e]["correct_fraction"];
     const auto& b = r.summary["readout"][e]["correct_fraction_blind"];
-    const double tol = std::hypot(half_width(t), half_width(b));
     std::printf(
         "%-14s required precision %.2f mm: truth %.4f (%d/%d), blind %.4f (%d/%d), "
         "difference %+.4f, 68%% half-widths %.4f, %.4f\n",
         e, req * 1e3, value(t), t["count"].get<int>(), t["of"].get<int>(), value(b),
         b["count"].get<int>(), b["of"].get<int>(), value(t) - value(b), half_width(t),
         half_width(b));
-    EXPECT_NEAR(value(t), value(b), 3 * tol) << e;
+    EXPECT_TRUE(fractions_agree(t, b)) << e;
     EXPECT_GT(value(t), 0.95) << e;  // the scene is one where both apply
   }
 }
@@ -250,6 +269,7 @@ TEST(ReadoutRun, BlindCorrectFractionCountsBackgroundPileUpOnTable1) {
                 b["interval_68"][0].get<double>(), b["interval_68"][1].get<double>());
     EXPECT_EQ(t["count"].get<int>(), 0) << e;
     EXPECT_GT(value(b) - value(t), 5 * tol) << e;
+    EXPECT_FALSE(fractions_agree(t, b)) << e;  // the negative twin of the scene without background
   }
 }
 
