@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -42,18 +43,7 @@ std::string write_temp_file(const std::string& name, const std::string& text) {
   return p.string();
 }
 
-namespace {
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-}  // namespace
-
-Process start_process(const std::vector<std::string>& args) {
+Process start_process(const std::vector<std::string>& args, bool signals_blocked) {
   static int calls = 0;
   const std::string stem = temp_dir() + "/cli" + std::to_string(++calls);
   Process p{-1, stem + ".out", stem + ".err"};
@@ -64,31 +54,47 @@ Process start_process(const std::vector<std::string>& args) {
                                    0644);
   posix_spawn_file_actions_addopen(&actions, 2, p.err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
                                    0644);
+  posix_spawnattr_t attr;
+  posix_spawnattr_init(&attr);
+  sigset_t mask;
+  sigemptyset(&mask);
+  if (signals_blocked) {
+    sigaddset(&mask, SIGINT);
+    sigaddset(&mask, SIGTERM);
+  }
+  posix_spawnattr_setsigmask(&attr, &mask);
+  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK);
   std::vector<std::string> argv_s = args;
   std::vector<char*> argv;
   for (std::string& a : argv_s) argv.push_back(a.data());
   argv.push_back(nullptr);
   pid_t pid = 0;
-  const int rc = posix_spawn(&pid, argv[0], &actions, nullptr, argv.data(), environ);
+  const int rc = posix_spawnp(&pid, argv[0], &actions, &attr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&actions);
+  posix_spawnattr_destroy(&attr);
   if (rc != 0)
     throw std::runtime_error("cannot run " + args[0] + ": " + std::string(std::strerror(rc)));
   p.pid = pid;
   return p;
 }
 
+int exit_code_of(int status) {
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
 CliResult finish_process(const Process& p) {
   int status = 0;
   while (waitpid(p.pid, &status, 0) < 0)
     if (errno != EINTR) throw std::runtime_error("waitpid: " + std::string(std::strerror(errno)));
-  const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return {code, slurp(p.out_path), slurp(p.err_path)};
+  return {exit_code_of(status), read_file(p.out_path), read_file(p.err_path)};
 }
+
+CliResult run_process(const std::vector<std::string>& argv) { return finish_process(start_process(argv)); }
 
 CliResult run_cli(const std::vector<std::string>& args) {
   std::vector<std::string> argv{DTOFSIM_EXE};
   argv.insert(argv.end(), args.begin(), args.end());
-  return finish_process(start_process(argv));
+  return run_process(argv);
 }
 
 std::vector<std::string> set_args(std::initializer_list<std::string> overrides) {

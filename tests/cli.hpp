@@ -1,4 +1,5 @@
-// Runs the dtofsim executable from tests and provides per-process temp files.
+// Test support: runs the dtofsim executable (and other programs) from tests,
+// reads files, and provides per-process temp files.
 #pragma once
 
 #include <initializer_list>
@@ -14,15 +15,22 @@ struct CliResult {
 // Runs DTOFSIM_EXE with args (no shell, so no quoting issues); waits for it.
 CliResult run_cli(const std::vector<std::string>& args);
 
+// Any program, argv[0] found on PATH unless it holds a '/'; waits for it.
+CliResult run_process(const std::vector<std::string>& argv);
+
 // The same in two steps, for a program running while a test acts:
-// start_process(argv) starts argv[0] with stdout and stderr to files;
-// finish_process waits for it.
+// start_process(argv) starts argv[0] with stdout and stderr to files, with
+// SIGINT and SIGTERM blocked if `signals_blocked` (as a parent may leave them),
+// else with an empty signal mask; finish_process waits for it.
 struct Process {
   int pid = -1;
   std::string out_path, err_path;
 };
-Process start_process(const std::vector<std::string>& argv);
+Process start_process(const std::vector<std::string>& argv, bool signals_blocked = false);
 CliResult finish_process(const Process& process);
+
+// The exit code of a waitpid() status: 128 + signal number if killed.
+int exit_code_of(int wait_status);
 
 // Writes text to NAME (may contain '/') under a temp dir private to this
 // process, removed at exit unless DTOFSIM_KEEP_TEMP is set; returns the path.

@@ -4,8 +4,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <iterator>
 #include <sstream>
 #include <nlohmann/json.hpp>
 
@@ -62,7 +60,7 @@ TEST(Budget, SquareSpotSpreadsThePulseOverFourOverPi) {
 TEST(Budget, SolarBackgroundIntegratesTheSpectrum) {
   // Independent trapezoid of the AM1.5G column over the 400..410 nm filter band
   // (the table is tabulated every 1 nm there, so the band edges are table rows).
-  std::ifstream csv(DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv");
+  std::istringstream csv(read_file(DTOFSIM_SOURCE_DIR "/stimuli/spectra/astm_g173.csv"));
   std::string line;
   double band = 0, prev_w = 0, prev_e = 0;
   while (std::getline(csv, line)) {
@@ -74,8 +72,7 @@ TEST(Budget, SolarBackgroundIntegratesTheSpectrum) {
   }
   ASSERT_GT(band, 10.0);  // ~16 W/m^2 of sunlight in 10 nm around 405 nm
 
-  std::ifstream in(kScene);
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::string text = read_file(kScene);
   const std::string irr = "irradiance = \"6.9 W/m^2\"";
   ASSERT_NE(text.find(irr), std::string::npos);
   const std::string solar_scene =
@@ -97,8 +94,7 @@ namespace {
 TEST(Docs, ScenesPageListsEverySchemaKey) {
   const CliResult keys = run_cli({"keys"});
   ASSERT_EQ(keys.exit_code, 0) << keys.err;
-  std::ifstream in(DTOFSIM_SOURCE_DIR "/docs/scenes.md");
-  const std::string doc((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string doc = read_file(DTOFSIM_SOURCE_DIR "/docs/scenes.md");
   std::istringstream lines(keys.out);
   std::string line;
   int n = 0;

@@ -4,7 +4,6 @@
 // across the two abstraction levels.
 #include <gtest/gtest.h>
 
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 

@@ -4,7 +4,6 @@
 // After an intended change: scripts/update-golden, and review the diff.
 #include <gtest/gtest.h>
 
-#include <fstream>
 #include <sstream>
 
 #include "cli.hpp"
@@ -12,10 +11,7 @@
 namespace {
 
 std::string from_timescale(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
+  const std::string text = read_file(path);
   const auto at = text.find("$timescale");
   return at == std::string::npos ? "" : text.substr(at);
 }

@@ -2,7 +2,6 @@
 // the same TDC result for every shot, whatever the pixel configuration.
 #include <gtest/gtest.h>
 
-#include <fstream>
 #include <sstream>
 
 #include "cli.hpp"

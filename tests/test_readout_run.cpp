@@ -9,7 +9,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -274,7 +273,7 @@ TEST(ReadoutRun, BlindCorrectFractionCountsBackgroundPileUpOnTable1) {
 }
 
 std::vector<std::vector<std::string>> read_csv(const std::string& path) {
-  std::ifstream in(path);
+  std::istringstream in(read_file(path));
   std::vector<std::vector<std::string>> rows;
   for (std::string line; std::getline(in, line);) {
     std::vector<std::string> cells;
@@ -329,11 +328,9 @@ TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
 }
 
 bool is_png(const std::string& path, std::uintmax_t* size) {
-  std::ifstream in(path, std::ios::binary);
-  char sig[8] = {};
-  in.read(sig, 8);
-  *size = std::filesystem::exists(path) ? std::filesystem::file_size(path) : 0;
-  return in.gcount() == 8 && std::string(sig, 8) == std::string("\x89PNG\r\n\x1a\n", 8);
+  const std::string data = read_file(path);
+  *size = data.size();
+  return data.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) == 0;
 }
 
 TEST(ReadoutRun, PlotWritesValidPngs) {

@@ -2,7 +2,6 @@
 // regressions for the hostile inputs that tests/fuzz found.
 #include <gtest/gtest.h>
 
-#include <fstream>
 #include <sstream>
 #include <string>
 
@@ -17,13 +16,6 @@ using dtof::scene::SceneError;
 
 const std::string kTable1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 // The SceneError message of loading `text`, or "" if it loads.
 std::string error_of(const std::string& text, const std::string& name = "mem.toml") {
   try {
@@ -36,7 +28,7 @@ std::string error_of(const std::string& text, const std::string& name = "mem.tom
 
 TEST(SceneText, SameSceneAsFromTheFile) {
   const auto a = load_scene(kTable1, {{"target.distance", "\"1 m\""}});
-  const auto b = load_scene_text(slurp(kTable1), kTable1, {{"target.distance", "\"1 m\""}});
+  const auto b = load_scene_text(read_file(kTable1), kTable1, {{"target.distance", "\"1 m\""}});
   EXPECT_EQ(a.resolved, b.resolved);
   EXPECT_EQ(a.source, b.source);
 }

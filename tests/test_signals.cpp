@@ -7,10 +7,8 @@
 // simulating with its handler installed.
 #include <gtest/gtest.h>
 
-#include <fcntl.h>
 #include <sys/stat.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -23,8 +21,6 @@
 #include <vector>
 
 #include "cli.hpp"
-
-extern char** environ;
 
 namespace {
 
@@ -42,24 +38,13 @@ struct Interrupted {
 
 // Runs `dtofsim run kTable1 --progress ARGS`, waits for its first progress
 // line, sends `signals` (the second one `gap` after the first) and waits.
-Interrupted interrupt_run(const std::string& tag, const std::vector<std::string>& extra,
+Interrupted interrupt_run(const std::vector<std::string>& extra,
                           const std::vector<int>& signals, std::chrono::milliseconds gap = 0ms) {
-  const std::string err_path = temp_dir() + "/" + tag + ".err";
   std::vector<std::string> args{DTOFSIM_EXE, "run", kTable1, "--progress"};
   args.insert(args.end(), extra.begin(), extra.end());
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-  posix_spawn_file_actions_addopen(&actions, 2, err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                   0644);
-  pid_t pid = 0;
-  const int rc = posix_spawn(&pid, DTOFSIM_EXE, &actions, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  EXPECT_EQ(rc, 0);
-  if (rc != 0) return {};
+  const Process p = start_process(args);
+  const pid_t pid = p.pid;
+  const std::string& err_path = p.err_path;
 
   int status = 0;
   const auto wait_until = [&](Clock::time_point deadline) {
@@ -89,7 +74,7 @@ Interrupted interrupt_run(const std::string& tag, const std::vector<std::string>
   if (!wait_until(first + 30s)) return give_up("dtofsim did not stop within 30 s of the signal");
   Interrupted r;
   r.stop_s = std::chrono::duration<double>(Clock::now() - first).count();
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  r.exit_code = exit_code_of(status);
   r.err = read_file(err_path);
   return r;
 }
@@ -125,7 +110,6 @@ TEST(Signals, FirstSigintWritesTheCompletedMeasurements) {
   const std::string root = temp_dir() + "/int_partial";
   fs::create_directories(root);
   const Interrupted r = interrupt_run(
-      "int_partial",
       with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}), outputs_into(root)),
       {SIGINT});
   EXPECT_EQ(r.exit_code, 130) << r.err;
@@ -172,7 +156,6 @@ TEST(Signals, SigintBeforeTheFirstMeasurementWritesNothing) {
   const std::string root = temp_dir() + "/int_none";
   fs::create_directories(root);
   const Interrupted r = interrupt_run(
-      "int_none",
       with(set_args({"acquisition.shots=100000000", "acquisition.measurements=1"}),
            outputs_into(root)),
       {SIGINT});
@@ -189,7 +172,6 @@ TEST(Signals, SigtermStopsTheRunAndWritesNothing) {
   const std::string root = temp_dir() + "/term";
   fs::create_directories(root);
   const Interrupted r = interrupt_run(
-      "term",
       with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}), outputs_into(root)),
       {SIGTERM});
   EXPECT_EQ(r.exit_code, 143) << r.err;
@@ -205,7 +187,6 @@ TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
   const std::string root = temp_dir() + "/int_twice";
   fs::create_directories(root);
   const Interrupted r = interrupt_run(
-      "int_twice",
       with(with({"--level", "pin"},
                 set_args({"tdc.bits=20", "emitter.repetition_period=1 ms", "background.rate=1e10 Hz",
                           "acquisition.shots=1", "acquisition.measurements=1000"})),
@@ -239,41 +220,13 @@ TEST(Signals, FailedRunRemovesItsTemporariesAndDirectories) {
 
 // ---------------------------------------------------------------- before the simulation
 
-struct Spawned {
-  pid_t pid = -1;
-  std::string err_path;
-};
-
 // Starts `dtofsim ARGS` (stderr to a file); `blocked`: with SIGINT and SIGTERM
 // blocked, as a parent may leave them, so that a signal sent at once stays
 // pending until dtofsim's first instructions take it.
-Spawned spawn(const std::string& tag, const std::vector<std::string>& args, bool blocked = false) {
-  Spawned s{-1, temp_dir() + "/" + tag + ".err"};
-  std::vector<std::string> a{DTOFSIM_EXE};
-  a.insert(a.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (std::string& x : a) argv.push_back(x.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-  posix_spawn_file_actions_addopen(&actions, 2, s.err_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                   0644);
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t mask;
-  sigemptyset(&mask);
-  if (blocked) {
-    sigaddset(&mask, SIGINT);
-    sigaddset(&mask, SIGTERM);
-  }
-  posix_spawnattr_setsigmask(&attr, &mask);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK);
-  const int rc = posix_spawn(&s.pid, DTOFSIM_EXE, &actions, &attr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  posix_spawnattr_destroy(&attr);
-  EXPECT_EQ(rc, 0);
-  return s;
+Process spawn(const std::vector<std::string>& args, bool blocked = false) {
+  std::vector<std::string> argv{DTOFSIM_EXE};
+  argv.insert(argv.end(), args.begin(), args.end());
+  return start_process(argv, blocked);
 }
 
 // Waits up to `limit` for the child; its exit code (128 + signal if killed),
@@ -289,7 +242,7 @@ int wait_for(pid_t pid, std::chrono::duration<double> limit, bool* exited = null
     std::this_thread::sleep_for(5ms);
   }
   if (exited) *exited = WIFEXITED(status);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return exit_code_of(status);
 }
 
 // True once the child sleeps in open() of a FIFO (Linux: wchan wait_for_partner).
@@ -320,7 +273,7 @@ TEST(Signals, ASignalEndsARunBlockedOpeningAFifo) {
   for (const Case& c : {Case{root + "/scene.toml", SIGTERM}, Case{root + "/scene.toml", SIGINT},
                         Case{scene, SIGTERM}, Case{scene, SIGINT}}) {
     SCOPED_TRACE(c.scene + " " + strsignal(c.signal));
-    const Spawned p = spawn("fifo", {"run", c.scene, "--out", root + "/out"});
+    const Process p = spawn({"run", c.scene, "--out", root + "/out"});
     ASSERT_TRUE(blocked_on_fifo(p.pid)) << "dtofsim did not reach open() of the FIFO";
     const auto sent = Clock::now();
     kill(p.pid, c.signal);
@@ -343,7 +296,7 @@ TEST(Signals, ASignalRightAfterTheStartGivesTheDocumentedExit) {
                                       root + "/log/shots.csv"};
   for (int sig : {SIGTERM, SIGINT}) {
     SCOPED_TRACE(strsignal(sig));
-    const Spawned p = spawn("early", args, true);
+    const Process p = spawn(args, true);
     kill(p.pid, sig);
     EXPECT_EQ(wait_for(p.pid, 5s), 128 + sig);
     EXPECT_EQ(read_file(p.err_path), kBeforeTheRun);
@@ -351,7 +304,7 @@ TEST(Signals, ASignalRightAfterTheStartGivesTheDocumentedExit) {
   }
   for (int ms : {2, 5, 10, 20, 50}) {
     SCOPED_TRACE(std::to_string(ms) + " ms");
-    const Spawned p = spawn("early", args);
+    const Process p = spawn(args);
     std::this_thread::sleep_for(std::chrono::milliseconds(ms));
     kill(p.pid, SIGTERM);
     bool exited = false;

@@ -4,7 +4,6 @@
 #include "cli.hpp"
 
 #include <filesystem>
-#include <fstream>
 #include <string>
 #include <vector>
 

@@ -2,8 +2,6 @@
 // the one the histogram got.
 #include <gtest/gtest.h>
 
-#include <cstdlib>
-#include <fstream>
 #include <sstream>
 
 #include "cli.hpp"
@@ -28,7 +26,8 @@ TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
                                "--set", "acquisition.shots=1", "--set",
                                "acquisition.measurements=1"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  ASSERT_EQ(std::system(("vcd2fst " + vcd + " " + out + "/pixel.fst >/dev/null 2>&1").c_str()), 0);
+  const CliResult fst = run_process({"vcd2fst", vcd, out + "/pixel.fst"});
+  ASSERT_EQ(fst.exit_code, 0) << fst.err;
 
   std::istringstream hist(read_file(out + "/histogram.csv"));
   std::string line;

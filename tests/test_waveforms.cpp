@@ -3,7 +3,6 @@
 // changes for the same shots.
 #include <gtest/gtest.h>
 
-#include <cstdlib>
 #include <map>
 #include <sstream>
 
@@ -210,7 +209,8 @@ TEST(Waveforms, BadSelectionIsAnOptionError) {
 TEST(Waveforms, DemoVcdOfThreeShotsSpansThreeStrides) {
   const Traced t = trace(kTable1, "demo3", "3",
                          {"--set", "acquisition.shots=3", "--set", "acquisition.measurements=1"});
-  ASSERT_EQ(std::system(("vcd2fst " + t.dir + "/w.vcd " + t.dir + "/w.fst >/dev/null 2>&1").c_str()), 0);
+  const CliResult fst = run_process({"vcd2fst", t.dir + "/w.vcd", t.dir + "/w.fst"});
+  ASSERT_EQ(fst.exit_code, 0) << fst.err;
   ASSERT_FALSE(t.vcd.comments.empty());
   const std::string& c = t.vcd.comments[0];  // "... starts at k x 100 ns (the stride) ..."
   const auto at = c.find("k x ");
