@@ -1,58 +1,57 @@
 include(GoogleTest)
 
-# dtof_test(NAME SOURCES... ): one GoogleTest executable; ctest runs every TEST
-# in its own process (SystemC elaborates once per process).
+# dtof_test(NAME SOURCES... [LIBS libraries...] [RUNS_DTOFSIM]): one GoogleTest
+# executable, linked with exactly the libraries it uses; ctest runs every TEST
+# in its own process (SystemC elaborates once per process). RUNS_DTOFSIM: it
+# runs the executable (through tests/cli), which is then built first.
 function(dtof_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(PARSE_ARGV 1 T "RUNS_DTOFSIM" "" "LIBS")
+  add_executable(${name} ${T_UNPARSED_ARGUMENTS})
   # gtest_main first: libsystemc also defines main().
-  target_link_libraries(${name} PRIVATE GTest::gtest_main dtof_testbench Boost::headers)
-  target_compile_definitions(${name} PRIVATE
-    DTOFSIM_EXE="$<TARGET_FILE:dtofsim>"
-    DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(${name} dtofsim)
+  target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
+  target_compile_definitions(${name} PRIVATE DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(T_RUNS_DTOFSIM)
+    target_link_libraries(${name} PRIVATE dtof_cli_test)
+    target_compile_definitions(${name} PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
+    add_dependencies(${name} dtofsim)
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
+# Test support: spawning programs, reading files, temp files (tests/cli.hpp).
 add_library(dtof_cli_test STATIC cli.cpp)
 target_include_directories(dtof_cli_test PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dtof_cli_test PUBLIC GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(dtof_cli_test PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
 
-dtof_test(test_units test_units.cpp)
-dtof_test(test_streams test_streams.cpp)
-dtof_test(test_spad test_spad.cpp)
-dtof_test(test_scene_errors test_scene_errors.cpp)
-dtof_test(test_budget test_budget.cpp)
-dtof_test(test_pixel_run test_pixel_run.cpp)
-dtof_test(test_vcd test_vcd.cpp)
-foreach(t test_units test_scene_errors test_budget test_pixel_run test_vcd)
-  target_link_libraries(${t} PRIVATE dtof_cli_test)
-endforeach()
-dtof_test(test_readout test_readout.cpp)
-target_link_libraries(test_readout PRIVATE dtof_readout)
-dtof_test(test_levels test_levels.cpp)
-target_link_libraries(test_levels PRIVATE dtof_cli_test)
-dtof_test(test_golden_vcd test_golden_vcd.cpp)
-target_link_libraries(test_golden_vcd PRIVATE dtof_cli_test)
-dtof_test(test_or_tree test_or_tree.cpp)
-dtof_test(test_coincidence test_coincidence.cpp)
-dtof_test(test_tdc test_tdc.cpp)
-dtof_test(test_cli test_cli.cpp)  # the command line: help, errors, output paths, progress
-target_link_libraries(test_cli PRIVATE dtof_cli_test)
-dtof_test(test_signals test_signals.cpp)  # interrupted `dtofsim run`
-target_link_libraries(test_signals PRIVATE dtof_cli_test)
-dtof_test(test_output_paths test_output_paths.cpp)  # issue 9: only regular files replaced, all-or-none
-target_link_libraries(test_output_paths PRIVATE dtof_cli_test)
-dtof_test(test_scene_text test_scene_text.cpp)  # load_scene_text, hostile scene input
-target_link_libraries(test_scene_text PRIVATE dtof_cli_test)
-dtof_test(test_readout_run test_readout_run.cpp)  # issue 4 acceptance: readout of whole runs, plot
-target_link_libraries(test_readout_run PRIVATE dtof_cli_test)
-dtof_test(test_stress stress/test_stress.cpp)  # extreme scenes against analytic limits (docs/stress.md)
-target_link_libraries(test_stress PRIVATE dtof_cli_test)
-dtof_test(test_determinism test_determinism.cpp)
-target_link_libraries(test_determinism PRIVATE dtof_cli_test)
-dtof_test(test_dsipm_figures test_dsipm_figures.cpp)
-target_link_libraries(test_dsipm_figures PRIVATE dtof_cli_test)
+# Kernels and layers, in-process.
+dtof_test(test_streams test_streams.cpp LIBS dtof_pixel)
+dtof_test(test_spad test_spad.cpp LIBS dtof_pixel Boost::headers)
+dtof_test(test_or_tree test_or_tree.cpp LIBS dtof_pixel)
+dtof_test(test_coincidence test_coincidence.cpp LIBS dtof_pixel Boost::headers)
+dtof_test(test_tdc test_tdc.cpp LIBS dtof_pixel Boost::headers)
+dtof_test(test_readout test_readout.cpp LIBS dtof_readout)
+dtof_test(test_units test_units.cpp LIBS dtof_scene dtof_cli_test)
+dtof_test(test_scene_text test_scene_text.cpp LIBS dtof_scene dtof_cli_test)  # load_scene_text, hostile scene input
+dtof_test(test_wave test_wave.cpp LIBS dtof_pixel dtof_cli_test)  # --vcd-shots selection, stride, VCD writer
+
+# Through the executable.
+dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM)
+dtof_test(test_budget test_budget.cpp RUNS_DTOFSIM)
+dtof_test(test_pixel_run test_pixel_run.cpp LIBS dtof_pixel RUNS_DTOFSIM)
+dtof_test(test_vcd test_vcd.cpp RUNS_DTOFSIM)
+dtof_test(test_levels test_levels.cpp RUNS_DTOFSIM)
+dtof_test(test_golden_vcd test_golden_vcd.cpp RUNS_DTOFSIM)
+dtof_test(test_cli test_cli.cpp RUNS_DTOFSIM)  # the command line: help, errors, output paths, progress
+dtof_test(test_signals test_signals.cpp RUNS_DTOFSIM)  # interrupted `dtofsim run`
+dtof_test(test_output_paths test_output_paths.cpp RUNS_DTOFSIM)  # issue 9: only regular files replaced, all-or-none
+dtof_test(test_readout_run test_readout_run.cpp RUNS_DTOFSIM)  # issue 4 acceptance: readout of whole runs, plot
+dtof_test(test_stress stress/test_stress.cpp RUNS_DTOFSIM)  # extreme scenes against analytic limits (docs/stress.md)
+dtof_test(test_determinism test_determinism.cpp RUNS_DTOFSIM)
+dtof_test(test_dsipm_figures test_dsipm_figures.cpp RUNS_DTOFSIM)
+dtof_test(test_outputs test_outputs.cpp LIBS dtof_scene RUNS_DTOFSIM)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
+dtof_test(test_waveforms test_waveforms.cpp RUNS_DTOFSIM)  # issue 8: traced shots at both levels
+dtof_test(test_compare test_compare.cpp LIBS dtof_testbench RUNS_DTOFSIM)  # issue 8: dtofsim compare DIR_A DIR_B
 
 # scripts/plot.py's figures checked through matplotlib (tests/test_plots.py) in
 # the first python3 that imports matplotlib, as `dtofsim plot` picks it; exit 77
@@ -70,12 +69,3 @@ add_test(NAME PlotScript.FiguresOfSeedScenes
          COMMAND ${DTOF_PLOT_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_plots.py
                  $<TARGET_FILE:dtofsim> ${PROJECT_SOURCE_DIR})
 set_tests_properties(PlotScript.FiguresOfSeedScenes PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
-dtof_test(test_outputs test_outputs.cpp)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
-target_link_libraries(test_outputs PRIVATE dtof_cli_test)
-dtof_test(test_wave test_wave.cpp)  # --vcd-shots selection, stride, VCD writer
-dtof_test(test_waveforms test_waveforms.cpp)  # issue 8: traced shots at both levels
-foreach(t test_wave test_waveforms)
-  target_link_libraries(${t} PRIVATE dtof_cli_test)
-endforeach()
-dtof_test(test_compare test_compare.cpp)  # issue 8: dtofsim compare DIR_A DIR_B
-target_link_libraries(test_compare PRIVATE dtof_cli_test)
