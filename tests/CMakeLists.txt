@@ -24,7 +24,13 @@ target_include_directories(dtof_cli_test PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dtof_cli_test PUBLIC GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(dtof_cli_test PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
 
-# Kernels and layers, in-process.
+# The in-process SystemC test base (tests/sc_test.hpp): stimulus, recorder, and
+# each simulation in a forked child (SystemC elaborates once per process).
+add_library(dtof_sc_test STATIC sc_test.cpp)
+target_include_directories(dtof_sc_test PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(dtof_sc_test PUBLIC GTest::gtest dtof_pixel)
+
+# Kernels, modules and layers, in-process.
 dtof_test(test_streams test_streams.cpp LIBS dtof_pixel)
 dtof_test(test_spad test_spad.cpp LIBS dtof_pixel Boost::headers)
 dtof_test(test_or_tree test_or_tree.cpp LIBS dtof_pixel)
@@ -34,6 +40,7 @@ dtof_test(test_readout test_readout.cpp LIBS dtof_readout)
 dtof_test(test_units test_units.cpp LIBS dtof_scene dtof_cli_test)
 dtof_test(test_scene_text test_scene_text.cpp LIBS dtof_scene dtof_cli_test)  # load_scene_text, hostile scene input
 dtof_test(test_wave test_wave.cpp LIBS dtof_pixel dtof_cli_test)  # --vcd-shots selection, stride, VCD writer
+dtof_test(test_modules test_modules.cpp LIBS dtof_sc_test dtof_pixel)  # shot-level modules in-process (tests/sc_test.hpp)
 
 # Through the executable.
 dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM)
