@@ -1,136 +1,136 @@
-// Shot-level monitor modules, elaborated in-process: the recorder that gathers
-// each block's counts of a shot from their observer ports, and the
-// histogrammer that writes each finished measurement to its port. The
-// transactions are put directly, as the blocks would.
+// In-process tests of the shot-level SystemC modules (tests/sc_test.hpp): each
+// module elaborated between a stimulus and a recorder, over shots sent in 1 to
+// 4 slices, gives exactly what its kernel gives for the whole shot.
 #include <gtest/gtest.h>
 
 #include <cstdint>
-#include <systemc>
 #include <vector>
 
+#include "physics/random.hpp"
+#include "pixel/coincidence.hpp"
 #include "pixel/modules.hpp"
+#include "pixel/tdc.hpp"
+#include "pixel/timegrid.hpp"
+#include "sc_test.hpp"
 
 namespace {
 
 using namespace dtof::pixel;
+using sc_test::Record;
 
-struct ShotCapture : sink_if<ShotDone> {
-  std::vector<std::uint64_t> index;
-  std::vector<ShotCounts> counts;
-  void put(const ShotDone& d) override {
-    index.push_back(d.shot->index);
-    counts.push_back(*d.counts);
-  }
+constexpr double ns = 1e-9, kWindow = 100 * ns;
+
+// One shot of OR-tree output (pulses of 0.5 ns, gaps of at least 0.1 ns, about
+// one rise per 1.6 ns), sent in `slices` consecutive time slices.
+struct Shot {
+  std::vector<Edge> edges;
+  int slices;
 };
 
-struct MeasurementCapture : sink_if<MeasurementDone> {
-  std::vector<std::uint64_t> index, shots;
-  std::vector<std::vector<std::uint64_t>> counts;
-  std::vector<std::vector<std::uint64_t>> timed;  // TimeSums counts per bin
-  void put(const MeasurementDone& m) override {
-    index.push_back(m.index);
-    shots.push_back(m.shots);
-    counts.push_back(*m.counts);
-    timed.push_back(m.times->count);
+std::vector<Shot> random_shots(int count) {
+  dtof::rng::Rng rng(dtof::rng::hash_words({0x5C7E57}));
+  std::vector<Shot> shots;
+  for (int i = 0; i < count; ++i) {
+    Shot s{{}, 1 + i % 4};
+    for (double t = on_grid(rng.exponential() * ns); t + 0.5 * ns < kWindow;
+         t = on_grid(t + 0.6 * ns + rng.exponential() * ns)) {
+      s.edges.push_back({t, true});
+      s.edges.push_back({on_grid(t + 0.5 * ns), false});
+    }
+    shots.push_back(s);
   }
-};
-
-TdcSample code(std::int64_t c, double measured_s) {
-  TdcSample s;
-  s.kind = TdcSample::Kind::code;
-  s.code = c;
-  s.trigger_s = s.measured_s = measured_s;
-  return s;
+  return shots;
 }
 
-TEST(ShotRecorder, HandsEachShotItsOwnCounts) {
-  ShotRecorder recorder("recorder", 2);
-  ShotCapture monitor;
-  recorder.out(monitor);
-  sc_core::sc_start(sc_core::SC_ZERO_TIME);  // ends the elaboration: the ports are bound
+dtof::rng::StreamKey key_of(std::uint64_t shot) { return {2020, 0, 0, shot}; }
 
-  ShotInfo first, second;
-  second.index = 1;
-  recorder.put(PhotonCount{7});
-  recorder.put(DetectionCount{1, 2});
-  recorder.put(DetectionCount{1, 3});  // totals, not increments: the last one holds
-  recorder.put(OrTreeCounts{3, 2, 1, 0});
-  recorder.put(TriggerCount{2});
-  recorder.put(TdcOutput{&first, code(5, 1.3e-9)});
-  recorder.put(ShotOver{&first});
-  recorder.put(ShotOver{&second});  // a shot in which no block counted anything
-
-  ASSERT_EQ(monitor.index, (std::vector<std::uint64_t>{0, 1}));
-  const ShotCounts& a = monitor.counts[0];
-  EXPECT_EQ(a.photons, 7u);
-  EXPECT_EQ(a.detections, (std::vector<std::uint64_t>{0, 3}));
-  EXPECT_EQ(a.or_tree.inputs, 3u);
-  EXPECT_EQ(a.or_tree.pulses, 2u);
-  EXPECT_EQ(a.or_tree.merged, 1u);
-  EXPECT_EQ(a.triggers, 2u);
-  EXPECT_EQ(a.tdc.kind, TdcSample::Kind::code);
-  EXPECT_EQ(a.tdc.code, 5);
-  const ShotCounts& b = monitor.counts[1];
-  EXPECT_EQ(b.photons, 0u);
-  EXPECT_EQ(b.detections, (std::vector<std::uint64_t>{0, 0}));
-  EXPECT_EQ(b.or_tree.inputs, 0u);
-  EXPECT_EQ(b.or_tree.pulses, 0u);
-  EXPECT_EQ(b.triggers, 0u);
-  EXPECT_EQ(b.tdc.kind, TdcSample::Kind::no_stop);
+// A stimulus that sends every shot, 1 us apart, as OrOutput slices.
+sc_test::Stimulus<OrOutput>* or_tree_output(const std::vector<Shot>& shots) {
+  return new sc_test::Stimulus<OrOutput>("or_tree", [&shots](sc_test::Stimulus<OrOutput>& s) {
+    for (std::size_t i = 0; i < shots.size(); ++i) {
+      sc_core::wait(1, sc_core::SC_US);
+      ShotInfo info;
+      info.index = i;
+      info.key = key_of(i);
+      const Shot& shot = shots[i];
+      auto from = shot.edges.begin();
+      for (int j = 1; j <= shot.slices; ++j) {
+        info.first_slice = j == 1;
+        info.last_slice = j == shot.slices;
+        info.slice_to = info.last_slice ? kWindow : on_grid(kWindow * j / shot.slices);
+        auto to = from;
+        while (to != shot.edges.end() && (info.last_slice || to->t < info.slice_to)) ++to;
+        const std::vector<Edge> slice(from, to);
+        from = to;
+        s.send(OrOutput{&info, &slice});
+      }
+    }
+  });
 }
 
-TEST(Histogrammer, WritesEachFinishedMeasurementToItsPort) {
-  HistogrammerConfig c;
-  c.codes = 4;
-  c.shots_per_measurement = 2;
-  c.keep_times = true;
-  c.lsb_s = 1e-9;
-  HistogrammerModule histogrammer("histogrammer", c);
-  MeasurementCapture readout;
-  histogrammer.measurements(readout);
-  sc_core::sc_start(sc_core::SC_ZERO_TIME);
-
-  ShotCounts counts;
-  counts.detections = {1};
-  TdcSample overflow;
-  overflow.kind = TdcSample::Kind::overflow;
-  const TdcSample results[] = {code(1, 1.5e-9), TdcSample{}, code(3, 3.2e-9), overflow};
-  for (std::uint64_t i = 0; i < 4; ++i) {
-    ShotInfo shot;
-    shot.index = i;
-    shot.measurement = i / 2;
-    counts.tdc = results[i];
-    histogrammer.put(ShotDone{&shot, &counts});
+TEST(Modules, CoincidenceModuleGivesTheKernelsTriggers) {
+  const std::vector<Shot> shots = random_shots(200);
+  const CoincidenceConfig config{2, 1 * ns, Timestamp::first};
+  // Per trigger (shot, time, stamp); per shot end (shot, -1, triggers of the shot).
+  const Record got = sc_test::simulate([&](Record& record) {
+    auto* source = or_tree_output(shots);
+    auto* coincidence = new CoincidenceModule("coincidence", config);
+    // The count of a shot comes on the observer port, with the last slice (before its output).
+    auto* triggers = new std::uint64_t(0);
+    auto* counted = new sc_test::Recorder<TriggerCount>("counted", [triggers](const TriggerCount& c) {
+      *triggers = c.triggers;
+    });
+    auto* sink = new sc_test::Recorder<CoincidenceOutput>("sink", [&record, triggers](const CoincidenceOutput& o) {
+      for (const Trigger& t : *o.triggers) record.insert(record.end(), {double(o.shot->index), t.at, t.stamp});
+      if (o.shot->last_slice) record.insert(record.end(), {double(o.shot->index), -1.0, double(*triggers)});
+    });
+    source->out.bind(*coincidence);
+    coincidence->out.bind(*sink);
+    coincidence->counted.bind(*counted);
+  });
+  Record expected;
+  CoincidenceKernel kernel(config);
+  for (std::size_t i = 0; i < shots.size(); ++i) {
+    kernel.reset();
+    for (const Edge& e : shots[i].edges) {
+      double stamp;
+      if (e.rising && kernel.push(e.t, &stamp)) expected.insert(expected.end(), {double(i), e.t, stamp});
+    }
+    expected.insert(expected.end(), {double(i), -1.0, double(kernel.triggers())});
   }
-
-  ASSERT_EQ(readout.index, (std::vector<std::uint64_t>{0, 1}));
-  EXPECT_EQ(readout.shots, (std::vector<std::uint64_t>{2, 2}));
-  EXPECT_EQ(readout.counts[0], (std::vector<std::uint64_t>{0, 1, 0, 0}));
-  EXPECT_EQ(readout.counts[1], (std::vector<std::uint64_t>{0, 0, 0, 1}));
-  EXPECT_EQ(readout.timed[0], (std::vector<std::uint64_t>{0, 1, 0, 0}));
-  EXPECT_EQ(readout.timed[1], (std::vector<std::uint64_t>{0, 0, 0, 1}));
-  EXPECT_EQ(histogrammer.total(), (std::vector<std::uint64_t>{0, 1, 0, 1}));
-  EXPECT_EQ(histogrammer.stats().stopped.sum, 3.0);  // codes and the overflow
-  EXPECT_EQ(histogrammer.stats().overflows, 1u);
-  EXPECT_EQ(histogrammer.stats().detections[0].sum, 4.0);
+  EXPECT_GT(expected.size(), 3 * shots.size() + 3 * 1000) << "too few triggers to compare";
+  EXPECT_TRUE(sc_test::same_record(got, expected));
 }
 
-// Nothing bound to `measurements`: no per-measurement histogram is kept.
-TEST(Histogrammer, KeepsNoMeasurementWithoutAReadout) {
-  HistogrammerConfig c;
-  c.codes = 4;
-  HistogrammerModule histogrammer("histogrammer", c);
-  sc_core::sc_start(sc_core::SC_ZERO_TIME);
-  ShotInfo shot;
-  ShotCounts counts;
-  counts.detections = {0};
-  counts.tdc = code(2, 2.5e-9);
-  histogrammer.put(ShotDone{&shot, &counts});
-  EXPECT_EQ(histogrammer.total(), (std::vector<std::uint64_t>{0, 0, 1, 0}));
-  EXPECT_TRUE(histogrammer.filling().empty());
+TEST(Modules, TdcModuleStopsOnTheFirstRiseOfTheShot) {
+  std::vector<Shot> shots = random_shots(200);
+  for (std::size_t i = 0; i < shots.size(); i += 7) shots[i].edges.clear();  // no stop
+  TdcConfig config;
+  config.bits = 2;  // a range of 1 ns: later first rises overflow
+  config.jitter_sigma_s = 200e-12;
+  // Per shot (shot, kind, code, measured time).
+  const Record got = sc_test::simulate([&](Record& record) {
+    auto* source = or_tree_output(shots);
+    auto* tdc = new TdcModule("tdc", config);
+    auto* sink = new sc_test::Recorder<TdcOutput>("sink", [&record](const TdcOutput& o) {
+      record.insert(record.end(), {double(o.shot->index), double(static_cast<int>(o.sample.kind)),
+                                   double(o.sample.code), o.sample.measured_s});
+    });
+    source->out.bind(*tdc);
+    tdc->out.bind(*sink);
+  });
+  Record expected;
+  const TdcKernel kernel(config);
+  int codes = 0;
+  for (std::size_t i = 0; i < shots.size(); ++i) {
+    const double first = shots[i].edges.empty() ? kNever : shots[i].edges.front().t;
+    const TdcSample s = kernel.convert(first, key_of(i));
+    codes += s.kind == TdcSample::Kind::code;
+    expected.insert(expected.end(), {double(i), double(static_cast<int>(s.kind)), double(s.code), s.measured_s});
+  }
+  EXPECT_GT(codes, 50);
+  EXPECT_LT(codes, 200 - 29 - 20);  // overflows (and 29 shots without a stop) too
+  EXPECT_TRUE(sc_test::same_record(got, expected));
 }
 
 }  // namespace
-
-// libsystemc needs an sc_main; gtest_main's main() runs instead of it.
-int sc_main(int, char**) { return 1; }
