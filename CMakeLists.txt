@@ -42,6 +42,7 @@ add_compile_options(-Wall -Wextra -Wpedantic)
 
 add_subdirectory(models)
 add_subdirectory(testbenches)
+add_subdirectory(app)
 
 if(DTOFSIM_TESTS)
   enable_testing()

@@ -59,7 +59,7 @@ dtof_test(test_determinism test_determinism.cpp RUNS_DTOFSIM)
 dtof_test(test_dsipm_figures test_dsipm_figures.cpp RUNS_DTOFSIM)
 dtof_test(test_outputs test_outputs.cpp LIBS dtof_scene RUNS_DTOFSIM)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
 dtof_test(test_waveforms test_waveforms.cpp RUNS_DTOFSIM)  # issue 8: traced shots at both levels
-dtof_test(test_compare test_compare.cpp LIBS dtof_testbench RUNS_DTOFSIM)  # issue 8: dtofsim compare DIR_A DIR_B
+dtof_test(test_compare test_compare.cpp LIBS dtof_app RUNS_DTOFSIM)  # issue 8: dtofsim compare DIR_A DIR_B
 
 # scripts/plot.py's figures checked through matplotlib (tests/test_plots.py) in
 # the first python3 that imports matplotlib, as `dtofsim plot` picks it; exit 77

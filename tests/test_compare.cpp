@@ -1,7 +1,7 @@
 // `dtofsim compare DIR_A DIR_B` (issue 8, comparison of two runs): through the
 // executable on small real runs of the Fig. 15 scene, every difference and z
 // recomputed here from the two summary.json files; plus the edge cases of the
-// pure comparison (testbenches/compare.hpp) on hand-made summaries.
+// pure comparison (app/compare.hpp) on hand-made summaries.
 #include <gtest/gtest.h>
 
 #include <algorithm>

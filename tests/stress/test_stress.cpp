@@ -125,7 +125,7 @@ Outcome run(const std::string& tag, const std::vector<std::string>& overrides,
   o.dir = temp_dir() + "/" + tag + "_" + std::to_string(++calls);
   std::vector<std::string> args{"run", kScene, "--out", o.dir};
   args.insert(args.end(), overrides.begin(), overrides.end());
-  o.command = "build/release/testbenches/dtofsim run stimuli/tontini2020_table1.toml";
+  o.command = "build/release/app/dtofsim run stimuli/tontini2020_table1.toml";
   for (const std::string& a : overrides)
     o.command += a.find(' ') == std::string::npos ? " " + a : " '" + a + "'";
   cap_children(as_cap_mib);

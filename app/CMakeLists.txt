@@ -1,0 +1,16 @@
+# The dtofsim program: command line, signals, output files (all or none),
+# reports, comparison of runs, the .gtkw layout. It runs the testbench.
+add_library(dtof_app STATIC
+  cli.cpp
+  compare.cpp
+  gtkw.cpp
+  output_set.cpp
+  report.cpp)
+target_include_directories(dtof_app PUBLIC ${PROJECT_SOURCE_DIR}/app)
+target_link_libraries(dtof_app PUBLIC dtof_testbench nlohmann_json::nlohmann_json
+  PRIVATE CLI11::CLI11)
+target_compile_definitions(dtof_app PRIVATE DTOFSIM_VERSION="${DTOFSIM_VERSION}"
+  DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")  # dtofsim plot runs scripts/plot.py
+
+add_executable(dtofsim main.cpp)
+target_link_libraries(dtofsim PRIVATE dtof_app)
