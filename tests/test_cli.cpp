@@ -101,6 +101,21 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
   expect_usage_error({"plot"}, "DIR is required", "run 'dtofsim plot --help' for the options");
 }
 
+// What the user typed comes back escaped (control and bidi characters, invalid
+// UTF-8) and cut, in our messages and in CLI11's, which embed arguments raw.
+TEST(Cli, UsageErrorsEscapeWhatTheyEcho) {
+  const std::string run_help = "run 'dtofsim run --help' for the options";
+  expect_usage_error({"run", kTable1, "--level", "\x1b[2Jx"},
+                     "--level: unknown level '\\x1b[2Jx' (valid: shot, pin)", run_help);
+  expect_usage_error({"run", kTable1, "extra\a"}, "unexpected argument 'extra\\x07' for 'run'", run_help);
+  expect_usage_error({"run", kTable1, "--progress=\x1by"}, "Could not convert: --progress = \\x1by",
+                     run_help);
+  expect_usage_error({"run", kTable1, "--target-rel-error", "\xe2\x80\xae" + std::string(100, '1')},
+                     "--target-rel-error needs a number > 0, got '\\u202e" + std::string(79, '1') +
+                         "...' (103 bytes in all)",
+                     run_help);
+}
+
 // Options that would change nothing are refused rather than ignored.
 TEST(Cli, OptionsWithoutEffectAreRefused) {
   const std::string run_help = "run 'dtofsim run --help' for the options";
