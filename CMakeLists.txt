@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(DTOFSIM_TESTS "Build the GoogleTest suite" ON)
+option(DTOFSIM_BENCH "Build bench/: kernel micro-benchmarks (needs libbenchmark-dev) and the bare references" ON)
 option(DTOFSIM_FUZZ "Build the libFuzzer targets (clang++ only; see docs/robustness.md)" OFF)
 # Debian's libtomlplusplus is a prebuilt shared library; header-only mode compiles
 # the TOML parser into dtof_scene, so sanitizers and the fuzzer instrument it too.
@@ -43,6 +44,9 @@ add_compile_options(-Wall -Wextra -Wpedantic)
 add_subdirectory(models)
 add_subdirectory(testbenches)
 add_subdirectory(app)
+if(DTOFSIM_BENCH)
+  add_subdirectory(bench)
+endif()
 
 if(DTOFSIM_TESTS)
   enable_testing()
