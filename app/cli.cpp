@@ -45,8 +45,8 @@ struct UsageError : std::runtime_error {
 };
 
 // Other bad input (an output path): one line naming it and the reason.
-struct InputError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct InputError : BadInput {
+  using BadInput::BadInput;
 };
 
 struct Args {
@@ -72,7 +72,7 @@ CLI::Validator one_of(std::vector<std::string> valid, const std::string& what) {
 
 std::vector<std::string> figures() {
   std::vector<std::string> out;
-  for (const auto& [name, unused] : figure_names()) out.push_back(name);
+  for (const readout::FigureInfo& f : readout::figures()) out.emplace_back(f.name);
   return out;
 }
 
@@ -560,16 +560,7 @@ int run_cli(int argc, char** argv) {
   } catch (const UsageError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());
     return 2;
-  } catch (const InputError& e) {
-    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
-    return 2;
-  } catch (const SummaryError& e) {
-    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
-    return 2;
-  } catch (const OutputPathError& e) {
-    std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
-    return 2;
-  } catch (const scene::SceneError& e) {
+  } catch (const BadInput& e) {  // a scene, an output path, a summary.json
     std::fprintf(stderr, "dtofsim: error: %s\n", e.what());
     return 2;
   } catch (const std::exception& e) {

@@ -14,6 +14,8 @@
 #include <sstream>
 #include <vector>
 
+#include "readout/assessment.hpp"
+
 namespace dtof::tb {
 
 namespace {
@@ -22,12 +24,9 @@ using nlohmann::json;
 using Keys = std::vector<std::string>;
 namespace fs = std::filesystem;
 
-// The figures compared, in the order of docs/outputs.md.
+// The figures compared, in the order of docs/outputs.md (readout::figures() for the readout).
 constexpr const char* kRates[] = {"photons", "spad_detections", "or_tree_pulses", "or_tree_lost",
                                   "triggers"};
-constexpr const char* kReadoutFigures[] = {"distance_m",       "precision_m",
-                                           "accuracy_m",       "correct_fraction",
-                                           "correct_fraction_blind", "detected_fraction"};
 
 std::string dotted(const Keys& keys) { return fmt::format("{}", fmt::join(keys, ".")); }
 
@@ -48,7 +47,7 @@ std::vector<Keys> figure_keys(const std::set<std::string>& estimators) {
   for (const char* r : kRates) out.push_back({"rates_hz", r});
   out.push_back({"detected_fraction"});
   for (const std::string& e : estimators)
-    for (const char* f : kReadoutFigures) out.push_back({"readout", e, f});
+    for (const readout::FigureInfo& f : readout::figures()) out.push_back({"readout", e, std::string(f.name)});
   return out;
 }
 

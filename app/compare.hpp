@@ -6,12 +6,14 @@
 #include <stdexcept>
 #include <string>
 
+#include "physics/bad_input.hpp"
+
 namespace dtof::tb {
 
 // A summary.json that cannot be compared: the message names the file (or
 // directory), the key and the reason.
-struct SummaryError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct SummaryError : BadInput {
+  using BadInput::BadInput;
 };
 
 // DIR/summary.json, read, parsed and checked (check_summary).

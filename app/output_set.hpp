@@ -15,12 +15,14 @@
 #include <string>
 #include <vector>
 
+#include "physics/bad_input.hpp"
+
 namespace dtof::tb {
 
 // A bad or unwritable output path; the message names the option, the path and
 // the reason (exit 2).
-struct OutputPathError : std::runtime_error {
-  using std::runtime_error::runtime_error;
+struct OutputPathError : BadInput {
+  using BadInput::BadInput;
 };
 
 // Holds SIGINT/SIGTERM back for its lifetime.

@@ -15,78 +15,45 @@ namespace dtof::tb {
 
 namespace {
 
-constexpr const char* kNeedsTwo = "needs at least 2 measurements";
+using readout::Figure;
+using readout::Fraction;
 
-// A figure as reported: a value or stderr the data cannot give is absent (null
-// in summary.json, "n/a" in the terminal) and `reason` says why.
-struct Shown {
-  std::optional<double> value, stderr;
-  std::string reason;
-};
-
-// A figure over the detected measurements: its value needs `need` of them (1
-// for a mean, 2 for a spread), its stderr 2.
-Shown over_detected(const readout::Figure& f, const readout::Assessment& a, std::uint64_t need) {
-  const auto why = [&](std::uint64_t k) -> std::string {
-    if (a.measurements < k) return kNeedsTwo;  // k = 2: there is always 1 measurement
-    return k == 1 ? "no detected measurement" : "needs at least 2 detected measurements";
-  };
-  const std::uint64_t detected = a.detected_fraction.count;
-  if (detected < need) return {std::nullopt, std::nullopt, why(need)};
-  if (detected < 2) return {f.value, std::nullopt, why(2)};
-  return {f.value, f.stderr, ""};
-}
-
-// The binomial stderr is 0 from a single trial and at a fraction of 0 or 1,
-// which is no plausible error: then there is none, and interval_68 bounds it.
-Shown of_fraction(const readout::Fraction& f, const char* trials) {
-  if (f.total == 0) return {std::nullopt, std::nullopt, fmt::format("no {}", trials)};
-  if (f.total < 2) return {f.value, std::nullopt, fmt::format("needs at least 2 {}", trials)};
-  if (f.count == 0 || f.count == f.total)
-    return {f.value, std::nullopt, "0 at a fraction of 0 or 1; see interval_68"};
-  return {f.value, f.stderr, ""};
-}
-
-// A rate over shots: its stderr is the shot-to-shot spread, unknown from one
-// shot or when nothing was counted (a rare event may still happen).
-Shown of_rate(const Estimate& e, std::uint64_t shots) {
-  if (shots < 2) return {e.value, std::nullopt, "needs at least 2 shots"};
-  if (e.value == 0)
-    return {e.value, std::nullopt, fmt::format("nothing counted in {} shots", shots)};
-  return {e.value, e.stderr, ""};
-}
-
-nlohmann::json json_of(const Shown& f) {
-  const auto number = [](const std::optional<double>& x) {
-    return x ? nlohmann::json(*x) : nlohmann::json(nullptr);
-  };
-  nlohmann::json j = {{"value", number(f.value)}, {"stderr", number(f.stderr)}};
-  if (!f.reason.empty()) j["reason"] = f.reason;
+// A figure as reported: what readout::Figure marks undefined is null in
+// summary.json and "n/a" in the terminal, with its reason.
+nlohmann::json json_of(const Figure& f) {
+  nlohmann::json j = {{"value", f.has_value() ? nlohmann::json(f.value) : nlohmann::json(nullptr)},
+                      {"stderr", f.has_stderr() ? nlohmann::json(f.stderr) : nlohmann::json(nullptr)}};
+  if (f.undefined) j["reason"] = f.undefined->reason;
   return j;
 }
 
 // "1.9 +- 0.01 m", "1.9 m (stderr n/a: why)" or "n/a (why)"; `unit` starts with a space.
-std::string text_of(const Shown& f, const char* unit, bool sign = false) {
-  if (!f.value) return "n/a (" + f.reason + ")";
-  const std::string v = sign ? fmt::format("{:+.4g}", *f.value) : fmt::format("{:.6g}", *f.value);
-  if (!f.stderr) return v + unit + " (stderr n/a: " + f.reason + ")";
-  return fmt::format("{} +- {:.2g}{}", v, *f.stderr, unit);
+std::string text_of(const Figure& f, const char* unit, bool sign = false) {
+  if (!f.has_value()) return "n/a (" + f.undefined->reason + ")";
+  const std::string v = sign ? fmt::format("{:+.4g}", f.value) : fmt::format("{:.6g}", f.value);
+  if (!f.has_stderr()) return v + unit + " (stderr n/a: " + f.undefined->reason + ")";
+  return fmt::format("{} +- {:.2g}{}", v, f.stderr, unit);
 }
 
-nlohmann::json fraction_json(const readout::Fraction& f, const char* trials) {
-  nlohmann::json j = json_of(of_fraction(f, trials));
+nlohmann::json fraction_json(const Fraction& f) {
+  nlohmann::json j = json_of(f);
   j["interval_68"] = {f.low, f.high};
   j["count"] = f.count;
   j["of"] = f.total;
   return j;
 }
 
-std::string fraction_text(const readout::Fraction& f, const char* trials) {
-  const Shown s = of_fraction(f, trials);
-  const std::string v = s.stderr ? fmt::format("{:.4g} +- {:.2g}", *s.value, *s.stderr)
-                                 : fmt::format("{:.4g}, 68 % interval [{:.4g}, {:.4g}]", f.value,
-                                               f.low, f.high);
+std::string fraction_text(const Fraction& f, const char* trials) {
+  const std::string v = f.has_stderr() ? fmt::format("{:.4g} +- {:.2g}", f.value, f.stderr)
+                                       : fmt::format("{:.4g}, 68 % interval [{:.4g}, {:.4g}]", f.value,
+                                                     f.low, f.high);
   return fmt::format("{} ({} of {} {})", v, f.count, f.total, trials);
+}
+
+nlohmann::json blind_window_json(const readout::BlindWindow& w) {
+  return {{"centroid_m", w.centroid_m ? nlohmann::json(*w.centroid_m) : nlohmann::json(nullptr)},
+          {"half_width_m", w.half_width_m},
+          {"bin_width_m", w.bin_width_m}};
 }
 
 const char* level_name(Level level) { return level == Level::pin ? "pin" : "shot"; }
@@ -124,14 +91,10 @@ double peak_rss_mb() {
 
 nlohmann::json assessment_json(const readout::Assessment& a) {
   nlohmann::json j = {{"measurements", a.measurements},
-                      {"detected_fraction", fraction_json(a.detected_fraction, "measurements")},
-                      {"distance_m", json_of(over_detected(a.mean_m, a, 1))},
-                      {"precision_m", json_of(over_detected(a.precision_m, a, 2))},
-                      {"correct_fraction_blind",
-                       fraction_json(a.correct_fraction_blind, "measurements")}};
-  if (a.accuracy_m) j["accuracy_m"] = json_of(over_detected(*a.accuracy_m, a, 1));
-  if (a.correct_fraction_truth)
-    j["correct_fraction"] = fraction_json(*a.correct_fraction_truth, "measurements");
+                      {"blind_window", blind_window_json(a.blind_window)}};
+  for (const readout::FigureInfo& info : readout::figures())
+    if (const Figure* f = info.of(a))  // a truth figure without a truth is left out
+      j[std::string(info.name)] = info.fraction ? fraction_json(*info.fraction(a)) : json_of(*f);
   return j;
 }
 
@@ -142,7 +105,9 @@ nlohmann::json budget_json(const phys::Budget& b) {
 }
 
 nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Provenance& p) {
-  const auto rate = [&](const Estimate& e) { return json_of(of_rate(e, r.shots)); };
+  const auto rate = [&](const Estimate& e) {
+    return json_of(readout::rate_over_shots(e.value, e.stderr, r.shots));
+  };
   nlohmann::json j;
   j["provenance"] = provenance_json(s, r, p);
   nlohmann::json warnings = nlohmann::json::array();
@@ -160,7 +125,7 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Pro
   j["runtime_s"] = r.runtime_s;
   j["peak_rss_mb"] = peak_rss_mb();
   j["observation_window_s"] = r.window_s;
-  j["detected_fraction"] = fraction_json(r.detected_fraction, "shots");
+  j["detected_fraction"] = fraction_json(r.detected_fraction);
   j["or_tree_latency_s"] = r.or_tree_latency_s;
   j["rates_hz"] = {{"photons", rate(r.photon_rate_hz)},
                    {"spad_detections", rate(r.spad_detection_rate_hz)},
@@ -219,11 +184,9 @@ std::string readout_text(const RunResult& r) {
                                 "correct fraction with truth / blind):\n", r.measurements);
   for (const EstimatorResult& e : r.readout) {
     const readout::Assessment& a = e.assessment;
-    out += fmt::format("  {:<15} {}, {}, {}, {} / {:.3f}\n", e.name,
-                       text_of(over_detected(a.mean_m, a, 1), " m"),
-                       text_of(over_detected(a.precision_m, a, 2), " m"),
-                       a.accuracy_m ? text_of(over_detected(*a.accuracy_m, a, 1), " m", true)
-                                    : "n/a",
+    out += fmt::format("  {:<15} {}, {}, {}, {} / {:.3f}\n", e.name, text_of(a.mean_m, " m"),
+                       text_of(a.precision_m, " m"),
+                       a.accuracy_m ? text_of(*a.accuracy_m, " m", true) : "n/a",
                        a.correct_fraction_truth
                            ? fmt::format("{:.3f}", a.correct_fraction_truth->value)
                            : "n/a",
@@ -234,7 +197,9 @@ std::string readout_text(const RunResult& r) {
 
 std::string summary_text(const scene::Scene& s, const RunResult& r) {
   const auto peak = std::max_element(r.histogram.begin(), r.histogram.end());
-  const auto rate = [&](const Estimate& e) { return text_of(of_rate(e, r.shots), " /s"); };
+  const auto rate = [&](const Estimate& e) {
+    return text_of(readout::rate_over_shots(e.value, e.stderr, r.shots), " /s");
+  };
   return fmt::format(
       "scene            {}\n"
       "shots            {} ({} x {}), seed {}\n"

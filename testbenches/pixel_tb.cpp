@@ -566,7 +566,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);
   r.no_stop = r.shots - stops;
-  r.detected_fraction = readout::make_fraction(stops, r.shots);
+  r.detected_fraction = readout::make_fraction(stops, r.shots, "shots");
   check_triggers(r.shots, r.triggers, r.warnings);
   r.events = r.spad_detections + r.or_tree_pulses + r.triggers + stops;
   r.runtime_s =

@@ -10,44 +10,13 @@
 
 namespace dtof::tb {
 
-const std::vector<std::pair<std::string, std::string>>& figure_names() {
-  static const std::vector<std::pair<std::string, std::string>> names = {
-      {"distance_m", "mean_distance"},
-      {"precision_m", "precision"},
-      {"accuracy_m", "accuracy"},
-      {"correct_fraction", "correct_fraction_truth"},
-      {"correct_fraction_blind", "correct_fraction_blind"},
-      {"detected_fraction", "detected_fraction"}};
-  return names;
-}
-
-namespace {
-
-std::string readout_name(const std::string& figure) {
-  for (const auto& [json, readout] : figure_names())
-    if (json == figure) return readout;
-  throw std::invalid_argument("unknown figure '" + figure + "'");
-}
-
-readout::Figure figure_of(const readout::Assessment& a, const std::string& figure) {
-  if (figure == "distance_m") return a.mean_m;
-  if (figure == "precision_m") return a.precision_m;
-  if (figure == "accuracy_m") return a.accuracy_m.value_or(readout::Figure{});
-  const readout::Fraction f = figure == "correct_fraction" ? *a.correct_fraction_truth
-                              : figure == "correct_fraction_blind" ? a.correct_fraction_blind
-                                                                   : a.detected_fraction;
-  return {f.value, f.stderr};
-}
-
-}  // namespace
-
 ReadoutRunner::ReadoutRunner(const scene::Scene& s, double laser_sigma_s, double jitter_sigma_s,
                              double lsb_s, double latency_s, ConvergenceTarget target,
                              const ReadoutFiles& files)
     : estimator_(readout::parse_estimator(s.readout.estimator)),
       estimators_(readout::expand(estimator_)), lsb_s_(lsb_s), target_(std::move(target)),
       paths_(files) {
-  readout_name(target_.figure);  // validates the name
+  readout::figure_info(target_.figure);  // validates the name
   config_.estimator.laser_sigma_s = laser_sigma_s;
   config_.estimator.jitter_sigma_s = jitter_sigma_s;
   config_.estimator.window_sigmas = s.readout.window_sigmas;
@@ -97,11 +66,12 @@ void ReadoutRunner::add(const pixel::MeasurementDone& m, std::uint64_t shots_so_
   bool all = done >= ConvergenceTarget::kMinMeasurements;
   for (std::size_t e = 0; e < estimators_.size(); ++e) {
     const readout::Assessment a = assessors_[e].result(blind);
-    const readout::Figure f = figure_of(a, target_.figure);
+    const double rel = readout::relative_stderr(a, target_.figure);  // throws without a truth
+    const readout::Figure& f = *readout::figure_info(target_.figure).of(a);
     if (convergence_.is_open())
       convergence_ << fmt::format("{},{:.6g},{},{:.17g},{:.17g}\n", shots_so_far, runtime_s,
                                   readout::estimator_name(estimators_[e]), f.value, f.stderr);
-    all = all && readout::relative_stderr(a, readout_name(target_.figure)) <= target_.rel_error;
+    all = all && rel <= target_.rel_error;
   }
   converged_ = all;
 }

@@ -18,13 +18,10 @@ namespace dtof::tb {
 
 struct ConvergenceTarget {
   double rel_error = 0;              // 0: run every measurement of the scene
-  std::string figure = "precision_m";
+  std::string figure = "precision_m";  // a name of readout::figures()
   // Below this many measurements a spread is too uncertain to judge its error.
   static constexpr std::uint64_t kMinMeasurements = 20;
 };
-
-// The figure names of summary.json, as readout::relative_stderr names them.
-const std::vector<std::pair<std::string, std::string>>& figure_names();
 
 struct EstimatorResult {
   std::string name;

@@ -525,7 +525,7 @@ TEST(Assessment, EdgeCasesGiveNoNaN) {
   EXPECT_DOUBLE_EQ(one.mean_m.value, 1.001);
   EXPECT_EQ(one.precision_m.value, 0.0);  // undefined for one measurement: 0 +- 0
   EXPECT_EQ(one.precision_m.stderr, 0.0);
-  EXPECT_EQ(relative_stderr(one, "precision"), std::numeric_limits<double>::infinity());
+  EXPECT_EQ(relative_stderr(one, "precision_m"), std::numeric_limits<double>::infinity());
   EXPECT_EQ(one.correct_fraction_blind.count, 1u);
   finite(assess({1.0, 1.0, 1.0}, c));  // zero spread
 }
@@ -535,20 +535,23 @@ TEST(Assessment, RelativeStderrOfNamedFigures) {
   Rng rng(5);
   for (int i = 0; i < 400; ++i) d.push_back(1.0 + 0.01 * rng.normal());
   const Assessment a = assess(d, AssessmentConfig{0.01, 1.0});
-  EXPECT_DOUBLE_EQ(relative_stderr(a, "mean_distance"), a.mean_m.stderr / a.mean_m.value);
-  EXPECT_DOUBLE_EQ(relative_stderr(a, "precision"), a.precision_m.stderr / a.precision_m.value);
+  EXPECT_DOUBLE_EQ(relative_stderr(a, "distance_m"), a.mean_m.stderr / a.mean_m.value);
+  EXPECT_DOUBLE_EQ(relative_stderr(a, "precision_m"), a.precision_m.stderr / a.precision_m.value);
   // All detected: the binomial stderr is 0, the Wilson interval is not.
   EXPECT_EQ(a.detected_fraction.stderr, 0.0);
   EXPECT_GT(relative_stderr(a, "detected_fraction"), 0.0);
   EXPECT_LT(relative_stderr(a, "detected_fraction"), 0.01);
-  for (const char* name : {"accuracy", "correct_fraction_truth", "correct_fraction_blind"})
+  for (const char* name : {"accuracy_m", "correct_fraction", "correct_fraction_blind"})
     EXPECT_TRUE(std::isfinite(relative_stderr(a, name))) << name;
   EXPECT_THROW(relative_stderr(a, "speed"), std::invalid_argument);
-  EXPECT_THROW(relative_stderr(assess(d, AssessmentConfig{0.01, std::nullopt}), "accuracy"), std::invalid_argument);
+  EXPECT_THROW(relative_stderr(assess(d, AssessmentConfig{0.01, std::nullopt}), "accuracy_m"), std::invalid_argument);
+  // One detection: a mean without a stderr is no converged mean.
+  EXPECT_EQ(relative_stderr(assess({1.0, std::nullopt}, AssessmentConfig{0.01, 1.0}), "distance_m"),
+            std::numeric_limits<double>::infinity());
 }
 
 TEST(Assessment, WilsonIntervalAtTheEnds) {
-  const Fraction none = make_fraction(0, 10), all = make_fraction(10, 10), empty = make_fraction(0, 0);
+  const Fraction none = make_fraction(0, 10, "m"), all = make_fraction(10, 10, "m"), empty = make_fraction(0, 0, "m");
   EXPECT_EQ(none.low, 0.0);
   EXPECT_NEAR(none.high, 1.0 / 11.0, 1e-12);  // z = 1: z^2 / (M + z^2)
   EXPECT_NEAR(all.low, 10.0 / 11.0, 1e-12);
@@ -556,6 +559,105 @@ TEST(Assessment, WilsonIntervalAtTheEnds) {
   EXPECT_EQ(empty.low, 0.0);
   EXPECT_EQ(empty.high, 1.0);
   EXPECT_THROW(assess({1.0}, AssessmentConfig{0.0, std::nullopt}), std::invalid_argument);
+}
+
+// The table of figures: one row per name, each pointing at its own member,
+// the truth figures absent without a truth.
+TEST(Assessment, FigureTableNamesEachFigureOnce) {
+  const Assessment a = assess({1.0, 1.01, std::nullopt}, AssessmentConfig{0.01, 1.0});
+  const Assessment blind = assess({1.0, 1.01}, AssessmentConfig{0.01, std::nullopt});
+  const std::vector<std::pair<const char*, const Figure*>> want = {
+      {"distance_m", &a.mean_m},
+      {"precision_m", &a.precision_m},
+      {"accuracy_m", &*a.accuracy_m},
+      {"correct_fraction", &*a.correct_fraction_truth},
+      {"correct_fraction_blind", &a.correct_fraction_blind},
+      {"detected_fraction", &a.detected_fraction}};
+  ASSERT_EQ(figures().size(), want.size());
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    const FigureInfo& f = figures()[i];
+    SCOPED_TRACE(want[i].first);
+    EXPECT_EQ(f.name, want[i].first);
+    EXPECT_EQ(&figure_info(want[i].first), &f);
+    EXPECT_EQ(f.of(a), want[i].second);
+    EXPECT_EQ(f.fraction != nullptr, std::string_view(f.name).find("fraction") != std::string_view::npos);
+    EXPECT_EQ(f.needs_truth, f.of(blind) == nullptr);
+  }
+  try {
+    figure_info("precision");
+    FAIL() << "no error for an unknown figure";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "unknown figure 'precision' (distance_m, precision_m, accuracy_m, correct_fraction, "
+                           "correct_fraction_blind, detected_fraction)");
+  }
+}
+
+std::string why(const Figure& f) { return f.undefined ? f.undefined->reason : ""; }
+
+// What the data cannot give is marked where it is computed, with the reason
+// the report prints (docs/outputs.md, "Figures and fractions").
+TEST(Assessment, UndefinedFiguresSayWhy) {
+  const AssessmentConfig c{0.01, 1.0};
+  const Assessment none = assess({std::nullopt, std::nullopt}, c);
+  for (const Figure* f : {&none.mean_m, &*none.accuracy_m}) {
+    EXPECT_FALSE(f->has_value());
+    EXPECT_EQ(why(*f), "no detected measurement");
+  }
+  EXPECT_FALSE(none.precision_m.has_value());
+  EXPECT_EQ(why(none.precision_m), "needs at least 2 detected measurements");
+  EXPECT_FALSE(none.blind_window.centroid_m);
+
+  const Assessment one = assess({1.001}, c);
+  EXPECT_TRUE(one.mean_m.has_value());
+  EXPECT_FALSE(one.mean_m.has_stderr());
+  EXPECT_EQ(why(one.mean_m), "needs at least 2 measurements");
+  EXPECT_FALSE(one.precision_m.has_value());
+  EXPECT_EQ(why(one.precision_m), "needs at least 2 measurements");
+  EXPECT_EQ(why(one.correct_fraction_blind), "needs at least 2 measurements");
+
+  const Assessment two = assess({1.0, std::nullopt}, c);
+  EXPECT_TRUE(two.mean_m.has_value());
+  EXPECT_EQ(why(two.mean_m), "needs at least 2 detected measurements");
+
+  const Assessment many = assess({1.0, 1.01, 0.99}, c);
+  for (const FigureInfo& f : figures())
+    EXPECT_EQ(f.of(many)->undefined.has_value(), f.fraction != nullptr) << f.name;  // fractions of 1
+  EXPECT_EQ(why(many.detected_fraction), "the binomial stderr is 0 at a fraction of 0 or 1; see interval_68");
+  EXPECT_FALSE(assess({1.0, 1.01, std::nullopt}, c).detected_fraction.undefined);
+
+  EXPECT_EQ(why(make_fraction(0, 0, "shots")), "no shots");
+  EXPECT_FALSE(make_fraction(0, 0, "shots").has_value());
+  EXPECT_EQ(why(make_fraction(1, 1, "shots")), "needs at least 2 shots");
+  EXPECT_TRUE(make_fraction(1, 1, "shots").has_value());
+
+  EXPECT_EQ(why(rate_over_shots(5.0, 1.0, 1)), "needs at least 2 shots");
+  EXPECT_EQ(why(rate_over_shots(0.0, 0.0, 7)), "nothing counted in 7 shots");
+  EXPECT_FALSE(rate_over_shots(0.0, 0.0, 7).has_stderr());
+  EXPECT_TRUE(rate_over_shots(0.0, 0.0, 7).has_value());
+  EXPECT_FALSE(rate_over_shots(5.0, 1.0, 2).undefined);
+}
+
+// The window the blind fraction counted in: the centroid over +- 2N bins of the
+// highest bin, +- N w around it, and exactly the distances inside it counted.
+TEST(Assessment, BlindWindowIsWhereTheBlindCountCounted) {
+  const AssessmentConfig c{0.01, std::nullopt};  // w = 5 mm, N = 6
+  // Bins [1.000, 1.005): 3 at 1.002; [1.005, 1.010): 1 at 1.007; an outlier far away.
+  const std::vector<std::optional<double>> d = {1.002, 1.002, 1.002, 1.007, 1.031, 1.032, 5.0};
+  const Assessment a = assess(d, c);
+  const BlindWindow& w = a.blind_window;
+  EXPECT_DOUBLE_EQ(w.bin_width_m, 0.005);
+  EXPECT_DOUBLE_EQ(w.half_width_m, 0.03);
+  ASSERT_TRUE(w.centroid_m);
+  // Bins 200 (3), 201 (1), 206 (2) are within +- 12 of bin 200; 1000 is not.
+  EXPECT_NEAR(*w.centroid_m, (3 * 1.0025 + 1 * 1.0075 + 2 * 1.0325) / 6, 1e-12);
+  std::uint64_t inside = 0;
+  for (const auto& x : d) inside += std::fabs(*x - *w.centroid_m) <= w.half_width_m;
+  EXPECT_EQ(a.correct_fraction_blind.count, inside);
+  EXPECT_EQ(inside, 6u);  // 1.032 is 0.019 past the centroid, inside; 5.0 is not
+  // An explicit bin width changes w and N together.
+  const Assessment wide = assess(d, AssessmentConfig{0.01, std::nullopt, 0.004});
+  EXPECT_DOUBLE_EQ(wide.blind_window.bin_width_m, 0.004);
+  EXPECT_DOUBLE_EQ(wide.blind_window.half_width_m, 8 * 0.004);
 }
 
 }  // namespace

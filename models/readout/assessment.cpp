@@ -13,6 +13,8 @@
 #include <stdexcept>
 #include <string>
 
+#include <fmt/format.h>
+
 #include "physics/constants.hpp"
 
 namespace dtof::readout {
@@ -55,6 +57,9 @@ class BlindBins {
   // with the truth replaced by the centroid, and it does not depend on where
   // the bin edges fall.
   double half_width() const { return static_cast<double>(n_) * w_; }
+  BlindWindow window() const {
+    return {empty() ? std::nullopt : std::optional<double>(centroid()), half_width(), w_};
+  }
 
  private:
   double w_;
@@ -136,9 +141,15 @@ double distance_m(double tof_s, double calibration_offset_m) {
   return 0.5 * phys::kSpeedOfLight * tof_s - calibration_offset_m;
 }
 
-Fraction make_fraction(std::uint64_t count, std::uint64_t total) {
-  Fraction f{count, total, 0, 0, 0, 1};
-  if (total == 0) return f;  // no information: the interval is [0, 1]
+Fraction make_fraction(std::uint64_t count, std::uint64_t total, std::string_view trials) {
+  Fraction f;
+  f.count = count;
+  f.total = total;
+  f.high = 1;
+  if (total == 0) {  // no information: the interval is [0, 1]
+    f.undefined = Undefined{true, fmt::format("no {}", trials)};
+    return f;
+  }
   const auto m = static_cast<double>(total);
   f.value = static_cast<double>(count) / m;
   f.stderr = std::sqrt(f.value * (1.0 - f.value) / m);
@@ -147,6 +158,21 @@ Fraction make_fraction(std::uint64_t count, std::uint64_t total) {
   const double half = std::sqrt(f.value * (1.0 - f.value) / m + 0.25 / (m * m)) / (1.0 + 1.0 / m);
   f.low = std::max(0.0, centre - half);
   f.high = std::min(1.0, centre + half);
+  // The binomial stderr is 0 from a single trial and at a fraction of 0 or 1,
+  // which is no plausible error: then there is none, and the interval bounds it.
+  if (total < 2)
+    f.undefined = Undefined{false, fmt::format("needs at least 2 {}", trials)};
+  else if (count == 0 || count == total)
+    f.undefined = Undefined{false, "the binomial stderr is 0 at a fraction of 0 or 1; see interval_68"};
+  return f;
+}
+
+Figure rate_over_shots(double value, double stderr, std::uint64_t shots) {
+  Figure f{value, stderr, std::nullopt};
+  if (shots < 2)
+    f.undefined = Undefined{false, "needs at least 2 shots"};
+  else if (value == 0)  // a rare event may still happen
+    f.undefined = Undefined{false, fmt::format("nothing counted in {} shots", shots)};
   return f;
 }
 
@@ -192,10 +218,33 @@ void Assessor::add(std::optional<double> d) {
   blind_->add(x);
 }
 
+namespace {
+
+// Why a figure over the detected measurements is undefined when it needs
+// `need` of them (1 for a mean, 2 for a spread); nullopt when it is defined.
+std::optional<std::string> short_of(std::uint64_t need, std::uint64_t measurements,
+                                    std::uint64_t detected) {
+  if (detected >= need) return std::nullopt;
+  if (measurements < 2 && need == 2) return "needs at least 2 measurements";
+  if (measurements == 0) return "no measurement";
+  return need == 1 ? "no detected measurement" : "needs at least 2 detected measurements";
+}
+
+// `f` over the detected measurements, its value needing `need` of them, its stderr 2.
+Figure over_detected(Figure f, std::uint64_t need, std::uint64_t measurements, std::uint64_t detected) {
+  if (auto why = short_of(need, measurements, detected))
+    f = Figure{0, 0, Undefined{true, *why}};
+  else if (auto why2 = short_of(2, measurements, detected))
+    f = Figure{f.value, 0, Undefined{false, *why2}};
+  return f;
+}
+
+}  // namespace
+
 Assessment Assessor::result(bool with_blind) const {
   Assessment a;
   a.measurements = measurements_;
-  a.detected_fraction = make_fraction(detected_, measurements_);
+  a.detected_fraction = make_fraction(detected_, measurements_, "measurements");
   const auto m = static_cast<double>(detected_);
   // Over the detected: the mean, the standard deviation and the standard error
   // of that standard deviation from the sample fourth moment (no normality
@@ -210,11 +259,20 @@ Assessment Assessor::result(bool with_blind) const {
     if (a.precision_m.value > 0) a.precision_m.stderr = std::sqrt(var_of_var) / (2.0 * a.precision_m.value);
   }
   if (config_.truth_m) {
-    // No detection, no accuracy: 0 +- 0 rather than minus the truth.
-    a.accuracy_m = detected_ == 0 ? Figure{} : Figure{a.mean_m.value - *config_.truth_m, a.mean_m.stderr};
-    a.correct_fraction_truth = make_fraction(correct_truth_, measurements_);
+    // No detection, no accuracy: undefined (0 +- 0) rather than minus the truth.
+    a.accuracy_m = over_detected({a.mean_m.value - *config_.truth_m, a.mean_m.stderr, {}}, 1,
+                                 measurements_, detected_);
+    a.correct_fraction_truth = make_fraction(correct_truth_, measurements_, "measurements");
   }
-  a.correct_fraction_blind = with_blind ? make_fraction(blind_->count_correct(), measurements_) : make_fraction(0, 0);
+  a.mean_m = over_detected(a.mean_m, 1, measurements_, detected_);
+  a.precision_m = over_detected(a.precision_m, 2, measurements_, detected_);
+  if (with_blind) {
+    a.correct_fraction_blind = make_fraction(blind_->count_correct(), measurements_, "measurements");
+    a.blind_window = blind_->bins.window();
+  } else {
+    a.correct_fraction_blind = make_fraction(0, 0, "measurements");
+    a.correct_fraction_blind.undefined->reason = "not assessed";
+  }
   return a;
 }
 
@@ -224,27 +282,37 @@ Assessment assess(const std::vector<std::optional<double>>& distances_m, const A
   return a.result();
 }
 
-double relative_stderr(const Assessment& a, std::string_view figure) {
-  const auto relative = [](double err, double value) {
-    return value != 0 ? err / std::fabs(value) : std::numeric_limits<double>::infinity();
-  };
-  const auto of_figure = [&](const Figure& f) { return relative(f.stderr, f.value); };
-  const auto of_fraction = [&](const Fraction& f) {
-    return relative(std::max(f.high - f.value, f.value - f.low), f.value);
-  };
-  const auto need = [&](const auto& opt) -> const auto& {
-    if (!opt) throw std::invalid_argument(std::string(figure) + " needs a ground truth");
-    return *opt;
-  };
-  if (figure == "detected_fraction") return of_fraction(a.detected_fraction);
-  if (figure == "mean_distance") return of_figure(a.mean_m);
-  if (figure == "precision") return of_figure(a.precision_m);
-  if (figure == "accuracy") return of_figure(need(a.accuracy_m));
-  if (figure == "correct_fraction_truth") return of_fraction(need(a.correct_fraction_truth));
-  if (figure == "correct_fraction_blind") return of_fraction(a.correct_fraction_blind);
-  throw std::invalid_argument("unknown figure '" + std::string(figure) +
-                              "' (detected_fraction, mean_distance, precision, accuracy, "
-                              "correct_fraction_truth, correct_fraction_blind)");
+const std::vector<FigureInfo>& figures() {
+  using A = const Assessment&;
+  static const std::vector<FigureInfo> table = {
+      {"distance_m", false, [](A a) { return &a.mean_m; }, nullptr},
+      {"precision_m", false, [](A a) { return &a.precision_m; }, nullptr},
+      {"accuracy_m", true, [](A a) { return a.accuracy_m ? &*a.accuracy_m : nullptr; }, nullptr},
+      {"correct_fraction", true, nullptr,
+       [](A a) { return a.correct_fraction_truth ? &*a.correct_fraction_truth : nullptr; }},
+      {"correct_fraction_blind", false, nullptr, [](A a) { return &a.correct_fraction_blind; }},
+      {"detected_fraction", false, nullptr, [](A a) { return &a.detected_fraction; }}};
+  return table;
+}
+
+const FigureInfo& figure_info(std::string_view name) {
+  std::string valid;
+  for (const FigureInfo& f : figures()) {
+    if (f.name == name) return f;
+    valid += (valid.empty() ? "" : ", ") + std::string(f.name);
+  }
+  throw std::invalid_argument("unknown figure '" + std::string(name) + "' (" + valid + ")");
+}
+
+double relative_stderr(const Assessment& a, std::string_view name) {
+  const FigureInfo& info = figure_info(name);
+  const Figure* f = info.of(a);
+  if (!f) throw std::invalid_argument(std::string(name) + " needs a ground truth");
+  // A fraction's interval is its error even where the binomial stderr is undefined.
+  const double err = info.fraction ? std::max(f->value - info.fraction(a)->low, info.fraction(a)->high - f->value)
+                     : f->has_stderr() ? f->stderr
+                                       : std::numeric_limits<double>::infinity();
+  return f->value != 0 ? err / std::fabs(f->value) : std::numeric_limits<double>::infinity();
 }
 
 }  // namespace dtof::readout

@@ -83,7 +83,7 @@ void detail::toml_assert_failed(const char* expr, const char* file, int line) {
 }
 
 SceneError::SceneError(std::string file_, int line_, std::string key_, std::string reason_)
-    : std::runtime_error(where(file_, line_, key_, reason_)),
+    : BadInput(where(file_, line_, key_, reason_)),
       file(std::move(file_)),
       key(std::move(key_)),
       reason(std::move(reason_)),

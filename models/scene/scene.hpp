@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "physics/bad_input.hpp"
 #include "physics/budget.hpp"
 #include "physics/envelope.hpp"
 #include "pixel/coincidence.hpp"
@@ -149,7 +150,7 @@ struct Scene {
 // A scene that cannot be used. what() is "FILE:LINE: KEY: REASON" (":LINE" omitted
 // when unknown, "KEY: " omitted when empty as for unknown keys and TOML syntax
 // errors; FILE is "--set" for a command-line override).
-class SceneError : public std::runtime_error {
+class SceneError : public BadInput {
  public:
   SceneError(std::string file, int line, std::string key, std::string reason);
   const std::string file, key, reason;
