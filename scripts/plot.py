@@ -13,7 +13,8 @@ present, DIR/convergence.csv; writes
                         that shows the data) with the truth, the truth +- 3 sigma
                         window of readout.required_precision (ground-truth
                         correct fraction) and the blind method's window (seed
-                        Fig. 9-10); a truth off the shown range is an arrow at
+                        Fig. 9-10, as summary.json's readout.*.blind_window
+                        gives it); a truth off the shown range is an arrow at
                         the edge
   DIR/convergence.png   (with convergence.csv) the figure with its +- stderr
                         band against shots and run time, and its relative
@@ -171,11 +172,21 @@ class Run:
         self.calibration_m = quantity(self.scene, "readout.calibration_offset")
         self.truth_m = quantity(self.scene, "target.distance")
         self.req_m = quantity(self.scene, "readout.required_precision")
-        self.blind_w = quantity(self.scene, "readout.blind_bin_width") or self.req_m / 2
+        # The blind method's bin width, as the run used it (0: not recorded).
+        self.blind_w = next((float(a["blind_window"]["bin_width_m"]) for a in self.readout.values()
+                             if isinstance(a.get("blind_window"), dict)), 0.0)
 
     def estimated_t(self, distance_m):
         """Histogram time of a reported distance: undoes d = c t / 2 - offsets."""
         return 2.0 * (distance_m + self.calibration_m) / C + self.latency_s
+
+    def blind_window(self, name):
+        """(centroid, half-width) of an estimator's blind window, as the run
+        computed it (docs/readout.md), or None when it has none."""
+        w = self.readout.get(name, {}).get("blind_window")
+        if not isinstance(w, dict) or w.get("centroid_m") is None:
+            return None
+        return float(w["centroid_m"]), float(w["half_width_m"])
 
     def distance(self, name):
         """(mean distance, None) of an estimator, or (None, why) when there is none."""
@@ -338,26 +349,6 @@ def histogram_figure(run, plt, np):
     return fig
 
 
-def blind_window(dist, w, req):
-    """The blind method of docs/readout.md: highest bin of width w anchored at 0,
-    centroid over +- 2N bins, window centroid +- N w, N = ceil(3 req / w)."""
-    if not dist or not w > 0:
-        return None
-    n = math.ceil(3 * req / w - 1e-9)
-    bins = {}
-    for d in dist:
-        k = math.floor(d / w)
-        bins[k] = bins.get(k, 0) + 1
-    top = min(k for k, v in bins.items() if v == max(bins.values()))
-    num = den = 0.0
-    for k in range(top - 2 * n, top + 2 * n + 1):
-        v = bins.get(k, 0)
-        num += v * (k + 0.5) * w
-        den += v
-    c = num / den
-    return c, n * w
-
-
 def nice_width(x):
     """The smallest of 1, 2, 5 x 10^k that is >= x."""
     e = math.floor(math.log10(x))
@@ -432,7 +423,7 @@ def measurements_figure(run, plt, np):
             ax.axvspan(truth - 3 * req, truth + 3 * req, color="tab:green", alpha=0.18,
                        label=f"truth +- 3 $\\sigma_{{req}}$ ($\\sigma_{{req}}$ = {req * 100:.3g} cm)")
             ax.axvline(truth, color="black", linewidth=1.6, label=f"truth {truth:.4g} m")
-        bw = blind_window(dist, run.blind_w, req)
+        bw = run.blind_window(name)
         if bw:
             c, half = bw
             ax.axvspan(c - half, c + half, facecolor="tab:orange", alpha=0.12, zorder=0)
@@ -492,17 +483,8 @@ def read_convergence(run, np):
 def convergence_figure(run, plt, np):
     series = read_convergence(run, np)
     colors = estimator_colors(list(series))
-    # convergence.csv does not name its figure: it is the one whose final value
-    # in summary.json equals the last row (the final assessment).
-    figure = "figure"
-    for cand in ("precision_m", "distance_m", "accuracy_m", "correct_fraction",
-                 "correct_fraction_blind", "detected_fraction"):
-        finals = [(figure_value(run.readout.get(n, {}).get(cand))[0], pts[-1, 2])
-                  for n, pts in series.items()]
-        if series and all(v is not None and math.isclose(v, last, rel_tol=1e-12, abs_tol=1e-15)
-                          for v, last in finals):
-            figure = cand
-            break
+    # The figure convergence.csv follows, as summary.json records it (--figure).
+    figure = str((run.summary.get("convergence") or {}).get("figure") or "figure")
     target = recorded_target(run.summary)
     # Every estimator gets its own line style and width (thinner on top), so
     # curves that coincide (centroid and mean_timestamp often do) all stay

@@ -9,7 +9,8 @@ lies on data; one bin width for all estimators; every distance inside the
 shown range and the truth either inside it or marked by an arrow; "no counts"
 on an empty histogram; "n/a (reason)" for a figure that summary.json reports
 as null; histogram.csv columns read by name (lower_s/upper_s place the bars);
-convergence.png marks the recorded target and draws every estimator; bad input
+convergence.png marks the recorded target and draws every estimator; the blind
+window drawn where summary.json's readout.*.blind_window puts it; bad input
 gives exit 2 naming the file. Exit 77 (skipped) without matplotlib unless $CI.
 """
 
@@ -147,6 +148,44 @@ for d in (fig15, table1):
         check(all(b.get_window_extent().y0 > top for b in boxes),
               f"{tag} {name}: legend and text box above the tallest bar")
     plt.close(fig)
+
+# The blind window: drawn at summary.json's readout.*.blind_window, and moved
+# with it (the plot reads the window, it does not recompute it); none without
+# a centroid.
+def blind_edges(fig):
+    """Per panel title, the x of the blind window's two edge lines."""
+    out = {}
+    for ax in data_axes(fig):
+        lines = [ln for ln in ax.get_lines() if ln.get_color() == "tab:orange" and ln.get_linestyle() == "--"]
+        out[ax.get_title()] = sorted(float(ln.get_xdata()[0]) for ln in lines)
+    return out
+
+
+def windows(d):
+    with open(os.path.join(d, "summary.json")) as f:
+        return {n: a["blind_window"] for n, a in json.load(f)["readout"].items()}
+
+
+for d, shift in ((table1, 0.0), (os.path.join(TMP, "table1_shifted"), 0.0123)):
+    if shift:
+        shutil.copytree(table1, d)
+        with open(os.path.join(d, "summary.json")) as f:
+            s = json.load(f)
+        for a in s["readout"].values():
+            a["blind_window"]["centroid_m"] += shift
+        with open(os.path.join(d, "summary.json"), "w") as f:
+            json.dump(s, f)
+    fig = build(d, plot.measurements_figure)
+    edges, want = blind_edges(fig), windows(d)
+    check(set(edges) == set(want) and all(
+        np.allclose(edges[n], [w["centroid_m"] - w["half_width_m"], w["centroid_m"] + w["half_width_m"]],
+                    rtol=0, atol=1e-12) for n, w in want.items()),
+        f"{os.path.basename(d)}: the blind window is drawn at summary.json's blind_window {edges}")
+    plt.close(fig)
+check(all(w["centroid_m"] is None for w in windows(empty).values()), "no detection: no blind centroid")
+fig = build(empty, plot.measurements_figure)
+check(not any(blind_edges(fig).values()), "no detection: no blind window drawn")
+plt.close(fig)
 
 # Empty histogram.
 fig = build(empty, plot.histogram_figure)
