@@ -51,9 +51,11 @@ std::string fraction_text(const Fraction& f, const char* trials) {
 }
 
 nlohmann::json blind_window_json(const readout::BlindWindow& w) {
-  return {{"centroid_m", w.centroid_m ? nlohmann::json(*w.centroid_m) : nlohmann::json(nullptr)},
-          {"half_width_m", w.half_width_m},
-          {"bin_width_m", w.bin_width_m}};
+  nlohmann::json j = {{"centroid_m", w.centroid_m ? nlohmann::json(*w.centroid_m) : nlohmann::json(nullptr)},
+                      {"half_width_m", w.half_width_m},
+                      {"bin_width_m", w.bin_width_m}};
+  if (!w.centroid_m) j["reason"] = "no detected measurement";  // a null is never without a reason
+  return j;
 }
 
 const char* level_name(Level level) { return level == Level::pin ? "pin" : "shot"; }
