@@ -3,6 +3,7 @@
 # (histogrammer, shot log, tracer) and checkers (warnings), and the readout of
 # each measurement. The application (app/) runs it.
 add_library(dtof_testbench STATIC
+  pixel.cpp
   pixel_tb.cpp
   readout_tb.cpp
   warnings.cpp)

@@ -11,11 +11,7 @@
 #include <systemc>
 
 #include "physics/constants.hpp"
-#include "physics/envelope.hpp"
-#include "pixel/modules.hpp"
-#include "pixel/pin.hpp"
-#include "pixel/timegrid.hpp"
-#include "pixel/trace.hpp"
+#include "pixel.hpp"
 
 namespace dtof::tb {
 
@@ -25,76 +21,6 @@ namespace {
 
 // SystemC time is 64 bits of the 1 fs resolution.
 constexpr double kMaxSimulatedSeconds = 18000.0;
-
-// Every block's configuration, derived once from the scene.
-struct PixelConfigs {
-  PixelConfigs(const scene::Scene& s, const phys::Budget& b)
-      : envelope(s.emitter.pulse),
-        tdc{s.tdc.lsb_s, s.tdc.bits, s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma, {}} {
-    spads = s.pixel.spads;
-    window_s = tdc.range_s();
-    if (!s.tdc.dnl_lsb.empty()) tdc.edges_lsb = edges_from_dnl(s.tdc.dnl_lsb);
-    else if (!s.tdc.inl_lsb.empty()) tdc.edges_lsb = edges_from_inl(s.tdc.inl_lsb);
-    else if (s.tdc.dnl_even_odd != 0) tdc.edges_lsb = edges_from_even_odd(tdc.codes(), s.tdc.dnl_even_odd);
-
-    source.background_rate_hz = b.background_detection_rate_hz / spads;
-    source.echo.detections_per_pulse = b.signal_detections_per_pulse / spads;
-    source.echo.delay_s = b.tof_s;
-    source.echo.per_bin_s = s.emitter.sampling_bin_s;
-    const double echo_in_window = envelope.cdf(window_s - b.tof_s) - envelope.cdf(-b.tof_s);
-    mean_impinging =
-        b.background_photon_rate_hz * window_s + b.signal_photons_per_pulse * echo_in_window;
-
-    spad.dead_time_s = s.pixel.dead_time_s;
-    spad.quenching = s.pixel.quenching;
-    spad.dcr_hz = s.pixel.dcr_hz;
-    spad.stationary_rate_hz = b.spad_event_rate_hz();
-    spad.start_state = s.pixel.start_state;
-
-    or_tree.pulse_width_s = s.or_tree.pulse_width_s;
-    or_tree.min_pulse_s = s.or_tree.min_pulse_s;
-    or_tree.min_gap_s = s.or_tree.min_gap_s;
-    or_tree.skew_s = s.or_tree.skew_s;
-
-    coincidence.photons = s.coincidence.photons;
-    coincidence.window_s = s.coincidence.window_s;
-    coincidence.timestamp = s.coincidence.timestamp;
-
-    sequencer.repetition_period_s = s.emitter.repetition_period_s;
-    sequencer.laser_width_s = std::max(1e-12, phys::kFwhmPerSigma * envelope.sigma_s());
-    sequencer.shots_per_measurement = s.acquisition.shots;
-    sequencer.measurements = s.acquisition.measurements;
-    sequencer.spads = spads;
-    sequencer.run_key.seed = s.acquisition.seed;
-  }
-  bool has_coincidence() const { return coincidence.photons > 1; }
-  // How long after the window a shot can still be busy (pulses falling, the
-  // OR-tree deciding): the next shot must not start before.
-  double settling_s() const { return settling().first + 1e-12; }
-  // What sets settling_s, for the message when the repetition period is too short.
-  std::string settling_cause() const { return settling().second; }
-  std::pair<double, std::string> settling() const {
-    double skew = 0;
-    for (double x : or_tree.skew_s) skew = std::max(skew, x);
-    const std::pair<double, std::string> causes[] = {
-        {skew + or_tree.pulse_width_s + or_tree.latency_s(),
-         "the OR-tree: or_tree.pulse_width, or_tree.skew and its latency"},
-        {spad.dead_time_s, "pixel.dead_time"},
-        {sequencer.laser_width_s, "the laser pulse, emitter.pulse: 2.355 x its standard deviation"}};
-    return *std::max_element(std::begin(causes), std::end(causes),
-                             [](const auto& a, const auto& b) { return a.first < b.first; });
-  }
-
-  phys::Envelope envelope;
-  int spads = 1;
-  double window_s = 0, mean_impinging = 0;
-  PhotonSourceConfig source;
-  SpadConfig spad;
-  OrTreeConfig or_tree;
-  CoincidenceConfig coincidence;
-  TdcConfig tdc;
-  SequencerConfig sequencer;
-};
 
 // What one shot may cost. Above these the scene is refused before it runs, with
 // the reason, instead of running for hours (docs/robustness.md).
@@ -112,26 +38,6 @@ const char* rate_key(const scene::Scene& s, const phys::Budget& b) {
     case scene::BackgroundKind::solar: return "background.solar_scale";
     default: return "background.irradiance";
   }
-}
-
-// Expected events the shot-level kernel examines per SPAD and shot (docs/stress.md):
-// an active SPAD with a dead time looks at its detections only, a paralysed
-// passive one stops at once, otherwise every event is a step (merged on the 1 fs grid).
-double spad_work_per_shot(const PixelConfigs& c) {
-  const double w = c.window_s, lambda = c.spad.stationary_rate_hz, tau = c.spad.dead_time_s;
-  double work = std::min(lambda * w + c.source.echo.detections_per_pulse, w / kGridS);
-  const bool paralysed = lambda * tau > std::log(1e30) + std::log1p(lambda * w) + 1;
-  if (c.spad.quenching == Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
-  else if (c.spad.quenching == Quenching::passive && paralysed) work = std::min(work, 2.0);
-  return work;
-}
-
-// Time slices of a shot at shot level, so that a slice holds about this many
-// detections per SPAD at most (exactly at most one more for an active SPAD with
-// a dead time: a slice of length L holds <= L / tau + 1).
-constexpr double kDetectionsPerSlice = 65536;
-std::uint64_t shot_slices(const PixelConfigs& c) {
-  return static_cast<std::uint64_t>(std::max(1.0, std::ceil(spad_work_per_shot(c) / kDetectionsPerSlice)));
 }
 
 // Refuses scenes whose shots cannot be simulated in bounded work (per SPAD and
@@ -302,127 +208,6 @@ class ReadoutFeed : public sink_if<MeasurementDone> {
   std::chrono::steady_clock::time_point wall_start_;
 };
 
-// The blocks of one level; only what the scene needs is elaborated. Their
-// counts go to the recorder, which hands each shot to the monitors.
-struct ShotLevelPixel {
-  ShotLevelPixel(const PixelConfigs& c, Sequencer& seq, ShotRecorder& rec)
-      : source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s,
-               shot_slices(c)),
-        spad("spad", static_cast<std::size_t>(c.spads),
-             [&](const char* name, std::size_t) { return new SpadModule(name, c.spad, c.window_s); }),
-        or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
-    seq.out(source);
-    source.counted(rec);
-    for (int i = 0; i < c.spads; ++i) {
-      source.out[i](spad[i]);
-      spad[i].out(or_tree);
-      spad[i].counted(rec);
-    }
-    or_tree.counted(rec);
-    if (c.has_coincidence()) {
-      coincidence = std::make_unique<CoincidenceModule>("coincidence", c.coincidence);
-      or_tree.out(*coincidence);
-      coincidence->out(tdc);
-      coincidence->counted(rec);
-    } else {
-      or_tree.out(tdc);
-      tdc.counted(rec);
-    }
-    tdc.out(rec);
-  }
-  void trace(const WaveConfig& w, ShotRecorder& rec) {
-    tracer = std::make_unique<Tracer>("tracer", w);
-    rec.out(*tracer);
-    for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
-    or_tree.out(*tracer);
-    if (coincidence) coincidence->out(*tracer);
-  }
-  PhotonSourceModule source;
-  sc_core::sc_vector<SpadModule> spad;
-  OrTreeModule or_tree;
-  std::unique_ptr<CoincidenceModule> coincidence;
-  TdcModule tdc;
-  std::unique_ptr<Tracer> tracer;
-};
-
-struct PinLevelPixel {
-  PinLevelPixel(const PixelConfigs& c, Sequencer& seq, ShotRecorder& rec)
-      : photon_line("photon_line", static_cast<std::size_t>(c.spads)),
-        spad_out("spad_out", static_cast<std::size_t>(c.spads)),
-        source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s),
-        spad("spad", static_cast<std::size_t>(c.spads),
-             [&](const char* name, std::size_t i) {
-               return new PinSpad(name, static_cast<int>(i), c.spad, c.window_s);
-             }),
-        or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
-    source.laser(seq.laser);
-    source.shot(seq);
-    source.counted(rec);
-    for (std::size_t i = 0; i < spad.size(); ++i) {
-      source.photon[i](photon_line[i]);
-      spad[i].laser(seq.laser);
-      spad[i].shot(seq);
-      spad[i].photon(photon_line[i]);
-      spad[i].out(spad_out[i]);
-      spad[i].counted(rec);
-      or_tree.in[i](spad_out[i]);
-    }
-    or_tree.laser(seq.laser);
-    or_tree.out(or_out);
-    or_tree.counted(rec);
-    tdc.laser(seq.laser);
-    tdc.shot(seq);
-    tdc.code(code);
-    tdc.out(rec);
-    if (c.has_coincidence()) {
-      coincidence = std::make_unique<PinCoincidence>("coincidence", c.coincidence);
-      coincidence->laser(seq.laser);
-      coincidence->counted(rec);
-      coincidence->in(or_out);
-      coincidence->trigger(trigger);
-      coincidence->stamp(stamp);
-      coincidence->count(count);
-      tdc.stop(trigger);
-      tdc.stamp(stamp);
-    } else {
-      tdc.stop(or_out);
-      tdc.counted(rec);
-    }
-  }
-  void trace(const WaveConfig& w, Sequencer& seq, ShotRecorder& rec) {
-    const WaveLayout l(w.spads, w.coincidence);
-    PinProbes p;
-    p.laser = &seq.laser;
-    p.lines.assign(l.signals().size(), nullptr);
-    for (std::size_t i = 0; i < spad.size(); ++i) {
-      p.photon.push_back(&photon_line[i]);
-      p.lines[static_cast<std::size_t>(l.spad(static_cast<int>(i)))] = &spad_out[i];
-    }
-    p.lines[WaveLayout::or_out] = &or_out;
-    if (coincidence) {
-      p.lines[WaveLayout::trigger] = &trigger;
-      p.lines[WaveLayout::count] = &count;
-    }
-    tracer = std::make_unique<PinTracer>("tracer", w, p);
-    tracer->shot(seq);
-    rec.out(*tracer);
-  }
-  // A block may drive a line from more than one of its processes (a SPAD rises
-  // on a photon and falls on its recharge).
-  template <class T>
-  using line = sc_core::sc_signal<T, sc_core::SC_MANY_WRITERS>;
-  sc_core::sc_vector<line<bool>> photon_line, spad_out;
-  line<bool> or_out{"or_out"}, trigger{"trigger"};
-  line<double> stamp{"stamp"};
-  line<int> count{"count"}, code{"code"};
-  PinPhotonSource source;
-  sc_core::sc_vector<PinSpad> spad;
-  PinOrTree or_tree;
-  std::unique_ptr<PinCoincidence> coincidence;
-  PinTdc tdc;
-  std::unique_ptr<PinTracer> tracer;
-};
-
 Estimate rate_of(const CountStat& per_shot, double window_s) {
   return {per_shot.mean() / window_s, per_shot.stderr_mean() / window_s};
 }
@@ -434,6 +219,12 @@ std::uint64_t total(const CountStat& c) { return static_cast<std::uint64_t>(c.su
 void validate(const scene::Scene& s, Level level) {
   const phys::Budget b = scene::power_budget(s);
   check_scene(s, b, PixelConfigs(s, b), level);
+}
+
+void elaborate_pixel(const scene::Scene& scene, RunOptions options,
+                     const std::function<void()>& inspect) {
+  options.elaborated = inspect;
+  run_pixel(scene, options);
 }
 
 RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
@@ -506,10 +297,10 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   std::unique_ptr<ShotLevelPixel> shot_pixel;
   std::unique_ptr<PinLevelPixel> pin_pixel;
   if (opt.level == Level::shot) {
-    shot_pixel = std::make_unique<ShotLevelPixel>(cfg, sequencer, recorder);
+    shot_pixel = std::make_unique<ShotLevelPixel>("pixel", cfg, sequencer, recorder);
     if (!opt.vcd_path.empty()) shot_pixel->trace(wave, recorder);
   } else {
-    pin_pixel = std::make_unique<PinLevelPixel>(cfg, sequencer, recorder);
+    pin_pixel = std::make_unique<PinLevelPixel>("pixel", cfg, sequencer, recorder);
     if (!opt.vcd_path.empty()) pin_pixel->trace(wave, sequencer, recorder);
   }
 
@@ -523,6 +314,12 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     watch->laser(sequencer.laser);
   }
 
+  if (opt.elaborated) {
+    // Completes the elaboration (SystemC binds the ports) but runs no process.
+    sc_core::sc_get_curr_simcontext()->elaborate();
+    opt.elaborated();
+    return r;
+  }
   sc_core::sc_start();
 
   if (shot_pixel && shot_pixel->tracer) r.traced_shots = shot_pixel->tracer->finish();
@@ -532,10 +329,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.interrupted = interrupted() && r.shots_run < planned;
   if (shot_log) shot_log->close(r.interrupted);
 
-  if (shot_pixel)
-    for (const auto& m : shot_pixel->spad) r.spad_events_examined += m.events_examined();
-  if (pin_pixel)
-    for (const auto& m : pin_pixel->spad) r.spad_events_examined += m.events_examined();
+  r.spad_events_examined = shot_pixel ? shot_pixel->events_examined() : pin_pixel->events_examined();
   // Interrupted: the completed measurements only.
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;

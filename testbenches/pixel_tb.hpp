@@ -31,6 +31,9 @@ struct RunOptions {
   // the shots done, the shots planned and the seconds since the first shot.
   std::function<void(std::uint64_t done, std::uint64_t planned, double elapsed_s)> progress;
   double progress_interval_s = 0.25;
+  // Set: run_pixel elaborates the testbench, calls it and returns without
+  // simulating a shot (elaborate_pixel).
+  std::function<void()> elaborated;
 };
 
 struct Estimate {
@@ -76,5 +79,12 @@ struct RunResult {
 void validate(const scene::Scene& scene, Level level);
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);
+
+// Elaborates the testbench run_pixel would run with these options (the same
+// modules and bindings; no shot is simulated) and calls `inspect` while it
+// stands (`dtofsim elaborate`). Files named in the options are opened as a
+// run would (give /dev/null to elaborate a monitor without writing).
+void elaborate_pixel(const scene::Scene& scene, RunOptions options,
+                     const std::function<void()>& inspect);
 
 }  // namespace dtof::tb

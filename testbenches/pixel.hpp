@@ -1,0 +1,96 @@
+// The device under test: one pixel elaborated from a scene, at shot level
+// (transactions) or pin level (signals). run_pixel, the scoreboard and
+// `dtofsim elaborate` all build it here, so they build the same pixel.
+// Only what the scene needs is elaborated (no coincidence block for
+// coincidence.photons = 1, no tracer unless asked).
+#pragma once
+
+#include <memory>
+#include <string>
+#include <systemc>
+#include <utility>
+
+#include "physics/budget.hpp"
+#include "physics/envelope.hpp"
+#include "pixel/modules.hpp"
+#include "pixel/pin.hpp"
+#include "pixel/trace.hpp"
+#include "scene/scene.hpp"
+
+namespace dtof::tb {
+
+// Every block's configuration, derived once from the scene.
+struct PixelConfigs {
+  PixelConfigs(const scene::Scene& s, const phys::Budget& b);
+  bool has_coincidence() const { return coincidence.photons > 1; }
+  // How long after the window a shot can still be busy (pulses falling, the
+  // OR-tree deciding): the next shot must not start before.
+  double settling_s() const { return settling().first + 1e-12; }
+  // What sets settling_s, for the message when the repetition period is too short.
+  std::string settling_cause() const { return settling().second; }
+  std::pair<double, std::string> settling() const;
+
+  phys::Envelope envelope;
+  int spads = 1;
+  double window_s = 0, mean_impinging = 0;
+  pixel::PhotonSourceConfig source;
+  pixel::SpadConfig spad;
+  pixel::OrTreeConfig or_tree;
+  pixel::CoincidenceConfig coincidence;
+  pixel::TdcConfig tdc;
+  pixel::SequencerConfig sequencer;
+};
+
+// Expected events the shot-level SPAD kernel examines per SPAD and shot.
+double spad_work_per_shot(const PixelConfigs& c);
+
+// The shot-level pixel: the sequencer's shots in, each block's counts and the
+// TDC result out to the recorder.
+class ShotLevelPixel : public sc_core::sc_module {
+ public:
+  ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
+                 pixel::ShotRecorder& rec);
+  // A tracer (a monitor, at the top level) on the blocks' outputs.
+  void trace(const pixel::WaveConfig& w, pixel::ShotRecorder& rec);
+  std::uint64_t events_examined() const;  // the SPAD kernels' work so far
+
+  pixel::PhotonSourceModule source;
+  sc_core::sc_vector<pixel::SpadModule> spad;
+  pixel::OrTreeModule or_tree;
+  std::unique_ptr<pixel::CoincidenceModule> coincidence;
+  pixel::TdcModule tdc;
+  std::unique_ptr<pixel::Tracer> tracer;
+};
+
+// The pin-level pixel: framed by the sequencer's laser line, the shot read
+// through its shot_if; the blocks talk through the signals below.
+class PinLevelPixel : public sc_core::sc_module {
+ public:
+  PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
+                pixel::ShotRecorder& rec);
+  void trace(const pixel::WaveConfig& w, pixel::Sequencer& seq, pixel::ShotRecorder& rec);
+  std::uint64_t events_examined() const;  // every photon and dark count fed to the SPADs
+
+  // A block may drive a line from more than one of its processes (a SPAD rises
+  // on a photon and falls on its recharge).
+  template <class T>
+  using line = sc_core::sc_signal<T, sc_core::SC_MANY_WRITERS>;
+  // The coincidence block's lines, with it.
+  struct CoincidenceLines {
+    line<bool> trigger{"trigger"};
+    line<double> stamp{"stamp"};
+    line<int> count{"count"};
+  };
+  sc_core::sc_vector<line<bool>> photon_line, spad_out;
+  line<bool> or_out{"or_out"};
+  line<int> code{"code"};
+  std::unique_ptr<CoincidenceLines> coincidence_lines;
+  pixel::PinPhotonSource source;
+  sc_core::sc_vector<pixel::PinSpad> spad;
+  pixel::PinOrTree or_tree;
+  std::unique_ptr<pixel::PinCoincidence> coincidence;
+  pixel::PinTdc tdc;
+  std::unique_ptr<pixel::PinTracer> tracer;
+};
+
+}  // namespace dtof::tb
