@@ -42,6 +42,7 @@ dtof_test(test_scene_text test_scene_text.cpp LIBS dtof_scene dtof_cli_test)  # 
 dtof_test(test_wave test_wave.cpp LIBS dtof_pixel dtof_cli_test)  # --vcd-shots selection, stride, VCD writer
 dtof_test(test_modules test_modules.cpp LIBS dtof_sc_test dtof_pixel)  # shot-level modules in-process (tests/sc_test.hpp)
 dtof_test(test_monitors test_monitors.cpp LIBS dtof_pixel)  # the shot recorder and the histogrammer's port, in-process
+dtof_test(test_scoreboard test_scoreboard.cpp LIBS dtof_sc_test dtof_testbench)  # shot level vs pin level in one simulation
 
 # Through the executable.
 dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM)

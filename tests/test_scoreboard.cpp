@@ -1,0 +1,140 @@
+// The scoreboard testbench in-process: the shot-level and the pin-level pixel
+// in one simulation on the same streams (testbenches/scoreboard.hpp) must agree
+// on every shot, over pixel configurations like test_levels.cpp's (which
+// compares the two levels through the executable, run by run). The twins give
+// one level a deliberately different block and must see a mismatch.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "pixel_tb.hpp"
+#include "sc_test.hpp"
+#include "scene/scene.hpp"
+#include "scoreboard.hpp"
+
+namespace {
+
+using namespace dtof;
+
+struct Outcome {
+  std::size_t shots = 0, codes = 0;
+  long first_mismatch = -1;  // shot number
+};
+
+// Runs the scoreboard testbench for the Table 1 scene with `sets`; `alter_pin`
+// changes the pin level's blocks only. The child prints the first mismatch.
+Outcome score(const std::vector<std::string>& sets,
+              const std::function<void(tb::PixelConfigs&)>& alter_pin = {}) {
+  const sc_test::Record r = sc_test::simulate([&](sc_test::Record& record) {
+    sc_core::sc_set_time_resolution(1, sc_core::SC_FS);  // the kernels' grid, as dtofsim sets it
+    std::vector<scene::Override> overrides{scene::parse_override("acquisition.shots=2500"),
+                                           scene::parse_override("acquisition.measurements=2")};
+    for (const auto& s : sets) overrides.push_back(scene::parse_override(s));
+    const scene::Scene s =
+        scene::load_scene(DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml", overrides);
+    tb::validate(s, tb::Level::pin);
+    const tb::PixelConfigs shot(s, scene::power_budget(s));
+    tb::PixelConfigs pin = shot;
+    if (alter_pin) alter_pin(pin);
+    auto* bench = new tb::ScoreboardBench(shot, pin);  // lives until the child exits
+    auto* verdicts = new sc_test::Recorder<tb::ShotVerdict>("verdicts", [&record](const tb::ShotVerdict& v) {
+      static bool reported = false;  // one child, one simulation
+      if (!v.mismatch.empty() && !std::exchange(reported, true))
+        std::fprintf(stderr, "first mismatch: shot %llu: %s\n", static_cast<unsigned long long>(v.shot),
+                     v.mismatch.c_str());
+      record.insert(record.end(), {static_cast<double>(v.shot), v.code ? 1.0 : 0.0,
+                                   v.mismatch.empty() ? 0.0 : 1.0});
+    });
+    bench->scoreboard.verdicts(*verdicts);
+  });
+  Outcome o;
+  for (std::size_t i = 0; i + 2 < r.size(); i += 3) {
+    EXPECT_EQ(r[i], static_cast<double>(o.shots)) << "shots compared out of order";
+    ++o.shots;
+    o.codes += r[i + 1] != 0;
+    if (r[i + 2] != 0 && o.first_mismatch < 0) o.first_mismatch = static_cast<long>(r[i]);
+  }
+  return o;
+}
+
+struct Config {
+  const char* name;
+  std::vector<std::string> sets;
+};
+
+class Scoreboard : public ::testing::TestWithParam<Config> {};
+
+TEST_P(Scoreboard, BothLevelsAgreeOnEveryShot) {
+  const Outcome o = score(GetParam().sets);
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GT(o.codes, 500u) << "too few TDC codes to compare";
+  EXPECT_EQ(o.first_mismatch, -1) << "the levels differ (the child's stderr names the field)";
+}
+
+const std::vector<std::string> kOrTree = {"or_tree.pulse_width=500 ps", "or_tree.min_pulse=150 ps",
+                                          "or_tree.min_gap=100 ps"};
+
+std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+const std::vector<std::string> kSkewed =
+    with(kOrTree, {"coincidence.photons=3", "coincidence.window=5 ns", "background.irradiance=20 W/m^2",
+                   "pixel.quenching=passive", "or_tree.skew=[\"0 ps\", \"40 ps\", \"80 ps\", \"120 ps\"]"});
+
+INSTANTIATE_TEST_SUITE_P(
+    Configs, Scoreboard,
+    ::testing::Values(
+        Config{"n1_background_jitter", with(kOrTree, {})},
+        Config{"n1_no_background_dnl",
+               {"background.irradiance=0 W/m^2", "target.distance=0.4 m", "tdc.jitter_fwhm=0 s",
+                "tdc.dnl_even_odd=0.1"}},
+        Config{"n2_background_dnl_jitter", with(kOrTree, {"coincidence.photons=2", "tdc.dnl_even_odd=0.08"})},
+        Config{"n3_passive_skew", kSkewed},
+        Config{"n4_last", with(kOrTree, {"coincidence.photons=4", "coincidence.window=8 ns",
+                                         "coincidence.timestamp=last", "background.irradiance=20 W/m^2"})},
+        Config{"n1_suppressing_tree", {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps",
+                                       "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+// Negative twins: one level's block deliberately different.
+TEST(ScoreboardTwin, ASkewOnlyAtPinLevelIsAMismatch) {
+  const Outcome o = score(kSkewed, [](tb::PixelConfigs& pin) { pin.or_tree.skew_s[3] += 20e-12; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+TEST(ScoreboardTwin, ADeadTimeOnlyAtPinLevelIsAMismatch) {
+  const Outcome o = score(with(kOrTree, {}), [](tb::PixelConfigs& pin) { pin.spad.dead_time_s *= 1.1; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+// The comparison itself, field by field.
+TEST(ShotDifference, NamesTheFirstFieldThatDiffers) {
+  pixel::ShotCounts a;
+  a.detections = {1, 2};
+  a.tdc.kind = pixel::TdcSample::Kind::code;
+  a.tdc.code = 45;
+  pixel::ShotCounts b = a;
+  EXPECT_EQ(tb::shot_difference(a, b), "");
+  b.detections[1] = 3;
+  EXPECT_EQ(tb::shot_difference(a, b), "detections[1] 2 at shot level, 3 at pin level");
+  b.tdc.measured_s = 1e-9;
+  EXPECT_EQ(tb::shot_difference(a, b), "tdc.measured_s 0 at shot level, 1.0000000000000001e-09 at pin level");
+  b.tdc.code = 46;
+  EXPECT_EQ(tb::shot_difference(a, b), "tdc.code 45 at shot level, 46 at pin level");
+  b = a;
+  b.or_tree.merged = 1;
+  EXPECT_EQ(tb::shot_difference(a, b), "or_tree.merged 0 at shot level, 1 at pin level");
+  b = a;
+  b.triggers = 2;
+  EXPECT_EQ(tb::shot_difference(a, b), "triggers 0 at shot level, 2 at pin level");
+}
+
+}  // namespace
