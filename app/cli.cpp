@@ -28,6 +28,7 @@
 #include "compare.hpp"
 #include "gtkw.hpp"
 #include "output_set.hpp"
+#include "hierarchy.hpp"
 #include "report.hpp"
 #include "physics/units.hpp"
 
@@ -54,6 +55,7 @@ struct Args {
   std::vector<scene::Override> overrides;
   std::string scene, plot_dir, compare_a, compare_b;
   bool json = false, progress = false, quiet = false;
+  bool elaborate_vcd = false, elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots;
   RunOptions run;
 };
@@ -135,6 +137,18 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
   run->add_flag("--quiet", a.quiet, "no progress line and no summary (errors still go to stderr)")
       ->excludes(progress);
   run->footer(kExitCodes);
+
+  CLI::App* elaborate = app->add_subcommand(
+      "elaborate", "print the module hierarchy `run` elaborates for the scene: each module, its "
+                   "ports and what they are bound to (nothing is simulated)");
+  scene(elaborate);
+  elaborate->add_option("--level", a.level, "the pixel's level, as for run")
+      ->type_name("shot|pin")
+      ->check(one_of({"shot", "pin"}, "level"))
+      ->capture_default_str();
+  elaborate->add_flag("--vcd", a.elaborate_vcd, "with the tracer, as run --vcd FILE (nothing is written)");
+  elaborate->add_flag("--shot-log", a.elaborate_shot_log,
+                      "with the shot log, as run --shot-log FILE (nothing is written)");
 
   CLI::App* plot = app->add_subcommand(
       "plot", "render DIR/histogram.png, measurements.png (and convergence.png) from a run "
@@ -280,6 +294,22 @@ extern "C" void on_signal(int sig) {
   [[maybe_unused]] const ssize_t ignored = second ? ::write(STDERR_FILENO, kAborted, sizeof kAborted - 1)
                                                   : ::write(STDERR_FILENO, kBefore, sizeof kBefore - 1);
   _exit(128 + sig);
+}
+
+// ---------------------------------------------------------------- elaborate
+
+// The testbench `run` would elaborate with these options (its monitors write
+// to /dev/null), printed once SystemC has bound its ports.
+int elaborate(const Args& a) {
+  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  validate(s, a.run.level);
+  RunOptions opt;
+  opt.level = a.run.level;
+  if (a.elaborate_vcd) opt.vcd_path = "/dev/null";
+  if (a.elaborate_shot_log) opt.shot_log_path = "/dev/null";
+  opt.stop_flag = &g_signal;  // as run: the stop watch of a long pin-level shot
+  elaborate_pixel(s, opt, [] { std::fputs(hierarchy_text().c_str(), stdout); });
+  return 0;
 }
 
 // ---------------------------------------------------------------- run
@@ -516,6 +546,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   finish_args(a, command);
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
+  if (name == "elaborate") return elaborate(a);
   if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()});
   if (name == "plot") return plot(a.plot_dir);
   if (name == "compare") return compare(a);

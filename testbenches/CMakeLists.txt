@@ -4,6 +4,7 @@
 # each measurement. The application (app/) runs it.
 add_library(dtof_testbench STATIC
   pixel.cpp
+  hierarchy.cpp
   pixel_tb.cpp
   readout_tb.cpp
   scoreboard.cpp
