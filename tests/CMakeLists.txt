@@ -51,6 +51,7 @@ dtof_test(test_pixel_run test_pixel_run.cpp LIBS dtof_pixel RUNS_DTOFSIM)
 dtof_test(test_vcd test_vcd.cpp RUNS_DTOFSIM)
 dtof_test(test_levels test_levels.cpp RUNS_DTOFSIM)
 dtof_test(test_golden_vcd test_golden_vcd.cpp RUNS_DTOFSIM)
+dtof_test(test_elaborate test_elaborate.cpp RUNS_DTOFSIM)  # dtofsim elaborate: the hierarchy a scene elaborates
 dtof_test(test_cli test_cli.cpp RUNS_DTOFSIM)  # the command line: help, errors, output paths, progress
 dtof_test(test_signals test_signals.cpp RUNS_DTOFSIM)  # interrupted `dtofsim run`
 dtof_test(test_output_paths test_output_paths.cpp RUNS_DTOFSIM)  # issue 9: only regular files replaced, all-or-none
