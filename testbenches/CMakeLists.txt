@@ -1,7 +1,8 @@
 # The SystemC testbench of one pixel: the stimulus side and the device under
 # test (shot- or pin-level pixel) elaborated from a scene, the monitors
 # (histogrammer, shot log, tracer) and checkers (warnings), and the readout of
-# each measurement. The application (app/) runs it.
+# each measurement; the scoreboard (both levels in one simulation) and the
+# hierarchy printer of `dtofsim elaborate`. The application (app/) runs it.
 add_library(dtof_testbench STATIC
   pixel.cpp
   hierarchy.cpp
