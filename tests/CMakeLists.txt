@@ -42,6 +42,7 @@ dtof_test(test_scene_text test_scene_text.cpp LIBS dtof_scene dtof_cli_test)  # 
 dtof_test(test_wave test_wave.cpp LIBS dtof_pixel dtof_cli_test)  # --vcd-shots selection, stride, VCD writer
 dtof_test(test_modules test_modules.cpp LIBS dtof_sc_test dtof_pixel)  # shot-level modules in-process (tests/sc_test.hpp)
 dtof_test(test_monitors test_monitors.cpp LIBS dtof_pixel)  # the shot recorder and the histogrammer's port, in-process
+dtof_test(test_scoreboard test_scoreboard.cpp LIBS dtof_sc_test dtof_testbench)  # shot level vs pin level in one simulation
 
 # Through the executable.
 dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM)
@@ -50,6 +51,7 @@ dtof_test(test_pixel_run test_pixel_run.cpp LIBS dtof_pixel RUNS_DTOFSIM)
 dtof_test(test_vcd test_vcd.cpp RUNS_DTOFSIM)
 dtof_test(test_levels test_levels.cpp RUNS_DTOFSIM)
 dtof_test(test_golden_vcd test_golden_vcd.cpp RUNS_DTOFSIM)
+dtof_test(test_elaborate test_elaborate.cpp RUNS_DTOFSIM)  # dtofsim elaborate: the hierarchy a scene elaborates
 dtof_test(test_cli test_cli.cpp RUNS_DTOFSIM)  # the command line: help, errors, output paths, progress
 dtof_test(test_signals test_signals.cpp RUNS_DTOFSIM)  # interrupted `dtofsim run`
 dtof_test(test_output_paths test_output_paths.cpp RUNS_DTOFSIM)  # issue 9: only regular files replaced, all-or-none
