@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(DTOFSIM_TESTS "Build the GoogleTest suite" ON)
+option(DTOFSIM_WERROR "Treat compiler warnings as errors (CI sets it through scripts/setup)" OFF)
 option(DTOFSIM_FUZZ "Build the libFuzzer targets (clang++ only; see docs/robustness.md)" OFF)
 # Debian's libtomlplusplus is a prebuilt shared library; header-only mode compiles
 # the TOML parser into dtof_scene, so sanitizers and the fuzzer instrument it too.
@@ -39,6 +40,9 @@ if(GIT_FOUND AND EXISTS "${PROJECT_SOURCE_DIR}/.git")
 endif()
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+if(DTOFSIM_WERROR)
+  add_compile_options(-Werror)
+endif()
 
 add_subdirectory(models)
 add_subdirectory(testbenches)
