@@ -61,7 +61,7 @@ struct Args {
 // ---------------------------------------------------------------- parsing
 
 // A check that names the valid values: "unknown figure 'x' (valid: a, b)".
-CLI::Validator one_of(std::vector<std::string> valid, const std::string& what) {
+CLI::Validator one_of(const std::vector<std::string>& valid, const std::string& what) {
   return CLI::Validator(
       [valid, what](std::string& v) {
         if (std::find(valid.begin(), valid.end(), v) != valid.end()) return std::string();
@@ -428,6 +428,7 @@ int spawn_wait(const std::vector<std::string>& args, bool quiet) {
   }
   std::vector<std::string> v = args;
   std::vector<char*> argv;
+  argv.reserve(v.size() + 1);
   for (std::string& x : v) argv.push_back(x.data());
   argv.push_back(nullptr);
   pid_t pid = 0;
@@ -458,7 +459,7 @@ int plot(const std::string& dir) {
   // not see python3-matplotlib).
   std::vector<std::string> candidates;
   if (const char* p = std::getenv("DTOFSIM_PYTHON"); p && *p)
-    candidates.push_back(p);
+    candidates.emplace_back(p);
   else
     candidates = {"python3", "/usr/bin/python3"};
   bool any_python = false;

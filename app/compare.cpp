@@ -167,7 +167,7 @@ std::string text_of(const json& j) {
 std::string cell(const json& f, bool sign) {
   if (f.at("value").is_null()) return "n/a";
   const double v = f.at("value").get<double>();
-  const std::string vs = sign ? fmt::format("{:+.4g}", v) : fmt::format("{:.6g}", v);
+  std::string vs = sign ? fmt::format("{:+.4g}", v) : fmt::format("{:.6g}", v);
   if (f.at("stderr").is_null()) return vs;
   return fmt::format("{} +- {:.2g}", vs, f.at("stderr").get<double>());
 }

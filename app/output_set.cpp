@@ -101,7 +101,7 @@ std::string link_unnamed(int fd, const fs::path& path) {
   const fs::path dir = path.parent_path().empty() ? "." : path.parent_path();
   static unsigned counter = 0;
   for (int attempt = 0;; ++attempt) {
-    const std::string name =
+    std::string name =
         (dir / fmt::format(".{}.{:06x}", path.filename().string(),
                            (static_cast<unsigned>(::getpid()) * 2654435761u + ++counter) & 0xffffff))
             .string();

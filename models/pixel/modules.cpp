@@ -1,6 +1,7 @@
 #include "pixel/modules.hpp"
 
 #include <algorithm>
+#include <utility>
 
 #include "pixel/timegrid.hpp"
 
@@ -13,7 +14,7 @@ std::uint64_t impinging_photons(const ShotInfo& shot, double mean) {
 }
 
 Sequencer::Sequencer(sc_core::sc_module_name name, SequencerConfig config)
-    : sc_module(name), cfg_(config) {
+    : sc_module(name), cfg_(std::move(config)) {
   SC_HAS_PROCESS(Sequencer);
   SC_METHOD(fire);  // first activation at t = 0, then one timed wake-up per shot
   SC_METHOD(laser_off);

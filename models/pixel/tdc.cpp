@@ -3,10 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 namespace dtof::pixel {
 
-TdcKernel::TdcKernel(TdcConfig config) : cfg_(config) {
+TdcKernel::TdcKernel(TdcConfig config) : cfg_(std::move(config)) {
   if (!(cfg_.lsb_s > 0)) throw std::invalid_argument("tdc: lsb_s must be > 0");
   if (cfg_.bits < 1 || cfg_.bits > 24) throw std::invalid_argument("tdc: bits must be in 1..24");
   if (!(cfg_.jitter_sigma_s >= 0)) throw std::invalid_argument("tdc: jitter_sigma_s must be >= 0");

@@ -182,7 +182,7 @@ void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
       if (1 + tdc.dnl_lsb[k] >= kMinCodeLsb)
         why += fmt::format(" once the table is scaled to span the {} codes, squeezed by code {} "
                            "(line {}) with DNL {}", w.size(), widest, lines[widest], tdc.dnl_lsb[widest]);
-      throw SceneError(tdc.dnl_file, lines[k], "tdc.dnl_file", why + "; " + rule);
+      throw SceneError(tdc.dnl_file, lines[k], "tdc.dnl_file", why.append("; ").append(rule));
     }
     // Code k starts at its own INL row and ends at the next one (the last at the range end).
     const std::size_t row = k + 1 < w.size() ? k + 1 : k;

@@ -210,7 +210,7 @@ std::string nearest(const std::string& name, const std::vector<std::string>& can
 
 std::string unknown(const std::string& name, bool as_table) {
   std::vector<std::string> keys;
-  for (const Key& k : schema()) keys.push_back(k.name);
+  for (const Key& k : schema()) keys.emplace_back(k.name);
   const std::string guess = nearest(name, as_table ? tables() : keys);
   std::string msg = fmt::format("unknown {} {}", as_table ? "table" : "key", phys::quoted(name));
   if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
@@ -266,7 +266,7 @@ std::vector<std::string> schema_sections() {
 
 std::vector<std::string> schema_keys() {
   std::vector<std::string> out;
-  for (const Key& k : schema()) out.push_back(k.name);
+  for (const Key& k : schema()) out.emplace_back(k.name);
   return out;
 }
 
