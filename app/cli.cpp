@@ -1,11 +1,11 @@
 #include "cli.hpp"
 
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <CLI/CLI.hpp>
 
-#include <signal.h>
 #include <fcntl.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -13,11 +13,11 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
-#include <csignal>
 #include <cmath>
-#include <cstring>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <stdexcept>
@@ -27,10 +27,10 @@
 
 #include "compare.hpp"
 #include "gtkw.hpp"
-#include "output_set.hpp"
 #include "hierarchy.hpp"
-#include "report.hpp"
+#include "output_set.hpp"
 #include "physics/units.hpp"
+#include "report.hpp"
 
 extern char** environ;
 
@@ -55,7 +55,8 @@ struct Args {
   std::vector<scene::Override> overrides;
   std::string scene, plot_dir, compare_a, compare_b;
   bool json = false, progress = false, quiet = false;
-  bool elaborate_vcd = false, elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
+  bool elaborate_vcd = false,
+       elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots;
   RunOptions run;
 };
@@ -67,7 +68,8 @@ CLI::Validator one_of(const std::vector<std::string>& valid, const std::string& 
   return CLI::Validator(
       [valid, what](std::string& v) {
         if (std::find(valid.begin(), valid.end(), v) != valid.end()) return std::string();
-        return fmt::format("unknown {} {} (valid: {})", what, phys::quoted(v), fmt::join(valid, ", "));
+        return fmt::format("unknown {} {} (valid: {})", what, phys::quoted(v),
+                           fmt::join(valid, ", "));
       },
       "");
 }
@@ -90,15 +92,15 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
   app->allow_extras();  // refused after parsing, with the valid names
   const auto scene = [&](CLI::App* c) {
     c->allow_extras();
-    c->add_option("SCENE", a.scene, "scene file (TOML; 'dtofsim keys' lists its keys)")
-        ->required();
+    c->add_option("SCENE", a.scene, "scene file (TOML; 'dtofsim keys' lists its keys)")->required();
     // One value per --set, so `--set K=V SCENE` keeps SCENE.
     c->add_option("--set", a.sets, "override a scene key, e.g. --set target.distance=\"1.0 m\"")
         ->type_name("KEY=VALUE")
         ->allow_extra_args(false);
   };
 
-  CLI::App* budget = app->add_subcommand("budget", "optical power budget of one pixel (seed Eq. 1-10)");
+  CLI::App* budget =
+      app->add_subcommand("budget", "optical power budget of one pixel (seed Eq. 1-10)");
   scene(budget);
   budget->add_flag("--json", a.json, "print the budget as JSON");
 
@@ -112,8 +114,9 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->type_name("shot|pin")
       ->check(one_of({"shot", "pin"}, "level"))
       ->capture_default_str();
-  CLI::Option* vcd = run->add_option("--vcd", a.run.vcd_path, "write a VCD of the traced shots (and a .gtkw)")
-                         ->type_name("FILE");
+  CLI::Option* vcd =
+      run->add_option("--vcd", a.run.vcd_path, "write a VCD of the traced shots (and a .gtkw)")
+          ->type_name("FILE");
   run->add_option("--vcd-shots", a.vcd_shots,
                   "the shots the VCD traces: N (the first N, default 1) or a list of shots and "
                   "ranges, e.g. 0,17,250 or 10-20")
@@ -132,31 +135,35 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->check(one_of(figures(), "figure"))
       ->needs(target)
       ->capture_default_str();
-  CLI::Option* progress = run->add_flag(
-      "--progress", a.progress, "progress line on stderr even when it is not a terminal");
+  CLI::Option* progress = run->add_flag("--progress", a.progress,
+                                        "progress line on stderr even when it is not a terminal");
   run->add_flag("--quiet", a.quiet, "no progress line and no summary (errors still go to stderr)")
       ->excludes(progress);
   run->footer(kExitCodes);
 
   CLI::App* elaborate = app->add_subcommand(
-      "elaborate", "print the module hierarchy `run` elaborates for the scene: each module, its "
-                   "ports and what they are bound to (nothing is simulated)");
+      "elaborate",
+      "print the module hierarchy `run` elaborates for the scene: each module, its "
+      "ports and what they are bound to (nothing is simulated)");
   scene(elaborate);
   elaborate->add_option("--level", a.level, "the pixel's level, as for run")
       ->type_name("shot|pin")
       ->check(one_of({"shot", "pin"}, "level"))
       ->capture_default_str();
-  elaborate->add_flag("--vcd", a.elaborate_vcd, "with the tracer, as run --vcd FILE (nothing is written)");
+  elaborate->add_flag("--vcd", a.elaborate_vcd,
+                      "with the tracer, as run --vcd FILE (nothing is written)");
   elaborate->add_flag("--shot-log", a.elaborate_shot_log,
                       "with the shot log, as run --shot-log FILE (nothing is written)");
 
   CLI::App* plot = app->add_subcommand(
-      "plot", "render DIR/histogram.png, measurements.png (and convergence.png) from a run "
-              "(python3 + matplotlib: Debian python3-matplotlib)");
+      "plot",
+      "render DIR/histogram.png, measurements.png (and convergence.png) from a run "
+      "(python3 + matplotlib: Debian python3-matplotlib)");
   plot->allow_extras();
   plot->add_option("DIR", a.plot_dir, "the --out DIR of a run")->required();
   CLI::App* compare = app->add_subcommand(
-      "compare", "the figures of two runs side by side: B - A, its stderr and z = |B - A| / stderr");
+      "compare",
+      "the figures of two runs side by side: B - A, its stderr and z = |B - A| / stderr");
   compare->allow_extras();
   compare->add_option("DIR_A", a.compare_a, "the --out DIR of run A")->required();
   compare->add_option("DIR_B", a.compare_b, "the --out DIR of run B")->required();
@@ -168,8 +175,9 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
   app->add_subcommand("keys", "every scene key: what it takes, its default")->allow_extras();
   app->add_subcommand("help", "the help of a command: dtofsim help COMMAND");
   // After the commands: they would inherit it.
-  app->footer(std::string("Run 'dtofsim COMMAND --help' (or 'dtofsim help COMMAND') for its options.\n") +
-              kExitCodes);
+  app->footer(
+      std::string("Run 'dtofsim COMMAND --help' (or 'dtofsim help COMMAND') for its options.\n") +
+      kExitCodes);
   return app;
 }
 
@@ -212,7 +220,8 @@ void refuse_extras(const CLI::App& app, const CLI::App* command) {
   if (!command)
     throw UsageError(fmt::format("unknown command {} (valid: {})", phys::quoted(x),
                                  fmt::join(command_names(app), ", ")));
-  throw UsageError(fmt::format("unexpected argument {} for '{}'", phys::quoted(x), command->get_name()));
+  throw UsageError(
+      fmt::format("unexpected argument {} for '{}'", phys::quoted(x), command->get_name()));
 }
 
 // What the options mean beyond their syntax.
@@ -228,7 +237,8 @@ void finish_args(Args& a, const CLI::App& command) {
     char* end = nullptr;
     const double x = std::strtod(t.c_str(), &end);
     if (end == t.c_str() || *end || !(x > 0) || !std::isfinite(x))
-      throw UsageError(fmt::format("--target-rel-error needs a number > 0, got {}", phys::quoted(t)));
+      throw UsageError(
+          fmt::format("--target-rel-error needs a number > 0, got {}", phys::quoted(t)));
     a.run.convergence.rel_error = x;
   }
   // --vcd-shots: which shots the VCD traces.
@@ -237,9 +247,10 @@ void finish_args(Args& a, const CLI::App& command) {
     try {
       a.run.vcd_shots = pixel::parse_shot_selection(n);
     } catch (const std::invalid_argument& e) {
-      throw UsageError(fmt::format("--vcd-shots {}: {}; give N (the first N shots) or shots "
-                                   "and ranges like 0,17,250 or 10-20",
-                                   phys::quoted(n), e.what()));
+      throw UsageError(
+          fmt::format("--vcd-shots {}: {}; give N (the first N shots) or shots "
+                      "and ranges like 0,17,250 or 10-20",
+                      phys::quoted(n), e.what()));
     }
   }
 }
@@ -249,10 +260,8 @@ void finish_args(Args& a, const CLI::App& command) {
 int budget(const Args& a) {
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
   const phys::Budget b = scene::power_budget(s);
-  if (a.json)
-    std::fputs((budget_json(b).dump(2) + "\n").c_str(), stdout);
-  else
-    std::fputs(budget_text(b).c_str(), stdout);
+  if (a.json) std::fputs((budget_json(b).dump(2) + "\n").c_str(), stdout);
+  else std::fputs(budget_text(b).c_str(), stdout);
   return 0;
 }
 
@@ -288,11 +297,13 @@ extern "C" void on_signal(int sig) {
     for (const std::string& f : l->files) ::unlink(f.c_str());
     for (const std::string& d : l->dirs) ::rmdir(d.c_str());
   }
-  static const char kBefore[] = "dtofsim: interrupted before the simulation started; no outputs written\n";
+  static const char kBefore[] =
+      "dtofsim: interrupted before the simulation started; no outputs written\n";
   static const char kAborted[] = "\ndtofsim: aborted by a second signal; no outputs written\n";
   const bool second = g_phase == simulating;
-  [[maybe_unused]] const ssize_t ignored = second ? ::write(STDERR_FILENO, kAborted, sizeof kAborted - 1)
-                                                  : ::write(STDERR_FILENO, kBefore, sizeof kBefore - 1);
+  [[maybe_unused]] const ssize_t ignored =
+      second ? ::write(STDERR_FILENO, kAborted, sizeof kAborted - 1)
+             : ::write(STDERR_FILENO, kBefore, sizeof kBefore - 1);
   _exit(128 + sig);
 }
 
@@ -362,7 +373,6 @@ struct ProgressLine {
   }
 };
 
-
 int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, RunOptions opt,
                        const Provenance& provenance) {
   opt.stop_flag = &g_signal;
@@ -381,10 +391,11 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
   const SignalBlock hold;  // a signal now finds the run written, or discarded
   if (g_signal == SIGTERM || (r.interrupted && r.measurements == 0)) {
     out.discard();
-    std::fputs((stopped + (g_signal == SIGTERM ? "" : ", before the first measurement was complete") +
-                "; no outputs written\n")
-                   .c_str(),
-               stderr);
+    std::fputs(
+        (stopped + (g_signal == SIGTERM ? "" : ", before the first measurement was complete") +
+         "; no outputs written\n")
+            .c_str(),
+        stderr);
     return 128 + static_cast<int>(g_signal);
   }
 
@@ -396,8 +407,9 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
   };
   if (!a.run.vcd_path.empty()) {
     const fs::path vcd(a.run.vcd_path);
-    GtkwLayout g{vcd.filename().string(), s.pixel.spads, s.coincidence.photons > 1,
-                 r.wave_stride_s, s.emitter.repetition_period_s, r.traced_shots};
+    GtkwLayout g{vcd.filename().string(),       s.pixel.spads,
+                 s.coincidence.photons > 1,     r.wave_stride_s,
+                 s.emitter.repetition_period_s, r.traced_shots};
     wrote.push_back(a.run.vcd_path);  // by run_pixel
     write(gtkw_path(a), gtkw_text(g));
   }
@@ -436,7 +448,7 @@ int run(const Args& a, const Provenance& provenance) {
                                  a.run.vcd_shots.last(), shots - 1));
   struct Forget {
     ~Forget() { g_leftovers = nullptr; }
-  } forget;  // destroyed after `out`: the handler sees its leftovers until they are gone
+  } forget;       // destroyed after `out`: the handler sees its leftovers until they are gone
   OutputSet out;  // on any error its destructor removes the temporaries and directories
   g_leftovers = &out.leftovers();
   RunOptions opt = a.run;
@@ -477,7 +489,8 @@ int plot(const std::string& dir) {
     if (!fs::is_regular_file(fs::path(dir) / f))
       missing += std::string(missing.empty() ? "" : ", ") + f;
   if (!missing.empty()) {
-    std::fprintf(stderr, "dtofsim: error: %s lacks %s; write them with `dtofsim run SCENE --out %s`\n",
+    std::fprintf(stderr,
+                 "dtofsim: error: %s lacks %s; write them with `dtofsim run SCENE --out %s`\n",
                  dir.c_str(), missing.c_str(), dir.c_str());
     return 2;
   }
@@ -488,10 +501,8 @@ int plot(const std::string& dir) {
   // one on PATH, else Debian's (a PATH python3 of its own, e.g. pyenv, does
   // not see python3-matplotlib).
   std::vector<std::string> candidates;
-  if (const char* p = std::getenv("DTOFSIM_PYTHON"); p && *p)
-    candidates.emplace_back(p);
-  else
-    candidates = {"python3", "/usr/bin/python3"};
+  if (const char* p = std::getenv("DTOFSIM_PYTHON"); p && *p) candidates.emplace_back(p);
+  else candidates = {"python3", "/usr/bin/python3"};
   bool any_python = false;
   for (const std::string& py : candidates) {
     const int rc = spawn_wait({py, "-c", "import matplotlib, numpy"}, true);
@@ -500,12 +511,14 @@ int plot(const std::string& dir) {
     if (rc == 0) return spawn_wait({py, script, dir}, false);
   }
   if (!any_python)
-    std::fprintf(stderr, "dtofsim: error: plot needs python3 (tried %s); install the Debian package "
-                         "python3-matplotlib (apt-get install python3-matplotlib)\n",
+    std::fprintf(stderr,
+                 "dtofsim: error: plot needs python3 (tried %s); install the Debian package "
+                 "python3-matplotlib (apt-get install python3-matplotlib)\n",
                  candidates.size() == 1 ? candidates[0].c_str() : "python3, /usr/bin/python3");
   else
-    std::fprintf(stderr, "dtofsim: error: plot needs matplotlib, which python3 cannot import; install "
-                         "the Debian package python3-matplotlib (apt-get install python3-matplotlib)\n");
+    std::fprintf(stderr,
+                 "dtofsim: error: plot needs matplotlib, which python3 cannot import; install "
+                 "the Debian package python3-matplotlib (apt-get install python3-matplotlib)\n");
   return 2;
 }
 
@@ -515,8 +528,9 @@ int compare(const Args& a) {
   const nlohmann::json c = compare_summaries(load_summary(a.compare_a), a.compare_a,
                                              load_summary(a.compare_b), a.compare_b);
   // Replace: a scene path need not be UTF-8.
-  std::fputs(a.json ? (c.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n").c_str()
-                    : compare_text(c).c_str(),
+  std::fputs(a.json
+                 ? (c.dump(2, ' ', false, nlohmann::json::error_handler_t::replace) + "\n").c_str()
+                 : compare_text(c).c_str(),
              stdout);
   return 0;
 }
@@ -533,7 +547,8 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
     }
     const auto commands = command_names(app);
     if (args.size() > 2 || std::find(commands.begin(), commands.end(), args[1]) == commands.end())
-      throw UsageError(fmt::format("help takes one command (valid: {})", fmt::join(commands, ", ")));
+      throw UsageError(
+          fmt::format("help takes one command (valid: {})", fmt::join(commands, ", ")));
     std::fputs(app.get_subcommand(args[1])->help(app.get_name()).c_str(), stdout);
     return 0;
   }
@@ -574,9 +589,9 @@ int run_cli(int argc, char** argv) {
   // The command the error belongs to, for the pointer to its --help.
   const auto help_hint = [&] {
     const std::vector<CLI::App*> chosen = app->get_subcommands();
-    return chosen.empty() ? std::string("run 'dtofsim --help' for the commands")
-                          : fmt::format("run 'dtofsim {} --help' for the options",
-                                        chosen.front()->get_name());
+    return chosen.empty()
+               ? std::string("run 'dtofsim --help' for the commands")
+               : fmt::format("run 'dtofsim {} --help' for the options", chosen.front()->get_name());
   };
   try {
     return dispatch(*app, a, argc, argv);
@@ -587,7 +602,8 @@ int run_cli(int argc, char** argv) {
     std::fputs((std::string(e.what()) + "\n").c_str(), stdout);
     return 0;
   } catch (const CLI::ParseError& e) {  // CLI11 echoes arguments raw
-    std::fprintf(stderr, "dtofsim: error: %s\n%s\n", phys::printable(e.what()).c_str(), help_hint().c_str());
+    std::fprintf(stderr, "dtofsim: error: %s\n%s\n", phys::printable(e.what()).c_str(),
+                 help_hint().c_str());
     return 2;
   } catch (const UsageError& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n%s\n", e.what(), help_hint().c_str());

@@ -47,7 +47,8 @@ std::vector<Keys> figure_keys(const std::set<std::string>& estimators) {
   for (const char* r : kRates) out.push_back({"rates_hz", r});
   out.push_back({"detected_fraction"});
   for (const std::string& e : estimators)
-    for (const readout::FigureInfo& f : readout::figures()) out.push_back({"readout", e, std::string(f.name)});
+    for (const readout::FigureInfo& f : readout::figures())
+      out.push_back({"readout", e, std::string(f.name)});
   return out;
 }
 
@@ -185,8 +186,7 @@ std::string table(const std::vector<std::vector<std::string>>& rows) {
     for (std::size_t i = 0; i < r.size(); ++i) width[i] = std::max(width[i], r[i].size());
   std::string out;
   for (const auto& r : rows) {
-    for (std::size_t i = 0; i + 1 < r.size(); ++i)
-      out += fmt::format("{:<{}}  ", r[i], width[i]);
+    for (std::size_t i = 0; i + 1 < r.size(); ++i) out += fmt::format("{:<{}}  ", r[i], width[i]);
     out += r.back() + "\n";
   }
   return out;
@@ -214,8 +214,8 @@ void check_summary(const json& s, const std::string& file) {
 json load_summary(const std::string& dir) {
   std::error_code ec;
   if (!fs::is_directory(dir, ec))
-    throw SummaryError(fmt::format("{}: {}", dir, fs::exists(dir, ec) ? "is not a directory"
-                                                                        : "no such directory"));
+    throw SummaryError(fmt::format(
+        "{}: {}", dir, fs::exists(dir, ec) ? "is not a directory" : "no such directory"));
   const std::string file = (fs::path(dir) / "summary.json").string();
   if (!fs::exists(file, ec))
     throw SummaryError(
@@ -265,8 +265,8 @@ std::string compare_text(const json& c) {
   std::string out = run_line("A", c.at("runs").at("a")) + run_line("B", c.at("runs").at("b"));
   std::vector<std::string> diffs;
   for (const json& d : c.at("scene_differences"))
-    diffs.push_back(fmt::format("{} {} -> {}", text_of(d.at("key")), text_of(d.at("a")),
-                                text_of(d.at("b"))));
+    diffs.push_back(
+        fmt::format("{} {} -> {}", text_of(d.at("key")), text_of(d.at("a")), text_of(d.at("b"))));
   out += "scene keys that differ (A -> B): " +
          (diffs.empty() ? std::string("none") : fmt::format("{}", fmt::join(diffs, "; "))) + "\n";
   if (!c.at("note").is_null()) out += "note: " + c.at("note").get<std::string>() + "\n";

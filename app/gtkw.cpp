@@ -1,8 +1,8 @@
 #include "gtkw.hpp"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cmath>
-#include <fmt/format.h>
 
 #include "pixel/wave.hpp"
 

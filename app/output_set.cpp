@@ -5,14 +5,14 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
-#include <thread>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <fmt/format.h>
+#include <thread>
 
 namespace dtof::tb {
 
@@ -78,8 +78,8 @@ void OutputSet::make_dirs(const char* option, const std::string& path, const std
   }
   fs::create_directories(dir, ec);
   if (ec)
-    throw OutputPathError(fmt::format("{} '{}': cannot create directory '{}': {}", option, path,
-                                      dir, ec.message()));
+    throw OutputPathError(
+        fmt::format("{} '{}': cannot create directory '{}': {}", option, path, dir, ec.message()));
 }
 
 namespace {
@@ -102,8 +102,9 @@ std::string link_unnamed(int fd, const fs::path& path) {
   static unsigned counter = 0;
   for (int attempt = 0;; ++attempt) {
     std::string name =
-        (dir / fmt::format(".{}.{:06x}", path.filename().string(),
-                           (static_cast<unsigned>(::getpid()) * 2654435761u + ++counter) & 0xffffff))
+        (dir /
+         fmt::format(".{}.{:06x}", path.filename().string(),
+                     (static_cast<unsigned>(::getpid()) * 2654435761u + ++counter) & 0xffffff))
             .string();
     if (::linkat(AT_FDCWD, fmt::format("/proc/self/fd/{}", fd).c_str(), AT_FDCWD, name.c_str(),
                  AT_SYMLINK_FOLLOW) == 0)
@@ -120,8 +121,8 @@ const std::string& OutputSet::add(const char* option, const std::string& path) {
   const std::string dir = p.parent_path().empty() ? "." : p.parent_path().string();
   make_dirs(option, path, dir);
   for (const Output& o : outputs_)
-    if (fs::equivalent(fs::path(o.path).parent_path().empty() ? "." : fs::path(o.path).parent_path(),
-                       dir) &&
+    if (fs::equivalent(
+            fs::path(o.path).parent_path().empty() ? "." : fs::path(o.path).parent_path(), dir) &&
         fs::path(o.path).filename() == p.filename())
       throw OutputPathError(
           fmt::format("{} '{}': the same file as {} '{}'", option, path, o.option, o.path));
@@ -154,7 +155,8 @@ void OutputSet::write(const std::string& path, const std::string& content) {
   const Output& o = find(path);
   bool ok = ::ftruncate(o.fd, 0) == 0;
   for (std::size_t done = 0; ok && done < content.size();) {
-    const ssize_t n = ::pwrite(o.fd, content.data() + done, content.size() - done, static_cast<off_t>(done));
+    const ssize_t n =
+        ::pwrite(o.fd, content.data() + done, content.size() - done, static_cast<off_t>(done));
     if (n < 0 && errno == EINTR) continue;
     ok = n > 0;
     if (ok) done += static_cast<std::size_t>(n);
@@ -188,12 +190,14 @@ struct DirectoryLocks {
       if (fd < 0) continue;  // the rename below reports the problem
       fds.push_back(fd);
       while (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
-        if (errno != EWOULDBLOCK && errno != EINTR) break;  // no locks here (some network file systems)
+        if (errno != EWOULDBLOCK && errno != EINTR)
+          break;  // no locks here (some network file systems)
         if (std::chrono::steady_clock::now() > deadline) {
           release();
-          throw OutputPathError(fmt::format(
-              "{} '{}': its directory '{}' stayed locked by another process for 1 s; nothing was renamed",
-              dirs[i].option, dirs[i].output, dirs[i].path));
+          throw OutputPathError(
+              fmt::format("{} '{}': its directory '{}' stayed locked by another process for 1 s; "
+                          "nothing was renamed",
+                          dirs[i].option, dirs[i].output, dirs[i].path));
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
       }
@@ -216,19 +220,22 @@ void OutputSet::commit() {
   const SignalBlock hold;  // all renamed, or (a signal held meanwhile) none
   for (const Output& o : outputs_)
     if (::fsync(o.fd) != 0)
-      throw OutputPathError(fmt::format("{} '{}': cannot write: {}", o.option, o.path, errno_text()));
+      throw OutputPathError(
+          fmt::format("{} '{}': cannot write: {}", o.option, o.path, errno_text()));
   std::vector<DirectoryLocks::Dir> dirs;
   for (const Output& o : outputs_) {
     const fs::path parent = fs::path(o.path).parent_path();
     dirs.push_back({parent.empty() ? "." : parent.string(), o.option, o.path});
   }
   DirectoryLocks locks(dirs);
-  for (const Output& o : outputs_) check_destination(o.option, o.path, " (it appeared during the run)");
+  for (const Output& o : outputs_)
+    check_destination(o.option, o.path, " (it appeared during the run)");
   for (Output& o : outputs_) {
     if (!o.unnamed) continue;
     o.temporary = link_unnamed(o.fd, o.path);
     if (o.temporary.empty())
-      throw OutputPathError(fmt::format("{} '{}': cannot name the temporary: {}", o.option, o.path, errno_text()));
+      throw OutputPathError(
+          fmt::format("{} '{}': cannot name the temporary: {}", o.option, o.path, errno_text()));
     o.unnamed = false;
     left_.files.push_back(o.temporary);  // a failure below removes it
   }

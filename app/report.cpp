@@ -4,11 +4,11 @@
 #include <sys/resource.h>
 
 #include <algorithm>
-#include <ctime>
-#include <optional>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 
 namespace dtof::tb {
@@ -21,8 +21,9 @@ using readout::Fraction;
 // A figure as reported: what readout::Figure marks undefined is null in
 // summary.json and "n/a" in the terminal, with its reason.
 nlohmann::json json_of(const Figure& f) {
-  nlohmann::json j = {{"value", f.has_value() ? nlohmann::json(f.value) : nlohmann::json(nullptr)},
-                      {"stderr", f.has_stderr() ? nlohmann::json(f.stderr) : nlohmann::json(nullptr)}};
+  nlohmann::json j = {
+      {"value", f.has_value() ? nlohmann::json(f.value) : nlohmann::json(nullptr)},
+      {"stderr", f.has_stderr() ? nlohmann::json(f.stderr) : nlohmann::json(nullptr)}};
   if (f.undefined) j["reason"] = f.undefined->reason;
   return j;
 }
@@ -45,15 +46,16 @@ nlohmann::json fraction_json(const Fraction& f) {
 
 std::string fraction_text(const Fraction& f, const char* trials) {
   const std::string v = f.has_stderr() ? fmt::format("{:.4g} +- {:.2g}", f.value, f.stderr)
-                                       : fmt::format("{:.4g}, 68 % interval [{:.4g}, {:.4g}]", f.value,
-                                                     f.low, f.high);
+                                       : fmt::format("{:.4g}, 68 % interval [{:.4g}, {:.4g}]",
+                                                     f.value, f.low, f.high);
   return fmt::format("{} ({} of {} {})", v, f.count, f.total, trials);
 }
 
 nlohmann::json blind_window_json(const readout::BlindWindow& w) {
-  nlohmann::json j = {{"centroid_m", w.centroid_m ? nlohmann::json(*w.centroid_m) : nlohmann::json(nullptr)},
-                      {"half_width_m", w.half_width_m},
-                      {"bin_width_m", w.bin_width_m}};
+  nlohmann::json j = {
+      {"centroid_m", w.centroid_m ? nlohmann::json(*w.centroid_m) : nlohmann::json(nullptr)},
+      {"half_width_m", w.half_width_m},
+      {"bin_width_m", w.bin_width_m}};
   if (!w.centroid_m) j["reason"] = "no detected measurement";  // a null is never without a reason
   return j;
 }
@@ -182,17 +184,17 @@ std::string budget_text(const phys::Budget& b) {
 }
 
 std::string readout_text(const RunResult& r) {
-  std::string out = fmt::format("readout over {} measurements (distance, precision, accuracy, "
-                                "correct fraction with truth / blind):\n", r.measurements);
+  std::string out = fmt::format(
+      "readout over {} measurements (distance, precision, accuracy, "
+      "correct fraction with truth / blind):\n",
+      r.measurements);
   for (const EstimatorResult& e : r.readout) {
     const readout::Assessment& a = e.assessment;
-    out += fmt::format("  {:<15} {}, {}, {}, {} / {:.3f}\n", e.name, text_of(a.mean_m, " m"),
-                       text_of(a.precision_m, " m"),
-                       a.accuracy_m ? text_of(*a.accuracy_m, " m", true) : "n/a",
-                       a.correct_fraction_truth
-                           ? fmt::format("{:.3f}", a.correct_fraction_truth->value)
-                           : "n/a",
-                       a.correct_fraction_blind.value);
+    out += fmt::format(
+        "  {:<15} {}, {}, {}, {} / {:.3f}\n", e.name, text_of(a.mean_m, " m"),
+        text_of(a.precision_m, " m"), a.accuracy_m ? text_of(*a.accuracy_m, " m", true) : "n/a",
+        a.correct_fraction_truth ? fmt::format("{:.3f}", a.correct_fraction_truth->value) : "n/a",
+        a.correct_fraction_blind.value);
   }
   return out;
 }
@@ -217,8 +219,8 @@ std::string summary_text(const scene::Scene& s, const RunResult& r) {
       s.source, r.shots, s.acquisition.measurements, s.acquisition.shots, s.acquisition.seed,
       fraction_text(r.detected_fraction, "shots"), rate(r.photon_rate_hz),
       rate(r.spad_detection_rate_hz), rate(r.or_tree_pulse_rate_hz), r.or_tree_merged,
-      r.or_tree_suppressed, rate(r.trigger_rate_hz), r.tdc_codes, r.tdc_overflows,
-      r.tdc_underflows, r.no_stop,
+      r.or_tree_suppressed, rate(r.trigger_rate_hz), r.tdc_codes, r.tdc_overflows, r.tdc_underflows,
+      r.no_stop,
       peak == r.histogram.end() || *peak == 0
           ? std::string("n/a (empty histogram)")
           : fmt::format("code {} ({} counts)", peak - r.histogram.begin(), *peak),

@@ -11,17 +11,17 @@
 namespace ref {
 
 constexpr int kSpads = 8;
-constexpr double kDeadS = 15e-9;          // active quenching
-constexpr double kDcrHz = 6.8e3;          // per SPAD
-constexpr double kPulseS = 1e-9;          // OR-tree monostable pulse
-constexpr double kMinPulseS = 200e-12;    // OR-tree bandwidth limits
+constexpr double kDeadS = 15e-9;        // active quenching
+constexpr double kDcrHz = 6.8e3;        // per SPAD
+constexpr double kPulseS = 1e-9;        // OR-tree monostable pulse
+constexpr double kMinPulseS = 200e-12;  // OR-tree bandwidth limits
 constexpr double kMinGapS = 200e-12;
 constexpr double kLatencyS = kMinPulseS + kMinGapS;
 constexpr double kCoincWindowS = 2.3e-9;  // N = 2, time stamp of the first edge
 constexpr double kLsbS = 250e-12;
 constexpr int kCodes = 256;
 constexpr double kWindowS = kLsbS * kCodes;
-constexpr double kDnlEven = 0.1;          // even codes 1.1 LSB, odd 0.9
+constexpr double kDnlEven = 0.1;  // even codes 1.1 LSB, odd 0.9
 constexpr double kFwhmPerSigma = 2.3548200450309493;
 constexpr double kJitterSigmaS = 1500e-12 / kFwhmPerSigma;
 constexpr double kLaserSigmaS = 250e-12 / kFwhmPerSigma;

@@ -31,7 +31,7 @@ int main(int argc, char** argv) {
   const double tof = argc > 5 ? std::atof(argv[5]) : kTofS;
 
   const double lambda = background_hz / kSpads + kDcrHz;  // per SPAD, outside the echo
-  const double n_echo = signal / kSpads;                 // echo detections per SPAD per pulse
+  const double n_echo = signal / kSpads;                  // echo detections per SPAD per pulse
   const double p_dead = lambda * kDeadS / (1 + lambda * kDeadS);
   Xoshiro rng(seed);
   std::poisson_distribution<int> echo_count(n_echo);

@@ -49,7 +49,8 @@ SC_MODULE(PhotonSource) {
     times.clear();
     next = 0;
     if (p->lambda > 0)
-      for (double t = rng->exponential() / p->lambda; t < kWindowS; t += rng->exponential() / p->lambda)
+      for (double t = rng->exponential() / p->lambda; t < kWindowS;
+           t += rng->exponential() / p->lambda)
         times.push_back(t);
     std::poisson_distribution<int> count(p->n_echo);
     std::normal_distribution<double> laser_shape(p->tof, kLaserSigmaS);
@@ -122,14 +123,14 @@ SC_MODULE(OrTree) {
     }
     open = true;
     end = s + kPulseS;
-    edge.notify(at(kLatencyS));                // the rise
+    edge.notify(at(kLatencyS));  // the rise
     close.notify(at(kPulseS + kMinGapS));
   }
   void closed() {
     open = false;
-    edge.notify(at(kMinPulseS));               // the fall, at end + latency
+    edge.notify(at(kMinPulseS));  // the fall, at end + latency
   }
-  void drive() { out.write(!out.read()); }     // rises and falls alternate
+  void drive() { out.write(!out.read()); }  // rises and falls alternate
   SC_CTOR(OrTree) {
     SC_METHOD(input);
     for (auto& i : in) sensitive << i.pos();
@@ -250,7 +251,8 @@ int sc_main(int argc, char** argv) {
   tdc.trigger(trigger);
   tdc.stamp(stamp);
 
-  sc_start(at(p.period * static_cast<double>(shots) - 1e-9));  // the last shot's window is long over
+  sc_start(
+      at(p.period * static_cast<double>(shots) - 1e-9));  // the last shot's window is long over
   tdc.finish();
   long long detections = 0;  // not counted at pin level
   report(shots, tdc.stopped, detections, coinc.triggers, tdc.histogram);

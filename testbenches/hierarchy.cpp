@@ -26,7 +26,8 @@ std::string type_text(const char* mangled) {
   std::unique_ptr<char, void (*)(void*)> d(abi::__cxa_demangle(mangled, nullptr, nullptr, &status),
                                            std::free);
   std::string s = status == 0 ? d.get() : mangled;
-  static const std::regex noise(R"(\(anonymous namespace\)::|dtof::(pixel|tb)::|sc_core::|, \(sc_core::sc_writer_policy\)\d+|, \(sc_writer_policy\)\d+)");
+  static const std::regex noise(
+      R"(\(anonymous namespace\)::|dtof::(pixel|tb)::|sc_core::|, \(sc_core::sc_writer_policy\)\d+|, \(sc_writer_policy\)\d+)");
   return std::regex_replace(s, noise, "");
 }
 
@@ -50,15 +51,16 @@ template <class... IF>
 std::vector<std::string> bindings(const sc_core::sc_port_base& p) {
   std::vector<std::string> out;
   if ((bound_as<IF>(p, out) || ...)) return out;
-  if (const sc_core::sc_interface* i = p.get_interface()) out.push_back(owner(i) + " (and others?)");
+  if (const sc_core::sc_interface* i = p.get_interface())
+    out.push_back(owner(i) + " (and others?)");
   return out;
 }
 
 std::vector<std::string> port_bindings(const sc_core::sc_port_base& p) {
   return bindings<sink_if<ShotInfo>, sink_if<ShotOver>, sink_if<SpadPhotons>, sink_if<SpadPulses>,
-                  sink_if<OrOutput>, sink_if<CoincidenceOutput>, sink_if<TdcOutput>, sink_if<ShotDone>,
-                  sink_if<PhotonCount>, sink_if<DetectionCount>, sink_if<OrTreeCounts>,
-                  sink_if<TriggerCount>, sink_if<MeasurementDone>, shot_if,
+                  sink_if<OrOutput>, sink_if<CoincidenceOutput>, sink_if<TdcOutput>,
+                  sink_if<ShotDone>, sink_if<PhotonCount>, sink_if<DetectionCount>,
+                  sink_if<OrTreeCounts>, sink_if<TriggerCount>, sink_if<MeasurementDone>, shot_if,
                   sc_core::sc_signal_in_if<bool>, sc_core::sc_signal_in_if<int>,
                   sc_core::sc_signal_in_if<double>, sc_core::sc_signal_inout_if<bool>,
                   sc_core::sc_signal_inout_if<int>, sc_core::sc_signal_inout_if<double>>(p);

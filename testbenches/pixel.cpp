@@ -11,13 +11,16 @@ namespace dtof::tb {
 using namespace dtof::pixel;
 
 PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
-    : envelope(s.emitter.pulse),
-      tdc{s.tdc.lsb_s, s.tdc.bits, s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma, {}} {
+    : envelope(s.emitter.pulse), tdc{s.tdc.lsb_s,
+                                     s.tdc.bits,
+                                     s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma,
+                                     {}} {
   spads = s.pixel.spads;
   window_s = tdc.range_s();
   if (!s.tdc.dnl_lsb.empty()) tdc.edges_lsb = edges_from_dnl(s.tdc.dnl_lsb);
   else if (!s.tdc.inl_lsb.empty()) tdc.edges_lsb = edges_from_inl(s.tdc.inl_lsb);
-  else if (s.tdc.dnl_even_odd != 0) tdc.edges_lsb = edges_from_even_odd(tdc.codes(), s.tdc.dnl_even_odd);
+  else if (s.tdc.dnl_even_odd != 0)
+    tdc.edges_lsb = edges_from_even_odd(tdc.codes(), s.tdc.dnl_even_odd);
 
   source.background_rate_hz = b.background_detection_rate_hz / spads;
   source.echo.detections_per_pulse = b.signal_detections_per_pulse / spads;
@@ -81,16 +84,16 @@ namespace {
 // a dead time: a slice of length L holds <= L / tau + 1).
 constexpr double kDetectionsPerSlice = 65536;
 std::uint64_t shot_slices(const PixelConfigs& c) {
-  return static_cast<std::uint64_t>(std::max(1.0, std::ceil(spad_work_per_shot(c) / kDetectionsPerSlice)));
+  return static_cast<std::uint64_t>(
+      std::max(1.0, std::ceil(spad_work_per_shot(c) / kDetectionsPerSlice)));
 }
 
 }  // namespace
 
 ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, Sequencer& seq,
                                ShotRecorder& rec)
-    : sc_module(name),
-      source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s,
-             shot_slices(c)),
+    : sc_module(name), source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging,
+                              c.window_s, shot_slices(c)),
       spad("spad", static_cast<std::size_t>(c.spads),
            [&](const char* n, std::size_t) { return new SpadModule(n, c.spad, c.window_s); }),
       or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {

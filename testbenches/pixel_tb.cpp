@@ -1,10 +1,10 @@
 #include "pixel_tb.hpp"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
-#include <fmt/format.h>
 #include <fstream>
 #include <memory>
 #include <optional>
@@ -25,10 +25,11 @@ constexpr double kMaxSimulatedSeconds = 18000.0;
 // What one shot may cost. Above these the scene is refused before it runs, with
 // the reason, instead of running for hours (docs/robustness.md).
 constexpr double kMaxStreamPoints = 1125899906842624.0;  // 2^50: Poisson slots stay exact integers
-constexpr double kMaxWorkPerShot = 2e8;   // shot level: events examined per shot, all SPADs
+constexpr double kMaxWorkPerShot = 2e8;       // shot level: events examined per shot, all SPADs
 constexpr double kMaxPinEventsPerShot = 1e7;  // pin level: one activation per photon and dark count
-constexpr double kMaxPerBinBins = 1e6;    // per-bin echo sampling: one draw per bin and SPAD
-constexpr double kMaxTracedEventsPerShot = 1e7;  // --vcd: a traced shot's events are held to draw it
+constexpr double kMaxPerBinBins = 1e6;        // per-bin echo sampling: one draw per bin and SPAD
+constexpr double kMaxTracedEventsPerShot =
+    1e7;  // --vcd: a traced shot's events are held to draw it
 
 // The key to blame for a too-high rate: the larger of background and dark counts.
 const char* rate_key(const scene::Scene& s, const phys::Budget& b) {
@@ -42,27 +43,33 @@ const char* rate_key(const scene::Scene& s, const phys::Budget& b) {
 
 // Refuses scenes whose shots cannot be simulated in bounded work (per SPAD and
 // window W, lambda the rate outside the echo, n the echo's mean detections).
-void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& c, Level level) {
-  const double w = c.window_s, lambda = c.spad.stationary_rate_hz, n = c.source.echo.detections_per_pulse;
+void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& c,
+                     Level level) {
+  const double w = c.window_s, lambda = c.spad.stationary_rate_hz,
+               n = c.source.echo.detections_per_pulse;
   const double tau = c.spad.dead_time_s;
   const auto refuse = [&](const std::string& key, const std::string& reason) {
     throw scene::key_error(s, key, reason);
   };
   if (!(lambda * w < kMaxStreamPoints))
-    refuse(rate_key(s, b), fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
-                                    "exceed 2^50, beyond what the Poisson streams index exactly",
-                                    lambda * w, w));
+    refuse(rate_key(s, b),
+           fmt::format("{:.3g} avalanche-capable events per SPAD in the {:.3g} s window "
+                       "exceed 2^50, beyond what the Poisson streams index exactly",
+                       lambda * w, w));
   if (!(n < kMaxStreamPoints))
     refuse("emitter.pulse_energy",
-           fmt::format("{:.3g} signal detections per pulse and SPAD (from the pulse energy, target, "
-                       "optics and pixel area) exceed 2^50, beyond what the echo stream indexes exactly",
-                       n));
-  const double bins = c.source.echo.per_bin_s > 0 ? per_bin_count(c.envelope, c.source.echo.per_bin_s) : 0;
+           fmt::format(
+               "{:.3g} signal detections per pulse and SPAD (from the pulse energy, target, "
+               "optics and pixel area) exceed 2^50, beyond what the echo stream indexes exactly",
+               n));
+  const double bins =
+      c.source.echo.per_bin_s > 0 ? per_bin_count(c.envelope, c.source.echo.per_bin_s) : 0;
   if (bins > kMaxPerBinBins)
-    refuse("emitter.sampling_bin",
-           fmt::format("{} s cuts the envelope into {:.3g} bins, one draw each per SPAD and shot; at "
-                       "most 1e6 (use a wider bin, or 0 s for exact sampling)",
-                       c.source.echo.per_bin_s, bins));
+    refuse(
+        "emitter.sampling_bin",
+        fmt::format("{} s cuts the envelope into {:.3g} bins, one draw each per SPAD and shot; at "
+                    "most 1e6 (use a wider bin, or 0 s for exact sampling)",
+                    c.source.echo.per_bin_s, bins));
   const double events = lambda * w + n;  // expected raw events per SPAD and shot
   if (level == Level::pin) {
     if (events * c.spads > kMaxPinEventsPerShot)
@@ -83,7 +90,8 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
 }
 
 // The scene checks that need the blocks' configuration; see validate().
-void check_scene(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& cfg, Level level) {
+void check_scene(const scene::Scene& s, const phys::Budget& b, const PixelConfigs& cfg,
+                 Level level) {
   // Written so that a NaN fails too.
   if (!(s.emitter.repetition_period_s >= cfg.window_s + cfg.settling_s()))
     throw scene::key_error(
@@ -122,7 +130,8 @@ class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
   void close(bool interrupted) {
     out_.close();
     if (!out_) throw std::runtime_error("error writing the shot log " + path_);
-    if (interrupted) std::filesystem::resize_file(path_, static_cast<std::uintmax_t>(completed_bytes_));
+    if (interrupted)
+      std::filesystem::resize_file(path_, static_cast<std::uintmax_t>(completed_bytes_));
   }
 
  private:
@@ -238,7 +247,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   check_scene(s, r.budget, cfg, opt.level);
   // Expected photons and dark counts of a shot, all SPADs.
   const double shot_events =
-      (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) * cfg.spads;
+      (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) *
+      cfg.spads;
   if (!opt.vcd_path.empty() && shot_events > kMaxTracedEventsPerShot)
     throw scene::SceneError(
         s.source, 0, "--vcd",
@@ -308,9 +318,9 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   std::unique_ptr<ShotWatch> watch;
   if (opt.stop_flag && shot_pixel) shot_pixel->source.abandon_when(interrupted);
   if (opt.stop_flag && pin_pixel && shot_events > kEventsPerCheck) {
-    watch = std::make_unique<ShotWatch>("shot_watch", cfg.window_s,
-                                        static_cast<std::uint64_t>(std::ceil(shot_events / kEventsPerCheck)),
-                                        interrupted);
+    watch = std::make_unique<ShotWatch>(
+        "shot_watch", cfg.window_s,
+        static_cast<std::uint64_t>(std::ceil(shot_events / kEventsPerCheck)), interrupted);
     watch->laser(sequencer.laser);
   }
 
@@ -329,11 +339,13 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.interrupted = interrupted() && r.shots_run < planned;
   if (shot_log) shot_log->close(r.interrupted);
 
-  r.spad_events_examined = shot_pixel ? shot_pixel->events_examined() : pin_pixel->events_examined();
+  r.spad_events_examined =
+      shot_pixel ? shot_pixel->events_examined() : pin_pixel->events_examined();
   // Interrupted: the completed measurements only.
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;
-  const ShotTotals h = !r.interrupted ? histogrammer.stats() : feed.completed.value_or(ShotTotals{});
+  const ShotTotals h =
+      !r.interrupted ? histogrammer.stats() : feed.completed.value_or(ShotTotals{});
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
   for (const auto& d : h.detections) {

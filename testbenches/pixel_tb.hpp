@@ -21,12 +21,12 @@ enum class Level { shot, pin };
 struct RunOptions {
   Level level = Level::shot;
   // Written in place (the command line gives temporaries and renames them).
-  std::string vcd_path;  // empty: no tracing is elaborated
+  std::string vcd_path;            // empty: no tracing is elaborated
   pixel::ShotSelection vcd_shots;  // the traced shots (default: the first)
-  std::string shot_log_path;    // CSV of every shot's TDC result; empty: none
-  ReadoutFiles readout_files;   // measurements.csv, convergence.csv; empty: none
+  std::string shot_log_path;       // CSV of every shot's TDC result; empty: none
+  ReadoutFiles readout_files;      // measurements.csv, convergence.csv; empty: none
   const volatile std::sig_atomic_t* stop_flag = nullptr;  // set: stop at the next shot
-  ConvergenceTarget convergence;  // keep adding measurements until reached
+  ConvergenceTarget convergence;                          // keep adding measurements until reached
   // Called at most every progress_interval_s of wall time during the run with
   // the shots done, the shots planned and the seconds since the first shot.
   std::function<void(std::uint64_t done, std::uint64_t planned, double elapsed_s)> progress;
@@ -50,22 +50,22 @@ struct RunResult {
   std::uint64_t shots_run = 0, shots_planned = 0;
   double runtime_s = 0;
   Level level = Level::shot;
-  Warnings warnings;  // printed as they are found
+  Warnings warnings;                    // printed as they are found
   readout::Fraction detected_fraction;  // shots with a TDC stop
   // Pixel totals over the observation window, stage by stage.
   Estimate photon_rate_hz, spad_detection_rate_hz, or_tree_pulse_rate_hz, or_tree_lost_rate_hz,
       trigger_rate_hz;
   std::uint64_t spad_events_examined = 0;  // shot level: the SPAD kernels' work (shots_run)
-  std::uint64_t spad_detections = 0, or_tree_pulses = 0, or_tree_merged = 0,
-                or_tree_suppressed = 0, triggers = 0;
+  std::uint64_t spad_detections = 0, or_tree_pulses = 0, or_tree_merged = 0, or_tree_suppressed = 0,
+                triggers = 0;
   std::uint64_t tdc_codes = 0, tdc_overflows = 0, tdc_underflows = 0, no_stop = 0;
-  double or_tree_latency_s = 0;  // constant delay of the OR-tree's output
+  double or_tree_latency_s = 0;          // constant delay of the OR-tree's output
   std::vector<std::uint64_t> histogram;  // counts per TDC code, all measurements
   double tdc_lsb_s = 0;
   std::vector<double> tdc_edges_lsb;  // codes + 1 code edges (DNL/INL); empty: k LSB
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;  // per estimator
-  ConvergenceTarget convergence;  // as asked (rel_error 0: none)
+  ConvergenceTarget convergence;         // as asked (rel_error 0: none)
   // With a VCD: the shots it holds, in order, one every wave_stride_s.
   std::vector<std::uint64_t> traced_shots;
   double wave_stride_s = 0;

@@ -22,7 +22,8 @@ ReadoutRunner::ReadoutRunner(const scene::Scene& s, double laser_sigma_s, double
   config_.estimator.window_sigmas = s.readout.window_sigmas;
   config_.pileup_correction = s.readout.pileup_correction;
   // The pixel's constant latency (the OR-tree's decisions) is known: calibrate it out.
-  config_.calibration_offset_m = s.readout.calibration_offset_m + phys::kSpeedOfLight * latency_s / 2;
+  config_.calibration_offset_m =
+      s.readout.calibration_offset_m + phys::kSpeedOfLight * latency_s / 2;
   readout::validate(config_.estimator);
   assessment_.required_precision_m = s.readout.required_precision_m;
   assessment_.truth_m = s.target.distance_m;

@@ -17,7 +17,7 @@
 namespace dtof::tb {
 
 struct ConvergenceTarget {
-  double rel_error = 0;              // 0: run every measurement of the scene
+  double rel_error = 0;                // 0: run every measurement of the scene
   std::string figure = "precision_m";  // a name of readout::figures()
   // Below this many measurements a spread is too uncertain to judge its error.
   static constexpr std::uint64_t kMinMeasurements = 20;
@@ -39,7 +39,8 @@ struct ReadoutFiles {
 class ReadoutRunner {
  public:
   ReadoutRunner(const scene::Scene& scene, double laser_sigma_s, double jitter_sigma_s,
-                double lsb_s, double latency_s, ConvergenceTarget target, const ReadoutFiles& files);
+                double lsb_s, double latency_s, ConvergenceTarget target,
+                const ReadoutFiles& files);
   void add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far, double runtime_s);
   bool converged() const { return converged_; }
   bool needs_times() const;  // the histogram-less estimator is among them
@@ -54,7 +55,7 @@ class ReadoutRunner {
   double lsb_s_;
   ConvergenceTarget target_;
   std::vector<readout::Assessor> assessors_;  // one per estimator
-  std::uint64_t next_blind_check_ = 0;        // the target is the blind fraction: when to look again
+  std::uint64_t next_blind_check_ = 0;  // the target is the blind fraction: when to look again
   ReadoutFiles paths_;
   std::ofstream measurements_, convergence_;
   bool converged_ = false;

@@ -19,11 +19,13 @@ std::string shot_difference(const ShotCounts& a, const ShotCounts& b) {
   const auto differs = [](const std::string& field, auto x, auto y) {
     return fmt::format("{} {} at shot level, {} at pin level", field, x, y);
   };
-  if (a.tdc.kind != b.tdc.kind) return differs("tdc.kind", kind_name(a.tdc.kind), kind_name(b.tdc.kind));
+  if (a.tdc.kind != b.tdc.kind)
+    return differs("tdc.kind", kind_name(a.tdc.kind), kind_name(b.tdc.kind));
   if (a.tdc.code != b.tdc.code) return differs("tdc.code", a.tdc.code, b.tdc.code);
   if (a.tdc.kind != TdcSample::Kind::no_stop) {
     if (a.tdc.trigger_s != b.tdc.trigger_s)
-      return differs("tdc.trigger_s", fmt::format("{:.17g}", a.tdc.trigger_s), fmt::format("{:.17g}", b.tdc.trigger_s));
+      return differs("tdc.trigger_s", fmt::format("{:.17g}", a.tdc.trigger_s),
+                     fmt::format("{:.17g}", b.tdc.trigger_s));
     if (a.tdc.measured_s != b.tdc.measured_s)
       return differs("tdc.measured_s", fmt::format("{:.17g}", a.tdc.measured_s),
                      fmt::format("{:.17g}", b.tdc.measured_s));
@@ -38,7 +40,8 @@ std::string shot_difference(const ShotCounts& a, const ShotCounts& b) {
   if (x.inputs != y.inputs) return differs("or_tree.inputs", x.inputs, y.inputs);
   if (x.pulses != y.pulses) return differs("or_tree.pulses", x.pulses, y.pulses);
   if (x.merged != y.merged) return differs("or_tree.merged", x.merged, y.merged);
-  if (x.suppressed != y.suppressed) return differs("or_tree.suppressed", x.suppressed, y.suppressed);
+  if (x.suppressed != y.suppressed)
+    return differs("or_tree.suppressed", x.suppressed, y.suppressed);
   if (a.triggers != b.triggers) return differs("triggers", a.triggers, b.triggers);
   return {};
 }
@@ -62,8 +65,9 @@ void Scoreboard::compare() {
     ShotVerdict v;
     v.shot = shot;
     v.code = a.tdc.kind == TdcSample::Kind::code;
-    v.mismatch = shot == pin_shot ? shot_difference(a, b)
-                                  : fmt::format("shot number {} at shot level, {} at pin level", shot, pin_shot);
+    v.mismatch = shot == pin_shot
+                     ? shot_difference(a, b)
+                     : fmt::format("shot number {} at shot level, {} at pin level", shot, pin_shot);
     if (!v.mismatch.empty() && first_mismatch_.empty())
       first_mismatch_ = fmt::format("shot {}: {}", shot, v.mismatch);
     ++compared_;
@@ -79,8 +83,7 @@ ScoreboardBench::ScoreboardBench(PixelConfigs shot_level, PixelConfigs pin_level
       shot_recorder("shot_recorder", shot_config.spads),
       pin_recorder("pin_recorder", pin_config.spads),
       shot_pixel("shot_pixel", shot_config, sequencer, shot_recorder),
-      pin_pixel("pin_pixel", pin_config, sequencer, pin_recorder),
-      scoreboard("scoreboard") {
+      pin_pixel("pin_pixel", pin_config, sequencer, pin_recorder), scoreboard("scoreboard") {
   sequencer.done(shot_recorder);
   sequencer.done(pin_recorder);
   shot_recorder.out(scoreboard.shot_level);

@@ -30,7 +30,8 @@ struct ShotVerdict {
 // not results: they differ by design and are not compared.)
 class Scoreboard : public sc_core::sc_module {
  public:
-  sc_core::sc_export<pixel::sink_if<pixel::ShotDone>> shot_level{"shot_level"}, pin_level{"pin_level"};
+  sc_core::sc_export<pixel::sink_if<pixel::ShotDone>> shot_level{"shot_level"},
+      pin_level{"pin_level"};
   pixel::observer_port<ShotVerdict> verdicts{"verdicts"};  // one per compared shot
   explicit Scoreboard(sc_core::sc_module_name name);
 
@@ -41,7 +42,8 @@ class Scoreboard : public sc_core::sc_module {
  private:
   struct Side : pixel::sink_if<pixel::ShotDone> {
     Scoreboard* board = nullptr;
-    std::deque<std::pair<std::uint64_t, pixel::ShotCounts>> pending;  // copies: the recorder reuses its counts
+    std::deque<std::pair<std::uint64_t, pixel::ShotCounts>>
+        pending;  // copies: the recorder reuses its counts
     void put(const pixel::ShotDone& in) override;
   };
   void compare();
@@ -51,7 +53,8 @@ class Scoreboard : public sc_core::sc_module {
 };
 
 // The field where two shots' results first differ, with both values; empty if equal.
-std::string shot_difference(const pixel::ShotCounts& shot_level, const pixel::ShotCounts& pin_level);
+std::string shot_difference(const pixel::ShotCounts& shot_level,
+                            const pixel::ShotCounts& pin_level);
 
 // Elaborates the scoreboard testbench: the stimulus (sequencer) and the
 // shot-level pixel from `shot_level`, the pin-level pixel from `pin_level`

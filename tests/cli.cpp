@@ -89,7 +89,9 @@ CliResult finish_process(const Process& p) {
   return {exit_code_of(status), read_file(p.out_path), read_file(p.err_path)};
 }
 
-CliResult run_process(const std::vector<std::string>& argv) { return finish_process(start_process(argv)); }
+CliResult run_process(const std::vector<std::string>& argv) {
+  return finish_process(start_process(argv));
+}
 
 CliResult run_cli(const std::vector<std::string>& args) {
   std::vector<std::string> argv{DTOFSIM_EXE};

@@ -29,6 +29,6 @@ inline ::testing::AssertionResult within_sigmas(double observed, double expected
   const double z = (observed - expected) / se;
   auto result = std::fabs(observed - expected) <= k * se ? ::testing::AssertionSuccess()
                                                          : ::testing::AssertionFailure();
-  return result << observed << " against " << expected << " +- " << k << " x " << se << " ("
-                << z << " se)";
+  return result << observed << " against " << expected << " +- " << k << " x " << se << " (" << z
+                << " se)";
 }

@@ -62,8 +62,10 @@ inline ::testing::AssertionResult same_record(const Record& got, const Record& e
   std::size_t i = 0;
   while (i < n && got[i] == expected[i]) ++i;
   if (i == n && got.size() == expected.size()) return ::testing::AssertionSuccess();
-  auto failure = ::testing::AssertionFailure() << "sizes " << got.size() << " and " << expected.size();
-  if (i < n) failure << ", first difference at " << i << ": " << got[i] << " against " << expected[i];
+  auto failure = ::testing::AssertionFailure()
+                 << "sizes " << got.size() << " and " << expected.size();
+  if (i < n)
+    failure << ", first difference at " << i << ": " << got[i] << " against " << expected[i];
   return failure;
 }
 

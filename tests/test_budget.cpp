@@ -4,8 +4,8 @@
 
 #include <cmath>
 #include <cstdio>
-#include <sstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "cli.hpp"
 
@@ -14,8 +14,8 @@ namespace {
 const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 
 nlohmann::json budget_at(const std::string& distance) {
-  const CliResult r = run_cli({"budget", kScene, "--json", "--set",
-                               "target.distance=\"" + distance + "\""});
+  const CliResult r =
+      run_cli({"budget", kScene, "--json", "--set", "target.distance=\"" + distance + "\""});
   EXPECT_EQ(r.exit_code, 0) << r.err;
   return nlohmann::json::parse(r.out);
 }
@@ -31,11 +31,11 @@ TEST(Budget, Table1MatchesEquations9And10) {
     const nlohmann::json b = budget_at(std::to_string(z) + " m");
     const double t2 = std::pow(std::tan(theta / 2), 2);
     // Eq. 9 with the pulse energy in place of the power: energy per pulse.
-    const double e_sig = tau_opt * rho * ff * e_pulse * a_pix /
-                         (pi * fnum * fnum * t2 * (4 * z * z + d * d));
+    const double e_sig =
+        tau_opt * rho * ff * e_pulse * a_pix / (pi * fnum * fnum * t2 * (4 * z * z + d * d));
     // Eq. 10.
-    const double p_bg = tau_opt * rho * ff * irradiance * a_pix * z * z /
-                        (fnum * fnum * (4 * z * z + d * d));
+    const double p_bg =
+        tau_opt * rho * ff * irradiance * a_pix * z * z / (fnum * fnum * (4 * z * z + d * d));
     const double tol = 1e-3;
     EXPECT_NEAR(b["photon_energy_j"].get<double>() / e_ph, 1.0, tol);
     EXPECT_NEAR(b["tof_s"].get<double>() / (2 * z / c), 1.0, tol);
@@ -78,7 +78,8 @@ TEST(Budget, SolarBackgroundIntegratesTheSpectrum) {
   const std::string solar_scene =
       write_temp_file("solar.toml", text.replace(text.find(irr), irr.size(), "solar = \"global\""));
   const CliResult sol = run_cli({"budget", solar_scene, "--json"});
-  const CliResult one = run_cli({"budget", kScene, "--json", "--set", "background.irradiance=\"1 W/m^2\""});
+  const CliResult one =
+      run_cli({"budget", kScene, "--json", "--set", "background.irradiance=\"1 W/m^2\""});
   ASSERT_EQ(sol.exit_code, 0) << sol.err;
   ASSERT_EQ(one.exit_code, 0) << one.err;
   const double ratio = nlohmann::json::parse(sol.out)["background_power_w"].get<double>() /
@@ -100,7 +101,8 @@ TEST(Docs, ScenesPageListsEverySchemaKey) {
   int n = 0;
   while (std::getline(lines, line)) {
     const std::string key = line.substr(0, line.find(' '));
-    EXPECT_NE(doc.find("| `" + key + "` |"), std::string::npos) << key << " is not in docs/scenes.md";
+    EXPECT_NE(doc.find("| `" + key + "` |"), std::string::npos)
+        << key << " is not in docs/scenes.md";
     ++n;
   }
   EXPECT_GT(n, 40);

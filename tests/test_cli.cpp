@@ -17,8 +17,8 @@ const std::string kTable1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml
 
 // A short run: one measurement of 200 shots.
 std::vector<std::string> short_run(std::vector<std::string> extra) {
-  std::vector<std::string> a{"run", kTable1, "--set", "acquisition.shots=200", "--set",
-                             "acquisition.measurements=1"};
+  std::vector<std::string> a{
+      "run", kTable1, "--set", "acquisition.shots=200", "--set", "acquisition.measurements=1"};
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
 }
@@ -41,10 +41,17 @@ void expect_usage_error(const std::vector<std::string>& args, const std::string&
 
 TEST(Cli, HelpOfEveryCommandExitsZero) {
   for (const std::vector<std::string>& args :
-       std::vector<std::vector<std::string>>{{"--help"}, {"-h"}, {"help"}, {"run", "--help"},
-                                             {"run", "-h"}, {"help", "run"}, {"budget", "--help"},
-                                             {"plot", "--help"}, {"compare", "--help"},
-                                             {"help", "compare"}, {"keys", "--help"},
+       std::vector<std::vector<std::string>>{{"--help"},
+                                             {"-h"},
+                                             {"help"},
+                                             {"run", "--help"},
+                                             {"run", "-h"},
+                                             {"help", "run"},
+                                             {"budget", "--help"},
+                                             {"plot", "--help"},
+                                             {"compare", "--help"},
+                                             {"help", "compare"},
+                                             {"keys", "--help"},
                                              {"help", "keys"}}) {
     SCOPED_TRACE(::testing::PrintToString(args));
     const CliResult r = run_cli(args);
@@ -70,10 +77,14 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
   const std::string run_help = "run 'dtofsim run --help' for the options";
   const std::string top_help = "run 'dtofsim --help' for the commands";
   expect_usage_error({}, "no command given", top_help);
-  expect_usage_error({"simulate"}, "unknown command 'simulate' (valid: budget, run, elaborate, plot, compare, keys, help)",
-                     top_help);
-  expect_usage_error({"help", "simulate"},
-                     "help takes one command (valid: budget, run, elaborate, plot, compare, keys, help)", top_help);
+  expect_usage_error(
+      {"simulate"},
+      "unknown command 'simulate' (valid: budget, run, elaborate, plot, compare, keys, help)",
+      top_help);
+  expect_usage_error(
+      {"help", "simulate"},
+      "help takes one command (valid: budget, run, elaborate, plot, compare, keys, help)",
+      top_help);
   expect_usage_error({"run"}, "SCENE is required", run_help);
   expect_usage_error({"run", kTable1, "--figur", "x"},
                      "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
@@ -107,7 +118,8 @@ TEST(Cli, UsageErrorsEscapeWhatTheyEcho) {
   const std::string run_help = "run 'dtofsim run --help' for the options";
   expect_usage_error({"run", kTable1, "--level", "\x1b[2Jx"},
                      "--level: unknown level '\\x1b[2Jx' (valid: shot, pin)", run_help);
-  expect_usage_error({"run", kTable1, "extra\a"}, "unexpected argument 'extra\\x07' for 'run'", run_help);
+  expect_usage_error({"run", kTable1, "extra\a"}, "unexpected argument 'extra\\x07' for 'run'",
+                     run_help);
   expect_usage_error({"run", kTable1, "--progress=\x1by"}, "Could not convert: --progress = \\x1by",
                      run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "\xe2\x80\xae" + std::string(100, '1')},
@@ -129,8 +141,7 @@ TEST(Cli, OptionsWithoutEffectAreRefused) {
                      run_help);
   expect_usage_error({"run", kTable1, "--progress", "--quiet"}, "--progress excludes --quiet",
                      run_help);
-  expect_usage_error({"keys", "--set", "a=1"},
-                     "unknown option '--set' for 'keys' (valid: --help)",
+  expect_usage_error({"keys", "--set", "a=1"}, "unknown option '--set' for 'keys' (valid: --help)",
                      "run 'dtofsim keys --help' for the options");
 }
 
@@ -142,8 +153,8 @@ TEST(Cli, OutputPathsAreCheckedBeforeTheRun) {
   // Would run for minutes: a refusal must come before the first shot. (One
   // measurement: 250 of them exceed SystemC's time range, a scene error that
   // comes before the outputs are checked.)
-  const std::vector<std::string> long_run{"run", kTable1, "--set", "acquisition.shots=1e8",
-                                          "--set", "acquisition.measurements=1"};
+  const std::vector<std::string> long_run{
+      "run", kTable1, "--set", "acquisition.shots=1e8", "--set", "acquisition.measurements=1"};
   struct Case {
     std::vector<std::string> args;
     std::string message;
@@ -155,7 +166,8 @@ TEST(Cli, OutputPathsAreCheckedBeforeTheRun) {
       {{"--out", file + "/sub"},
        "--out '" + file + "/sub': cannot create directory '" + file + "/sub': Not a directory"},
       {{"--out", root + "/o", "--vcd", file + "/sub/x.vcd"},
-       "--vcd '" + file + "/sub/x.vcd': cannot create directory '" + file + "/sub': Not a directory"},
+       "--vcd '" + file + "/sub/x.vcd': cannot create directory '" + file +
+           "/sub': Not a directory"},
       {{"--out", root + "/o", "--vcd", ""}, "--vcd: empty path"},
       {{"--out", root + "/o", "--vcd", root},
        "--vcd '" + root + "': is a directory; an output only replaces a regular file"},
@@ -179,9 +191,9 @@ TEST(Cli, OutputPathsAreCheckedBeforeTheRun) {
 TEST(Cli, ProgressAndQuiet) {
   // --progress writes plain lines when stderr is no terminal; a run shorter
   // than one refresh interval may print none, so this one lasts a few seconds.
-  const CliResult p = run_cli({"run", kTable1, "--out", temp_dir() + "/progress", "--set",
-                               "acquisition.shots=1000", "--set", "acquisition.measurements=300",
-                               "--progress"});
+  const CliResult p =
+      run_cli({"run", kTable1, "--out", temp_dir() + "/progress", "--set", "acquisition.shots=1000",
+               "--set", "acquisition.measurements=300", "--progress"});
   ASSERT_EQ(p.exit_code, 0) << p.err;
   const auto first = p.err.find("dtofsim: ");
   ASSERT_NE(first, std::string::npos) << "no progress line: " << p.err;
@@ -204,8 +216,8 @@ TEST(Cli, ProgressAndQuiet) {
 
 // acquisition.shots = 1e3 is the integer 1000, in --set and in a scene file.
 TEST(Cli, IntegerKeysTakeAnIntegralNumberInAnyNotation) {
-  const SceneRun a = run_scene(kTable1, "int_set",
-                               set_args({"acquisition.shots=1.5e2", "acquisition.measurements=2.0"}));
+  const SceneRun a = run_scene(
+      kTable1, "int_set", set_args({"acquisition.shots=1.5e2", "acquisition.measurements=2.0"}));
   EXPECT_EQ(a.summary["shots"], 300);
   EXPECT_EQ(a.summary["measurements"], 2);
   const std::string scene = write_temp_file(
@@ -213,8 +225,8 @@ TEST(Cli, IntegerKeysTakeAnIntegralNumberInAnyNotation) {
   const SceneRun b = run_scene(scene, "int_file_run", {});
   EXPECT_EQ(b.summary["shots"], 300);
   EXPECT_EQ(b.summary["seed"], 4);
-  const CliResult bad = run_cli(short_run({"--set", "acquisition.shots=1.5", "--out",
-                                           temp_dir() + "/int_bad"}));
+  const CliResult bad =
+      run_cli(short_run({"--set", "acquisition.shots=1.5", "--out", temp_dir() + "/int_bad"}));
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_EQ(bad.err,
             "dtofsim: error: --set: acquisition.shots: expected an integer, got a floating-point "

@@ -11,8 +11,8 @@
 #include <cstdint>
 #include <cstdio>
 #include <limits>
-#include <utility>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 #include "physics/random.hpp"
@@ -175,7 +175,8 @@ TEST(Coincidence, RejectsBadConfig) {
 // Poisson edges of rate lambda in [0, W), sorted.
 std::vector<double> poisson_edges(Rng& rng, double lambda, double window) {
   std::vector<double> t;
-  for (double x = rng.exponential() / lambda; x < window; x += rng.exponential() / lambda) t.push_back(x);
+  for (double x = rng.exponential() / lambda; x < window; x += rng.exponential() / lambda)
+    t.push_back(x);
   return t;
 }
 
@@ -220,7 +221,8 @@ double expected_triggers_pair(double lambda, double T, double W) {
 // Runs `windows` windows through a kernel of window T, checks it against the
 // brute-force reference edge by edge if asked, and returns the moments of the
 // triggers per window.
-Moments run_windows(int n, double lambda, double T, double W, int windows, std::uint64_t seed, bool reference) {
+Moments run_windows(int n, double lambda, double T, double W, int windows, std::uint64_t seed,
+                    bool reference) {
   auto k = make(n, T);
   Rng rng(dtof::rng::hash_words({0xC01C, seed, static_cast<std::uint64_t>(n)}));
   Moments m;
@@ -250,8 +252,8 @@ constexpr double kT = 1 * ns, kW = 20 * ns;
 // The mean triggers per window (of Poisson edges at lambda*T = x) against
 // `expected`, the theory: within 3 standard errors of the sample mean.
 ::testing::AssertionResult triggers_fit(const Moments& m, double expected, int n, double x) {
-  std::printf("N %d lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", n, x, m.mean(), m.se(),
-              expected, (m.mean() - expected) / m.se());
+  std::printf("N %d lambda*T %5.2f: triggers/window %.6f +- %.6f, theory %.6f (%+.2f se)\n", n, x,
+              m.mean(), m.se(), expected, (m.mean() - expected) / m.se());
   return within_sigmas(m.mean(), expected, m.se()) << " for N " << n << " lambda*T " << x;
 }
 
@@ -260,7 +262,8 @@ Moments pair_windows(double x, double kernel_T) {
 }
 
 Moments brute_force_checked_windows(int n, double x, double kernel_T) {
-  const Moments m = run_windows(n, x / kT, kernel_T, kW, 40000, 1000 + static_cast<std::uint64_t>(x * 1000), true);
+  const Moments m = run_windows(n, x / kT, kernel_T, kW, 40000,
+                                1000 + static_cast<std::uint64_t>(x * 1000), true);
   EXPECT_EQ(m.n, 40000) << "N " << n << " lambda*T " << x;
   return m;
 }
@@ -280,7 +283,8 @@ TEST(Coincidence, PoissonPairTriggersMatchTheNumericIntegral) {
 TEST(Coincidence, ThreeAndFourAgainstBruteForceAndIntegral) {
   for (int n : {3, 4})
     for (double x : {0.1, 1.0, 5.0})
-      EXPECT_TRUE(triggers_fit(brute_force_checked_windows(n, x, kT), expected_triggers(x / kT, kT, kW, n), n, x));
+      EXPECT_TRUE(triggers_fit(brute_force_checked_windows(n, x, kT),
+                               expected_triggers(x / kT, kT, kW, n), n, x));
 }
 
 // The negative twin: a kernel whose window is 10 % too long fails the same
@@ -289,12 +293,15 @@ TEST(Coincidence, ThreeAndFourAgainstBruteForceAndIntegral) {
 TEST(Coincidence, PoissonTriggersDetectAWrongWindow) {
   const double wrong_T = 1.1 * kT;
   for (double x : {0.1, 1.0}) {
-    EXPECT_FALSE(triggers_fit(pair_windows(x, wrong_T), expected_triggers_pair(x / kT, kT, kW), 2, x));
-    EXPECT_FALSE(triggers_fit(pair_windows(x, wrong_T), expected_triggers(x / kT, kT, kW, 2), 2, x));
+    EXPECT_FALSE(
+        triggers_fit(pair_windows(x, wrong_T), expected_triggers_pair(x / kT, kT, kW), 2, x));
+    EXPECT_FALSE(
+        triggers_fit(pair_windows(x, wrong_T), expected_triggers(x / kT, kT, kW, 2), 2, x));
   }
   for (int n : {3, 4})
     for (double x : {1.0, 5.0})
-      EXPECT_FALSE(triggers_fit(brute_force_checked_windows(n, x, wrong_T), expected_triggers(x / kT, kT, kW, n), n, x));
+      EXPECT_FALSE(triggers_fit(brute_force_checked_windows(n, x, wrong_T),
+                                expected_triggers(x / kT, kT, kW, n), n, x));
 }
 
 }  // namespace
@@ -310,7 +317,9 @@ namespace {
 // pulse (the case needs min_pulse - width < width + min_gap, so that it merges);
 // 1 fs more (`slack`) keeps the double sums of grid times on the passing side.
 constexpr double fs = 1e-15;
-double slack(const dtof::pixel::OrTreeConfig& c) { return c.pulse_width_s < c.min_pulse_s ? 2 * fs : 0; }
+double slack(const dtof::pixel::OrTreeConfig& c) {
+  return c.pulse_width_s < c.min_pulse_s ? 2 * fs : 0;
+}
 
 std::vector<double> tightest_rises(const dtof::pixel::OrTreeConfig& c, int pulses) {
   dtof::pixel::OrTreeKernel k(c);
@@ -343,8 +352,8 @@ TEST(CoincidenceCanFire, BoundaryMatchesTheKernels) {
   struct Case {
     double width, min_pulse, min_gap;
   };
-  for (const Case c : {Case{1 * ns, 0.2 * ns, 0.2 * ns}, Case{0.2 * ns, 0.3 * ns, 0.05 * ns},
-                       Case{1e-12, 0, 0}}) {
+  for (const Case c :
+       {Case{1 * ns, 0.2 * ns, 0.2 * ns}, Case{0.2 * ns, 0.3 * ns, 0.05 * ns}, Case{1e-12, 0, 0}}) {
     dtof::pixel::OrTreeConfig tree;
     tree.pulse_width_s = c.width;
     tree.min_pulse_s = c.min_pulse;

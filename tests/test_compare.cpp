@@ -24,7 +24,8 @@ const std::string kFig15 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml";
 
 // A small Fig. 15 run (5 measurements of 2000 shots) with `sets` on top.
 SceneRun fig15(const std::string& tag, std::initializer_list<std::string> sets) {
-  std::vector<std::string> args = set_args({"acquisition.shots=2000", "acquisition.measurements=5"});
+  std::vector<std::string> args =
+      set_args({"acquisition.shots=2000", "acquisition.measurements=5"});
   const std::vector<std::string> more = set_args(sets);
   args.insert(args.end(), more.begin(), more.end());
   args.push_back("--quiet");
@@ -62,9 +63,9 @@ std::string line_of(const std::string& text, const std::string& figure) {
 }
 
 std::vector<std::string> expected_figures() {
-  std::vector<std::string> out = {"rates_hz.photons", "rates_hz.spad_detections",
+  std::vector<std::string> out = {"rates_hz.photons",        "rates_hz.spad_detections",
                                   "rates_hz.or_tree_pulses", "rates_hz.or_tree_lost",
-                                  "rates_hz.triggers", "detected_fraction"};
+                                  "rates_hz.triggers",       "detected_fraction"};
   for (const char* e : {"centroid", "matched_filter", "mean_timestamp", "peak"})
     for (const char* f : {"distance_m", "precision_m", "accuracy_m", "correct_fraction",
                           "correct_fraction_blind", "detected_fraction"})
@@ -223,8 +224,8 @@ TEST(CompareCli, BadInputsExitTwoNamingTheFile) {
   const std::vector<Case> cases = {
       {missing, missing + ": no such directory"},
       {file, file + ": is not a directory"},
-      {empty, empty + "/summary.json: no such file; `dtofsim run SCENE --out " + empty +
-                  "` writes it"},
+      {empty,
+       empty + "/summary.json: no such file; `dtofsim run SCENE --out " + empty + "` writes it"},
       {bad_dir("garbled", "{\"shots\": "), "/garbled/summary.json: invalid JSON: parse error"},
       {bad_dir("array", "[]"), "/array/summary.json: is not a JSON object"},
       {bad_dir("nokey", no_key.dump()), "/nokey/summary.json: key 'rates_hz.triggers' is missing"},
@@ -236,7 +237,8 @@ TEST(CompareCli, BadInputsExitTwoNamingTheFile) {
   for (const Case& k : cases)
     for (const bool a_side : {true, false}) {
       SCOPED_TRACE(k.dir);
-      const CliResult r = run_cli({"compare", a_side ? k.dir : good.dir, a_side ? good.dir : k.dir});
+      const CliResult r =
+          run_cli({"compare", a_side ? k.dir : good.dir, a_side ? good.dir : k.dir});
       EXPECT_EQ(r.exit_code, 2);
       EXPECT_TRUE(r.out.empty()) << r.out;
       EXPECT_EQ(r.err.rfind("dtofsim: error: ", 0), 0u) << r.err;
@@ -245,7 +247,8 @@ TEST(CompareCli, BadInputsExitTwoNamingTheFile) {
     }
   const CliResult usage = run_cli({"compare", good.dir});
   EXPECT_EQ(usage.exit_code, 2);
-  EXPECT_EQ(usage.err, "dtofsim: error: DIR_B is required\nrun 'dtofsim compare --help' for the options\n");
+  EXPECT_EQ(usage.err,
+            "dtofsim: error: DIR_B is required\nrun 'dtofsim compare --help' for the options\n");
 }
 
 // ---------------------------------------------------------------- pure comparison
@@ -301,7 +304,8 @@ TEST(Compare, NoZWithoutACombinedStderr) {
   EXPECT_TRUE(zero.at("z").is_null());
   EXPECT_EQ(zero.at("z_reason"), "the combined stderr is 0");
   const json no_se = first_row(figure(0.0, nullptr), figure(0.5, 0.1));
-  EXPECT_EQ(no_se.at("difference"), (json{{"value", 0.5}, {"stderr", nullptr}, {"reason", "A: why"}}));
+  EXPECT_EQ(no_se.at("difference"),
+            (json{{"value", 0.5}, {"stderr", nullptr}, {"reason", "A: why"}}));
   EXPECT_EQ(no_se.at("z_reason"), "A: why");
   const json none = first_row(figure(nullptr, nullptr), figure(nullptr, nullptr));
   EXPECT_EQ(none.at("z_reason"), "A and B: why");

@@ -22,8 +22,8 @@ Outputs run(const std::string& tag, const std::string& level) {
                                "--level", level, "--out", dir, "--set", "acquisition.shots=500",
                                "--set", "acquisition.measurements=8"});
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  Outputs o{nlohmann::json::parse(read_file(dir + "/summary.json")), read_file(dir + "/histogram.csv"),
-            read_file(dir + "/measurements.csv")};
+  Outputs o{nlohmann::json::parse(read_file(dir + "/summary.json")),
+            read_file(dir + "/histogram.csv"), read_file(dir + "/measurements.csv")};
   o.summary.erase("runtime_s");
   o.summary.erase("peak_rss_mb");
   for (const char* run_specific : {"command_line", "level", "started_utc"})  // how it was started

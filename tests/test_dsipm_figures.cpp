@@ -41,8 +41,10 @@ long long argmax(const std::vector<long long>& v) {
 // The histogram's maximum within `codes` of the time of flight.
 ::testing::AssertionResult maximum_near_tof(const Figure& f, double codes) {
   const double peak = static_cast<double>(argmax(f.counts));
-  return (std::abs(peak - f.tof_code) <= codes ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
-         << "maximum at code " << peak << ", time of flight at code " << f.tof_code << ", tolerance " << codes;
+  return (std::abs(peak - f.tof_code) <= codes ? ::testing::AssertionSuccess()
+                                               : ::testing::AssertionFailure())
+         << "maximum at code " << peak << ", time of flight at code " << f.tof_code
+         << ", tolerance " << codes;
 }
 
 // Fig. 14 is the negative twin of Fig. 15: the same check fails without

@@ -17,9 +17,12 @@ struct Config {
 
 std::string shot_log(const Config& c, const char* level) {
   const std::string dir = temp_dir() + "/" + c.name + "_" + level;
-  std::vector<std::string> args{"run", kScene, "--level", level, "--out", dir, "--shot-log",
-                                dir + "/shots.csv", "--set", "acquisition.shots=2500", "--set",
-                                "acquisition.measurements=4"};
+  std::vector<std::string> args{"run",        kScene,
+                                "--level",    level,
+                                "--out",      dir,
+                                "--shot-log", dir + "/shots.csv",
+                                "--set",      "acquisition.shots=2500",
+                                "--set",      "acquisition.measurements=4"};
   for (const auto& s : c.sets) {
     args.push_back("--set");
     args.push_back(s);
@@ -35,7 +38,8 @@ TEST_P(Levels, IdenticalTdcResultForEveryShot) {
   const std::string shot = shot_log(GetParam(), "shot"), pin = shot_log(GetParam(), "pin");
   ASSERT_EQ(std::count(shot.begin(), shot.end(), '\n'), 10001);  // header + 10^4 shots
   std::size_t codes = 0;
-  for (auto p = shot.find(",code,"); p != std::string::npos; p = shot.find(",code,", p + 1)) ++codes;
+  for (auto p = shot.find(",code,"); p != std::string::npos; p = shot.find(",code,", p + 1))
+    ++codes;
   EXPECT_GT(codes, 1000u) << "too few TDC codes to compare";
   EXPECT_TRUE(shot == pin) << "pin and shot level differ";
 }
@@ -50,10 +54,10 @@ TEST(LevelsExtreme, DarkCountAtTheRechargeInstantKeepsItsEdge) {
   const char* levels[] = {"shot", "pin"};
   for (int i = 0; i < 2; ++i) {
     const std::string dir = temp_dir() + "/recharge_" + levels[i];
-    const CliResult r = run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml",
-                                 "--level", levels[i], "--out", dir, "--shot-log", dir + "/shots.csv",
-                                 "--set", "pixel.dcr=1e13 Hz", "--set", "acquisition.shots=4",
-                                 "--set", "acquisition.measurements=1", "--quiet"});
+    const CliResult r =
+        run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml", "--level", levels[i],
+                 "--out", dir, "--shot-log", dir + "/shots.csv", "--set", "pixel.dcr=1e13 Hz",
+                 "--set", "acquisition.shots=4", "--set", "acquisition.measurements=1", "--quiet"});
     ASSERT_EQ(r.exit_code, 0) << r.err;
     log[i] = read_file(dir + "/shots.csv");
     counts[i] = nlohmann::json::parse(read_file(dir + "/summary.json"))["counts"];
@@ -79,8 +83,8 @@ INSTANTIATE_TEST_SUITE_P(
         Config{"n1_no_background_dnl",
                {"background.irradiance=0 W/m^2", "target.distance=0.4 m", "tdc.jitter_fwhm=0 s",
                 "tdc.dnl_even_odd=0.1"}},
-        Config{"n2_background_dnl_jitter", with(kOrTree, {"coincidence.photons=2",
-                                                          "tdc.dnl_even_odd=0.08"})},
+        Config{"n2_background_dnl_jitter",
+               with(kOrTree, {"coincidence.photons=2", "tdc.dnl_even_odd=0.08"})},
         Config{"n3_passive_skew",
                with(kOrTree, {"coincidence.photons=3", "coincidence.window=5 ns",
                               "background.irradiance=20 W/m^2", "pixel.quenching=passive",

@@ -77,13 +77,15 @@ TEST(Modules, CoincidenceModuleGivesTheKernelsTriggers) {
     auto* coincidence = new CoincidenceModule("coincidence", config);
     // The count of a shot comes on the observer port, with the last slice (before its output).
     auto* triggers = new std::uint64_t(0);
-    auto* counted = new sc_test::Recorder<TriggerCount>("counted", [triggers](const TriggerCount& c) {
-      *triggers = c.triggers;
-    });
-    auto* sink = new sc_test::Recorder<CoincidenceOutput>("sink", [&record, triggers](const CoincidenceOutput& o) {
-      for (const Trigger& t : *o.triggers) record.insert(record.end(), {double(o.shot->index), t.at, t.stamp});
-      if (o.shot->last_slice) record.insert(record.end(), {double(o.shot->index), -1.0, double(*triggers)});
-    });
+    auto* counted = new sc_test::Recorder<TriggerCount>(
+        "counted", [triggers](const TriggerCount& c) { *triggers = c.triggers; });
+    auto* sink = new sc_test::Recorder<CoincidenceOutput>(
+        "sink", [&record, triggers](const CoincidenceOutput& o) {
+          for (const Trigger& t : *o.triggers)
+            record.insert(record.end(), {double(o.shot->index), t.at, t.stamp});
+          if (o.shot->last_slice)
+            record.insert(record.end(), {double(o.shot->index), -1.0, double(*triggers)});
+        });
     source->out.bind(*coincidence);
     coincidence->out.bind(*sink);
     coincidence->counted.bind(*counted);
@@ -94,7 +96,8 @@ TEST(Modules, CoincidenceModuleGivesTheKernelsTriggers) {
     kernel.reset();
     for (const Edge& e : shots[i].edges) {
       double stamp;
-      if (e.rising && kernel.push(e.t, &stamp)) expected.insert(expected.end(), {double(i), e.t, stamp});
+      if (e.rising && kernel.push(e.t, &stamp))
+        expected.insert(expected.end(), {double(i), e.t, stamp});
     }
     expected.insert(expected.end(), {double(i), -1.0, double(kernel.triggers())});
   }
@@ -126,7 +129,8 @@ TEST(Modules, TdcModuleStopsOnTheFirstRiseOfTheShot) {
     const double first = shots[i].edges.empty() ? kNever : shots[i].edges.front().t;
     const TdcSample s = kernel.convert(first, key_of(i));
     codes += s.kind == TdcSample::Kind::code;
-    expected.insert(expected.end(), {double(i), double(static_cast<int>(s.kind)), double(s.code), s.measured_s});
+    expected.insert(expected.end(),
+                    {double(i), double(static_cast<int>(s.kind)), double(s.code), s.measured_s});
   }
   EXPECT_GT(codes, 50);
   EXPECT_LT(codes, 200 - 29 - 20);  // overflows (and 29 shots without a stop) too

@@ -147,7 +147,7 @@ TEST(OrTree, SkewPerInput) {
   // The kernel resolves its configuration to the 1 fs grid.
   EXPECT_EQ(k.config().skew(1), on_grid(2e-12));
   EXPECT_EQ(k.config().skew(2), on_grid(5e-12));
-  EXPECT_EQ(k.config().skew(3), 0.0);   // missing inputs have none
+  EXPECT_EQ(k.config().skew(3), 0.0);  // missing inputs have none
   EXPECT_EQ(k.config().skew(100), 0.0);
   c.skew_s = {0, -1e-12};
   EXPECT_THROW(OrTreeKernel{c}, std::invalid_argument);
@@ -202,7 +202,8 @@ RandomCase random_case(std::uint64_t trial) {
   rc.cfg.min_pulse_s = kind == 0 ? 0.0 : on_grid(2.0 * rng.uniform() * ns);
   rc.cfg.min_gap_s = kind == 1 ? 0.0 : on_grid(1.0 * rng.uniform() * ns);
   const int inputs = 1 + static_cast<int>(rng.next() % 8);
-  for (int i = 0; i < inputs; ++i) rc.cfg.skew_s.push_back(trial % 3 ? on_grid(0.2 * ns * rng.uniform()) : 0.0);
+  for (int i = 0; i < inputs; ++i)
+    rc.cfg.skew_s.push_back(trial % 3 ? on_grid(0.2 * ns * rng.uniform()) : 0.0);
   rc.window = 100 * ns;
   const double rate = (0.01 + 3.0 * rng.uniform()) / rc.cfg.pulse_width_s / inputs;
   for (int i = 0; i < inputs; ++i)
@@ -219,8 +220,8 @@ TEST(OrTree, GridCeilIsTheFirstGridInstantAtOrAfter) {
   for (std::int64_t i = 1; i < 100000000; i += 7919) {
     const double g = on_grid(static_cast<double>(i) * kGridS);
     ASSERT_EQ(grid_ceil(g), g) << i;
-    for (double t : {std::nextafter(g, 0.0), std::nextafter(g, 1.0), g + 0.3 * kGridS, g + 0.5 * kGridS,
-                     g + 0.7 * kGridS}) {
+    for (double t : {std::nextafter(g, 0.0), std::nextafter(g, 1.0), g + 0.3 * kGridS,
+                     g + 0.5 * kGridS, g + 0.7 * kGridS}) {
       const double c = grid_ceil(t);
       const double k = std::round(c / kGridS);
       ASSERT_EQ(c, k * kGridS) << "not a grid instant: i " << i << " t " << t;
@@ -235,8 +236,8 @@ TEST(OrTree, GridCeilIsTheFirstGridInstantAtOrAfter) {
 // end and flush. `wake` maps a deadline to the wake-up time. Records for each
 // call the earliest emitted edge minus the call's time (causality margin).
 template <class Wake>
-std::vector<Edge> run_streaming(OrTreeKernel& k, const std::vector<double>& starts, double window, Wake wake,
-                                double* worst_margin) {
+std::vector<Edge> run_streaming(OrTreeKernel& k, const std::vector<double>& starts, double window,
+                                Wake wake, double* worst_margin) {
   std::vector<Edge> out, step;
   k.reset();
   auto note = [&](double now) {
@@ -308,7 +309,8 @@ TEST(OrTree, StreamingEqualsBatch) {
     OrTreeKernel batch(rc.cfg), exact(rc.cfg), grid(rc.cfg);
     const auto ref = run_batch(batch, rc.starts);
     // Wake at the deadline itself, and at the grid instant a SystemC wrapper gets.
-    const auto a = run_streaming(exact, rc.starts, rc.window, [](double d) { return d; }, &worst_exact);
+    const auto a = run_streaming(
+        exact, rc.starts, rc.window, [](double d) { return d; }, &worst_exact);
     const auto b = run_streaming(grid, rc.starts, rc.window, grid_ceil, &worst_grid);
     for (const OrTreeKernel* k : {&exact, &grid}) {
       ASSERT_EQ(k->counts().inputs, batch.counts().inputs) << "trial " << trial;
@@ -326,8 +328,9 @@ TEST(OrTree, StreamingEqualsBatch) {
   EXPECT_GT(suppressed, 0u);
   EXPECT_GT(merged, 0u);
   EXPECT_GT(pulses, 0u);
-  std::printf("streaming: worst (edge time - call time) %.3g fs (exact wake), %.3g fs (grid wake)\n",
-              worst_exact / kGridS, worst_grid / kGridS);
+  std::printf(
+      "streaming: worst (edge time - call time) %.3g fs (exact wake), %.3g fs (grid wake)\n",
+      worst_exact / kGridS, worst_grid / kGridS);
 }
 
 // Edges emitted by a streaming call are never in the past of that call, when
@@ -346,17 +349,19 @@ TEST(OrTree, StreamingEdgesAreNotInThePast) {
     trials_zero_min_pulse += zero;
     if (w < 0) {
       if (past == 0)
-        std::printf("first trial with a past edge: %llu (pulse %.6g s, min_pulse %.6g s, min_gap %.6g s), by %.3g fs\n",
-                    static_cast<unsigned long long>(trial), rc.cfg.pulse_width_s, rc.cfg.min_pulse_s,
-                    rc.cfg.min_gap_s, -w / kGridS);
+        std::printf(
+            "first trial with a past edge: %llu (pulse %.6g s, min_pulse %.6g s, min_gap %.6g s), "
+            "by %.3g fs\n",
+            static_cast<unsigned long long>(trial), rc.cfg.pulse_width_s, rc.cfg.min_pulse_s,
+            rc.cfg.min_gap_s, -w / kGridS);
       ++past;
       past_zero_min_pulse += zero;
     }
     worst = std::min(worst, w);
   }
-  EXPECT_EQ(past, 0) << "trials with an edge emitted before the wake-up: " << past << " of 2000 (" << past_zero_min_pulse
-                     << " of the " << trials_zero_min_pulse << " with min_pulse = 0); worst by " << -worst / kGridS
-                     << " fs";
+  EXPECT_EQ(past, 0) << "trials with an edge emitted before the wake-up: " << past << " of 2000 ("
+                     << past_zero_min_pulse << " of the " << trials_zero_min_pulse
+                     << " with min_pulse = 0); worst by " << -worst / kGridS << " fs";
 }
 
 // Deterministic instance of the above: min_pulse = min_gap = 0 (the default),
@@ -378,14 +383,14 @@ TEST(OrTree, FallingEdgeIsNotBeforeTheDeadlineWakeUp) {
     out.clear();
     k.advance(wake, out);
     ASSERT_EQ(out.size(), 1u);
-    EXPECT_GE(out[0].t, wake) << "s = " << s << ": falling edge at " << out[0].t << ", emitted at the wake-up " << wake
-                              << " (" << (out[0].t - wake) / kGridS << " fs)";
+    EXPECT_GE(out[0].t, wake) << "s = " << s << ": falling edge at " << out[0].t
+                              << ", emitted at the wake-up " << wake << " ("
+                              << (out[0].t - wake) / kGridS << " fs)";
   }
   ASSERT_EQ(found, 1);
 }
 
 // ------------------------------------------------------ analytic: Poisson ---
-
 
 // Poisson arrivals of rate lambda in [0, W), kernel reset per window; nothing
 // is suppressed (min_pulse <= pulse_width). An arrival x starts a new pulse iff
@@ -404,11 +409,13 @@ struct PoissonTheory {
 
 PoissonTheory poisson_theory(double lambda, double d, double W) {
   const double q = std::exp(-lambda * d), L = W - d;
-  const double x_exp = (1 - q * (1 + lambda * d)) / (lambda * lambda);  // int_0^d x e^{-lambda x} dx
+  const double x_exp =
+      (1 - q * (1 + lambda * d)) / (lambda * lambda);  // int_0^d x e^{-lambda x} dx
   PoissonTheory t;
   t.pulses = (1 - q) + lambda * L * q;
   t.lost = lambda * W - t.pulses;
-  const double pairs = 2 * lambda * lambda * q * (L * (1 - q) / lambda - x_exp + q * (W - 2 * d) * (W - 2 * d) / 2);
+  const double pairs =
+      2 * lambda * lambda * q * (L * (1 - q) / lambda - x_exp + q * (W - 2 * d) * (W - 2 * d) / 2);
   t.var_pulses = pairs + t.pulses - t.pulses * t.pulses;
   const double cov = t.pulses - lambda * lambda * (x_exp + L * d * q);
   t.var_lost = lambda * W + t.var_pulses - 2 * cov;
@@ -448,8 +455,8 @@ PoissonCheck poisson_counts_fit(double lambda_pw, double gap_over_pw, double ker
     k.flush(out);
     const auto& c = k.counts();
     if (c.suppressed != 0 || c.inputs != starts.size()) {  // preconditions of the theory
-      ADD_FAILURE() << "window " << w << ": " << c.suppressed << " suppressed, " << c.inputs << " inputs of "
-                    << starts.size();
+      ADD_FAILURE() << "window " << w << ": " << c.suppressed << " suppressed, " << c.inputs
+                    << " inputs of " << starts.size();
       break;
     }
     pulses.add(static_cast<double>(c.pulses));
@@ -458,13 +465,17 @@ PoissonCheck poisson_counts_fit(double lambda_pw, double gap_over_pw, double ker
     sum_pulses += static_cast<double>(c.pulses);
   }
   const PoissonTheory th = poisson_theory(lambda, d, window);
-  const double se_pulses = std::sqrt(th.var_pulses / windows), se_lost = std::sqrt(th.var_lost / windows);
+  const double se_pulses = std::sqrt(th.var_pulses / windows),
+               se_lost = std::sqrt(th.var_lost / windows);
   std::printf(
-      "lambda*pw %5.2f min_gap/pw %.1f (kernel %.1f): pulses/window %.5f +- %.5f (sample se %.5f; theory %.5f), "
+      "lambda*pw %5.2f min_gap/pw %.1f (kernel %.1f): pulses/window %.5f +- %.5f (sample se %.5f; "
+      "theory %.5f), "
       "lost %.5f +- %.5f (sample se %.5f; theory %.5f), lost fraction %.5f (theory %.5f)\n",
-      lambda_pw, gap_over_pw, kernel_gap_over_pw, pulses.mean(), se_pulses, pulses.se(), th.pulses, lost.mean(),
-      se_lost, lost.se(), th.lost, 1 - sum_pulses / sum_inputs, 1 - th.pulses / (lambda * window));
-  return {within_sigmas(pulses.mean(), th.pulses, se_pulses) << " pulses at lambda*pw " << lambda_pw,
+      lambda_pw, gap_over_pw, kernel_gap_over_pw, pulses.mean(), se_pulses, pulses.se(), th.pulses,
+      lost.mean(), se_lost, lost.se(), th.lost, 1 - sum_pulses / sum_inputs,
+      1 - th.pulses / (lambda * window));
+  return {within_sigmas(pulses.mean(), th.pulses, se_pulses)
+              << " pulses at lambda*pw " << lambda_pw,
           within_sigmas(lost.mean(), th.lost, se_lost) << " lost at lambda*pw " << lambda_pw};
 }
 

@@ -40,8 +40,9 @@ const std::string kOnlyRegular = "; an output only replaces a regular file";
 // measurement: 250 of them exceed SystemC's time range, a scene error that
 // comes before the outputs are checked.)
 std::vector<std::string> long_run(const std::vector<std::string>& extra) {
-  std::vector<std::string> a{"run", kTable1, "--set", "acquisition.shots=1e8",
-                             "--set", "acquisition.measurements=1", "--quiet"};
+  std::vector<std::string> a{
+      "run",    kTable1, "--set", "acquisition.shots=1e8", "--set", "acquisition.measurements=1",
+      "--quiet"};
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
 }
@@ -113,7 +114,8 @@ TEST(OutputPaths, DevicesFifosSocketsSymlinksAndDirectoriesAreRefusedAndSurvive)
   };
   const std::vector<Case> cases = {
       {{"--vcd", d + "/null"}, d + "/null", "--vcd '" + d + "/null': is a character device"},
-      {{"--vcd", d + "/full.vcd"}, d + "/full.gtkw",
+      {{"--vcd", d + "/full.vcd"},
+       d + "/full.gtkw",
        "--vcd '" + d + "/full.gtkw': is a character device"},
       {{"--shot-log", d + "/fifo"}, d + "/fifo", "--shot-log '" + d + "/fifo': is a FIFO"},
       {{"--shot-log", d + "/link"}, d + "/link", "--shot-log '" + d + "/link': is a symbolic link"},
@@ -137,22 +139,27 @@ TEST(OutputPaths, DevicesFifosSocketsSymlinksAndDirectoriesAreRefusedAndSurvive)
   // In the --out directory: a FIFO as histogram.csv, a directory as summary.json.
   const CliResult h = run_cli(long_run({"--out", d + "/out"}));
   EXPECT_EQ(h.exit_code, 2);
-  EXPECT_EQ(h.err, "dtofsim: error: --out '" + d + "/out/histogram.csv': is a FIFO" + kOnlyRegular + "\n");
+  EXPECT_EQ(h.err,
+            "dtofsim: error: --out '" + d + "/out/histogram.csv': is a FIFO" + kOnlyRegular + "\n");
   EXPECT_TRUE(fs::is_fifo(d + "/out/histogram.csv"));
   const CliResult s = run_cli(long_run({"--out", d + "/out2"}));
   EXPECT_EQ(s.exit_code, 2);
-  EXPECT_EQ(s.err, "dtofsim: error: --out '" + d + "/out2/summary.json': is a directory" + kOnlyRegular + "\n");
-  EXPECT_EQ(snapshot(d + "/out2"), (std::map<std::string, std::string>{{"summary.json", "(not a file)"}}))
+  EXPECT_EQ(s.err, "dtofsim: error: --out '" + d + "/out2/summary.json': is a directory" +
+                       kOnlyRegular + "\n");
+  EXPECT_EQ(snapshot(d + "/out2"),
+            (std::map<std::string, std::string>{{"summary.json", "(not a file)"}}))
       << "nothing else was written";
   // Two outputs at one path.
   const CliResult same = run_cli(long_run({"--out", fresh, "--vcd", d + "/x.gtkw"}));
   EXPECT_EQ(same.exit_code, 2);
   EXPECT_EQ(same.err, "dtofsim: error: --vcd '" + d + "/x.gtkw': the same file as --vcd '" + d +
                           "/x.gtkw'\n");
-  const CliResult same2 = run_cli(long_run({"--out", fresh, "--shot-log", fresh + "/summary.json"}));
+  const CliResult same2 =
+      run_cli(long_run({"--out", fresh, "--shot-log", fresh + "/summary.json"}));
   EXPECT_EQ(same2.exit_code, 2);
-  EXPECT_EQ(same2.err, "dtofsim: error: --out '" + fresh + "/summary.json': the same file as --shot-log '" +
-                           fresh + "/summary.json'\n");
+  EXPECT_EQ(same2.err, "dtofsim: error: --out '" + fresh +
+                           "/summary.json': the same file as --shot-log '" + fresh +
+                           "/summary.json'\n");
   EXPECT_FALSE(fs::exists(d + "/fresh"));
   ::close(sock);
 }
@@ -169,7 +176,8 @@ TEST(OutputPaths, UnwritablePlacesAreBadInput) {
       {{"--out", "/proc/self"}, "--out '/proc/self/histogram.csv': cannot write in '/proc/self': "},
       {{"--out", "/proc/x/y"}, "--out '/proc/x/y': cannot create directory '/proc/x/y': "},
       {{"--out", "/sys"}, "--out '/sys/histogram.csv': cannot write in '/sys': "},
-      {{"--out", "/sys/kernel/x"}, "--out '/sys/kernel/x': cannot create directory '/sys/kernel/x': "},
+      {{"--out", "/sys/kernel/x"},
+       "--out '/sys/kernel/x': cannot create directory '/sys/kernel/x': "},
       {{"--out", temp_dir() + "/w", "--vcd", "/dev/null"},
        "--vcd '/dev/null': is a character device" + kOnlyRegular},
       {{"--out", temp_dir() + "/w", "--shot-log", "/proc/self/fd/1"},
@@ -201,8 +209,12 @@ TEST(OutputPaths, UnwritablePlacesAreBadInput) {
 }
 
 std::vector<std::string> run_args(const std::string& dir, int seed, const std::string& log) {
-  return {"run", kTable1, "--set", "acquisition.shots=2000", "--set", "acquisition.measurements=30",
-          "--set", "acquisition.seed=" + std::to_string(seed), "--out", dir, "--shot-log", log,
+  return {"run",        kTable1,
+          "--set",      "acquisition.shots=2000",
+          "--set",      "acquisition.measurements=30",
+          "--set",      "acquisition.seed=" + std::to_string(seed),
+          "--out",      dir,
+          "--shot-log", log,
           "--quiet"};
 }
 
@@ -243,10 +255,10 @@ TEST(AllOrNone, ADestinationThatAppearsDuringTheRunIsRefused) {
   ASSERT_EQ(::mkfifo((dir + "/histogram.csv").c_str(), 0600), 0);
   const CliResult r = finish_process(p);
   EXPECT_EQ(r.exit_code, 2) << r.err;
-  EXPECT_NE(r.err.find("dtofsim: error: --out '" + dir +
-                       "/histogram.csv': is a FIFO (it appeared during the run)" + kOnlyRegular +
-                       "\n"),
-            std::string::npos)
+  EXPECT_NE(
+      r.err.find("dtofsim: error: --out '" + dir +
+                 "/histogram.csv': is a FIFO (it appeared during the run)" + kOnlyRegular + "\n"),
+      std::string::npos)
       << r.err;
   EXPECT_TRUE(fs::is_fifo(dir + "/histogram.csv"));
   auto after = snapshot(dir);
@@ -263,7 +275,8 @@ TEST(AllOrNone, ConcurrentRunsDoNotShareTemporaries) {
   const std::string root = temp_dir() + "/aon_concurrent";
   ASSERT_EQ(run_cli(run_args(root + "/a", 1, root + "/a/shots.csv")).exit_code, 0);
   ASSERT_EQ(run_cli(run_args(root + "/b", 2, root + "/b/shots.csv")).exit_code, 0);
-  const std::string log_a = read_file(root + "/a/shots.csv"), log_b = read_file(root + "/b/shots.csv");
+  const std::string log_a = read_file(root + "/a/shots.csv"),
+                    log_b = read_file(root + "/b/shots.csv");
   ASSERT_NE(log_a, log_b);
   for (int round = 0; round < 3; ++round) {
     SCOPED_TRACE(round);
@@ -271,8 +284,8 @@ TEST(AllOrNone, ConcurrentRunsDoNotShareTemporaries) {
     std::vector<Process> runs;
     for (int seed : {1, 2}) {
       std::vector<std::string> argv{DTOFSIM_EXE};
-      for (const std::string& a : run_args(shared + "/out" + std::to_string(seed), seed,
-                                           shared + "/shots.csv"))
+      for (const std::string& a :
+           run_args(shared + "/out" + std::to_string(seed), seed, shared + "/shots.csv"))
         argv.push_back(a);
       argv.insert(argv.end(), {"--vcd", shared + "/pixel.vcd"});
       runs.push_back(start_process(argv));
@@ -282,7 +295,8 @@ TEST(AllOrNone, ConcurrentRunsDoNotShareTemporaries) {
       EXPECT_EQ(r.exit_code, 0) << r.err;
     }
     const std::string log = read_file(shared + "/shots.csv");
-    EXPECT_TRUE(log == log_a || log == log_b) << "the log is neither run's (" << log.size() << " B)";
+    EXPECT_TRUE(log == log_a || log == log_b)
+        << "the log is neither run's (" << log.size() << " B)";
     EXPECT_TRUE(temporaries_in(shared).empty()) << ::testing::PrintToString(temporaries_in(shared));
   }
 }
@@ -301,7 +315,8 @@ TEST(AllOrNone, ARunRenamesItsSetUnderTheDirectoryLock) {
   const CliResult r = run_cli(run_args(dir, 2, dir + "/shots.csv"));
   ::close(lock);
   EXPECT_EQ(r.exit_code, 2) << r.err;
-  EXPECT_NE(r.err.find("stayed locked by another process for 1 s; nothing was renamed"), std::string::npos)
+  EXPECT_NE(r.err.find("stayed locked by another process for 1 s; nothing was renamed"),
+            std::string::npos)
       << r.err;
   EXPECT_EQ(snapshot(dir), before) << "the earlier set changed";
   // Unlocked, the same run goes through.
@@ -315,7 +330,8 @@ TEST(AllOrNone, AKilledRunLeavesNoTemporary) {
   const std::string dir = temp_dir() + "/aon_kill";
   std::vector<std::string> argv{DTOFSIM_EXE};
   for (const std::string& a : run_args(dir, 1, dir + "/shots.csv")) argv.push_back(a);
-  argv.insert(argv.end(), {"--vcd", dir + "/vcd/pixel.vcd", "--set", "acquisition.measurements=100000"});
+  argv.insert(argv.end(),
+              {"--vcd", dir + "/vcd/pixel.vcd", "--set", "acquisition.measurements=100000"});
   const Process p = start_process(argv);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // simulating, temporaries open
   ::kill(p.pid, SIGKILL);

@@ -32,7 +32,9 @@ struct RunOut {
 RunOut run(const std::string& scene, const std::string& tag, std::vector<std::string> args) {
   RunOut r;
   r.dir = temp_dir() + "/" + tag;
-  std::vector<std::string> all{"run", scene, "--out", r.dir, "--set", "acquisition.shots=50",
+  std::vector<std::string> all{"run",   scene,
+                               "--out", r.dir,
+                               "--set", "acquisition.shots=50",
                                "--set", "acquisition.measurements=2"};
   all.insert(all.end(), args.begin(), args.end());
   r.cli = run_cli(all);
@@ -61,9 +63,12 @@ bool has(const std::vector<std::string>& v, const std::string& x) {
 // Every warning is in summary.json and was printed to stderr exactly once.
 void expect_printed_once(const RunOut& r) {
   for (const json& w : r.summary.at("warnings"))
-    EXPECT_EQ(occurrences(r.cli.err, "dtofsim: warning: " + w.at("message").get<std::string>() + "\n"), 1u)
+    EXPECT_EQ(
+        occurrences(r.cli.err, "dtofsim: warning: " + w.at("message").get<std::string>() + "\n"),
+        1u)
         << r.cli.err;
-  EXPECT_EQ(occurrences(r.cli.err, "dtofsim: warning: "), r.summary.at("warnings").size()) << r.cli.err;
+  EXPECT_EQ(occurrences(r.cli.err, "dtofsim: warning: "), r.summary.at("warnings").size())
+      << r.cli.err;
 }
 
 // ------------------------------------------------------------- warnings ----
@@ -87,9 +92,11 @@ TEST(Warnings, EchoBeyondTdcRangeBothSidesOfTheBoundary) {
 // least max(1 ns, 200 ps) + 200 ps = 1.2 ns apart; 3 of them span 2.4 ns.
 TEST(Warnings, CoincidenceThatCannotFireBothSidesOfTheBoundary) {
   const auto with_window = [&](const char* w, const char* tag) {
-    return run(kFig15, tag, {"--set", "coincidence.photons=3", "--set", std::string("coincidence.window=") + w});
+    return run(kFig15, tag,
+               {"--set", "coincidence.photons=3", "--set", std::string("coincidence.window=") + w});
   };
-  const RunOut fits = with_window("2.4 ns", "coinc_fits"), too_short = with_window("2.399 ns", "coinc_short");
+  const RunOut fits = with_window("2.4 ns", "coinc_fits"),
+               too_short = with_window("2.399 ns", "coinc_short");
   EXPECT_FALSE(has(codes(fits), "coincidence_cannot_fire")) << fits.cli.err;
   EXPECT_TRUE(has(codes(too_short), "coincidence_cannot_fire")) << too_short.cli.err;
   expect_printed_once(too_short);
@@ -100,8 +107,8 @@ TEST(Warnings, CoincidenceThatCannotFireBothSidesOfTheBoundary) {
 
 TEST(Warnings, RunWithoutTriggers) {
   const RunOut dark = run(kTable1, "no_triggers",
-                       {"--set", "emitter.pulse_energy=1e-30 J", "--set", "background.irradiance=0 W/m^2",
-                        "--set", "pixel.dcr=0 Hz"});
+                          {"--set", "emitter.pulse_energy=1e-30 J", "--set",
+                           "background.irradiance=0 W/m^2", "--set", "pixel.dcr=0 Hz"});
   EXPECT_EQ(dark.summary["counts"]["triggers"], 0);
   EXPECT_TRUE(has(codes(dark), "no_triggers")) << dark.cli.err;
   expect_printed_once(dark);
@@ -118,11 +125,14 @@ TEST(Warnings, SectionLeftOutNamesItsDefaults) {
   ASSERT_TRUE(has(codes(r), "section_defaulted")) << r.cli.err;
   ASSERT_EQ(r.summary["warnings"].size(), 1u) << r.cli.err;
   const std::string message = r.summary["warnings"][0]["message"];
-  for (const char* part : {"[readout]", "readout.estimator = all", "readout.required_precision = 1 cm"})
+  for (const char* part :
+       {"[readout]", "readout.estimator = all", "readout.required_precision = 1 cm"})
     EXPECT_NE(message.find(part), std::string::npos) << part << " in: " << message;
   expect_printed_once(r);
   // A --set into the section, or an empty [readout], is no omission.
-  EXPECT_TRUE(run(scene, "no_readout_set", {"--set", "readout.estimator=peak"}).summary["warnings"].empty());
+  EXPECT_TRUE(run(scene, "no_readout_set", {"--set", "readout.estimator=peak"})
+                  .summary["warnings"]
+                  .empty());
   const std::string empty = write_temp_file("empty_readout.toml", text + "\n[readout]\n");
   EXPECT_TRUE(run(empty, "empty_readout", {}).summary["warnings"].empty());
 }
@@ -131,7 +141,8 @@ TEST(Warnings, SectionLeftOutNamesItsDefaults) {
 
 TEST(Outputs, OneMeasurementGivesNoPrecision) {
   const RunOut one = run(kTable1, "one_measurement", {"--set", "acquisition.measurements=1"});
-  const json na = {{"value", nullptr}, {"stderr", nullptr}, {"reason", "needs at least 2 measurements"}};
+  const json na = {
+      {"value", nullptr}, {"stderr", nullptr}, {"reason", "needs at least 2 measurements"}};
   for (const auto& [name, a] : one.summary["readout"].items()) {
     SCOPED_TRACE(name);
     EXPECT_EQ(a["precision_m"], na);
@@ -140,7 +151,8 @@ TEST(Outputs, OneMeasurementGivesNoPrecision) {
     EXPECT_EQ(a["distance_m"]["reason"], "needs at least 2 measurements");
     EXPECT_TRUE(a["correct_fraction_blind"]["stderr"].is_null());
   }
-  EXPECT_NE(one.cli.out.find("n/a (needs at least 2 measurements)"), std::string::npos) << one.cli.out;
+  EXPECT_NE(one.cli.out.find("n/a (needs at least 2 measurements)"), std::string::npos)
+      << one.cli.out;
   EXPECT_EQ(one.cli.out.find("+- 0 "), std::string::npos) << one.cli.out;
   // Every shot stopped: a binomial stderr of 0 is no error bar; the interval is.
   const json& det = one.summary["detected_fraction"];
@@ -158,21 +170,27 @@ TEST(Outputs, OneMeasurementGivesNoPrecision) {
 // No detection at all (PDP 0, no dark counts, so no stop): distance, precision
 // and accuracy are undefined, null with a reason, never 0 +- 0 (issue 9).
 TEST(Outputs, NoDetectionGivesNullFigures) {
-  const RunOut none = run(kTable1, "no_detection", {"--set", "pixel.pdp=0", "--set", "pixel.dcr=0 Hz"});
+  const RunOut none =
+      run(kTable1, "no_detection", {"--set", "pixel.pdp=0", "--set", "pixel.dcr=0 Hz"});
   ASSERT_EQ(none.summary["counts"]["triggers"], 0) << none.cli.err;
   for (const auto& [name, a] : none.summary["readout"].items()) {
     SCOPED_TRACE(name);
     EXPECT_EQ(a["detected_fraction"]["count"], 0);
-    EXPECT_EQ(a["distance_m"], json({{"value", nullptr}, {"stderr", nullptr}, {"reason", "no detected measurement"}}));
+    EXPECT_EQ(
+        a["distance_m"],
+        json({{"value", nullptr}, {"stderr", nullptr}, {"reason", "no detected measurement"}}));
     EXPECT_EQ(a["accuracy_m"], a["distance_m"]);
-    EXPECT_EQ(a["precision_m"],
-              json({{"value", nullptr}, {"stderr", nullptr}, {"reason", "needs at least 2 detected measurements"}}));
+    EXPECT_EQ(a["precision_m"], json({{"value", nullptr},
+                                      {"stderr", nullptr},
+                                      {"reason", "needs at least 2 detected measurements"}}));
   }
-  EXPECT_NE(none.cli.out.find("n/a (no detected measurement), n/a (needs at least 2 detected measurements), "
-                              "n/a (no detected measurement)"),
+  EXPECT_NE(none.cli.out.find(
+                "n/a (no detected measurement), n/a (needs at least 2 detected measurements), "
+                "n/a (no detected measurement)"),
             std::string::npos)
       << none.cli.out;
-  EXPECT_NE(none.cli.out.find("histogram peak   n/a (empty histogram)"), std::string::npos) << none.cli.out;
+  EXPECT_NE(none.cli.out.find("histogram peak   n/a (empty histogram)"), std::string::npos)
+      << none.cli.out;
   EXPECT_EQ(none.cli.out.find("+- 0 "), std::string::npos) << none.cli.out;
 }
 
@@ -185,14 +203,21 @@ TEST(Outputs, SummaryRecordsProvenance) {
   const json& p = r.summary.at("provenance");
   const CliResult version = run_cli({"--version"});
   EXPECT_EQ("dtofsim " + p.at("dtofsim_version").get<std::string>() + "\n", version.out);
-  std::vector<std::string> argv{DTOFSIM_EXE, "run", kTable1, "--out", r.dir, "--set", "acquisition.shots=50",
-                                "--set", "acquisition.measurements=2"};
+  std::vector<std::string> argv{DTOFSIM_EXE,
+                                "run",
+                                kTable1,
+                                "--out",
+                                r.dir,
+                                "--set",
+                                "acquisition.shots=50",
+                                "--set",
+                                "acquisition.measurements=2"};
   argv.insert(argv.end(), extra.begin(), extra.end());
   EXPECT_EQ(p.at("command_line"), json(argv));
   EXPECT_EQ(p.at("scene_file"), kTable1);
   EXPECT_EQ(p.at("scene_sha256"), dtof::scene::sha256_hex(read_file(kTable1)));
-  EXPECT_EQ(p.at("sets"), json({"acquisition.shots=50", "acquisition.measurements=2", "target.distance=1.5 m",
-                                "tdc.bits = 9"}));
+  EXPECT_EQ(p.at("sets"), json({"acquisition.shots=50", "acquisition.measurements=2",
+                                "target.distance=1.5 m", "tdc.bits = 9"}));
   EXPECT_EQ(p.at("level"), "pin");
   EXPECT_TRUE(std::regex_match(p.at("started_utc").get<std::string>(),
                                std::regex(R"(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ)")));
@@ -211,8 +236,9 @@ TEST(Sha256, Fips180Vectors) {
   using dtof::scene::sha256_hex;
   EXPECT_EQ(sha256_hex(""), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
   EXPECT_EQ(sha256_hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
-  EXPECT_EQ(sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),  // two padding blocks
-            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+  EXPECT_EQ(
+      sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),  // two padding blocks
+      "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
   EXPECT_EQ(sha256_hex(std::string(1000000, 'a')),
             "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
 }
@@ -250,7 +276,8 @@ std::vector<std::string> wrote_list(const std::string& out) {
   EXPECT_NE(p, std::string::npos) << out;
   std::vector<std::string> files;
   std::istringstream in(out.substr(p + 6, out.find('\n', p) - p - 6));
-  for (std::string f; std::getline(in, f, ',');) files.push_back(f.substr(f.find_first_not_of(' ')));
+  for (std::string f; std::getline(in, f, ',');)
+    files.push_back(f.substr(f.find_first_not_of(' ')));
   return files;
 }
 
@@ -258,18 +285,20 @@ TEST(Outputs, WroteLineListsEveryFile) {
   const RunOut plain = run(kTable1, "wrote_plain", {});
   const std::string d = plain.dir + "/";
   const std::vector<std::string> plain_files = wrote_list(plain.cli.out);
-  EXPECT_EQ(std::set<std::string>(plain_files.begin(), plain_files.end()),
-            (std::set<std::string>{d + "summary.json", d + "histogram.csv", d + "measurements.csv"}));
+  EXPECT_EQ(
+      std::set<std::string>(plain_files.begin(), plain_files.end()),
+      (std::set<std::string>{d + "summary.json", d + "histogram.csv", d + "measurements.csv"}));
   const std::string vcd = temp_dir() + "/wrote.vcd", log = temp_dir() + "/wrote_shots.csv";
   const RunOut all = run(kTable1, "wrote_all",
-                      {"--vcd", vcd, "--shot-log", log, "--target-rel-error", "0.5", "--set",
-                       "acquisition.measurements=30"});
+                         {"--vcd", vcd, "--shot-log", log, "--target-rel-error", "0.5", "--set",
+                          "acquisition.measurements=30"});
   const std::string a = all.dir + "/";
   const std::vector<std::string> files = wrote_list(all.cli.out);
   EXPECT_EQ(std::set<std::string>(files.begin(), files.end()),
             (std::set<std::string>{a + "summary.json", a + "histogram.csv", a + "measurements.csv",
                                    a + "convergence.csv", vcd, temp_dir() + "/wrote.gtkw", log}));
-  for (const std::string& f : files) EXPECT_FALSE(read_file(f).empty()) << f << " listed but not written";
+  for (const std::string& f : files)
+    EXPECT_FALSE(read_file(f).empty()) << f << " listed but not written";
 }
 
 // ---------------------------------------------------------------- docs ----
@@ -298,8 +327,8 @@ std::set<std::string> documented(const std::string& doc, const std::string& kind
 
 std::vector<std::string> docs() {
   std::vector<std::string> out;
-  for (const char* d : {"convergence", "dsipm", "model", "outputs", "readout", "robustness", "scenes",
-                        "stress"})
+  for (const char* d :
+       {"convergence", "dsipm", "model", "outputs", "readout", "robustness", "scenes", "stress"})
     out.push_back(std::string(DTOFSIM_SOURCE_DIR "/docs/") + d + ".md");
   return out;
 }
@@ -315,7 +344,8 @@ void flatten(const json& j, const std::string& path, std::set<std::string>& keys
     for (const auto& [k, v] : j.items()) figure_fields.insert(k);
   } else if (j.is_object() && !j.empty()) {
     for (const auto& [k, v] : j.items())
-      flatten(v, (path.empty() ? "" : path + ".") + (maps.count(path) ? "*" : k), keys, figure_fields);
+      flatten(v, (path.empty() ? "" : path + ".") + (maps.count(path) ? "*" : k), keys,
+              figure_fields);
   } else if (j.is_array() && !j.empty() && j[0].is_object()) {
     keys.insert(path);
     for (const json& e : j) flatten(e, path + "[]", keys, figure_fields);
@@ -325,9 +355,11 @@ void flatten(const json& j, const std::string& path, std::set<std::string>& keys
 }
 
 // Documented == emitted, with the difference either way in the message.
-void expect_same(const std::set<std::string>& docs, const std::set<std::string>& emitted, const char* what) {
+void expect_same(const std::set<std::string>& docs, const std::set<std::string>& emitted,
+                 const char* what) {
   for (const std::string& k : docs)
-    EXPECT_TRUE(emitted.count(k)) << "docs/outputs.md documents " << what << " `" << k << "`, not written";
+    EXPECT_TRUE(emitted.count(k)) << "docs/outputs.md documents " << what << " `" << k
+                                  << "`, not written";
   for (const std::string& k : emitted)
     EXPECT_TRUE(docs.count(k)) << what << " `" << k << "` is written but not in docs/outputs.md";
 }
@@ -352,17 +384,20 @@ TEST(Docs, FieldNamesMatchARealRun) {
   std::string text = read_file(kTable1);
   const std::string scene = write_temp_file("docs.toml", text.substr(0, text.find("\n[readout]")));
   const std::string shot_log = temp_dir() + "/docs_shots.csv";
-  const RunOut r = run(scene, "docs", {"--target-rel-error", "0.5", "--set", "acquisition.measurements=20",
-                                       "--shot-log", shot_log});
+  const RunOut r = run(scene, "docs",
+                       {"--target-rel-error", "0.5", "--set", "acquisition.measurements=20",
+                        "--shot-log", shot_log});
   std::set<std::string> keys, figure_fields;
   flatten(r.summary, "", keys, figure_fields);
 
   const std::string outputs = DTOFSIM_SOURCE_DIR "/docs/outputs.md";
   expect_same(documented(outputs, "summary.json key"), keys, "summary.json key");
   expect_same(documented(outputs, "figure field"), figure_fields, "figure field");
-  expect_same(documented(outputs, "histogram.csv column"), columns(r.dir + "/histogram.csv"), "histogram.csv column");
+  expect_same(documented(outputs, "histogram.csv column"), columns(r.dir + "/histogram.csv"),
+              "histogram.csv column");
   std::set<std::string> measured = columns(r.dir + "/measurements.csv"), generic;
-  for (const std::string& c : measured) generic.insert(c.size() > 2 && c.substr(c.size() - 2) == "_m" ? "*_m" : c);
+  for (const std::string& c : measured)
+    generic.insert(c.size() > 2 && c.substr(c.size() - 2) == "_m" ? "*_m" : c);
   expect_same(documented(outputs, "measurements.csv column"), generic, "measurements.csv column");
   expect_same(documented(outputs, "convergence.csv column"), columns(r.dir + "/convergence.csv"),
               "convergence.csv column");
@@ -370,7 +405,8 @@ TEST(Docs, FieldNamesMatchARealRun) {
 
   for (const std::string& doc : docs()) {
     for (const std::string& k : documented(doc, "summary.json key"))
-      EXPECT_TRUE(keys.count(k)) << doc << " documents `" << k << "`, which summary.json does not have";
+      EXPECT_TRUE(keys.count(k)) << doc << " documents `" << k
+                                 << "`, which summary.json does not have";
   }
 }
 

@@ -29,10 +29,10 @@ nlohmann::json run_summary(const std::string& tag, const std::vector<std::string
 TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
   for (const char* z : {"0.5 m", "1.0 m", "1.9 m"}) {
     SCOPED_TRACE(z);
-    const auto s = run_summary(std::string("det_") + z[0] + z[2],
-                               set_args({std::string("target.distance=") + z,
-                                    "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-                                    "acquisition.shots=100000", "acquisition.measurements=1"}));
+    const auto s = run_summary(
+        std::string("det_") + z[0] + z[2],
+        set_args({std::string("target.distance=") + z, "background.irradiance=0 W/m^2",
+                  "pixel.dcr=0 Hz", "acquisition.shots=100000", "acquisition.measurements=1"}));
     const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
     EXPECT_TRUE(figure_is(s["detected_fraction"], -std::expm1(-n))) << "n = " << n;
     EXPECT_FALSE(figure_is(s["detected_fraction"], -std::expm1(-1.1 * n))) << "1.1 n, n = " << n;
@@ -45,22 +45,24 @@ TEST(PixelRun, DetectedFractionWithoutBackgroundIsPoisson) {
 // the same runs fail the same check against the other quenching's formula.
 void check_dead_time_rate(const char* quenching, dtof::pixel::Quenching q) {
   const double tau = 15e-9;
-  const dtof::pixel::Quenching other =
-      q == dtof::pixel::Quenching::active ? dtof::pixel::Quenching::passive : dtof::pixel::Quenching::active;
+  const dtof::pixel::Quenching other = q == dtof::pixel::Quenching::active
+                                           ? dtof::pixel::Quenching::passive
+                                           : dtof::pixel::Quenching::active;
   for (double x : {0.01, 0.1, 1.0, 10.0, 100.0}) {
     SCOPED_TRACE(std::string(quenching) + " lambda*tau = " + std::to_string(x));
     const double lambda = x / tau;
     const auto s = run_summary(
         std::string("dt_") + quenching + std::to_string(static_cast<int>(x * 100)),
         set_args({"pixel.spads=1", "pixel.dcr=0 Hz", "pixel.quenching=" + std::string(quenching),
-             "background.irradiance=0 W/m^2", "emitter.pulse_energy=1e-30 J",
-             "acquisition.shots=50000", "acquisition.measurements=1",
-             "background.rate=" + std::to_string(lambda) + " Hz"}));
+                  "background.irradiance=0 W/m^2", "emitter.pulse_energy=1e-30 J",
+                  "acquisition.shots=50000", "acquisition.measurements=1",
+                  "background.rate=" + std::to_string(lambda) + " Hz"}));
     const double expected = dtof::pixel::dead_time_output_rate(q, lambda, tau);
     const auto& rate = s["rates_hz"]["spad_detections"];
     const double window = s["observation_window_s"].get<double>();
     if (expected * window * 50000 < 1e-3) {
-      EXPECT_EQ(rate["value"].get<double>(), 0.0);  // fully paralysed: no detection is the only outcome
+      EXPECT_EQ(rate["value"].get<double>(),
+                0.0);  // fully paralysed: no detection is the only outcome
     } else {
       EXPECT_TRUE(figure_is(rate, expected));
       if (x >= 1) {
@@ -70,8 +72,12 @@ void check_dead_time_rate(const char* quenching, dtof::pixel::Quenching q) {
   }
 }
 
-TEST(PixelRun, ActiveDeadTimeRate) { check_dead_time_rate("active", dtof::pixel::Quenching::active); }
-TEST(PixelRun, PassiveDeadTimeRate) { check_dead_time_rate("passive", dtof::pixel::Quenching::passive); }
+TEST(PixelRun, ActiveDeadTimeRate) {
+  check_dead_time_rate("active", dtof::pixel::Quenching::active);
+}
+TEST(PixelRun, PassiveDeadTimeRate) {
+  check_dead_time_rate("passive", dtof::pixel::Quenching::passive);
+}
 
 TEST(PixelRun, SameSeedSameOutputs) {
   const auto a = run_summary("seed_a", set_args({"acquisition.measurements=3"}));

@@ -130,15 +130,22 @@ TEST(Estimators, RejectsBadConfig) {
     if (!t) return ::testing::AssertionFailure() << "no estimate";
     est.x.push_back(*t);
   }
-  std::printf("%-15s mean - truth = %+.3f ps +- %.3f ps, sd %.2f ps\n", std::string(estimator_name(e)).c_str(),
-              (est.mean() - tof_s) * 1e12, est.se_mean() * 1e12, est.sd() * 1e12);
+  std::printf("%-15s mean - truth = %+.3f ps +- %.3f ps, sd %.2f ps\n",
+              std::string(estimator_name(e)).c_str(), (est.mean() - tof_s) * 1e12,
+              est.se_mean() * 1e12, est.sd() * 1e12);
   return mean_is(est, tof_s) << " for " << estimator_name(e);
 }
 
-TEST(Estimators, PeakIsUnbiasedForATruthAtABinCentre) { EXPECT_TRUE(unbiased(Estimator::peak, 80.5 * kLsb)); }
+TEST(Estimators, PeakIsUnbiasedForATruthAtABinCentre) {
+  EXPECT_TRUE(unbiased(Estimator::peak, 80.5 * kLsb));
+}
 TEST(Estimators, CentroidIsUnbiased) { EXPECT_TRUE(unbiased(Estimator::centroid, 80.3 * kLsb)); }
-TEST(Estimators, MatchedFilterIsUnbiased) { EXPECT_TRUE(unbiased(Estimator::matched_filter, 80.3 * kLsb)); }
-TEST(Estimators, MeanTimestampIsUnbiased) { EXPECT_TRUE(unbiased(Estimator::mean_timestamp, 80.3 * kLsb)); }
+TEST(Estimators, MatchedFilterIsUnbiased) {
+  EXPECT_TRUE(unbiased(Estimator::matched_filter, 80.3 * kLsb));
+}
+TEST(Estimators, MeanTimestampIsUnbiased) {
+  EXPECT_TRUE(unbiased(Estimator::mean_timestamp, 80.3 * kLsb));
+}
 
 // The negative twins: echoes 20 ps (0.08 LSB) later than the truth fail the
 // same check; for the peak (7 ps of standard error, a bin-centre estimate) 50 ps.
@@ -159,7 +166,9 @@ TEST(Estimators, MatchedFilterRefinesBelowOneBin) {
     const double tof = (80 + offset) * kLsb;
     Histogram h{std::vector<double>(kBins, 0.0), kLsb};
     for (std::size_t k = 0; k < kBins; ++k) {
-      const auto cdf = [&](double t) { return 0.5 * std::erfc(-(t - tof) / (sigma * std::sqrt(2.0))); };
+      const auto cdf = [&](double t) {
+        return 0.5 * std::erfc(-(t - tof) / (sigma * std::sqrt(2.0)));
+      };
       h.counts[k] = 1000 * (cdf((k + 1.0) * kLsb) - cdf(k * kLsb));
     }
     EXPECT_NEAR(*estimate_matched_filter(h, c), tof, 0.005 * kLsb) << "offset " << offset;
@@ -172,7 +181,8 @@ TEST(Estimators, MatchedFilterRefinesBelowOneBin) {
 // of the timestamps have the spread of a mean of n single shots. The default
 // window of +- 4 echo sigmas cuts 6e-5 of the shots: no visible narrowing. The
 // measurements hold `detections` (n unless a twin says otherwise).
-::testing::AssertionResult precision_fits(Estimator e, bool quantised_times, double single_shot_sigma,
+::testing::AssertionResult precision_fits(Estimator e, bool quantised_times,
+                                          double single_shot_sigma,
                                           std::uint64_t detections = 200) {
   const std::uint64_t n = 200;
   Rng rng(0xC0FFEE + static_cast<std::uint64_t>(e) * 2 + quantised_times);
@@ -183,8 +193,9 @@ TEST(Estimators, MatchedFilterRefinesBelowOneBin) {
     est.x.push_back(*estimate_tof_s(e, s.histogram, times, table1_config()));
   }
   const double expected = single_shot_sigma / std::sqrt(static_cast<double>(n));
-  std::printf("%-15s%s sd = %.3f ps +- %.3f ps, theory %.3f ps\n", std::string(estimator_name(e)).c_str(),
-              quantised_times ? " (codes)" : "        ", est.sd() * 1e12, est.se_sd() * 1e12, expected * 1e12);
+  std::printf("%-15s%s sd = %.3f ps +- %.3f ps, theory %.3f ps\n",
+              std::string(estimator_name(e)).c_str(), quantised_times ? " (codes)" : "        ",
+              est.sd() * 1e12, est.se_sd() * 1e12, expected * 1e12);
   return within_sigmas(est.sd(), expected, est.se_sd())
          << " for " << estimator_name(e) << (quantised_times ? " (bin centres)" : "");
 }
@@ -202,8 +213,10 @@ TEST(Estimators, MeanTimestampPrecisionIsTheSingleShotSpreadOverRootN) {
 // The negative twin: measurements of 150 detections, not 200, fail the same
 // check (a spread sqrt(4/3) = 1.15 times the expected one).
 TEST(Estimators, PrecisionCheckDetectsAWrongDetectionCount) {
-  EXPECT_FALSE(precision_fits(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb), 150));
-  EXPECT_FALSE(precision_fits(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb), 150));
+  EXPECT_FALSE(
+      precision_fits(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb), 150));
+  EXPECT_FALSE(
+      precision_fits(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb), 150));
 }
 
 // Fed the centres of the codes, the mean of the timestamps is the centroid.
@@ -231,7 +244,8 @@ TEST(Estimators, AllCountsInOneBinGiveItsCentre) {
     h.counts[k] = 50;
     const std::vector<double> times(50, (k + 0.5) * kLsb);
     for (Estimator e : expand(Estimator::all))
-      EXPECT_NEAR(*estimate_tof_s(e, h, times, table1_config()), (k + 0.5) * kLsb, 1e-12 * kLsb * (k + 1.0))
+      EXPECT_NEAR(*estimate_tof_s(e, h, times, table1_config()), (k + 0.5) * kLsb,
+                  1e-12 * kLsb * (k + 1.0))
           << estimator_name(e) << " bin " << k;
   }
 }
@@ -263,13 +277,15 @@ TEST(Coates, CorrectsTheEarlyBiasOfStrongPileUp) {
   EstimatorConfig c;
   c.laser_sigma_s = sigma;
   Rng rng(0xC0A7E5);
-  std::vector<Estimator> estimators{Estimator::peak, Estimator::centroid, Estimator::matched_filter};
+  std::vector<Estimator> estimators{Estimator::peak, Estimator::centroid,
+                                    Estimator::matched_filter};
   std::vector<Sample> raw(estimators.size()), corrected(estimators.size());
   for (int m = 0; m < measurements; ++m) {
     Histogram h{std::vector<double>(kBins, 0.0), kLsb};
     for (std::uint64_t s = 0; s < shots; ++s) {
       double first = rng.exponential() / background * h.range_s();
-      for (std::uint64_t i = rng.poisson(per_pulse); i > 0; --i) first = std::fmin(first, tof + sigma * rng.normal());
+      for (std::uint64_t i = rng.poisson(per_pulse); i > 0; --i)
+        first = std::fmin(first, tof + sigma * rng.normal());
       if (first >= 0 && first < h.range_s()) h.counts[static_cast<std::size_t>(first / kLsb)] += 1;
     }
     const Histogram fixed = coates_correct(h, shots);
@@ -282,8 +298,8 @@ TEST(Coates, CorrectsTheEarlyBiasOfStrongPileUp) {
     SCOPED_TRACE(std::string(estimator_name(estimators[i])));
     const double raw_bias = raw[i].mean() - tof, fixed_bias = corrected[i].mean() - tof;
     std::printf("%-15s raw %+8.2f ps +- %.2f ps, corrected %+8.2f ps +- %.2f ps\n",
-                std::string(estimator_name(estimators[i])).c_str(), raw_bias * 1e12, raw[i].se_mean() * 1e12,
-                fixed_bias * 1e12, corrected[i].se_mean() * 1e12);
+                std::string(estimator_name(estimators[i])).c_str(), raw_bias * 1e12,
+                raw[i].se_mean() * 1e12, fixed_bias * 1e12, corrected[i].se_mean() * 1e12);
     EXPECT_LT(raw_bias, -5 * raw[i].se_mean());
     EXPECT_FALSE(mean_is(raw[i], tof));  // the negative twin of the next check
     EXPECT_TRUE(mean_is(corrected[i], tof));
@@ -310,7 +326,8 @@ TEST(Coates, FormulaOnAHandExample) {
 
 TEST(Coates, ZeroShotsAndBadInput) {
   EXPECT_TRUE(coates_correct(Histogram{{0, 0, 0}, kLsb}, 0).counts.empty());
-  EXPECT_FALSE(estimate_centroid(coates_correct(Histogram{{0, 0}, kLsb}, 0), table1_config()).has_value());
+  EXPECT_FALSE(
+      estimate_centroid(coates_correct(Histogram{{0, 0}, kLsb}, 0), table1_config()).has_value());
   EXPECT_THROW(coates_correct(Histogram{{2, 1}, kLsb}, 2), std::invalid_argument);
   const Histogram all_in_one = coates_correct(Histogram{{0, 5, 0}, kLsb}, 5);
   for (double x : all_in_one.counts) EXPECT_TRUE(std::isfinite(x));
@@ -330,7 +347,8 @@ TEST(Readout, DistancesOfOneMeasurementPerEstimator) {
   const Histogram h = to_histogram(m.counts, kLsb);
   for (std::size_t i = 0; i < d.size(); ++i) {
     const Estimator e = expand(Estimator::all)[i];
-    EXPECT_DOUBLE_EQ(*d[i], distance_m(*estimate_tof_s(e, h, m.times_s, c.estimator), 0.1)) << estimator_name(e);
+    EXPECT_DOUBLE_EQ(*d[i], distance_m(*estimate_tof_s(e, h, m.times_s, c.estimator), 0.1))
+        << estimator_name(e);
   }
   // With the correction, the estimators see the corrected histogram.
   c.pileup_correction = true;
@@ -360,13 +378,15 @@ FigureCheck gaussian_figures_fit(double bias, double sd, double model_bias, doub
   Rng rng(21);
   std::vector<std::optional<double>> d;
   const int m = 5000;
-  for (int i = 0; i < m; ++i) d.push_back(i % 10 == 9 ? std::nullopt : std::optional(truth + bias + sd * rng.normal()));
+  for (int i = 0; i < m; ++i)
+    d.push_back(i % 10 == 9 ? std::nullopt : std::optional(truth + bias + sd * rng.normal()));
   const Assessment a = assess(d, c);
   EXPECT_EQ(a.measurements, 5000u);
   EXPECT_NEAR(a.detected_fraction.value, 0.9, 1e-12);
   // P(|x - truth| <= 3 sigma_r) for x ~ N(truth + bias, sd), times the detected 0.9.
-  const double p = 0.9 * 0.5 * (std::erf((3 * sigma_r - model_bias) / (model_sd * std::sqrt(2.0))) +
-                                std::erf((3 * sigma_r + model_bias) / (model_sd * std::sqrt(2.0))));
+  const double p = 0.9 * 0.5 *
+                   (std::erf((3 * sigma_r - model_bias) / (model_sd * std::sqrt(2.0))) +
+                    std::erf((3 * sigma_r + model_bias) / (model_sd * std::sqrt(2.0))));
   return {within_sigmas(a.mean_m.value, truth + model_bias, a.mean_m.stderr) << " (mean)",
           within_sigmas(a.precision_m.value, model_sd, a.precision_m.stderr) << " (precision)",
           within_sigmas(a.accuracy_m->value, model_bias, a.accuracy_m->stderr) << " (accuracy)",
@@ -397,7 +417,7 @@ TEST(Assessment, FigureChecksDetectAWrongPopulation) {
 // spread). `outliers`: a tenth of the measurements has 5 times the spread
 // (kurtosis 16), where sigma / sqrt(2 (M - 1)) is far too small for the precision.
 struct Spreads {
-  Sample mean, precision, truth_fraction, blind_fraction;                  // the figures
+  Sample mean, precision, truth_fraction, blind_fraction;                 // the figures
   Sample se_mean, se_precision, se_truth, se_blind, se_precision_normal;  // their reported errors
 };
 
@@ -426,9 +446,10 @@ Spreads repeat_assessment(bool outliers, int m, std::uint64_t seed) {
   return s;
 }
 
-::testing::AssertionResult stderr_is_spread(const char* name, const Sample& values, const Sample& reported) {
-  std::printf("%-24s spread %.5g +- %.2g, mean reported stderr %.5g\n", name, values.sd(), values.se_sd(),
-              reported.mean());
+::testing::AssertionResult stderr_is_spread(const char* name, const Sample& values,
+                                            const Sample& reported) {
+  std::printf("%-24s spread %.5g +- %.2g, mean reported stderr %.5g\n", name, values.sd(),
+              values.se_sd(), reported.mean());
   return within_sigmas(reported.mean(), values.sd(), values.se_sd()) << " " << name;
 }
 
@@ -480,8 +501,8 @@ Fractions fractions_of(Draw draw, std::uint64_t seed) {
   for (int i = 0; i < 20000; ++i) d.push_back(2.0 + draw(rng, sigma_r));
   const Assessment a = assess(d, AssessmentConfig{sigma_r, 2.0});
   const Fractions f{*a.correct_fraction_truth, a.correct_fraction_blind};
-  std::printf("truth %.4f +- %.4f, blind %.4f +- %.4f\n", f.truth.value, f.truth.stderr, f.blind.value,
-              f.blind.stderr);
+  std::printf("truth %.4f +- %.4f, blind %.4f +- %.4f\n", f.truth.value, f.truth.stderr,
+              f.blind.value, f.blind.stderr);
   return f;
 }
 
@@ -494,7 +515,10 @@ TEST(Assessment, BlindDiffersWithOneSidedOutliers) {
   // Half the measurements: exponential outliers of scale 3 sigma, all late. They
   // pull the blind centroid late, and the blind window counts them as correct.
   const Fractions f = fractions_of(
-      [](Rng& rng, double s) { return rng.uniform() < 0.5 ? s * rng.normal() : 3 * s * rng.exponential(); }, 42);
+      [](Rng& rng, double s) {
+        return rng.uniform() < 0.5 ? s * rng.normal() : 3 * s * rng.exponential();
+      },
+      42);
   EXPECT_FALSE(f.agree());  // the negative twin of the Gaussian population
   EXPECT_GT(f.blind.value - f.truth.value, 5 * f.combined_stderr());
 }
@@ -502,7 +526,8 @@ TEST(Assessment, BlindDiffersWithOneSidedOutliers) {
 TEST(Assessment, BlindLocksOntoTheLargerModeOfABimodalPopulation) {
   // 40 % at the truth, 60 % on a ghost 20 sigma away: the blind method counts the ghost.
   const Fractions f = fractions_of(
-      [](Rng& rng, double s) { return (rng.uniform() < 0.4 ? 0.0 : 20 * s) + s * rng.normal(); }, 43);
+      [](Rng& rng, double s) { return (rng.uniform() < 0.4 ? 0.0 : 20 * s) + s * rng.normal(); },
+      43);
   EXPECT_TRUE(within_sigmas(f.truth.value, 0.4, f.truth.stderr));
   EXPECT_TRUE(within_sigmas(f.blind.value, 0.6, f.blind.stderr));
   EXPECT_FALSE(within_sigmas(f.blind.value, 0.4, f.blind.stderr));  // it does not find the truth
@@ -544,14 +569,16 @@ TEST(Assessment, RelativeStderrOfNamedFigures) {
   for (const char* name : {"accuracy_m", "correct_fraction", "correct_fraction_blind"})
     EXPECT_TRUE(std::isfinite(relative_stderr(a, name))) << name;
   EXPECT_THROW(relative_stderr(a, "speed"), std::invalid_argument);
-  EXPECT_THROW(relative_stderr(assess(d, AssessmentConfig{0.01, std::nullopt}), "accuracy_m"), std::invalid_argument);
+  EXPECT_THROW(relative_stderr(assess(d, AssessmentConfig{0.01, std::nullopt}), "accuracy_m"),
+               std::invalid_argument);
   // One detection: a mean without a stderr is no converged mean.
   EXPECT_EQ(relative_stderr(assess({1.0, std::nullopt}, AssessmentConfig{0.01, 1.0}), "distance_m"),
             std::numeric_limits<double>::infinity());
 }
 
 TEST(Assessment, WilsonIntervalAtTheEnds) {
-  const Fraction none = make_fraction(0, 10, "m"), all = make_fraction(10, 10, "m"), empty = make_fraction(0, 0, "m");
+  const Fraction none = make_fraction(0, 10, "m"), all = make_fraction(10, 10, "m"),
+                 empty = make_fraction(0, 0, "m");
   EXPECT_EQ(none.low, 0.0);
   EXPECT_NEAR(none.high, 1.0 / 11.0, 1e-12);  // z = 1: z^2 / (M + z^2)
   EXPECT_NEAR(all.low, 10.0 / 11.0, 1e-12);
@@ -580,15 +607,18 @@ TEST(Assessment, FigureTableNamesEachFigureOnce) {
     EXPECT_EQ(f.name, want[i].first);
     EXPECT_EQ(&figure_info(want[i].first), &f);
     EXPECT_EQ(f.of(a), want[i].second);
-    EXPECT_EQ(f.fraction != nullptr, std::string_view(f.name).find("fraction") != std::string_view::npos);
+    EXPECT_EQ(f.fraction != nullptr,
+              std::string_view(f.name).find("fraction") != std::string_view::npos);
     EXPECT_EQ(f.needs_truth, f.of(blind) == nullptr);
   }
   try {
     figure_info("precision");
     FAIL() << "no error for an unknown figure";
   } catch (const std::invalid_argument& e) {
-    EXPECT_STREQ(e.what(), "unknown figure 'precision' (distance_m, precision_m, accuracy_m, correct_fraction, "
-                           "correct_fraction_blind, detected_fraction)");
+    EXPECT_STREQ(
+        e.what(),
+        "unknown figure 'precision' (distance_m, precision_m, accuracy_m, correct_fraction, "
+        "correct_fraction_blind, detected_fraction)");
   }
 }
 
@@ -621,8 +651,10 @@ TEST(Assessment, UndefinedFiguresSayWhy) {
 
   const Assessment many = assess({1.0, 1.01, 0.99}, c);
   for (const FigureInfo& f : figures())
-    EXPECT_EQ(f.of(many)->undefined.has_value(), f.fraction != nullptr) << f.name;  // fractions of 1
-  EXPECT_EQ(why(many.detected_fraction), "the binomial stderr is 0 at a fraction of 0 or 1; see interval_68");
+    EXPECT_EQ(f.of(many)->undefined.has_value(), f.fraction != nullptr)
+        << f.name;  // fractions of 1
+  EXPECT_EQ(why(many.detected_fraction),
+            "the binomial stderr is 0 at a fraction of 0 or 1; see interval_68");
   EXPECT_FALSE(assess({1.0, 1.01, std::nullopt}, c).detected_fraction.undefined);
 
   EXPECT_EQ(why(make_fraction(0, 0, "shots")), "no shots");

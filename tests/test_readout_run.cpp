@@ -38,8 +38,10 @@ double half_width(const nlohmann::json& f) {
   return within_sigmas(value(f), expected, stderr_of(f));
 }
 // The ground-truth and blind correct fractions within 3 combined half-widths.
-::testing::AssertionResult fractions_agree(const nlohmann::json& truth, const nlohmann::json& blind) {
-  return within_sigmas(value(truth), value(blind), std::hypot(half_width(truth), half_width(blind)));
+::testing::AssertionResult fractions_agree(const nlohmann::json& truth,
+                                           const nlohmann::json& blind) {
+  return within_sigmas(value(truth), value(blind),
+                       std::hypot(half_width(truth), half_width(blind)));
 }
 
 // Mean and variance, in units of sigma and sigma^2, of the first arrival of a
@@ -123,9 +125,9 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
     const SceneRun r =
         run(std::string("prec_") + c.distance[0] + c.distance[2],
             set_args({std::string("target.distance=") + c.distance, "background.irradiance=0 W/m^2",
-                 "pixel.dcr=0 Hz", "readout.estimator=all",
-                 "acquisition.shots=" + std::to_string(c.shots),
-                 "acquisition.measurements=" + std::to_string(measurements)}));
+                      "pixel.dcr=0 Hz", "readout.estimator=all",
+                      "acquisition.shots=" + std::to_string(c.shots),
+                      "acquisition.measurements=" + std::to_string(measurements)}));
     const auto& s = r.summary;
     ASSERT_TRUE(s.contains("readout"));
     const double n = s["budget"]["signal_detections_per_pulse"].get<double>();
@@ -143,10 +145,11 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
         const double expected = kC / 2 * std::sqrt(var1 * inv_k);
         const double got = value(prec), se = stderr_of(prec);
         std::printf(
-            "%s %-14s n = %.4f, E[K] = %.2f, E[1/K] = 1/%.3f, v = %.4f, jitter %.0f ps: precision %.4f +- "
+            "%s %-14s n = %.4f, E[K] = %.2f, E[1/K] = 1/%.3f, v = %.4f, jitter %.0f ps: precision "
+            "%.4f +- "
             "%.4f mm, expected %.4f mm (%+.2f stderr)\n",
-            c.distance, name.c_str(), n, c.shots * p, 1 / inv_k, v, jitter_fwhm * 1e12, got * 1e3, se * 1e3,
-            expected * 1e3, (got - expected) / se);
+            c.distance, name.c_str(), n, c.shots * p, 1 / inv_k, v, jitter_fwhm * 1e12, got * 1e3,
+            se * 1e3, expected * 1e3, (got - expected) / se);
         EXPECT_EQ(s["readout"][name]["detected_fraction"]["count"].get<int>(), measurements);
         ASSERT_GT(se, 0);
         if (jitter_fwhm == 1500e-12) {
@@ -170,8 +173,8 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
 TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
   const auto scene =
       set_args({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ", "emitter.pulse.fwhm=1 ns",
-           "tdc.jitter_fwhm=0 s", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-           "readout.estimator=all", "acquisition.shots=5000", "acquisition.measurements=100"});
+                "tdc.jitter_fwhm=0 s", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
+                "readout.estimator=all", "acquisition.shots=5000", "acquisition.measurements=100"});
   const SceneRun raw = run("pileup_raw", scene);
   auto corrected_args = scene;
   corrected_args.insert(corrected_args.end(), {"--set", "readout.pileup_correction=true"});
@@ -231,9 +234,9 @@ TEST(ReadoutRun, BlindAndTruthCorrectFractionsAgreeWithoutBackground) {
   const SceneRun r =
       run("blind_agree",
           set_args({"target.distance=1.0 m", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-               "readout.estimator=all", "acquisition.shots=" + std::to_string(shots),
-               "acquisition.measurements=1000",
-               "readout.required_precision=" + std::to_string(req) + " m"}));
+                    "readout.estimator=all", "acquisition.shots=" + std::to_string(shots),
+                    "acquisition.measurements=1000",
+                    "readout.required_precision=" + std::to_string(req) + " m"}));
   ASSERT_TRUE(r.summary.contains("readout"));
   for (const char* e : {"centroid", "matched_filter", "mean_timestamp"}) {
     const auto& t = r.summary["readout"][e]["correct_fraction"];
@@ -296,7 +299,8 @@ TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
 #endif
   const int budget = 20000;
   const SceneRun r = run("converge", [&] {
-    auto a = set_args({"readout.estimator=peak", "acquisition.measurements=" + std::to_string(budget)});
+    auto a =
+        set_args({"readout.estimator=peak", "acquisition.measurements=" + std::to_string(budget)});
     a.insert(a.end(), {"--target-rel-error", "0.01", "--figure", "precision_m"});
     return a;
   }());

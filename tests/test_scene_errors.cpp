@@ -384,8 +384,7 @@ class SceneErrors : public ::testing::TestWithParam<Case> {
     const std::string dir = temp_dir() + "/" + c.name;
     const std::string e = c.expected;
     const bool as_is = e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 || e[0] == '/';
-    return replace_all(as_is ? e : "{dir}/" + e,
-                       "{dir}", dir);
+    return replace_all(as_is ? e : "{dir}/" + e, "{dir}", dir);
   }
 };
 
@@ -452,7 +451,8 @@ TEST(BadInput, RunRefusalNamesWhereTheKeyCameFrom) {
   const std::string table1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
   const std::string in_file = write_temp_file("origin/dcr.toml", "[pixel]\ndcr = \"1e25 Hz\"\n");
   const std::string settle = write_temp_file(
-      "origin/settle.toml", "[tdc]\nlsb = \"10 ns\"\nbits = 4\n[emitter]\nrepetition_period = \"160 ns\"\n");
+      "origin/settle.toml",
+      "[tdc]\nlsb = \"10 ns\"\nbits = 4\n[emitter]\nrepetition_period = \"160 ns\"\n");
   const std::string out = temp_dir() + "/origin_run";
   struct Refusal {
     std::vector<std::string> args;
@@ -495,8 +495,10 @@ TEST(BadInput, EnvelopeLongerThanThePeriodIsBlamed) {
     const CliResult r = run_cli({"run", scene, "--out", temp_dir() + "/far_env", "--set",
                                  "emitter.pulse.file=" + env, "--set", "acquisition.shots=10"});
     EXPECT_EQ(r.exit_code, 2) << r.err;
-    EXPECT_NE(r.err.find("emitter.repetition_period: 1e-05 s is shorter than the observation window"),
-              std::string::npos) << r.err;
+    EXPECT_NE(
+        r.err.find("emitter.repetition_period: 1e-05 s is shorter than the observation window"),
+        std::string::npos)
+        << r.err;
     EXPECT_NE(r.err.find("set by the laser pulse, emitter.pulse"), std::string::npos) << r.err;
   }
 }
@@ -528,7 +530,8 @@ TEST(BadInput, LongInputGivesShortQuickMessages) {
 // bare 1e-400 as 0; "1e-400 s" was refused): then the key's range decides.
 TEST(BadInput, UnderflowIsZeroWithOrWithoutUnit) {
   for (const char* set : {"pixel.pdp=1e-400", "pixel.pdp=1e-400 %", "pixel.dead_time=1e-400 s"}) {
-    const CliResult r = run_cli({"budget", write_temp_file("base_u.toml", ""), "--json", "--set", set});
+    const CliResult r =
+        run_cli({"budget", write_temp_file("base_u.toml", ""), "--json", "--set", set});
     EXPECT_EQ(r.exit_code, 0) << set << ": " << r.err;
   }
   const auto s = dtof::scene::load_scene(write_temp_file("base_u.toml", ""),
@@ -536,9 +539,11 @@ TEST(BadInput, UnderflowIsZeroWithOrWithoutUnit) {
                                           dtof::scene::parse_override("pixel.pdp=1e-400")});
   EXPECT_EQ(s.pixel.dead_time_s, 0.0);
   EXPECT_EQ(s.pixel.pdp, 0.0);
-  const CliResult area = run_cli({"budget", write_temp_file("base_u.toml", ""), "--set", "pixel.area=1e-400 m^2"});
+  const CliResult area =
+      run_cli({"budget", write_temp_file("base_u.toml", ""), "--set", "pixel.area=1e-400 m^2"});
   EXPECT_EQ(area.exit_code, 2);
-  EXPECT_NE(area.err.find("pixel.area: must be > 0 m^2, got '1e-400 m^2'"), std::string::npos) << area.err;
+  EXPECT_NE(area.err.find("pixel.area: must be > 0 m^2, got '1e-400 m^2'"), std::string::npos)
+      << area.err;
 }
 
 // The cases are distinct, and a scene with none of their faults is accepted.

@@ -60,13 +60,14 @@ TEST(SceneText, DeviceFileIsBoundedNotReadForever) {
 
 // An integral number in float notation is an integer, in the file and in --set.
 TEST(SceneText, IntegerKeysTakeAnyIntegralNotation) {
-  const auto s = load_scene_text("[acquisition]\nshots = 1e6\nmeasurements = 1.0e1\nseed = 7.0\n",
-                                 "mem.toml");
+  const auto s =
+      load_scene_text("[acquisition]\nshots = 1e6\nmeasurements = 1.0e1\nseed = 7.0\n", "mem.toml");
   EXPECT_EQ(s.acquisition.shots, 1000000u);
   EXPECT_EQ(s.acquisition.measurements, 10u);
   EXPECT_EQ(s.acquisition.seed, 7u);
-  const auto t = load_scene_text("", "mem.toml",
-                                 {{"acquisition.shots", "2.5e3"}, {"pixel.spads", "16"}, {"tdc.bits", "1.2e1"}});
+  const auto t = load_scene_text(
+      "", "mem.toml",
+      {{"acquisition.shots", "2.5e3"}, {"pixel.spads", "16"}, {"tdc.bits", "1.2e1"}});
   EXPECT_EQ(t.acquisition.shots, 2500u);
   EXPECT_EQ(t.pixel.spads, 16);
   EXPECT_EQ(t.tdc.bits, 12);
@@ -74,8 +75,7 @@ TEST(SceneText, IntegerKeysTakeAnyIntegralNotation) {
 }
 
 TEST(SceneText, RunLengthCannotWrapAround) {
-  const std::string e =
-      error_of("[acquisition]\nshots = 4294967296\nmeasurements = 4294967296\n");
+  const std::string e = error_of("[acquisition]\nshots = 4294967296\nmeasurements = 4294967296\n");
   EXPECT_NE(e.find("mem.toml:3: acquisition.measurements: acquisition.shots x "
                    "acquisition.measurements must be <= 1e12"),
             std::string::npos)

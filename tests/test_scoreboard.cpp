@@ -41,14 +41,15 @@ Outcome score(const std::vector<std::string>& sets,
     tb::PixelConfigs pin = shot;
     if (alter_pin) alter_pin(pin);
     auto* bench = new tb::ScoreboardBench(shot, pin);  // lives until the child exits
-    auto* verdicts = new sc_test::Recorder<tb::ShotVerdict>("verdicts", [&record](const tb::ShotVerdict& v) {
-      static bool reported = false;  // one child, one simulation
-      if (!v.mismatch.empty() && !std::exchange(reported, true))
-        std::fprintf(stderr, "first mismatch: shot %llu: %s\n", static_cast<unsigned long long>(v.shot),
-                     v.mismatch.c_str());
-      record.insert(record.end(), {static_cast<double>(v.shot), v.code ? 1.0 : 0.0,
-                                   v.mismatch.empty() ? 0.0 : 1.0});
-    });
+    auto* verdicts =
+        new sc_test::Recorder<tb::ShotVerdict>("verdicts", [&record](const tb::ShotVerdict& v) {
+          static bool reported = false;  // one child, one simulation
+          if (!v.mismatch.empty() && !std::exchange(reported, true))
+            std::fprintf(stderr, "first mismatch: shot %llu: %s\n",
+                         static_cast<unsigned long long>(v.shot), v.mismatch.c_str());
+          record.insert(record.end(), {static_cast<double>(v.shot), v.code ? 1.0 : 0.0,
+                                       v.mismatch.empty() ? 0.0 : 1.0});
+        });
     bench->scoreboard.verdicts(*verdicts);
   });
   Outcome o;
@@ -84,22 +85,26 @@ std::vector<std::string> with(std::vector<std::string> a, const std::vector<std:
 }
 
 const std::vector<std::string> kSkewed =
-    with(kOrTree, {"coincidence.photons=3", "coincidence.window=5 ns", "background.irradiance=20 W/m^2",
-                   "pixel.quenching=passive", "or_tree.skew=[\"0 ps\", \"40 ps\", \"80 ps\", \"120 ps\"]"});
+    with(kOrTree,
+         {"coincidence.photons=3", "coincidence.window=5 ns", "background.irradiance=20 W/m^2",
+          "pixel.quenching=passive", "or_tree.skew=[\"0 ps\", \"40 ps\", \"80 ps\", \"120 ps\"]"});
 
 INSTANTIATE_TEST_SUITE_P(
     Configs, Scoreboard,
-    ::testing::Values(
-        Config{"n1_background_jitter", with(kOrTree, {})},
-        Config{"n1_no_background_dnl",
-               {"background.irradiance=0 W/m^2", "target.distance=0.4 m", "tdc.jitter_fwhm=0 s",
-                "tdc.dnl_even_odd=0.1"}},
-        Config{"n2_background_dnl_jitter", with(kOrTree, {"coincidence.photons=2", "tdc.dnl_even_odd=0.08"})},
-        Config{"n3_passive_skew", kSkewed},
-        Config{"n4_last", with(kOrTree, {"coincidence.photons=4", "coincidence.window=8 ns",
-                                         "coincidence.timestamp=last", "background.irradiance=20 W/m^2"})},
-        Config{"n1_suppressing_tree", {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps",
-                                       "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}}),
+    ::testing::Values(Config{"n1_background_jitter", with(kOrTree, {})},
+                      Config{"n1_no_background_dnl",
+                             {"background.irradiance=0 W/m^2", "target.distance=0.4 m",
+                              "tdc.jitter_fwhm=0 s", "tdc.dnl_even_odd=0.1"}},
+                      Config{"n2_background_dnl_jitter",
+                             with(kOrTree, {"coincidence.photons=2", "tdc.dnl_even_odd=0.08"})},
+                      Config{"n3_passive_skew", kSkewed},
+                      Config{"n4_last",
+                             with(kOrTree, {"coincidence.photons=4", "coincidence.window=8 ns",
+                                            "coincidence.timestamp=last",
+                                            "background.irradiance=20 W/m^2"})},
+                      Config{"n1_suppressing_tree",
+                             {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps",
+                              "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}}),
     [](const auto& info) { return std::string(info.param.name); });
 
 // Negative twins: one level's block deliberately different.
@@ -110,7 +115,8 @@ TEST(ScoreboardTwin, ASkewOnlyAtPinLevelIsAMismatch) {
 }
 
 TEST(ScoreboardTwin, ADeadTimeOnlyAtPinLevelIsAMismatch) {
-  const Outcome o = score(with(kOrTree, {}), [](tb::PixelConfigs& pin) { pin.spad.dead_time_s *= 1.1; });
+  const Outcome o =
+      score(with(kOrTree, {}), [](tb::PixelConfigs& pin) { pin.spad.dead_time_s *= 1.1; });
   EXPECT_EQ(o.shots, 5000u);
   EXPECT_GE(o.first_mismatch, 0);
 }
@@ -126,7 +132,8 @@ TEST(ShotDifference, NamesTheFirstFieldThatDiffers) {
   b.detections[1] = 3;
   EXPECT_EQ(tb::shot_difference(a, b), "detections[1] 2 at shot level, 3 at pin level");
   b.tdc.measured_s = 1e-9;
-  EXPECT_EQ(tb::shot_difference(a, b), "tdc.measured_s 0 at shot level, 1.0000000000000001e-09 at pin level");
+  EXPECT_EQ(tb::shot_difference(a, b),
+            "tdc.measured_s 0 at shot level, 1.0000000000000001e-09 at pin level");
   b.tdc.code = 46;
   EXPECT_EQ(tb::shot_difference(a, b), "tdc.code 45 at shot level, 46 at pin level");
   b = a;

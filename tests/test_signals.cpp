@@ -7,8 +7,8 @@
 // simulating with its handler installed.
 #include <gtest/gtest.h>
 
-#include <sys/stat.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -38,8 +38,8 @@ struct Interrupted {
 
 // Runs `dtofsim run kTable1 --progress ARGS`, waits for its first progress
 // line, sends `signals` (the second one `gap` after the first) and waits.
-Interrupted interrupt_run(const std::vector<std::string>& extra,
-                          const std::vector<int>& signals, std::chrono::milliseconds gap = 0ms) {
+Interrupted interrupt_run(const std::vector<std::string>& extra, const std::vector<int>& signals,
+                          std::chrono::milliseconds gap = 0ms) {
   std::vector<std::string> args{DTOFSIM_EXE, "run", kTable1, "--progress"};
   args.insert(args.end(), extra.begin(), extra.end());
   const Process p = start_process(args);
@@ -91,8 +91,8 @@ std::vector<std::string> files_under(const std::string& root) {
 
 // The outputs of a run into ROOT/out (ROOT/out and ROOT/vcd do not exist yet).
 std::vector<std::string> outputs_into(const std::string& root) {
-  return {"--out",      root + "/out",           "--vcd",       root + "/vcd/pixel.vcd",
-          "--vcd-shots", "2",                    "--shot-log",  root + "/out/shots.csv"};
+  return {"--out",       root + "/out", "--vcd",      root + "/vcd/pixel.vcd",
+          "--vcd-shots", "2",           "--shot-log", root + "/out/shots.csv"};
 }
 
 std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
@@ -109,9 +109,10 @@ void expect_nothing_written(const std::string& root) {
 TEST(Signals, FirstSigintWritesTheCompletedMeasurements) {
   const std::string root = temp_dir() + "/int_partial";
   fs::create_directories(root);
-  const Interrupted r = interrupt_run(
-      with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}), outputs_into(root)),
-      {SIGINT});
+  const Interrupted r =
+      interrupt_run(with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}),
+                         outputs_into(root)),
+                    {SIGINT});
   EXPECT_EQ(r.exit_code, 130) << r.err;
   EXPECT_LT(r.stop_s, 3.0) << "a first SIGINT stops at the next shot";
   EXPECT_NE(r.err.find("completed measurements"), std::string::npos) << r.err;
@@ -155,10 +156,10 @@ TEST(Signals, FirstSigintWritesTheCompletedMeasurements) {
 TEST(Signals, SigintBeforeTheFirstMeasurementWritesNothing) {
   const std::string root = temp_dir() + "/int_none";
   fs::create_directories(root);
-  const Interrupted r = interrupt_run(
-      with(set_args({"acquisition.shots=100000000", "acquisition.measurements=1"}),
-           outputs_into(root)),
-      {SIGINT});
+  const Interrupted r =
+      interrupt_run(with(set_args({"acquisition.shots=100000000", "acquisition.measurements=1"}),
+                         outputs_into(root)),
+                    {SIGINT});
   EXPECT_EQ(r.exit_code, 130) << r.err;
   EXPECT_LT(r.stop_s, 3.0);
   EXPECT_NE(r.err.find(" of 100000000 shots, before the first measurement was complete; no "
@@ -171,9 +172,10 @@ TEST(Signals, SigintBeforeTheFirstMeasurementWritesNothing) {
 TEST(Signals, SigtermStopsTheRunAndWritesNothing) {
   const std::string root = temp_dir() + "/term";
   fs::create_directories(root);
-  const Interrupted r = interrupt_run(
-      with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}), outputs_into(root)),
-      {SIGTERM});
+  const Interrupted r =
+      interrupt_run(with(set_args({"acquisition.shots=1000", "acquisition.measurements=1e6"}),
+                         outputs_into(root)),
+                    {SIGTERM});
   EXPECT_EQ(r.exit_code, 143) << r.err;
   EXPECT_NE(r.err.find("dtofsim: interrupted after "), std::string::npos) << r.err;
   EXPECT_NE(r.err.find(" of 1000000000 shots; no outputs written"), std::string::npos) << r.err;
@@ -245,8 +247,8 @@ TEST(Signals, ASignalEndsARunBlockedOpeningAFifo) {
   fs::create_directories(root);
   ASSERT_EQ(mkfifo((root + "/scene.toml").c_str(), 0600), 0);
   ASSERT_EQ(mkfifo((root + "/pulse.csv").c_str(), 0600), 0);
-  const std::string scene = write_temp_file("fifo/pulse_scene.toml",
-                                            "[emitter]\npulse = { file = \"pulse.csv\" }\n");
+  const std::string scene =
+      write_temp_file("fifo/pulse_scene.toml", "[emitter]\npulse = { file = \"pulse.csv\" }\n");
   struct Case {
     std::string scene;
     int signal;
@@ -273,8 +275,8 @@ TEST(Signals, ASignalEndsARunBlockedOpeningAFifo) {
 // loader's default action kills it by the same signal: exit 128 + signal).
 TEST(Signals, ASignalRightAfterTheStartGivesTheDocumentedExit) {
   const std::string root = temp_dir() + "/early";
-  const std::vector<std::string> args{"run", kTable1, "--out", root + "/out", "--shot-log",
-                                      root + "/log/shots.csv"};
+  const std::vector<std::string> args{"run",         kTable1,      "--out",
+                                      root + "/out", "--shot-log", root + "/log/shots.csv"};
   for (int sig : {SIGTERM, SIGINT}) {
     SCOPED_TRACE(strsignal(sig));
     const Process p = spawn(args, true);
@@ -321,11 +323,11 @@ bool delivered(pid_t pid, int sig) {
 TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
   const std::string root = temp_dir() + "/int_twice";
   fs::create_directories(root);
-  const std::vector<std::string> args =
-      with(with({"run", kTable1, "--level", "pin"},
-                set_args({"tdc.bits=20", "emitter.repetition_period=1 ms", "background.rate=1e10 Hz",
-                          "acquisition.shots=1", "acquisition.measurements=1000"})),
-           outputs_into(root));
+  const std::vector<std::string> args = with(
+      with({"run", kTable1, "--level", "pin"},
+           set_args({"tdc.bits=20", "emitter.repetition_period=1 ms", "background.rate=1e10 Hz",
+                     "acquisition.shots=1", "acquisition.measurements=1000"})),
+      outputs_into(root));
   int aborted = 0;
   for (int attempt = 0; attempt < 3 && aborted == 0; ++attempt) {
     const Process p = spawn(args);
@@ -340,7 +342,8 @@ TEST(Signals, SecondSigintAbortsAtOnceAndWritesNothing) {
     EXPECT_EQ(wait_for(p.pid, 10s), 130);
     const std::string err = read_file(p.err_path);
     // The rare attempt whose first signal had already ended the run: try again.
-    if (err.find("dtofsim: aborted by a second signal; no outputs written") != std::string::npos) ++aborted;
+    if (err.find("dtofsim: aborted by a second signal; no outputs written") != std::string::npos)
+      ++aborted;
     else EXPECT_NE(err.find("no outputs written"), std::string::npos) << err;
     expect_nothing_written(root);
   }
@@ -355,13 +358,15 @@ TEST(Signals, ASignalEndsALongShotWithinASecond) {
     const char* level;
     std::vector<std::string> sets;
   };
-  for (const Case& c : {Case{"shot", {"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s"}},
-                        Case{"pin", {"pixel.dcr=7e10 Hz", "tdc.bits=16", "emitter.repetition_period=20 us"}}}) {
+  for (const Case& c :
+       {Case{"shot", {"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s"}},
+        Case{"pin", {"pixel.dcr=7e10 Hz", "tdc.bits=16", "emitter.repetition_period=20 us"}}}) {
     for (int sig : {SIGINT, SIGTERM}) {
       SCOPED_TRACE(std::string(c.level) + " " + strsignal(sig));
       const std::string root = temp_dir() + "/long_shot";
       std::vector<std::string> args{"run", kTable1, "--level", c.level, "--out", root + "/out"};
-      for (const std::string& x : with(c.sets, {"acquisition.shots=2", "acquisition.measurements=1"}))
+      for (const std::string& x :
+           with(c.sets, {"acquisition.shots=2", "acquisition.measurements=1"}))
         args.insert(args.end(), {"--set", x});
       const Process p = spawn(args);
       std::this_thread::sleep_for(500ms);  // inside the first shot (each takes seconds)

@@ -14,10 +14,10 @@ namespace {
 using dtof::pixel::FirstDetectionDistribution;
 using dtof::pixel::PhotonSourceConfig;
 using dtof::pixel::PhotonStream;
+using dtof::pixel::Quenching;
 using dtof::pixel::SpadConfig;
 using dtof::pixel::SpadKernel;
 using dtof::pixel::StartState;
-using dtof::pixel::Quenching;
 
 const dtof::phys::Envelope kNoEcho{dtof::phys::EnvelopeParams{}};
 
@@ -25,7 +25,7 @@ TEST(Spad, ActiveIgnoresEventsWhileDead) {
   SpadKernel spad(SpadConfig{10e-9, Quenching::active, 0, 0});
   spad.start_window({});
   EXPECT_TRUE(spad.push(1e-9));
-  EXPECT_FALSE(spad.push(5e-9));   // dead until 11 ns; does not extend
+  EXPECT_FALSE(spad.push(5e-9));  // dead until 11 ns; does not extend
   EXPECT_TRUE(spad.push(11.5e-9));
 }
 
@@ -33,8 +33,8 @@ TEST(Spad, PassiveEventsWhileDeadExtendTheDeadTime) {
   SpadKernel spad(SpadConfig{10e-9, Quenching::passive, 0, 0});
   spad.start_window({});
   EXPECT_TRUE(spad.push(1e-9));
-  EXPECT_FALSE(spad.push(5e-9));    // now dead until 15 ns
-  EXPECT_FALSE(spad.push(11.5e-9)); // would have fired with active quenching
+  EXPECT_FALSE(spad.push(5e-9));     // now dead until 15 ns
+  EXPECT_FALSE(spad.push(11.5e-9));  // would have fired with active quenching
   EXPECT_TRUE(spad.push(22e-9));
 }
 
@@ -94,7 +94,10 @@ TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
 // detections and the work of one run, at any slice count and for both
 // quenchings, with dead time 0 and at a rate of many photons per 1 fs step.
 TEST(Spad, SlicedWindowEqualsOneRun) {
-  struct Case { Quenching q; double tau, rate; };
+  struct Case {
+    Quenching q;
+    double tau, rate;
+  };
   for (const Case c : {Case{Quenching::active, 15e-9, 2e8}, Case{Quenching::passive, 15e-9, 2e8},
                        Case{Quenching::active, 0.0, 2e8}, Case{Quenching::active, 15e-9, 1e18}}) {
     const double window = 200e-9;
@@ -113,7 +116,8 @@ TEST(Spad, SlicedWindowEqualsOneRun) {
       a.run_window(one, window, whole);
       const int slices = 1 + static_cast<int>(shot % 37);
       for (int j = 1; j <= slices; ++j)
-        b.run_until(sliced, j == slices ? window : dtof::pixel::on_grid(window * j / slices), window, parts);
+        b.run_until(sliced, j == slices ? window : dtof::pixel::on_grid(window * j / slices),
+                    window, parts);
       ASSERT_EQ(whole, parts) << "shot " << shot << ", " << slices << " slices";
       ASSERT_EQ(a.events_examined(), b.events_examined());
       detections += whole.size();
@@ -140,7 +144,8 @@ TEST(Spad, SlicedWindowEqualsOneRun) {
   for (int i = 1; i < bins; ++i) {
     const double target = p_in * i / bins;
     double lo = 0, hi = window;
-    for (int it = 0; it < 200; ++it) ((dist.cdf(0.5 * (lo + hi)) < target) ? lo : hi) = 0.5 * (lo + hi);
+    for (int it = 0; it < 200; ++it)
+      ((dist.cdf(0.5 * (lo + hi)) < target) ? lo : hi) = 0.5 * (lo + hi);
     edges.push_back(0.5 * (lo + hi));
   }
   edges.push_back(window);
@@ -181,7 +186,8 @@ TEST(Spad, ForwardRecurrenceActive) {
 }
 
 TEST(Spad, ForwardRecurrencePassive) {
-  for (double x : {0.1, 1.0, 10.0}) EXPECT_TRUE(forward_recurrence_fits(Quenching::passive, x)) << x;
+  for (double x : {0.1, 1.0, 10.0})
+    EXPECT_TRUE(forward_recurrence_fits(Quenching::passive, x)) << x;
 }
 
 // The negative twin: a SPAD recharged at every window start (a gated SPAD, the

@@ -3,9 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <utility>
 #include <vector>
-#include <cmath>
 
 #include "moments.hpp"
 #include "physics/random.hpp"
@@ -45,7 +45,8 @@ PoissonCheck poisson_moments_fit(Draw draw, double mu, int n) {
   }
   const double mean = sum / n, var = sum_sq / n - mean * mean;
   return {within_sigmas(mean, mu, std::sqrt(mu / n)) << " (mean, mu " << mu << ")",
-          within_sigmas(var, mu, std::sqrt((mu + 2 * mu * mu) / n)) << " (variance, mu " << mu << ")"};
+          within_sigmas(var, mu, std::sqrt((mu + 2 * mu * mu) / n))
+              << " (variance, mu " << mu << ")"};
 }
 
 // Photons of a PoissonStream in a window, the stream's rate given per window i.
@@ -74,7 +75,8 @@ TEST(Streams, PoissonCountsHaveMeanAndVarianceOfTheRate) {
 // variance of a mixture, mu + mu^2 / 4) fails the variance.
 TEST(Streams, PoissonCountCheckDetectsAWrongRateOrSpread) {
   EXPECT_FALSE(stream_counts_fit([](int, double rate) { return 1.02 * rate; }).mean);
-  const PoissonCheck mixed = stream_counts_fit([](int i, double rate) { return (i % 2 ? 0.5 : 1.5) * rate; });
+  const PoissonCheck mixed =
+      stream_counts_fit([](int i, double rate) { return (i % 2 ? 0.5 : 1.5) * rate; });
   EXPECT_TRUE(mixed.mean);
   EXPECT_FALSE(mixed.variance);
 }
@@ -177,7 +179,8 @@ const double kRegimes[] = {0.3, 4.0, 11.9, 12.0, 250.0, 1e6};
 template <class Factor>
 PoissonCheck sampler_fits(double mu, Factor factor) {
   dtof::rng::Rng rng(dtof::rng::hash_words({42, static_cast<std::uint64_t>(mu * 10)}));
-  return poisson_moments_fit([&](int i) { return static_cast<double>(rng.poisson(mu * factor(i))); }, mu, 200000);
+  return poisson_moments_fit(
+      [&](int i) { return static_cast<double>(rng.poisson(mu * factor(i))); }, mu, 200000);
 }
 
 TEST(Random, PoissonSamplerMeanAndVarianceAcrossRegimes) {

@@ -41,7 +41,8 @@ void expect_table(const std::vector<double>& e, std::int64_t codes) {
 // A fixed, irregular DNL pattern within +-0.4 LSB, with a nonzero mean.
 std::vector<double> dnl_pattern(int codes) {
   std::vector<double> d;
-  for (int k = 0; k < codes; ++k) d.push_back(0.4 * std::sin(2.3 * k + 0.7) * std::cos(0.37 * k * k));
+  for (int k = 0; k < codes; ++k)
+    d.push_back(0.4 * std::sin(2.3 * k + 0.7) * std::cos(0.37 * k * k));
   return d;
 }
 
@@ -86,7 +87,8 @@ TEST(Tdc, EdgesFromDnlRenormalisesTheMean) {
 
 TEST(Tdc, EdgesFromInl) {
   std::vector<double> inl(16);
-  for (std::size_t k = 1; k < inl.size(); ++k) inl[k] = 0.3 * std::sin(0.9 * static_cast<double>(k));
+  for (std::size_t k = 1; k < inl.size(); ++k)
+    inl[k] = 0.3 * std::sin(0.9 * static_cast<double>(k));
   const auto e = edges_from_inl(inl);
   expect_table(e, 16);
   for (std::size_t k = 0; k < inl.size(); ++k) EXPECT_EQ(e[k], static_cast<double>(k) + inl[k]);
@@ -132,7 +134,8 @@ TEST(Tdc, QuantiseTableOfIdealEdgesIsTheFloor) {
     const double t = -10 + 84 * rng.uniform();
     ASSERT_EQ(a.quantise(t), b.quantise(t)) << t;
   }
-  for (double t : {-1e-12, 0.0, 1.0, 63.0, 63.999, 64.0, 65.0}) EXPECT_EQ(a.quantise(t), b.quantise(t)) << t;
+  for (double t : {-1e-12, 0.0, 1.0, 63.0, 63.999, 64.0, 65.0})
+    EXPECT_EQ(a.quantise(t), b.quantise(t)) << t;
   EXPECT_EQ(b.quantise(64.0), 64);
   EXPECT_EQ(b.quantise(-1e-12), -1);
 }
@@ -189,8 +192,8 @@ std::vector<std::uint64_t> uniform_histogram(const TdcKernel& k, int n, std::uin
   const double expected = (1 + d) / (1 - d);
   const double se = std::sqrt(p * (1 - p) / n) / ((1 - p) * (1 - p));
   const double ratio = even / odd;
-  std::printf("dnl_even %+.2f (kernel %+.2f): even/odd %.5f, theory %.5f, se %.5f (%+.2f se)\n", d, kernel_d, ratio,
-              expected, se, (ratio - expected) / se);
+  std::printf("dnl_even %+.2f (kernel %+.2f): even/odd %.5f, theory %.5f, se %.5f (%+.2f se)\n", d,
+              kernel_d, ratio, expected, se, (ratio - expected) / se);
   return within_sigmas(ratio, expected, se) << " for dnl_even " << d;
 }
 
@@ -211,7 +214,8 @@ struct CodeWidthCheck {
 // against the code widths of `edges`: each code within 4 sigma, not 3, as 64
 // codes are tested at once (Bonferroni-style: the chance that any of 64 exceeds
 // 4 sigma is about 64 * 6.3e-5 = 0.4 %), and the chi-square.
-CodeWidthCheck code_widths_fit(const std::vector<double>& kernel_edges, const std::vector<double>& edges) {
+CodeWidthCheck code_widths_fit(const std::vector<double>& kernel_edges,
+                               const std::vector<double>& edges) {
   TdcConfig c;
   c.bits = 6;
   c.edges_lsb = kernel_edges;
@@ -229,8 +233,8 @@ CodeWidthCheck code_widths_fit(const std::vector<double>& kernel_edges, const st
   }
   const boost::math::chi_squared dist(63);  // 64 bins, total fixed
   const double pvalue = boost::math::cdf(boost::math::complement(dist, chi2));
-  std::printf("per-code DNL: chi2 %.2f / 63 dof, p = %.4f; worst code %d at %+.2f sigma\n", chi2, pvalue, worst_code,
-              worst);
+  std::printf("per-code DNL: chi2 %.2f / 63 dof, p = %.4f; worst code %d at %+.2f sigma\n", chi2,
+              pvalue, worst_code, worst);
   return {(std::fabs(worst) < 4.0 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
               << "worst code " << worst_code << " at " << worst << " sigma",
           (pvalue > 1e-3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
@@ -301,9 +305,10 @@ JitterCheck jitter_fits(double kernel_sigma_s, double delay_s, double sigma_s) {
   const double sd = std::sqrt((sum2 - n * mean * mean) / (n - 1));
   // se of the mean sigma / sqrt(n); of the sample sd of a normal, sigma / sqrt(2 (n - 1)).
   const double se_mean = sigma_s / std::sqrt(n), se_sd = sigma_s / std::sqrt(2.0 * (n - 1));
-  std::printf("jitter: mean %+.4f ps +- %.4f ps, sd %.4f ps +- %.4f ps (sigma %.1f ps)\n", mean * 1e12,
-              se_mean * 1e12, sd * 1e12, se_sd * 1e12, sigma_s * 1e12);
-  return {within_sigmas(mean, 0.0, se_mean) << " (mean)", within_sigmas(sd, sigma_s, se_sd) << " (sd)"};
+  std::printf("jitter: mean %+.4f ps +- %.4f ps, sd %.4f ps +- %.4f ps (sigma %.1f ps)\n",
+              mean * 1e12, se_mean * 1e12, sd * 1e12, se_sd * 1e12, sigma_s * 1e12);
+  return {within_sigmas(mean, 0.0, se_mean) << " (mean)", within_sigmas(sd, sigma_s, se_sd)
+                                                              << " (sd)"};
 }
 
 TEST(Tdc, JitterIsGaussianWithSigma) {
@@ -360,12 +365,12 @@ std::vector<::testing::AssertionResult> range_tails_fit(double kernel_sigma_s, d
           EXPECT_GE(s.code, 0);
           EXPECT_LT(s.code, c.codes());
           break;
-        case Kind::no_stop:
-          ADD_FAILURE() << "no_stop with a finite stop";
+        case Kind::no_stop: ADD_FAILURE() << "no_stop with a finite stop";
       }
     }
     const int tail = low ? under : over;
-    std::printf("%s: %d of %d (expected %.1f +- %.1f)\n", low ? "underflow" : "overflow", tail, n, n * p, se);
+    std::printf("%s: %d of %d (expected %.1f +- %.1f)\n", low ? "underflow" : "overflow", tail, n,
+                n * p, se);
     EXPECT_EQ(low ? over : under, 0);  // 2.5e3 sigma away from the other end
     EXPECT_EQ(under + over + codes, n);
     tails.push_back(within_sigmas(tail, n * p, se) << (low ? " underflows" : " overflows"));

@@ -355,12 +355,14 @@ acquisition.seed = 0
 }
 
 TEST(LoadScene, RepetitionPeriodMayEqualTheTdcRange) {
-  const std::string path = write_temp_file("period.toml", "emitter.repetition_period = \"64 ns\"\n");
+  const std::string path =
+      write_temp_file("period.toml", "emitter.repetition_period = \"64 ns\"\n");
   EXPECT_NO_THROW(load_scene(path));
 }
 
 TEST(LoadScene, FilterCenterFollowsTheWavelength) {
-  const Scene s = load_scene(write_temp_file("filter.toml", "[emitter]\nwavelength = \"940 nm\"\n"));
+  const Scene s =
+      load_scene(write_temp_file("filter.toml", "[emitter]\nwavelength = \"940 nm\"\n"));
   EXPECT_EQ(s.optics.filter_center_m, 940e-9);
   EXPECT_EQ(s.resolved.at("optics.filter_center"), "9.4e-07 m");
 }
@@ -368,7 +370,8 @@ TEST(LoadScene, FilterCenterFollowsTheWavelength) {
 TEST(LoadScene, FractionsAcceptNumbersAndPercent) {
   for (const char* v : {"0.5", "\"50 %\"", "\"0.5\"", "\"50%\""}) {
     SCOPED_TRACE(v);
-    const Scene s = load_scene(write_temp_file("fraction.toml", std::string("[pixel]\npdp = ") + v + "\n"));
+    const Scene s =
+        load_scene(write_temp_file("fraction.toml", std::string("[pixel]\npdp = ") + v + "\n"));
     EXPECT_EQ(s.pixel.pdp, 0.5);
     EXPECT_EQ(s.resolved.at("pixel.pdp"), "0.5");
   }
@@ -376,7 +379,7 @@ TEST(LoadScene, FractionsAcceptNumbersAndPercent) {
 
 TEST(LoadScene, PulseEnvelopeFromCsvRelativeToTheScene) {
   write_temp_file("env/pulses/laser.csv",
-        "# measured\r\ntime_s, power_mW\r\n-1e-10, 0\r\n0, 2.5\r\n\r\n2e-10, 0\r\n");
+                  "# measured\r\ntime_s, power_mW\r\n-1e-10, 0\r\n0, 2.5\r\n\r\n2e-10, 0\r\n");
   const std::string path =
       write_temp_file("env/scene.toml", "[emitter]\npulse = { file = \"pulses/laser.csv\" }\n");
   const Scene s = load_scene(path);
@@ -393,16 +396,21 @@ TEST(Units, UnderflowRoundsToZeroOrSubnormal) {
   EXPECT_EQ(dtof::phys::parse_quantity("1e-400 s").value_si, 0.0);
   EXPECT_TRUE(std::signbit(dtof::phys::parse_quantity("-1e-400 s").value_si));
   EXPECT_EQ(dtof::phys::parse_quantity_or_number("1e-400").value_si, 0.0);
-  EXPECT_EQ(dtof::phys::parse_quantity("1e-305 fs").value_si, 1e-320);  // subnormal, as strtod rounds
+  EXPECT_EQ(dtof::phys::parse_quantity("1e-305 fs").value_si,
+            1e-320);  // subnormal, as strtod rounds
   EXPECT_THROW(dtof::phys::parse_quantity("1e308 km"), dtof::phys::UnitError);
 }
 
 TEST(Units, QuotedEscapesAndCuts) {
-  const auto quoted = [](const std::string& t, std::size_t n = 80) { return dtof::phys::quoted(t, n); };
+  const auto quoted = [](const std::string& t, std::size_t n = 80) {
+    return dtof::phys::quoted(t, n);
+  };
   EXPECT_EQ(quoted("250 ps"), "'250 ps'");
   EXPECT_EQ(quoted("3 \xC2\xB5s"), "'3 \xC2\xB5s'");  // UTF-8 passes through
   EXPECT_EQ(quoted("\x1b[31m\t\x7f"), "'\\x1b[31m\\x09\\x7f'");
-  EXPECT_EQ(quoted("a\xE2\x80\xAE" "b\xE2\x81\xA6\xC2\x85"), "'a\\u202eb\\u2066\\u0085'");
+  EXPECT_EQ(quoted("a\xE2\x80\xAE"
+                   "b\xE2\x81\xA6\xC2\x85"),
+            "'a\\u202eb\\u2066\\u0085'");
   EXPECT_EQ(quoted("\xff\xC2"), "'\\xff\\xc2'");  // invalid and truncated UTF-8
   EXPECT_EQ(quoted(std::string(80, 'x')), "'" + std::string(80, 'x') + "'");
   EXPECT_EQ(quoted(std::string(81, 'x')), "'" + std::string(80, 'x') + "...' (81 bytes in all)");
@@ -438,7 +446,8 @@ TEST(LoadScene, RateBackground) {
 }
 
 TEST(LoadScene, OverridesWinOverTheFile) {
-  const std::string path = write_temp_file("over.toml", "[target]\ndistance = \"3 m\"\n[pixel]\nspads = 4\n");
+  const std::string path =
+      write_temp_file("over.toml", "[target]\ndistance = \"3 m\"\n[pixel]\nspads = 4\n");
   const Scene s =
       load_scene(path, sets({"target.distance=\"1.0 m\"", "pixel.spads=32", "pixel.pdp=50 %",
                              "pixel.quenching=passive", "emitter.pulse.fwhm=1 ns"}));
@@ -455,9 +464,9 @@ TEST(LoadScene, OverridesWinOverTheFile) {
 
 TEST(LoadScene, OverrideMaySwitchAnAlternative) {
   write_temp_file("alt/env.csv", "0,0\n1e-9,1\n2e-9,0\n");
-  const std::string path =
-      write_temp_file("alt/scene.toml",
-            "[emitter]\npulse = { file = \"env.csv\" }\n[background]\nirradiance = \"1 W/m^2\"\n");
+  const std::string path = write_temp_file(
+      "alt/scene.toml",
+      "[emitter]\npulse = { file = \"env.csv\" }\n[background]\nirradiance = \"1 W/m^2\"\n");
   const Scene s =
       load_scene(path, sets({"emitter.pulse.shape=rectangular", "background.rate=1 MHz"}));
   EXPECT_EQ(s.emitter.pulse.shape, PulseShape::rectangular);

@@ -22,9 +22,9 @@ long long last_value(const std::string& vcd, const std::string& name) {
 TEST(Vcd, ConvertsToFstAndShowsTheHistogrammedCode) {
   const std::string out = temp_dir() + "/vcd";
   const std::string vcd = out + "/pixel.vcd";
-  const CliResult r = run_cli({"run", kScene, "--out", out, "--vcd", vcd, "--vcd-shots", "1",
-                               "--set", "acquisition.shots=1", "--set",
-                               "acquisition.measurements=1"});
+  const CliResult r =
+      run_cli({"run", kScene, "--out", out, "--vcd", vcd, "--vcd-shots", "1", "--set",
+               "acquisition.shots=1", "--set", "acquisition.measurements=1"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const CliResult fst = run_process({"vcd2fst", vcd, out + "/pixel.fst"});
   ASSERT_EQ(fst.exit_code, 0) << fst.err;

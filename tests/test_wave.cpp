@@ -34,8 +34,8 @@ TEST(ShotSelection, ListsAndRangesAreSortedAndMerged) {
 }
 
 TEST(ShotSelection, BadSelectionsSayWhy) {
-  for (const char* bad : {"", "0", "-3", "3-", "5-3", "1,,2", "1,", "x", "1.5", "+2", " 1",
-                          "1-2-3", "99999999999999999999"}) {
+  for (const char* bad : {"", "0", "-3", "3-", "5-3", "1,,2", "1,", "x", "1.5", "+2", " 1", "1-2-3",
+                          "99999999999999999999"}) {
     try {
       parse_shot_selection(bad);
       ADD_FAILURE() << "'" << bad << "' accepted";
@@ -91,7 +91,8 @@ TEST(VcdWriter, PlacesShotsBackToBackMergesStrobesAndClips) {
   using C = std::vector<std::pair<long long, std::string>>;
   EXPECT_EQ(changes_of("pixel.shot"), (C{{0, "b111"}, {100000000, "b1001"}}));
   EXPECT_EQ(changes_of("pixel.laser"), (C{{0, "1"}, {250000, "0"}}));
-  EXPECT_EQ(changes_of("pixel.photons.background_0"), (C{{0, "0"}, {10000000, "1"}, {10001500, "0"}}));
+  EXPECT_EQ(changes_of("pixel.photons.background_0"),
+            (C{{0, "0"}, {10000000, "1"}, {10001500, "0"}}));
   EXPECT_EQ(changes_of("pixel.spads.spad_0"), (C{{0, "0"}, {10000000, "1"}, {99999999, "0"}}));
   EXPECT_EQ(changes_of("pixel.tdc.code"),
             (C{{0, "bx"}, {20000000, "b11111111111111111111111111111111"}, {100000000, "bx"}}));

@@ -23,8 +23,9 @@ struct Traced {
 Traced trace(const std::string& scene, const std::string& tag, const std::string& shots,
              std::vector<std::string> extra) {
   const std::string dir = temp_dir() + "/" + tag;
-  std::vector<std::string> args{"run", scene, "--out", dir, "--vcd", dir + "/w.vcd",
-                                "--vcd-shots", shots, "--shot-log", dir + "/shots.csv"};
+  std::vector<std::string> args{
+      "run",          scene,         "--out", dir,          "--vcd",
+      dir + "/w.vcd", "--vcd-shots", shots,   "--shot-log", dir + "/shots.csv"};
   args.insert(args.end(), extra.begin(), extra.end());
   const CliResult r = run_cli(args);
   EXPECT_EQ(r.exit_code, 0) << r.err;
@@ -85,9 +86,9 @@ void expect_same_changes(const Vcd& shot, const Vcd& pin) {
   for (std::size_t i = 0; i < n; ++i) {
     const VcdChange &a = shot.changes[i], &b = pin.changes[i];
     if (!(a == b)) {
-      ADD_FAILURE() << "value change " << i << ": shot level " << a.name << "=" << a.value
-                    << " at " << a.t_fs << " fs, pin level " << b.name << "=" << b.value << " at "
-                    << b.t_fs << " fs";
+      ADD_FAILURE() << "value change " << i << ": shot level " << a.name << "=" << a.value << " at "
+                    << a.t_fs << " fs, pin level " << b.name << "=" << b.value << " at " << b.t_fs
+                    << " fs";
       return;
     }
   }
@@ -95,8 +96,8 @@ void expect_same_changes(const Vcd& shot, const Vcd& pin) {
 }
 
 Traced fig15(const std::string& level, const std::string& tag, std::vector<std::string> sets) {
-  std::vector<std::string> extra{"--level", level, "--set", "acquisition.shots=12", "--set",
-                                 "acquisition.measurements=1"};
+  std::vector<std::string> extra{
+      "--level", level, "--set", "acquisition.shots=12", "--set", "acquisition.measurements=1"};
   for (const auto& s : sets) extra.insert(extra.end(), {"--set", s});
   return trace(kFig15, tag + "_" + level, "0-9", extra);
 }
@@ -153,8 +154,9 @@ class PickedShots : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(PickedShots, AreExactlyThoseAndShowTheirCodes) {
   const std::string level = GetParam();
-  const Traced t = trace(kFig15, "picked_" + level, "12-13,3,1",
-                         {"--level", level, "--set", "acquisition.shots=20", "--set", "acquisition.measurements=1"});
+  const Traced t = trace(
+      kFig15, "picked_" + level, "12-13,3,1",
+      {"--level", level, "--set", "acquisition.shots=20", "--set", "acquisition.measurements=1"});
   const auto s = slots(t.vcd);
   ASSERT_EQ(s.size(), 4u);
   const long long expected[] = {1, 3, 12, 13};
@@ -245,10 +247,13 @@ TEST(Waveforms, ShippedGtkwFilesMatchTheGeneratedOnes) {
   };
   for (const Case& c :
        {Case{kTable1, "pixel", "4", {"acquisition.shots=4", "acquisition.measurements=1"}},
-        Case{kFig15, "dsipm_pixel", "0,1,3", {"acquisition.shots=4", "acquisition.measurements=1"}}}) {
+        Case{kFig15,
+             "dsipm_pixel",
+             "0,1,3",
+             {"acquisition.shots=4", "acquisition.measurements=1"}}}) {
     const std::string dir = temp_dir() + "/gtkw_" + c.vcd;
-    std::vector<std::string> args{"run", c.scene, "--out", dir, "--vcd", dir + "/" + c.vcd + ".vcd",
-                                  "--vcd-shots", c.shots};
+    std::vector<std::string> args{
+        "run", c.scene, "--out", dir, "--vcd", dir + "/" + c.vcd + ".vcd", "--vcd-shots", c.shots};
     for (const auto& s : c.sets) args.insert(args.end(), {"--set", s});
     const CliResult r = run_cli(args);
     ASSERT_EQ(r.exit_code, 0) << r.err;

@@ -50,7 +50,8 @@ inline Vcd parse_vcd(const std::string& text) {
       ids[id] = full + ref;
       v.names.push_back(full + ref);
     } else if (tok == "$timescale" || tok == "$enddefinitions") {
-      while (in >> tok && tok != "$end") {}
+      while (in >> tok && tok != "$end") {
+      }
     } else if (tok[0] == '#') {
       t = v.end_fs = std::stoll(tok.substr(1));
     } else if (tok[0] == 'b') {

@@ -35,7 +35,10 @@ Envelope::Envelope(const EnvelopeParams& pulse) : shape_(pulse.shape) {
         cum_[i] = cum_[i - 1] + 0.5 * h * (a + b);
         // moments of the linear piece a + (b - a) s / h on [u0, u1], times span
         m1 += h * (a * (2 * u0 + u1) + b * (u0 + 2 * u1)) / 6.0;
-        m2 += h * (a * (3 * u0 * u0 + 2 * u0 * u1 + u1 * u1) + b * (u0 * u0 + 2 * u0 * u1 + 3 * u1 * u1)) / 12.0;
+        m2 += h *
+              (a * (3 * u0 * u0 + 2 * u0 * u1 + u1 * u1) +
+               b * (u0 * u0 + 2 * u0 * u1 + 3 * u1 * u1)) /
+              12.0;
       }
       const double area = cum_.back();
       if (!(area > 0) || !std::isfinite(area) || !std::isfinite(span))
@@ -51,10 +54,8 @@ Envelope::Envelope(const EnvelopeParams& pulse) : shape_(pulse.shape) {
 
 double Envelope::cdf(double t) const {
   switch (shape_) {
-    case PulseShape::gaussian:
-      return 0.5 * std::erfc(-t / (width_ * std::sqrt(2.0)));
-    case PulseShape::rectangular:
-      return std::clamp(t / width_ + 0.5, 0.0, 1.0);
+    case PulseShape::gaussian: return 0.5 * std::erfc(-t / (width_ * std::sqrt(2.0)));
+    case PulseShape::rectangular: return std::clamp(t / width_ + 0.5, 0.0, 1.0);
     case PulseShape::file: {
       if (t <= t_.front()) return 0.0;
       if (t >= t_.back()) return 1.0;
@@ -69,10 +70,8 @@ double Envelope::cdf(double t) const {
 
 double Envelope::quantile(double p) const {
   switch (shape_) {
-    case PulseShape::gaussian:
-      return -width_ * std::sqrt(2.0) * boost::math::erfc_inv(2.0 * p);
-    case PulseShape::rectangular:
-      return (p - 0.5) * width_;
+    case PulseShape::gaussian: return -width_ * std::sqrt(2.0) * boost::math::erfc_inv(2.0 * p);
+    case PulseShape::rectangular: return (p - 0.5) * width_;
     case PulseShape::file: {
       // Find the piece, then solve a + slope s / 2 = (p - cum) / s for s exactly.
       std::size_t i = std::upper_bound(cum_.begin(), cum_.end(), p) - cum_.begin();

@@ -5,7 +5,6 @@
 
 #include <vector>
 
-
 namespace dtof::phys {
 
 enum class PulseShape { gaussian, rectangular, file };
@@ -23,8 +22,8 @@ class Envelope {
  public:
   explicit Envelope(const EnvelopeParams& pulse);
 
-  double cdf(double t) const;       // P(T <= t)
-  double quantile(double p) const;  // inverse of cdf, p in (0, 1)
+  double cdf(double t) const;                // P(T <= t)
+  double quantile(double p) const;           // inverse of cdf, p in (0, 1)
   double sigma_s() const { return sigma_; }  // standard deviation of the shape
 
  private:

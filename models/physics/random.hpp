@@ -10,7 +10,12 @@ namespace dtof::rng {
 
 // What a stream is for; part of its key so two purposes never share draws.
 enum class Purpose : std::uint64_t {
-  background = 1, echo, dark, spad_state, tdc_jitter, photon_count
+  background = 1,
+  echo,
+  dark,
+  spad_state,
+  tdc_jitter,
+  photon_count
 };
 
 inline std::uint64_t splitmix64(std::uint64_t& x) {
@@ -36,9 +41,9 @@ class Rng {
  public:
   explicit Rng(std::uint64_t key);
   std::uint64_t next();
-  double uniform();          // in (0, 1]: safe for -log(U)
-  double exponential();      // unit mean
-  double normal();           // standard normal
+  double uniform();      // in (0, 1]: safe for -log(U)
+  double exponential();  // unit mean
+  double normal();       // standard normal
   std::uint64_t poisson(double mean);
 
  private:

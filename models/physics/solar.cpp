@@ -1,7 +1,7 @@
 #include "physics/solar.hpp"
 
-#include <algorithm>
 #include <fmt/format.h>
+#include <algorithm>
 #include <vector>
 
 #include "physics/constants.hpp"
@@ -15,8 +15,8 @@ BandIntegral integrate_solar(const Spectrum& sp, double lo, double hi) {
     // A band wider than the table on both sides, or around a centre inside the
     // table, is the width's fault; else the centre's.
     const double centre = lo + 0.5 * (hi - lo);
-    const bool centre_out = (lo >= x.front() || hi <= x.back()) &&
-                            !(centre >= x.front() && centre <= x.back());
+    const bool centre_out =
+        (lo >= x.front() || hi <= x.back()) && !(centre >= x.front() && centre <= x.back());
     throw BandOutsideSpectrum(
         fmt::format("the filter band [{:.6g} m, {:.6g} m] lies outside the tabulated spectrum "
                     "[{:.6g} m, {:.6g} m]",
@@ -25,7 +25,8 @@ BandIntegral integrate_solar(const Spectrum& sp, double lo, double hi) {
   }
   auto value_at = [&](double w) {
     const auto it = std::upper_bound(x.begin(), x.end(), w);
-    const std::size_t i = std::min<std::size_t>(std::max<std::ptrdiff_t>(it - x.begin(), 1), x.size() - 1);
+    const std::size_t i =
+        std::min<std::size_t>(std::max<std::ptrdiff_t>(it - x.begin(), 1), x.size() - 1);
     const double f = (w - x[i - 1]) / (x[i] - x[i - 1]);
     return y[i - 1] + f * (y[i] - y[i - 1]);
   };

@@ -1,11 +1,11 @@
 #include "physics/units.hpp"
 
+#include <fmt/format.h>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
-#include <cmath>
-#include <fmt/format.h>
 #include <string_view>
 
 #include "physics/constants.hpp"
@@ -122,7 +122,8 @@ Quantity parse(const std::string& raw, bool allow_bare) {
   double value = 0;
   const auto [end, ec] =
       std::from_chars(normalized.data(), normalized.data() + normalized.size(), value);
-  // Too small rounds to 0 (or a subnormal) as TOML's bare 1e-400 does; too large is inf, refused below.
+  // Too small rounds to 0 (or a subnormal) as TOML's bare 1e-400 does; too large is inf, refused
+  // below.
   if (ec == std::errc::result_out_of_range)
     value = std::strtod(normalized.c_str(), nullptr);  // the C locale: '.' is the decimal point
   else if (ec != std::errc() || end != normalized.data() + normalized.size())
@@ -147,11 +148,18 @@ std::string escape(std::string_view text, std::size_t max_chars, bool* cut = nul
   for (; i < text.size() && chars < max_chars; ++chars) {
     const auto c = static_cast<unsigned char>(text[i]);
     // Length and code point of a well-formed UTF-8 sequence; 0: not one.
-    std::size_t len = c < 0x80 ? 1 : (c >> 5) == 6 ? 2 : (c >> 4) == 14 ? 3 : (c >> 3) == 30 ? 4 : 0;
+    std::size_t len = c < 0x80         ? 1
+                      : (c >> 5) == 6  ? 2
+                      : (c >> 4) == 14 ? 3
+                      : (c >> 3) == 30 ? 4
+                                       : 0;
     std::uint32_t cp = len == 1 ? c : len == 2 ? c & 0x1f : len == 3 ? c & 0x0f : c & 0x07;
     for (std::size_t k = 1; k < len; ++k) {
       const auto d = i + k < text.size() ? static_cast<unsigned char>(text[i + k]) : 0;
-      if ((d >> 6) != 2) { len = 0; break; }
+      if ((d >> 6) != 2) {
+        len = 0;
+        break;
+      }
       cp = cp << 6 | (d & 0x3f);
     }
     if (len == 0) {  // invalid UTF-8: the byte
@@ -181,7 +189,9 @@ std::string quoted(std::string_view text, std::size_t max_chars) {
   return out;
 }
 
-std::string printable(std::string_view text, std::size_t max_chars) { return escape(text, max_chars); }
+std::string printable(std::string_view text, std::size_t max_chars) {
+  return escape(text, max_chars);
+}
 
 std::string format_quantity(double si, Dimension dim) {
   if (dim == Dimension::dimensionless) return fmt::format("{}", si);

@@ -23,7 +23,8 @@ bool CoincidenceKernel::push(double t, double* stamp) {
   counted_.push_back(t);
   recent_.push_back(t);
   if (recent_.size() > static_cast<std::size_t>(cfg_.photons)) recent_.pop_front();
-  if (recent_.size() < static_cast<std::size_t>(cfg_.photons) || t - recent_.front() > cfg_.window_s)
+  if (recent_.size() < static_cast<std::size_t>(cfg_.photons) ||
+      t - recent_.front() > cfg_.window_s)
     return false;
   ++triggers_;
   *stamp = cfg_.timestamp == Timestamp::first ? recent_.front() : t;

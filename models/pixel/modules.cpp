@@ -41,14 +41,14 @@ void Sequencer::fire() {
   next_trigger(sc_core::sc_time(cfg_.repetition_period_s, sc_core::SC_SEC));
 }
 
-PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name,
-                                       const phys::Envelope& envelope,
+PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name, const phys::Envelope& envelope,
                                        PhotonSourceConfig per_spad, int spads,
                                        double mean_impinging_per_shot, double window_s,
                                        std::uint64_t slices)
     : sc_module(name), out("out", static_cast<std::size_t>(spads)),
       streams_(static_cast<std::size_t>(spads), PhotonStream(envelope, per_spad)),
-      mean_impinging_(mean_impinging_per_shot), window_s_(window_s), slices_(std::max<std::uint64_t>(slices, 1)) {}
+      mean_impinging_(mean_impinging_per_shot), window_s_(window_s),
+      slices_(std::max<std::uint64_t>(slices, 1)) {}
 
 void PhotonSourceModule::put(const ShotInfo& shot) {
   put_all(counted, PhotonCount{impinging_photons(shot, mean_impinging_)});
@@ -65,8 +65,10 @@ void PhotonSourceModule::put(const ShotInfo& shot) {
     }
     slice.first_slice = j == 1;
     slice.last_slice = j == slices_;
-    slice.slice_to = slice.last_slice ? window_s_
-                                      : on_grid(window_s_ * static_cast<double>(j) / static_cast<double>(slices_));
+    slice.slice_to =
+        slice.last_slice
+            ? window_s_
+            : on_grid(window_s_ * static_cast<double>(j) / static_cast<double>(slices_));
     for (int i = 0; i < static_cast<int>(streams_.size()); ++i)
       put_all(out[i], SpadPhotons{&slice, i, &streams_[i]});
   }
@@ -203,8 +205,8 @@ void HistogrammerModule::put(const ShotDone& in) {
     if (cfg_.keep_times) times_.add(c.tdc.measured_s);
   }
   if ((in.shot->index + 1) % cfg_.shots_per_measurement != 0) return;
-  put_all(measurements,
-          MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement, &measurement_, &times_});
+  put_all(measurements, MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement,
+                                        &measurement_, &times_});
   std::fill(measurement_.begin(), measurement_.end(), 0);
   times_.clear();
 }

@@ -29,8 +29,8 @@ namespace dtof::pixel {
 // What each block counted in one shot; collected as the shot runs, handed to
 // the monitors when the next shot starts (both levels alike).
 struct ShotCounts {
-  std::uint64_t photons = 0;               // impinging on the pixel
-  std::vector<std::uint64_t> detections;   // per SPAD
+  std::uint64_t photons = 0;              // impinging on the pixel
+  std::vector<std::uint64_t> detections;  // per SPAD
   OrTreeCounts or_tree;
   std::uint64_t triggers = 0;  // coincidences, or without one the OR pulses offered to the TDC
   TdcSample tdc;
@@ -133,7 +133,7 @@ struct SequencerConfig {
   double laser_width_s = 250e-12;  // drawn width of the laser strobe (pin level)
   std::uint64_t shots_per_measurement = 1, measurements = 1;
   int spads = 1;
-  rng::StreamKey run_key;  // seed and pixel
+  rng::StreamKey run_key;             // seed and pixel
   std::function<bool()> should_stop;  // asked before each shot: end the run early
 };
 
@@ -143,7 +143,8 @@ class Sequencer : public sc_core::sc_module, public shot_if {
  public:
   out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
   out_port<ShotOver> done{"done"};
-  sc_core::sc_signal<bool, sc_core::SC_MANY_WRITERS> laser{"laser"};  // fire() raises, laser_off() drops
+  sc_core::sc_signal<bool, sc_core::SC_MANY_WRITERS> laser{
+      "laser"};  // fire() raises, laser_off() drops
   Sequencer(sc_core::sc_module_name name, SequencerConfig config);
   const ShotInfo& current() const override { return shot_; }
   std::uint64_t shots_done() const { return committed_; }
@@ -303,7 +304,7 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
  private:
   HistogrammerConfig cfg_;
   ShotTotals stats_;
-  std::vector<std::uint64_t> total_;  // summed over all measurements
+  std::vector<std::uint64_t> total_;        // summed over all measurements
   std::vector<std::uint64_t> measurement_;  // the measurement being filled
   readout::TimeSums times_;
 };

@@ -184,7 +184,8 @@ void PinOrTree::on_deadline() {
 void PinOrTree::after(const std::vector<Edge>& edges) {
   for (const Edge& e : edges) lines_.at(t0_ + seconds(e.t), 0, e.rising);
   put_all(counted, kernel_.counts());
-  if (kernel_.deadline() != kNever) notify_at(deadline_, t0_ + seconds(grid_ceil(kernel_.deadline())));
+  if (kernel_.deadline() != kNever)
+    notify_at(deadline_, t0_ + seconds(grid_ceil(kernel_.deadline())));
 }
 
 // ------------------------------------------------------------ coincidence --
@@ -206,7 +207,11 @@ PinCoincidence::PinCoincidence(sc_core::sc_module_name name, CoincidenceConfig c
   opt.set_sensitivity(&lines_.wake);
   opt.dont_initialize();
   sc_core::sc_spawn(
-      [this] { lines_.due([this](int, bool) { if (--strobes_ == 0) trigger.write(false); }); },
+      [this] {
+        lines_.due([this](int, bool) {
+          if (--strobes_ == 0) trigger.write(false);
+        });
+      },
       "strobe", &opt);
 }
 

@@ -115,8 +115,7 @@ bool SpadKernel::cannot_recover(double t, double window_s) const {
 }
 
 double dead_time_output_rate(Quenching q, double lambda, double tau) {
-  return q == Quenching::active ? lambda / (1.0 + lambda * tau)
-                                : lambda * std::exp(-lambda * tau);
+  return q == Quenching::active ? lambda / (1.0 + lambda * tau) : lambda * std::exp(-lambda * tau);
 }
 
 FirstDetectionDistribution::FirstDetectionDistribution(Quenching q, double lambda, double tau,

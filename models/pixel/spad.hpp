@@ -78,7 +78,7 @@ class SpadKernel {
   double dead_until_ = 0;
   double forced_ = kNever;  // offset trick: the first detection, placed by hand
   std::uint64_t events_examined_ = 0;
-  double last_ = 0;        // active: the last detection; passive: the last event
+  double last_ = 0;         // active: the last detection; passive: the last event
   bool paralysed_ = false;  // passive: stopped, it cannot recover in this window
   bool cannot_recover(double t, double window_s) const;
 };

@@ -20,8 +20,8 @@ struct CountStat {
   double stderr_mean() const {
     if (n < 2) return 0.0;
     const double m = mean();
-    const double var = std::fmax(0.0, (sum_sq - static_cast<double>(n) * m * m) /
-                                          static_cast<double>(n - 1));
+    const double var =
+        std::fmax(0.0, (sum_sq - static_cast<double>(n) * m * m) / static_cast<double>(n - 1));
     return std::sqrt(var / static_cast<double>(n));
   }
 };

@@ -56,7 +56,8 @@ std::int64_t TdcKernel::quantise(double t_lsb) const {
   if (e.empty()) {
     const double code = std::floor(t_lsb);
     if (code < 0) return -1;
-    return code >= static_cast<double>(cfg_.codes()) ? cfg_.codes() : static_cast<std::int64_t>(code);
+    return code >= static_cast<double>(cfg_.codes()) ? cfg_.codes()
+                                                     : static_cast<std::int64_t>(code);
   }
   return static_cast<std::int64_t>(std::upper_bound(e.begin(), e.end(), t_lsb) - e.begin()) - 1;
 }

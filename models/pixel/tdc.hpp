@@ -55,7 +55,7 @@ class TdcKernel {
     stop_s_ = stamp;
     return true;
   }
-  double stop_s() const { return stop_s_; }  // the stopping trigger's stamp, or kNever
+  double stop_s() const { return stop_s_; }           // the stopping trigger's stamp, or kNever
   std::uint64_t offered() const { return offered_; }  // triggers offered this shot
   // Code of a measured time in LSB units, or -1 below the range / codes() beyond it.
   std::int64_t quantise(double t_lsb) const;

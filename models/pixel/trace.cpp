@@ -1,8 +1,8 @@
 #define SC_INCLUDE_DYNAMIC_PROCESSES
 #include "pixel/trace.hpp"
 
-#include <algorithm>
 #include <fmt/format.h>
+#include <algorithm>
 #include <stdexcept>
 
 namespace dtof::pixel {
@@ -29,8 +29,8 @@ void ShotDrawer::begin(std::uint64_t shot) {
   if (cfg_.coincidence) vcd_.set(WaveLayout::count, 0.0, 0);
 }
 
-void ShotDrawer::draw_events(const rng::StreamKey& shot_key, int spad,
-                             std::vector<double>* photons, std::vector<double>* darks) {
+void ShotDrawer::draw_events(const rng::StreamKey& shot_key, int spad, std::vector<double>* photons,
+                             std::vector<double>* darks) {
   const WaveLayout& l = layout();
   photons->clear();
   darks->clear();
@@ -134,7 +134,8 @@ void Tracer::put(const ShotDone& in) {
   std::vector<double> photons, darks;
   for (int i = 0; i < static_cast<int>(detections_.size()); ++i) {
     draw_.draw_events(in.shot->key, i, &photons, &darks);
-    if (draw_.draw_spad_line(in.shot->key, i, photons, darks) != detections_[static_cast<std::size_t>(i)])
+    if (draw_.draw_spad_line(in.shot->key, i, photons, darks) !=
+        detections_[static_cast<std::size_t>(i)])
       throw std::logic_error(fmt::format(
           "shot-level waveform: SPAD {} of shot {} drawn with other detections than it had", i,
           in.shot->index));
@@ -146,8 +147,7 @@ void Tracer::put(const ShotDone& in) {
 // ------------------------------------------------------------- pin level --
 
 PinTracer::PinTracer(sc_core::sc_module_name name, const WaveConfig& config, PinProbes probes)
-    : sc_module(name), draw_(config), probes_(std::move(probes)),
-      toggles_(probes_.photon.size()) {
+    : sc_module(name), draw_(config), probes_(std::move(probes)), toggles_(probes_.photon.size()) {
   SC_HAS_PROCESS(PinTracer);
   SC_METHOD(on_laser);
   sensitive << probes_.laser->value_changed_event();

@@ -1,9 +1,9 @@
 #include "pixel/wave.hpp"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <cmath>
 #include <ctime>
-#include <fmt/format.h>
 #include <stdexcept>
 #include <tuple>
 
@@ -53,8 +53,7 @@ ShotSelection parse_shot_selection(const std::string& text) {
   for (const auto& r : sel.ranges) {
     if (!merged.empty() && r.first <= merged.back().second + 1)
       merged.back().second = std::max(merged.back().second, r.second);
-    else
-      merged.push_back(r);
+    else merged.push_back(r);
   }
   sel.ranges = merged;
   return sel;
@@ -106,7 +105,8 @@ std::string time_text(double s) {
   static const std::pair<double, const char*> units[] = {
       {1, "s"}, {1e-3, "ms"}, {1e-6, "us"}, {1e-9, "ns"}, {1e-12, "ps"}, {1e-15, "fs"}};
   for (const auto& [unit, name] : units)
-    if (std::abs(s) >= unit * (1 - 1e-9) || unit == 1e-15) return fmt::format("{:g} {}", s / unit, name);
+    if (std::abs(s) >= unit * (1 - 1e-9) || unit == 1e-15)
+      return fmt::format("{:g} {}", s / unit, name);
   return "";
 }
 
@@ -151,7 +151,8 @@ VcdWriter::VcdWriter(const std::string& path, WaveLayout layout, double stride_s
     ids_.push_back(vcd_id(i));
     Scope* s = &root;
     std::size_t begin = 0;
-    for (std::size_t dot; (dot = sig[i].name.find('.', begin)) != std::string::npos; begin = dot + 1) {
+    for (std::size_t dot; (dot = sig[i].name.find('.', begin)) != std::string::npos;
+         begin = dot + 1) {
       const std::string part = sig[i].name.substr(begin, dot - begin);
       auto it = std::find_if(s->children.begin(), s->children.end(),
                              [&](const Scope& c) { return c.name == part; });
@@ -164,7 +165,8 @@ VcdWriter::VcdWriter(const std::string& path, WaveLayout layout, double stride_s
   const std::time_t now = std::time(nullptr);
   std::strftime(date, sizeof date, "%Y-%m-%d %H:%M:%S", std::localtime(&now));
   out_ << "$date " << date << " $end\n$version dtofsim $end\n$timescale 1 fs $end\n";
-  out_ << "$comment\n  Only the traced shots, back to back: traced shot k (k = 0, 1, ... in the order\n"
+  out_ << "$comment\n  Only the traced shots, back to back: traced shot k (k = 0, 1, ... in the "
+          "order\n"
        << "  traced) starts at k x " << time_text(stride_s) << " (the stride), at its laser fire.\n"
        << "  A comment at each shot's start gives its shot number and real start time.\n"
        << "  Strobes are " << time_text(kStrobeS) << " wide; overlapping strobes merge.\n$end\n";

@@ -23,7 +23,8 @@ inline constexpr double kStrobeS = 1e-12;
 // The shots --vcd-shots picks: "N" (the first N shots) or a comma-separated
 // list of shot numbers and inclusive ranges ("0,17,250", "10-20", "3,10-12").
 struct ShotSelection {
-  std::vector<std::pair<std::uint64_t, std::uint64_t>> ranges{{0, 0}};  // inclusive, sorted, disjoint
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> ranges{
+      {0, 0}};          // inclusive, sorted, disjoint
   bool listed = false;  // given as a list (else "the first N")
   bool contains(std::uint64_t shot) const;
   std::uint64_t last() const { return ranges.back().second; }
@@ -41,9 +42,9 @@ enum class WaveKind {
 };
 
 struct WaveSignal {
-  std::string name;   // dotted VCD path, e.g. "pixel.tdc.code"
+  std::string name;  // dotted VCD path, e.g. "pixel.tdc.code"
   WaveKind kind;
-  std::string group;  // GTKWave group heading
+  std::string group;      // GTKWave group heading
   bool negative = false;  // an integer that can be negative (a TDC code of -1): shown signed
 };
 
@@ -56,7 +57,8 @@ class WaveLayout {
   bool coincidence() const { return coincidence_; }
   // Summary lines first (laser, TDC, OR-tree, coincidence), then each SPAD's.
   static constexpr int shot = 0, laser = 1, tdc_start = 2, tdc_stop_ideal = 3, tdc_stop = 4,
-                       tdc_code = 5, or_out = 6, count = 7, trigger = 8;  // the last two: coincidence
+                       tdc_code = 5, or_out = 6, count = 7,
+                       trigger = 8;  // the last two: coincidence
   int echo(int spad) const { return first_spad_line() + 4 * spad; }
   int background(int spad) const { return echo(spad) + 1; }
   int dark(int spad) const { return echo(spad) + 2; }

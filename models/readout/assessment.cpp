@@ -5,9 +5,9 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
-#include <cmath>
 #include <limits>
 #include <map>
 #include <stdexcept>
@@ -46,7 +46,8 @@ class BlindBins {
   // The centroid over +- 2N bins around the highest bin (the seed relaxes sigma here).
   double centroid() const {
     double count = 0, moment = 0;
-    for (auto it = bins_.lower_bound(highest_ - 2 * n_); it != bins_.end() && it->first <= highest_ + 2 * n_; ++it) {
+    for (auto it = bins_.lower_bound(highest_ - 2 * n_);
+         it != bins_.end() && it->first <= highest_ + 2 * n_; ++it) {
       count += static_cast<double>(it->second);
       moment += static_cast<double>(it->second) * (static_cast<double>(it->first) + 0.5) * w_;
     }
@@ -104,7 +105,8 @@ struct Assessor::Blind {
     for (std::size_t left = buffer.size() * sizeof(double); left > 0;) {
       const ssize_t n = ::write(fd, p, left);
       if (n < 0 && errno == EINTR) continue;
-      if (n <= 0) throw std::runtime_error("cannot write the scratch file of the distances: " + errno_text());
+      if (n <= 0)
+        throw std::runtime_error("cannot write the scratch file of the distances: " + errno_text());
       p += n;
       left -= static_cast<std::size_t>(n);
     }
@@ -119,13 +121,16 @@ struct Assessor::Blind {
     std::uint64_t count = 0;
     std::vector<double> chunk(kBuffer);
     for (std::uint64_t done = 0; done < stored;) {
-      const std::size_t want = static_cast<std::size_t>(std::min<std::uint64_t>(kBuffer, stored - done));
-      const ssize_t n = ::pread(fd, chunk.data(), want * sizeof(double), static_cast<off_t>(done * sizeof(double)));
+      const std::size_t want =
+          static_cast<std::size_t>(std::min<std::uint64_t>(kBuffer, stored - done));
+      const ssize_t n = ::pread(fd, chunk.data(), want * sizeof(double),
+                                static_cast<off_t>(done * sizeof(double)));
       if (n < 0 && errno == EINTR) continue;
       if (n <= 0 || n % sizeof(double) != 0)
         throw std::runtime_error("cannot read the scratch file of the distances: " + errno_text());
       const auto got = static_cast<std::size_t>(n) / sizeof(double);
-      count += static_cast<std::uint64_t>(std::count_if(chunk.begin(), chunk.begin() + got, correct));
+      count +=
+          static_cast<std::uint64_t>(std::count_if(chunk.begin(), chunk.begin() + got, correct));
       done += got;
     }
     return count;
@@ -160,26 +165,27 @@ Fraction make_fraction(std::uint64_t count, std::uint64_t total, std::string_vie
   f.high = std::min(1.0, centre + half);
   // The binomial stderr is 0 from a single trial and at a fraction of 0 or 1,
   // which is no plausible error: then there is none, and the interval bounds it.
-  if (total < 2)
-    f.undefined = Undefined{false, fmt::format("needs at least 2 {}", trials)};
+  if (total < 2) f.undefined = Undefined{false, fmt::format("needs at least 2 {}", trials)};
   else if (count == 0 || count == total)
-    f.undefined = Undefined{false, "the binomial stderr is 0 at a fraction of 0 or 1; see interval_68"};
+    f.undefined =
+        Undefined{false, "the binomial stderr is 0 at a fraction of 0 or 1; see interval_68"};
   return f;
 }
 
 Figure rate_over_shots(double value, double stderr, std::uint64_t shots) {
   Figure f{value, stderr, std::nullopt};
-  if (shots < 2)
-    f.undefined = Undefined{false, "needs at least 2 shots"};
+  if (shots < 2) f.undefined = Undefined{false, "needs at least 2 shots"};
   else if (value == 0)  // a rare event may still happen
     f.undefined = Undefined{false, fmt::format("nothing counted in {} shots", shots)};
   return f;
 }
 
 void validate(const AssessmentConfig& c) {
-  if (!(c.required_precision_m > 0)) throw std::invalid_argument("required_precision_m must be > 0");
+  if (!(c.required_precision_m > 0))
+    throw std::invalid_argument("required_precision_m must be > 0");
   if (!(c.blind_bin_width_m >= 0)) throw std::invalid_argument("blind_bin_width_m must be >= 0");
-  if (c.truth_m && !std::isfinite(*c.truth_m)) throw std::invalid_argument("truth_m must be finite");
+  if (c.truth_m && !std::isfinite(*c.truth_m))
+    throw std::invalid_argument("truth_m must be finite");
 }
 
 std::uint64_t blind_correct_count(const std::vector<double>& d, const AssessmentConfig& config) {
@@ -231,9 +237,9 @@ std::optional<std::string> short_of(std::uint64_t need, std::uint64_t measuremen
 }
 
 // `f` over the detected measurements, its value needing `need` of them, its stderr 2.
-Figure over_detected(Figure f, std::uint64_t need, std::uint64_t measurements, std::uint64_t detected) {
-  if (auto why = short_of(need, measurements, detected))
-    f = Figure{0, 0, Undefined{true, *why}};
+Figure over_detected(Figure f, std::uint64_t need, std::uint64_t measurements,
+                     std::uint64_t detected) {
+  if (auto why = short_of(need, measurements, detected)) f = Figure{0, 0, Undefined{true, *why}};
   else if (auto why2 = short_of(2, measurements, detected))
     f = Figure{f.value, 0, Undefined{false, *why2}};
   return f;
@@ -256,7 +262,8 @@ Assessment Assessor::result(bool with_blind) const {
     a.mean_m.stderr = std::sqrt(var / m);
     // Var(s^2) = mu4 / M - sigma^4 (M - 3) / (M (M - 1)); stderr(s) = stderr(s^2) / (2 s).
     const double var_of_var = std::max(0.0, m4_ / m / m - var * var * (m - 3.0) / (m * (m - 1.0)));
-    if (a.precision_m.value > 0) a.precision_m.stderr = std::sqrt(var_of_var) / (2.0 * a.precision_m.value);
+    if (a.precision_m.value > 0)
+      a.precision_m.stderr = std::sqrt(var_of_var) / (2.0 * a.precision_m.value);
   }
   if (config_.truth_m) {
     // No detection, no accuracy: undefined (0 +- 0) rather than minus the truth.
@@ -267,7 +274,8 @@ Assessment Assessor::result(bool with_blind) const {
   a.mean_m = over_detected(a.mean_m, 1, measurements_, detected_);
   a.precision_m = over_detected(a.precision_m, 2, measurements_, detected_);
   if (with_blind) {
-    a.correct_fraction_blind = make_fraction(blind_->count_correct(), measurements_, "measurements");
+    a.correct_fraction_blind =
+        make_fraction(blind_->count_correct(), measurements_, "measurements");
     a.blind_window = blind_->bins.window();
   } else {
     a.correct_fraction_blind = make_fraction(0, 0, "measurements");
@@ -276,7 +284,8 @@ Assessment Assessor::result(bool with_blind) const {
   return a;
 }
 
-Assessment assess(const std::vector<std::optional<double>>& distances_m, const AssessmentConfig& config) {
+Assessment assess(const std::vector<std::optional<double>>& distances_m,
+                  const AssessmentConfig& config) {
   Assessor a(config);
   for (const auto& d : distances_m) a.add(d);
   return a.result();
@@ -309,9 +318,10 @@ double relative_stderr(const Assessment& a, std::string_view name) {
   const Figure* f = info.of(a);
   if (!f) throw std::invalid_argument(std::string(name) + " needs a ground truth");
   // A fraction's interval is its error even where the binomial stderr is undefined.
-  const double err = info.fraction ? std::max(f->value - info.fraction(a)->low, info.fraction(a)->high - f->value)
-                     : f->has_stderr() ? f->stderr
-                                       : std::numeric_limits<double>::infinity();
+  const double err =
+      info.fraction ? std::max(f->value - info.fraction(a)->low, info.fraction(a)->high - f->value)
+      : f->has_stderr() ? f->stderr
+                        : std::numeric_limits<double>::infinity();
   return f->value != 0 ? err / std::fabs(f->value) : std::numeric_limits<double>::infinity();
 }
 

@@ -111,10 +111,12 @@ class Assessor {
 };
 
 // distances_m: one entry per measurement, nullopt where the estimator gave none.
-Assessment assess(const std::vector<std::optional<double>>& distances_m, const AssessmentConfig& config);
+Assessment assess(const std::vector<std::optional<double>>& distances_m,
+                  const AssessmentConfig& config);
 
 // The blind correct count alone (seed Section 4.3, Fig. 9-10), over the detected distances.
-std::uint64_t blind_correct_count(const std::vector<double>& distances_m, const AssessmentConfig& config);
+std::uint64_t blind_correct_count(const std::vector<double>& distances_m,
+                                  const AssessmentConfig& config);
 
 // stderr / |value| of the figure named `figure` (figures()). Fractions use
 // the wider side of the Wilson interval, so a fraction of 0 or 1 from few

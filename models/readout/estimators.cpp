@@ -106,7 +106,8 @@ std::optional<double> estimate_matched_filter(const Histogram& h, const Estimato
   const double sigma_bins = echo_sigma_s(config, h.lsb_s) / h.lsb_s;
   // No wider than the histogram itself, however large the jitter.
   const auto n = static_cast<std::int64_t>(h.counts.size());
-  const auto half = std::min<std::int64_t>(n, static_cast<std::int64_t>(std::ceil(4.0 * sigma_bins)));
+  const auto half =
+      std::min<std::int64_t>(n, static_cast<std::int64_t>(std::ceil(4.0 * sigma_bins)));
   std::vector<double> shape;
   for (std::int64_t j = -half; j <= half; ++j) {
     const double x = static_cast<double>(j) / sigma_bins;
@@ -148,8 +149,8 @@ void TimeSums::clear() {
   std::fill(count.begin(), count.end(), 0);
 }
 
-std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s, const Histogram& h,
-                                              const EstimatorConfig& config) {
+std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s,
+                                              const Histogram& h, const EstimatorConfig& config) {
   TimeSums sums(h.counts.size(), h.lsb_s);
   for (double t : times_s) sums.add(t);
   return estimate_mean_timestamp(sums, h, config);
@@ -202,10 +203,12 @@ Estimator parse_estimator(std::string_view name) {
 
 std::vector<Estimator> expand(Estimator e) {
   if (e != Estimator::all) return {e};
-  return {Estimator::peak, Estimator::centroid, Estimator::matched_filter, Estimator::mean_timestamp};
+  return {Estimator::peak, Estimator::centroid, Estimator::matched_filter,
+          Estimator::mean_timestamp};
 }
 
-std::optional<double> estimate_tof_s(Estimator e, const Histogram& h, const std::vector<double>& times_s,
+std::optional<double> estimate_tof_s(Estimator e, const Histogram& h,
+                                     const std::vector<double>& times_s,
                                      const EstimatorConfig& config) {
   TimeSums sums(e == Estimator::mean_timestamp ? h.counts.size() : 0, h.lsb_s);
   for (double t : times_s) sums.add(t);
@@ -213,7 +216,7 @@ std::optional<double> estimate_tof_s(Estimator e, const Histogram& h, const std:
 }
 
 std::optional<double> estimate_tof_summed_s(Estimator e, const Histogram& h, const TimeSums& times,
-                                     const EstimatorConfig& config) {
+                                            const EstimatorConfig& config) {
   switch (e) {
     case Estimator::peak: return estimate_peak(h);
     case Estimator::centroid: return estimate_centroid(h, config);

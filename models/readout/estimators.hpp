@@ -50,15 +50,16 @@ std::optional<double> estimate_matched_filter(const Histogram& h, const Estimato
 // with the background estimated from the times outside the window subtracted.
 // times_s: the measured times of the histogrammed shots (times outside
 // [0, h.range_s()) are ignored).
-std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s, const Histogram& h,
-                                              const EstimatorConfig& config);
+std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s,
+                                              const Histogram& h, const EstimatorConfig& config);
 
 // The measured times summed per nominal bin [k lsb, (k + 1) lsb): all that the
 // mean-timestamp estimator needs, 16 bytes per bin whatever the shot count.
 struct TimeSums {
   std::vector<double> sum_s;
   std::vector<std::uint64_t> count;
-  TimeSums(std::size_t bins = 0, double lsb_s = 0) : sum_s(bins, 0.0), count(bins, 0), lsb_s_(lsb_s) {}
+  TimeSums(std::size_t bins = 0, double lsb_s = 0)
+      : sum_s(bins, 0.0), count(bins, 0), lsb_s_(lsb_s) {}
   void add(double t);  // times outside [0, bins x lsb) are ignored, as by the estimator
   void clear();
 
@@ -78,10 +79,11 @@ Estimator parse_estimator(std::string_view name);
 std::vector<Estimator> expand(Estimator e);
 
 // One estimator (not `all`: throws std::invalid_argument) on one measurement.
-std::optional<double> estimate_tof_s(Estimator e, const Histogram& h, const std::vector<double>& times_s,
+std::optional<double> estimate_tof_s(Estimator e, const Histogram& h,
+                                     const std::vector<double>& times_s,
                                      const EstimatorConfig& config);
 // The same with the measured times summed per bin.
 std::optional<double> estimate_tof_summed_s(Estimator e, const Histogram& h, const TimeSums& times,
-                                     const EstimatorConfig& config);
+                                            const EstimatorConfig& config);
 
 }  // namespace dtof::readout

@@ -5,7 +5,8 @@
 
 namespace dtof::readout {
 
-std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e, const ReadoutConfig& config) {
+std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e,
+                                               const ReadoutConfig& config) {
   Histogram h = to_histogram(m.counts, m.lsb_s);
   if (config.pileup_correction) h = coates_correct(h, m.shots);
   TimeSums sums;
@@ -17,7 +18,8 @@ std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e
   std::vector<std::optional<double>> out;
   for (Estimator one : expand(e)) {
     const auto tof = estimate_tof_summed_s(one, h, times, config.estimator);
-    out.push_back(tof ? std::optional(distance_m(*tof, config.calibration_offset_m)) : std::nullopt);
+    out.push_back(tof ? std::optional(distance_m(*tof, config.calibration_offset_m))
+                      : std::nullopt);
   }
   return out;
 }

@@ -14,8 +14,8 @@ namespace dtof::readout {
 struct Measurement {
   std::vector<std::uint64_t> counts;  // first-event histogram, counts per TDC code
   double lsb_s = 0;
-  std::uint64_t shots = 0;      // all laser shots, with or without a stop in range
-  std::vector<double> times_s;  // measured time of each histogrammed shot; may be empty
+  std::uint64_t shots = 0;              // all laser shots, with or without a stop in range
+  std::vector<double> times_s;          // measured time of each histogrammed shot; may be empty
   const TimeSums* time_sums = nullptr;  // if set, used instead of times_s (the run's bounded form)
 };
 
@@ -27,6 +27,7 @@ struct ReadoutConfig {
 
 // One distance per estimator of expand(e), in that order; nullopt where an
 // estimator has no estimate. The histogram is converted (and corrected) once.
-std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e, const ReadoutConfig& config);
+std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e,
+                                               const ReadoutConfig& config);
 
 }  // namespace dtof::readout

@@ -1,10 +1,10 @@
 #include "scene/convert.hpp"
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <fmt/format.h>
-#include <fmt/ranges.h>
 #include <map>
 
 #include "scene/files.hpp"
@@ -128,7 +128,8 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
       return v;
     }
     case Kind::quantity_list: {
-      if (!n.is_array()) bad("expected an array of quantities such as [\"0 ps\", \"20 ps\"], got " + described(n));
+      if (!n.is_array())
+        bad("expected an array of quantities such as [\"0 ps\", \"20 ps\"], got " + described(n));
       Key element = k;
       element.kind = Kind::quantity;
       for (const toml::node& e : *n.as_array()) v.list.push_back(convert(element, e, o, base).x);

@@ -44,7 +44,8 @@ std::vector<std::string> choices(std::string_view spec);
 
 // The node as key k takes it (SI units, range checked, paths resolved against
 // base and checked readable); errors name the origin and the key.
-Value convert(const Key& k, const toml::node& n, const Origin& o, const std::filesystem::path& base);
+Value convert(const Key& k, const toml::node& n, const Origin& o,
+              const std::filesystem::path& base);
 // The value as a canonical string ("1.9 m", "0.25", "active") for Scene::resolved.
 std::string canonical(const Key& k, const Value& v);
 // A --set value or a default: TOML value text, else the raw text as a string.

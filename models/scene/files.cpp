@@ -1,9 +1,9 @@
 #include "scene/files.hpp"
 
+#include <fmt/format.h>
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <fmt/format.h>
 #include <fstream>
 #include <sstream>
 #include <string_view>
@@ -114,7 +114,8 @@ void read_envelope(Pulse& pulse) {
   if (n < 2) bad(fmt::format("need at least 2 rows (time in s, power), got {}", n));
   // The envelope's moments are taken relative to its span, which must be a number.
   if (!std::isfinite(t.back() - t.front()))
-    bad(fmt::format("the times span {} s to {} s, beyond the range of a double", t.front(), t.back()));
+    bad(fmt::format("the times span {} s to {} s, beyond the range of a double", t.front(),
+                    t.back()));
   double area = 0;
   for (std::size_t i = 1; i < n; ++i) area += 0.5 * (t[i] - t[i - 1]) * (p[i] + p[i - 1]);
   if (!std::isfinite(area)) bad("the total power (time x power) is beyond the range of a double");
@@ -127,16 +128,17 @@ std::vector<double> read_code_table(const std::string& file, const char* key, st
                                     std::vector<int>& lines) {
   std::vector<double> out;
   const bool dnl = std::string_view(key) == "tdc.dnl_file";
-  read_csv(file, key, 2, "code, value in LSB", 1, [&](int line, const std::vector<double>& v) -> std::string {
-    if (v[0] != static_cast<double>(out.size()))
-      return fmt::format("expected code {}, got {}", out.size(), v[0]);
-    if (static_cast<std::int64_t>(out.size()) >= codes)
-      return fmt::format("more rows than the {} codes of tdc.bits", codes);
-    if (dnl && !(v[1] > -1)) return fmt::format("a DNL must be > -1 LSB, got {}", v[1]);
-    out.push_back(v[1]);
-    lines.push_back(line);
-    return "";
-  });
+  read_csv(file, key, 2, "code, value in LSB", 1,
+           [&](int line, const std::vector<double>& v) -> std::string {
+             if (v[0] != static_cast<double>(out.size()))
+               return fmt::format("expected code {}, got {}", out.size(), v[0]);
+             if (static_cast<std::int64_t>(out.size()) >= codes)
+               return fmt::format("more rows than the {} codes of tdc.bits", codes);
+             if (dnl && !(v[1] > -1)) return fmt::format("a DNL must be > -1 LSB, got {}", v[1]);
+             out.push_back(v[1]);
+             lines.push_back(line);
+             return "";
+           });
   if (static_cast<std::int64_t>(out.size()) != codes)
     throw SceneError(file, 0, key,
                      fmt::format("{} rows for the {} codes of tdc.bits", out.size(), codes));
@@ -161,7 +163,8 @@ std::vector<double> code_widths(const Tdc& tdc) {
   const auto& inl = tdc.inl_lsb;
   for (std::size_t k = 0; k < inl.size(); ++k) {  // code 0 starts at 0, the last ends at codes
     const double lo = k == 0 ? 0.0 : static_cast<double>(k) + inl[k];
-    const double hi = k + 1 == inl.size() ? static_cast<double>(k + 1) : static_cast<double>(k + 1) + inl[k + 1];
+    const double hi =
+        k + 1 == inl.size() ? static_cast<double>(k + 1) : static_cast<double>(k + 1) + inl[k + 1];
     w.push_back(hi - lo);
   }
   return w;
@@ -178,10 +181,13 @@ void check_code_widths(const Tdc& tdc, const std::vector<int>& lines) {
     if (dnl) {
       // Narrow by itself, or squeezed when the table is scaled to the range by a wide code.
       std::string why = fmt::format("code {} would be {:.3g} LSB wide", k, w[k]);
-      const auto widest = std::max_element(tdc.dnl_lsb.begin(), tdc.dnl_lsb.end()) - tdc.dnl_lsb.begin();
+      const auto widest =
+          std::max_element(tdc.dnl_lsb.begin(), tdc.dnl_lsb.end()) - tdc.dnl_lsb.begin();
       if (1 + tdc.dnl_lsb[k] >= kMinCodeLsb)
-        why += fmt::format(" once the table is scaled to span the {} codes, squeezed by code {} "
-                           "(line {}) with DNL {}", w.size(), widest, lines[widest], tdc.dnl_lsb[widest]);
+        why += fmt::format(
+            " once the table is scaled to span the {} codes, squeezed by code {} "
+            "(line {}) with DNL {}",
+            w.size(), widest, lines[widest], tdc.dnl_lsb[widest]);
       throw SceneError(tdc.dnl_file, lines[k], "tdc.dnl_file", why.append("; ").append(rule));
     }
     // Code k starts at its own INL row and ends at the next one (the last at the range end).
@@ -225,7 +231,8 @@ void read_data_files(Scene& scene) {
     scene.tdc.inl_lsb = read_code_table(scene.tdc.inl_file, "tdc.inl_file", codes, table_lines);
   check_code_widths(scene.tdc, table_lines);
   if (scene.background.kind == BackgroundKind::solar)
-    scene.background.spectrum = read_spectrum(scene.background.spectrum_file, scene.background.solar);
+    scene.background.spectrum =
+        read_spectrum(scene.background.spectrum_file, scene.background.solar);
 }
 
 }  // namespace dtof::scene::detail

@@ -2,11 +2,11 @@
 // defaults, conversion, data files, validation), overrides, errors.
 #include "scene/scene.hpp"
 
+#include <fmt/format.h>
 #include <cstdio>
 #include <cstdlib>
 #include <deque>
 #include <filesystem>
-#include <fmt/format.h>
 #include <sstream>
 #include <string_view>
 
@@ -83,11 +83,8 @@ void detail::toml_assert_failed(const char* expr, const char* file, int line) {
 }
 
 SceneError::SceneError(std::string file_, int line_, std::string key_, std::string reason_)
-    : BadInput(where(file_, line_, key_, reason_)),
-      file(std::move(file_)),
-      key(std::move(key_)),
-      reason(std::move(reason_)),
-      line(line_) {}
+    : BadInput(where(file_, line_, key_, reason_)), file(std::move(file_)), key(std::move(key_)),
+      reason(std::move(reason_)), line(line_) {}
 
 SceneError key_error(const Scene& scene, const std::string& key, const std::string& reason) {
   const auto w = scene.written.find(key);
@@ -99,9 +96,11 @@ Override parse_override(const std::string& arg) {
   const auto eq = arg.find('=');
   if (eq == std::string::npos)
     throw SceneError("--set", 0, "", "expected KEY=VALUE, got " + phys::quoted(arg));
-  Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1)), arg};
+  Override o{trim(std::string_view(arg).substr(0, eq)), trim(std::string_view(arg).substr(eq + 1)),
+             arg};
   if (o.key.empty())
-    throw SceneError("--set", 0, "", "missing KEY in " + phys::quoted(arg) + " (expected KEY=VALUE)");
+    throw SceneError("--set", 0, "",
+                     "missing KEY in " + phys::quoted(arg) + " (expected KEY=VALUE)");
   return o;
 }
 

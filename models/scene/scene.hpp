@@ -79,9 +79,9 @@ struct Pixel {
 };
 
 struct OrTree {
-  double pulse_width_s = 1e-12;  // monostable pulse per SPAD firing
+  double pulse_width_s = 1e-12;           // monostable pulse per SPAD firing
   double min_pulse_s = 0, min_gap_s = 0;  // bandwidth limit
-  std::vector<double> skew_s;    // per input; fewer entries than SPADs: the rest 0
+  std::vector<double> skew_s;             // per input; fewer entries than SPADs: the rest 0
 };
 
 struct Coincidence {
@@ -94,8 +94,8 @@ struct Tdc {
   double lsb_s = 250e-12;
   int bits = 8;
   double jitter_fwhm_s = 0.0;
-  double dnl_even_odd = 0.0;  // even codes are (1 + x) LSB wide, odd codes (1 - x) LSB
-  std::string dnl_file, inl_file;     // resolved paths of per-code tables (code, value in LSB)
+  double dnl_even_odd = 0.0;             // even codes are (1 + x) LSB wide, odd codes (1 - x) LSB
+  std::string dnl_file, inl_file;        // resolved paths of per-code tables (code, value in LSB)
   std::vector<double> dnl_lsb, inl_lsb;  // read from those files: one value per code
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
@@ -110,7 +110,7 @@ struct Readout {
 };
 
 struct Acquisition {
-  std::uint64_t shots = 1000;        // per measurement
+  std::uint64_t shots = 1000;  // per measurement
   std::uint64_t measurements = 1;
   std::uint64_t seed = 1;
 };
@@ -167,8 +167,8 @@ phys::BudgetParams budget_params(const Scene& scene);
 phys::Budget power_budget(const Scene& scene);
 
 struct Override {
-  std::string key;    // dotted, e.g. "target.distance"
-  std::string value;  // TOML value text, e.g. "\"1.0 m\"" or 1000; a bare string is accepted
+  std::string key;         // dotted, e.g. "target.distance"
+  std::string value;       // TOML value text, e.g. "\"1.0 m\"" or 1000; a bare string is accepted
   std::string given = {};  // the argument as the user gave it; empty: KEY=VALUE is shown
 };
 

@@ -1,8 +1,8 @@
 #include "scene/schema.hpp"
 
-#include <algorithm>
 #include <fmt/format.h>
 #include <fmt/ranges.h>
+#include <algorithm>
 
 #include "scene/convert.hpp"
 
@@ -17,7 +17,8 @@ constexpr const char* kBackground =
 
 using D = phys::Dimension;
 constexpr Kind Bool = Kind::boolean;
-constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer, Choice = Kind::choice, Path = Kind::path;
+constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer,
+               Choice = Kind::choice, Path = Kind::path;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
 
 const std::vector<Key>& schema() {
@@ -241,10 +242,13 @@ std::vector<KeyDescription> describe_schema() {
     std::string takes;
     switch (k.kind) {
       case Kind::quantity:
-        takes = k.dim == D::dimensionless ? std::string("number ") + k.spec
-                                          : fmt::format("{} {}", phys::dimension_name(k.dim), k.spec);
+        takes = k.dim == D::dimensionless
+                    ? std::string("number ") + k.spec
+                    : fmt::format("{} {}", phys::dimension_name(k.dim), k.spec);
         break;
-      case Kind::quantity_list: takes = fmt::format("array of {} {}", phys::dimension_name(k.dim), k.spec); break;
+      case Kind::quantity_list:
+        takes = fmt::format("array of {} {}", phys::dimension_name(k.dim), k.spec);
+        break;
       case Kind::integer: takes = std::string("integer ") + k.spec; break;
       case Kind::boolean: takes = "true | false"; break;
       case Kind::choice: takes = fmt::format("{}", fmt::join(choices(k.spec), " | ")); break;

@@ -15,10 +15,10 @@ namespace dtof::scene::detail {
 enum class Kind { quantity, quantity_list, integer, boolean, choice, path };
 
 struct Value {
-  double x = 0;        // quantity, SI
+  double x = 0;              // quantity, SI
   std::vector<double> list;  // quantity_list, SI
-  std::int64_t i = 0;  // integer, boolean (0 or 1)
-  std::string s;       // choice name, resolved path
+  std::int64_t i = 0;        // integer, boolean (0 or 1)
+  std::string s;             // choice name, resolved path
 };
 using V = const Value&;
 using Setter = void (*)(Scene&, V);
@@ -28,8 +28,8 @@ struct Key {
   const char* name;
   Kind kind;
   phys::Dimension dim;  // quantity
-  const char* spec;  // quantity, integer: interval "(0 m, 1e6 m]"; choice: "a|b"
-  const char* def;   // default, written like a --set value; nullptr: absent unless given
+  const char* spec;     // quantity, integer: interval "(0 m, 1e6 m]"; choice: "a|b"
+  const char* def;      // default, written like a --set value; nullptr: absent unless given
   Setter set;
   const char* group = nullptr;
   int alt = 0;

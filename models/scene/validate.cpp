@@ -1,7 +1,7 @@
 #include "scene/validate.hpp"
 
-#include <cmath>
 #include <fmt/format.h>
+#include <cmath>
 #include <string_view>
 
 #include "physics/units.hpp"
@@ -38,7 +38,8 @@ void check_budget(const Scene& scene, const Entries& entries) {
       const double def = k.def ? convert(k, *value_table(k.def).get("v"), {}, {}).x : 0;
       if (!finite_with(k, def, name)) continue;
       const double given = convert(k, *e->second.node, e->second.origin, {}).x;
-      const double decades = k.def ? std::fabs(std::log10(std::fabs(given) / std::fabs(def))) : -0.5;
+      const double decades =
+          k.def ? std::fabs(std::log10(std::fabs(given) / std::fabs(def))) : -0.5;
       if (blamed == nullptr || !(decades <= worst)) blamed = &k, worst = decades;
     }
     const std::string what = fmt::format("the power budget (seed Eq. 1-10): {} = {}", name,
@@ -65,7 +66,8 @@ void validate(const Scene& scene, const Entries& entries) {
   }
   // The run length in shots must stay far from 64-bit wrap-around.
   if (static_cast<double>(scene.acquisition.shots) *
-          static_cast<double>(scene.acquisition.measurements) > 1e12) {
+          static_cast<double>(scene.acquisition.measurements) >
+      1e12) {
     const Entry& m = entries.at("acquisition.measurements");
     fail(m.origin, "acquisition.measurements",
          fmt::format("acquisition.shots x acquisition.measurements must be <= 1e12, got {} x {}",

@@ -70,8 +70,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (has_envelope)
     std::ofstream(env, std::ios::binary | std::ios::trunc)
         .write(envelope.data(), static_cast<std::streamsize>(envelope.size()));
-  else
-    fs::remove(env, ec);
+  else fs::remove(env, ec);
 
   std::vector<dtof::scene::Override> overrides;
   while (!set.empty()) {

@@ -23,11 +23,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <functional>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -42,8 +42,8 @@ namespace {
 using nlohmann::json;
 
 const std::string kScene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
-constexpr double kC = 299792458.0;      // m/s
-constexpr double kH = 6.62607015e-34;   // J s
+constexpr double kC = 299792458.0;     // m/s
+constexpr double kH = 6.62607015e-34;  // J s
 constexpr double kFwhmPerSigma = 2.3548200450309493;
 // ln(1e30) (spad.cpp: below this recovery probability a passive SPAD is
 // declared paralysed for the rest of the window).
@@ -74,8 +74,8 @@ void cap_children(std::uint64_t address_space_mib) {
       const char* v = std::getenv("ASAN_OPTIONS");
       return std::string(v ? v : "");
     }();
-    const std::string opts = base + (base.empty() ? "" : ":") +
-                             "hard_rss_limit_mb=" + std::to_string(address_space_mib);
+    const std::string opts =
+        base + (base.empty() ? "" : ":") + "hard_rss_limit_mb=" + std::to_string(address_space_mib);
     setenv("ASAN_OPTIONS", opts.c_str(), 1);
   } else {
     soft_limit(RLIMIT_AS, address_space_mib * kMiB);
@@ -92,7 +92,7 @@ struct Outcome {
   CliResult cli;
   std::string command;  // to reproduce by hand, from the repository root
   std::string dir;
-  json s;               // summary.json, null if none was written
+  json s;  // summary.json, null if none was written
   std::string histogram;
   bool ok() const { return cli.exit_code == 0 && !s.is_null(); }
 };
@@ -158,8 +158,7 @@ void expect_all_finite(const json& j, const std::string& path = "") {
       for (std::size_t i = 0; i < j.size(); ++i)
         expect_all_finite(j[i], path + "[" + std::to_string(i) + "]");
       break;
-    default:
-      break;
+    default: break;
   }
 }
 
@@ -170,7 +169,9 @@ double num(const json& j) { return j.get<double>(); }
 double stderr_or_0(const json& e) { return e["stderr"].is_null() ? 0.0 : num(e["stderr"]); }
 double window_s(const Outcome& o) { return num(o.s["observation_window_s"]); }
 double shots(const Outcome& o) { return static_cast<double>(o.s["shots"].get<std::uint64_t>()); }
-int scene_int(const Outcome& o, const char* key) { return std::stoi(o.s["scene"][key].get<std::string>()); }
+int scene_int(const Outcome& o, const char* key) {
+  return std::stoi(o.s["scene"][key].get<std::string>());
+}
 
 // Peak memory may grow with the TDC's code count (a few histograms of 8-byte
 // counters), never with the shots.
@@ -231,12 +232,12 @@ void check_run(const Outcome& o) {
                 count(o, "no_stop"),
             n)
       << "every shot ends as a code, an overflow, an underflow or no stop";
-  EXPECT_EQ(count(o, "spad_detections"),
-            count(o, "or_tree_pulses") + count(o, "or_tree_merged") + count(o, "or_tree_suppressed"))
+  EXPECT_EQ(count(o, "spad_detections"), count(o, "or_tree_pulses") + count(o, "or_tree_merged") +
+                                             count(o, "or_tree_suppressed"))
       << "every SPAD detection is an OR-tree pulse, merged or suppressed";
-  EXPECT_EQ(o.s["events"].get<std::uint64_t>(), count(o, "spad_detections") +
-                                                    count(o, "or_tree_pulses") +
-                                                    count(o, "triggers") + (n - count(o, "no_stop")))
+  EXPECT_EQ(o.s["events"].get<std::uint64_t>(),
+            count(o, "spad_detections") + count(o, "or_tree_pulses") + count(o, "triggers") +
+                (n - count(o, "no_stop")))
       << "events = SPAD detections + OR-tree pulses + triggers + TDC stops";
   EXPECT_LE(count(o, "spad_detections"), count(o, "spad_events_examined"))
       << "a detection is an examined event";
@@ -254,7 +255,8 @@ void check_run(const Outcome& o) {
 // A refused scene: exit 2, the message names the key, nothing written.
 void check_refused(const Outcome& o, const std::string& key) {
   EXPECT_EQ(o.cli.exit_code, 2) << o.cli.out << o.cli.err;
-  EXPECT_NE(o.cli.err.find(key), std::string::npos) << "message must name " << key << ": " << o.cli.err;
+  EXPECT_NE(o.cli.err.find(key), std::string::npos)
+      << "message must name " << key << ": " << o.cli.err;
   EXPECT_TRUE(o.s.is_null()) << "a refused scene writes no summary.json";
 }
 
@@ -273,7 +275,7 @@ void expect_estimate(const json& e, double expected, double expected_count, cons
   }
   if (expected_count < 30.0) {
     const double k = std::round(v / expected * expected_count);  // the observed count
-    double below = 0, pk = std::exp(-expected_count);           // P(X < k), P(X = k)
+    double below = 0, pk = std::exp(-expected_count);            // P(X < k), P(X = k)
     for (int i = 0; i < k; ++i) {
       below += pk;
       pk *= expected_count / (i + 1);
@@ -345,10 +347,10 @@ TEST_P(Rates, OutputRateIsTheDeadTimeFormula) {
   const double tau = 15e-9;
   char rate[64];
   std::snprintf(rate, sizeof rate, "%.17g Hz", c.rate_hz);
-  std::vector<std::string> o = sets({"pixel.spads=1", "pixel.quenching=" + std::string(c.quenching),
-                                     "emitter.pulse_energy=1e-30 J", "readout.estimator=centroid",
-                                     "acquisition.measurements=1",
-                                     "acquisition.shots=" + std::to_string(c.shots)});
+  std::vector<std::string> o =
+      sets({"pixel.spads=1", "pixel.quenching=" + std::string(c.quenching),
+            "emitter.pulse_energy=1e-30 J", "readout.estimator=centroid",
+            "acquisition.measurements=1", "acquisition.shots=" + std::to_string(c.shots)});
   o = o + (c.dark ? sets({"background.rate=0 Hz", std::string("pixel.dcr=") + rate})
                   : sets({"pixel.dcr=0 Hz", std::string("background.rate=") + rate}));
   if (c.long_window)
@@ -376,23 +378,23 @@ std::vector<RateCase> rate_cases() {
     std::uint64_t shots;
   };
   const R rates[] = {
-      {"1e_2_long", 1e-2, true, 15000},   // 157 counts expected, 16500 s simulated
+      {"1e_2_long", 1e-2, true, 15000},  // 157 counts expected, 16500 s simulated
       {"1_long", 1.0, true, 2000},
       {"1e2_long", 1e2, true, 200},
       {"1e4_long", 1e4, true, 100},
-      {"1e_2", 1e-2, false, 100000},      // 6.4e-5 expected: exactly zero
+      {"1e_2", 1e-2, false, 100000},  // 6.4e-5 expected: exactly zero
       {"1e5", 1e5, false, 100000},
       {"1e6", 1e6, false, 100000},
       {"1e7", 1e7, false, 50000},
-      {"6p67e7_lt1", 1.0 / 15e-9, false, 50000},    // lambda tau = 1
+      {"6p67e7_lt1", 1.0 / 15e-9, false, 50000},  // lambda tau = 1
       {"1e8", 1e8, false, 50000},
-      {"3p33e8_lt5", 5.0 / 15e-9, false, 50000},    // lambda tau = 5
-      {"1e9", 1e9, false, 20000},        // passive: lambda tau = 15, 0.39 expected (Poisson test)
+      {"3p33e8_lt5", 5.0 / 15e-9, false, 50000},  // lambda tau = 5
+      {"1e9", 1e9, false, 20000},  // passive: lambda tau = 15, 0.39 expected (Poisson test)
       {"1e10", 1e10, false, 20000},
       {"1e11", 1e11, false, 20000},
       {"6p67e11_lt1e4", 1e4 / 15e-9, false, 20000},  // lambda tau = 1e4
       {"1e12", 1e12, false, 20000},
-      {"1e13", 1e13, false, 20000},      // lambda tau = 1.5e5
+      {"1e13", 1e13, false, 20000},  // lambda tau = 1.5e5
   };
   static std::vector<std::string> names;
   names.reserve(4 * std::size(rates));
@@ -456,7 +458,8 @@ INSTANTIATE_TEST_SUITE_P(Stress, DeadTime,
                                            DeadTimeCase{"dark_active_0s", "active", "0 s", true},
                                            DeadTimeCase{"dark_active_1fs", "active", "1 fs", true},
                                            DeadTimeCase{"dark_passive_0s", "passive", "0 s", true},
-                                           DeadTimeCase{"dark_passive_1fs", "passive", "1 fs", true}),
+                                           DeadTimeCase{"dark_passive_1fs", "passive", "1 fs",
+                                                        true}),
                          [](const auto& info) { return std::string(info.param.name); });
 
 // ---------------------------------------------------------------------------
@@ -479,11 +482,10 @@ class TdcLsb : public ::testing::TestWithParam<LsbCase> {};
 // and code k has probability P(first in [k L, (k+1) L)) for any LSB L.
 TEST_P(TdcLsb, MeanCodeIsTheQuantisedFirstPhoton) {
   const LsbCase& c = GetParam();
-  const Outcome r = run(c.name, sets({"tdc.lsb=" + std::string(c.lsb),
-                                      "tdc.bits=" + std::to_string(c.bits),
-                                      "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-                                      "tdc.jitter_fwhm=0 s", "acquisition.measurements=1",
-                                      "acquisition.shots=100000"}));
+  const Outcome r =
+      run(c.name, sets({"tdc.lsb=" + std::string(c.lsb), "tdc.bits=" + std::to_string(c.bits),
+                        "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz", "tdc.jitter_fwhm=0 s",
+                        "acquisition.measurements=1", "acquisition.shots=100000"}));
   SCOPED_TRACE(r.command);
   check_run(r);
   if (!r.ok()) return;
@@ -542,31 +544,34 @@ INSTANTIATE_TEST_SUITE_P(Stress, TdcLsb,
 
 // 24 bits: 16.8 million codes, so histogram.csv lists only the non-zero ones.
 TEST(StressTdc, Bits24SparseHistogram) {
-  const Outcome r = run("bits24", sets({"tdc.lsb=1 ps", "tdc.bits=24", "emitter.repetition_period=20 us",
-                                        "pixel.spads=1", "readout.estimator=centroid",
-                                        "acquisition.measurements=1", "acquisition.shots=2000"}),
-                        2048);
+  const Outcome r = run(
+      "bits24",
+      sets({"tdc.lsb=1 ps", "tdc.bits=24", "emitter.repetition_period=20 us", "pixel.spads=1",
+            "readout.estimator=centroid", "acquisition.measurements=1", "acquisition.shots=2000"}),
+      2048);
   SCOPED_TRACE(r.command);
   check_run(r);  // header, increasing codes, only counts > 0, <= shots + 1 rows, memory O(codes)
   if (!r.ok()) return;
   EXPECT_NEAR(window_s(r), 16.777216e-6, 1e-15);
   EXPECT_GT(count(r, "tdc_codes"), 1000u);
-  const double lambda = num(r.s["budget"]["background_detection_rate_hz"]) +
-                        num(r.s["budget"]["dark_count_rate_hz"]);
+  const double lambda =
+      num(r.s["budget"]["background_detection_rate_hz"]) + num(r.s["budget"]["dark_count_rate_hz"]);
   expect_bounded_work(r, "active", 15e-9, lambda, lambda * window_s(r) + 1);
 }
 
 // The repetition period must hold the window and the pixel's settling time.
 TEST(StressTdc, RepetitionPeriodShorterThanWindowIsRefused) {
   // 10 ns x 2^10 = 10.24 us > the 10 us period: refused by the scene check.
-  check_refused(run("rep_short", sets({"tdc.lsb=10 ns", "tdc.bits=10"})), "emitter.repetition_period");
-  // 160 ns window, period = window: the 15 ns dead time does not settle.
-  check_refused(run("rep_settle", sets({"tdc.lsb=10 ns", "tdc.bits=4",
-                                        "emitter.repetition_period=160 ns"})),
+  check_refused(run("rep_short", sets({"tdc.lsb=10 ns", "tdc.bits=10"})),
                 "emitter.repetition_period");
+  // 160 ns window, period = window: the 15 ns dead time does not settle.
+  check_refused(
+      run("rep_settle", sets({"tdc.lsb=10 ns", "tdc.bits=4", "emitter.repetition_period=160 ns"})),
+      "emitter.repetition_period");
   // ... and with the settling time added it runs.
-  const Outcome r = run("rep_ok", sets({"tdc.lsb=10 ns", "tdc.bits=4", "emitter.repetition_period=176 ns",
-                                        "acquisition.measurements=1"}));
+  const Outcome r =
+      run("rep_ok", sets({"tdc.lsb=10 ns", "tdc.bits=4", "emitter.repetition_period=176 ns",
+                          "acquisition.measurements=1"}));
   SCOPED_TRACE(r.command);
   check_run(r);
 }
@@ -585,15 +590,16 @@ class Distance : public ::testing::TestWithParam<DistanceCase> {};
 
 TEST_P(Distance, DetectedFractionAndNoStopBeyondRange) {
   const DistanceCase& c = GetParam();
-  const Outcome r = run(c.name, sets({"target.distance=" + std::string(c.distance),
-                                      "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
-                                      "acquisition.measurements=1", "acquisition.shots=20000"}));
+  const Outcome r = run(
+      c.name, sets({"target.distance=" + std::string(c.distance), "background.irradiance=0 W/m^2",
+                    "pixel.dcr=0 Hz", "acquisition.measurements=1", "acquisition.shots=20000"}));
   SCOPED_TRACE(r.command);
   check_run(r);
   if (!r.ok()) return;
   const double z = c.z, tof = num(r.s["budget"]["tof_s"]), w = window_s(r), n = shots(r);
   EXPECT_NEAR(tof, 2 * z / kC, 1e-12 * tof) << "tof_s = 2 z / c";
-  // Eq. 9 (circular spot, pulse energy): n(z) = E T rho FF A PDP / (F#^2 (4 z^2 + d^2) pi tan^2(theta/2) h c / lambda).
+  // Eq. 9 (circular spot, pulse energy): n(z) = E T rho FF A PDP / (F#^2 (4 z^2 + d^2) pi
+  // tan^2(theta/2) h c / lambda).
   const double d = 5e-3, fnum = 6e-3 / d, t = std::tan(1.7 * M_PI / 180 / 2);
   const double photons = 6.2e-12 * 0.66 * 0.75 * 0.265 * 3600e-12 /
                          (fnum * fnum * (4 * z * z + d * d) * M_PI * t * t) / (kH * kC / 405e-9);
@@ -614,17 +620,15 @@ TEST_P(Distance, DetectedFractionAndNoStopBeyondRange) {
   expect_bounded_work(r, "active", 15e-9, 0, n_sig * in_window / 8);
 }
 
-INSTANTIATE_TEST_SUITE_P(Stress, Distance,
-                         ::testing::Values(DistanceCase{"z_1cm", "1 cm", 0.01},
-                                           DistanceCase{"z_10cm", "10 cm", 0.1},
-                                           DistanceCase{"z_1m", "1 m", 1.0},
-                                           DistanceCase{"z_5m", "5 m", 5.0},
-                                           DistanceCase{"z_9m", "9 m", 9.0},  // tof 60 ns of 64
-                                           DistanceCase{"z_10m", "10 m", 10.0},  // tof 66.7 ns: beyond
-                                           DistanceCase{"z_100m", "100 m", 100.0},
-                                           DistanceCase{"z_1km", "1 km", 1e3},
-                                           DistanceCase{"z_10km", "10 km", 1e4}),
-                         [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(
+    Stress, Distance,
+    ::testing::Values(DistanceCase{"z_1cm", "1 cm", 0.01}, DistanceCase{"z_10cm", "10 cm", 0.1},
+                      DistanceCase{"z_1m", "1 m", 1.0}, DistanceCase{"z_5m", "5 m", 5.0},
+                      DistanceCase{"z_9m", "9 m", 9.0},     // tof 60 ns of 64
+                      DistanceCase{"z_10m", "10 m", 10.0},  // tof 66.7 ns: beyond
+                      DistanceCase{"z_100m", "100 m", 100.0}, DistanceCase{"z_1km", "1 km", 1e3},
+                      DistanceCase{"z_10km", "10 km", 1e4}),
+    [](const auto& info) { return std::string(info.param.name); });
 
 // ---------------------------------------------------------------------------
 // Attenuation 1e10 .. 1e15 (seed Fig. 5) with a 1 uJ pulse.
@@ -650,8 +654,7 @@ TEST_P(Attenuation, DetectedFractionIsPoisson) {
   expect_bounded_work(r, "active", 15e-9, 0, n_sig / 8);
 }
 
-INSTANTIATE_TEST_SUITE_P(Stress, Attenuation,
-                         ::testing::Values(1e10, 1e11, 1e12, 1e13, 1e14, 1e15),
+INSTANTIATE_TEST_SUITE_P(Stress, Attenuation, ::testing::Values(1e10, 1e11, 1e12, 1e13, 1e14, 1e15),
                          [](const auto& info) {
                            return "att_1e" + std::to_string(static_cast<int>(
                                                  std::lround(std::log10(info.param))));
@@ -702,7 +705,8 @@ TEST(StressZero, PdpDetectsNothing) {
   EXPECT_EQ(num(r.s["detected_fraction"]["value"]), 0.0);
   // The impinging photons are still counted: background + the echo in the window.
   const double w = window_s(r), n = shots(r);
-  const double expected = num(b["background_photon_rate_hz"]) + num(b["signal_photons_per_pulse"]) / w;
+  const double expected =
+      num(b["background_photon_rate_hz"]) + num(b["signal_photons_per_pulse"]) / w;
   EXPECT_GT(num(b["background_photon_rate_hz"]), 1e8);
   expect_estimate(r.s["rates_hz"]["photons"], expected, expected * w * n, "rates_hz.photons");
 }
@@ -740,15 +744,17 @@ TEST(StressCoincidence, WindowShorterThanLsb) {
   const double lambda = 1e9;
   for (const char* window : {"10 ps", "1 ps", "0 s"}) {
     SCOPED_TRACE(window);
-    const Outcome r = run("coinc", sets({"coincidence.photons=2", std::string("coincidence.window=") + window,
-                                         "pixel.dead_time=1 fs", "or_tree.pulse_width=1 fs",
-                                         "background.rate=1e9 Hz", "pixel.dcr=0 Hz",
-                                         "emitter.pulse_energy=1e-30 J", "acquisition.measurements=1",
-                                         "acquisition.shots=20000"}));
+    const Outcome r = run(
+        "coinc", sets({"coincidence.photons=2", std::string("coincidence.window=") + window,
+                       "pixel.dead_time=1 fs", "or_tree.pulse_width=1 fs", "background.rate=1e9 Hz",
+                       "pixel.dcr=0 Hz", "emitter.pulse_energy=1e-30 J",
+                       "acquisition.measurements=1", "acquisition.shots=20000"}));
     SCOPED_TRACE(r.command);
     check_run(r);
     if (!r.ok()) continue;
-    const double T = std::string(window) == "10 ps" ? 10e-12 : std::string(window) == "1 ps" ? 1e-12 : 0.0;
+    const double T = std::string(window) == "10 ps"  ? 10e-12
+                     : std::string(window) == "1 ps" ? 1e-12
+                                                     : 0.0;
     const double w = window_s(r), n = shots(r);
     const double e = expected_pair_triggers(lambda, T, w);  // per window
     if (T == 0) {
@@ -765,7 +771,8 @@ TEST(StressCoincidence, WindowShorterThanLsb) {
 
 TEST(StressCoincidence, MorePhotonsThanSpadsIsRefused) {
   check_refused(run("n9", sets({"coincidence.photons=9"})), "coincidence.photons");
-  check_refused(run("n2s1", sets({"coincidence.photons=2", "pixel.spads=1"})), "coincidence.photons");
+  check_refused(run("n2s1", sets({"coincidence.photons=2", "pixel.spads=1"})),
+                "coincidence.photons");
   check_refused(run("n4096", sets({"coincidence.photons=4096", "pixel.spads=4095"})),
                 "coincidence.photons");
 }
@@ -782,10 +789,11 @@ TEST(StressOrTree, PulsesLongerThanDeadTimeKeepTheBooks) {
   for (const C& c : {C{"20 ns", "0 s", "0 s"}, C{"100 ns", "0 s", "0 s"}, C{"1 us", "0 s", "0 s"},
                      C{"20 ns", "200 ps", "200 ps"}, C{"100 ps", "500 ps", "0 s"}}) {
     SCOPED_TRACE(std::string(c.pulse) + " " + c.min_pulse + " " + c.min_gap);
-    const Outcome r = run("ortree", sets({std::string("or_tree.pulse_width=") + c.pulse,
-                                          std::string("or_tree.min_pulse=") + c.min_pulse,
-                                          std::string("or_tree.min_gap=") + c.min_gap,
-                                          "acquisition.measurements=1", "acquisition.shots=20000"}));
+    const Outcome r =
+        run("ortree", sets({std::string("or_tree.pulse_width=") + c.pulse,
+                            std::string("or_tree.min_pulse=") + c.min_pulse,
+                            std::string("or_tree.min_gap=") + c.min_gap,
+                            "acquisition.measurements=1", "acquisition.shots=20000"}));
     SCOPED_TRACE(r.command);
     check_run(r);
     if (!r.ok()) continue;
@@ -796,7 +804,8 @@ TEST(StressOrTree, PulsesLongerThanDeadTimeKeepTheBooks) {
       EXPECT_GT(count(r, "or_tree_merged"), 0u);
     }
     const double lambda = (num(r.s["budget"]["background_detection_rate_hz"]) +
-                           num(r.s["budget"]["dark_count_rate_hz"])) / 8;
+                           num(r.s["budget"]["dark_count_rate_hz"])) /
+                          8;
     expect_bounded_work(r, "active", 15e-9, lambda, lambda * window_s(r) + 1);
   }
 }
@@ -807,11 +816,11 @@ TEST(StressOrTree, LongPulsesMatchTheMergeFormula) {
   const double lambda = 1e8;
   for (double d : {20e-9, 50e-9}) {
     SCOPED_TRACE(d);
-    const Outcome r = run("ortree_poisson",
-                          sets({"or_tree.pulse_width=" + std::to_string(d * 1e9) + " ns",
-                                "pixel.dead_time=1 fs", "background.rate=1e8 Hz", "pixel.dcr=0 Hz",
-                                "emitter.pulse_energy=1e-30 J", "acquisition.measurements=1",
-                                "acquisition.shots=20000"}));
+    const Outcome r =
+        run("ortree_poisson",
+            sets({"or_tree.pulse_width=" + std::to_string(d * 1e9) + " ns", "pixel.dead_time=1 fs",
+                  "background.rate=1e8 Hz", "pixel.dcr=0 Hz", "emitter.pulse_energy=1e-30 J",
+                  "acquisition.measurements=1", "acquisition.shots=20000"}));
     SCOPED_TRACE(r.command);
     check_run(r);
     if (!r.ok()) continue;
@@ -849,7 +858,8 @@ TEST(StressBounds, FiftyMillionDetectionsInOneShotAreNotStored) {
   SCOPED_TRACE(o.command);
   check_run(o);  // peak_rss_mb < 64 + 5 x 8 B x 2^18 = 74 MiB
   if (!o.ok()) return;
-  EXPECT_GT(count(o, "spad_detections"), 40000000u) << "the case must hold tens of millions of detections";
+  EXPECT_GT(count(o, "spad_detections"), 40000000u)
+      << "the case must hold tens of millions of detections";
   expect_bounded_work(o, "active", 15e-9, 0, 1e300);
   EXPECT_LT(t, 150.0) << "wall seconds";
 }
@@ -929,29 +939,35 @@ INSTANTIATE_TEST_SUITE_P(
         // The overflowing budget names its key (budget checks); here: refused, exit 2.
         BoundCase{"area_1e300", sets({"pixel.area=1e300 m^2"}), ""},
         BoundCase{"sampling_bin_1fs_1us_pulse",
-                  sets({"emitter.sampling_bin=1 fs", "emitter.pulse={shape=\"gaussian\", fwhm=\"1 us\"}"}),
+                  sets({"emitter.sampling_bin=1 fs",
+                        "emitter.pulse={shape=\"gaussian\", fwhm=\"1 us\"}"}),
                   "emitter.sampling_bin"},
         // Dead time 0: every event is a step; 6.4e9 per SPAD and shot.
-        BoundCase{"dead_time_0_dcr_1e17", sets({"pixel.dead_time=0 s", "pixel.dcr=1e17 Hz"}), "pixel.dcr"},
+        BoundCase{"dead_time_0_dcr_1e17", sets({"pixel.dead_time=0 s", "pixel.dcr=1e17 Hz"}),
+                  "pixel.dcr"},
         // Passive in a huge echo: every photon extends the dead time.
-        BoundCase{"passive_signal_5e14", sets({"pixel.quenching=passive", "emitter.pulse_energy=29.87 mJ"}),
+        BoundCase{"passive_signal_5e14",
+                  sets({"pixel.quenching=passive", "emitter.pulse_energy=29.87 mJ"}),
                   "emitter.pulse_energy", 15e-9, "passive"},
         // Pin level: one activation per event, refused past 1e7 per shot.
-        BoundCase{"pin_dcr_1e21", sets({"pixel.dcr=1e21 Hz"}) + std::vector<std::string>{"--level", "pin"},
+        BoundCase{"pin_dcr_1e21",
+                  sets({"pixel.dcr=1e21 Hz"}) + std::vector<std::string>{"--level", "pin"},
                   "pixel.dcr"}),
     [](const auto& info) { return std::string(info.param.name); });
 
 // A traced shot holds its events to draw them: capped at 1e7 per shot.
 TEST(StressBounds, TracingAHugeShotIsRefused) {
   const std::string vcd = temp_dir() + "/huge.vcd";
-  const Outcome o = run("huge_vcd", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
-                                          "acquisition.shots=1", "acquisition.measurements=1"}) +
-                                        std::vector<std::string>{"--vcd", vcd});
+  const Outcome o =
+      run("huge_vcd", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
+                            "acquisition.shots=1", "acquisition.measurements=1"}) +
+                          std::vector<std::string>{"--vcd", vcd});
   SCOPED_TRACE(o.command);
   check_refused(o, "--vcd");
   EXPECT_FALSE(std::filesystem::exists(vcd)) << "a refused trace leaves no VCD";
-  const Outcome small = run("small_vcd", sets({"acquisition.shots=10", "acquisition.measurements=1"}) +
-                                             std::vector<std::string>{"--vcd", temp_dir() + "/small.vcd"});
+  const Outcome small =
+      run("small_vcd", sets({"acquisition.shots=10", "acquisition.measurements=1"}) +
+                           std::vector<std::string>{"--vcd", temp_dir() + "/small.vcd"});
   EXPECT_EQ(small.cli.exit_code, 0) << small.cli.err;
 }
 
