@@ -46,7 +46,9 @@ dtof::rng::StreamKey key_of(std::uint64_t shot) { return {2020, 0, 0, shot}; }
 
 // A stimulus that sends every shot, 1 us apart, as OrOutput slices.
 sc_test::Stimulus<OrOutput>* or_tree_output(const std::vector<Shot>& shots) {
-  return new sc_test::Stimulus<OrOutput>("or_tree", [&shots](sc_test::Stimulus<OrOutput>& s) {
+  // A copy: the thread runs after this function has returned (a reference to its
+  // parameter dangled under ASan's fake stacks).
+  return new sc_test::Stimulus<OrOutput>("or_tree", [shots](sc_test::Stimulus<OrOutput>& s) {
     for (std::size_t i = 0; i < shots.size(); ++i) {
       sc_core::wait(1, sc_core::SC_US);
       ShotInfo info;
