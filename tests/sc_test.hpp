@@ -1,6 +1,6 @@
 // In-process SystemC module tests, in the style of Accellera's examples and
 // VCML's test_base: a test elaborates the module under test between a stimulus
-// (a source that sends transactions from an SC_THREAD) and a recorder (a sink),
+// (a source that sends transactions from an SC_METHOD) and a recorder (a sink),
 // runs sc_start, and checks what the recorder kept against the module's kernel.
 //
 // SystemC elaborates once per process, so each simulation runs in a forked
@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <functional>
 #include <systemc>
 #include <vector>
@@ -24,20 +25,27 @@ namespace sc_test {
 
 using Record = std::vector<double>;
 
-// Sends transactions on `out` from an SC_THREAD running `script(*this)`.
+// Sends transactions on `out`: `step(*this, k)` runs at k x period (k = 0, 1,
+// ...) until it returns false. An SC_METHOD, as in the product: an SC_THREAD's
+// coroutine stack crashes under ASan's fake stacks.
 template <class T>
 struct Stimulus : sc_core::sc_module {
   dtof::pixel::out_port<T> out{"out"};
-  std::function<void(Stimulus&)> script;
-  Stimulus(sc_core::sc_module_name name, std::function<void(Stimulus&)> s)
-      : sc_module(name), script(std::move(s)) {
+  std::function<bool(Stimulus&, std::uint64_t)> step;
+  Stimulus(sc_core::sc_module_name name, sc_core::sc_time period,
+           std::function<bool(Stimulus&, std::uint64_t)> s)
+      : sc_module(name), step(std::move(s)), period_(period) {
     SC_HAS_PROCESS(Stimulus);
-    SC_THREAD(run);
+    SC_METHOD(run);
   }
   void send(const T& transaction) { dtof::pixel::put_all(out, transaction); }
 
  private:
-  void run() { script(*this); }
+  void run() {
+    if (step(*this, k_++)) next_trigger(period_);
+  }
+  sc_core::sc_time period_;
+  std::uint64_t k_ = 0;
 };
 
 // Hands every transaction it receives to `on_put` (which copies what it needs:

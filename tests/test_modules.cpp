@@ -44,30 +44,28 @@ std::vector<Shot> random_shots(int count) {
 
 dtof::rng::StreamKey key_of(std::uint64_t shot) { return {2020, 0, 0, shot}; }
 
-// A stimulus that sends every shot, 1 us apart, as OrOutput slices.
+// A stimulus that sends shot k at k x 1 us as OrOutput slices.
 sc_test::Stimulus<OrOutput>* or_tree_output(const std::vector<Shot>& shots) {
-  // A copy: the thread runs after this function has returned (a reference to its
-  // parameter dangled under ASan's fake stacks).
-  return new sc_test::Stimulus<OrOutput>("or_tree", [shots](sc_test::Stimulus<OrOutput>& s) {
-    for (std::size_t i = 0; i < shots.size(); ++i) {
-      sc_core::wait(1, sc_core::SC_US);
-      ShotInfo info;
-      info.index = i;
-      info.key = key_of(i);
-      const Shot& shot = shots[i];
-      auto from = shot.edges.begin();
-      for (int j = 1; j <= shot.slices; ++j) {
-        info.first_slice = j == 1;
-        info.last_slice = j == shot.slices;
-        info.slice_to = info.last_slice ? kWindow : on_grid(kWindow * j / shot.slices);
-        auto to = from;
-        while (to != shot.edges.end() && (info.last_slice || to->t < info.slice_to)) ++to;
-        const std::vector<Edge> slice(from, to);
-        from = to;
-        s.send(OrOutput{&info, &slice});
-      }
-    }
-  });
+  return new sc_test::Stimulus<OrOutput>(
+      "or_tree", sc_core::sc_time(1, sc_core::SC_US),
+      [&shots](sc_test::Stimulus<OrOutput>& s, std::uint64_t i) {
+        ShotInfo info;
+        info.index = i;
+        info.key = key_of(i);
+        const Shot& shot = shots[i];
+        auto from = shot.edges.begin();
+        for (int j = 1; j <= shot.slices; ++j) {
+          info.first_slice = j == 1;
+          info.last_slice = j == shot.slices;
+          info.slice_to = info.last_slice ? kWindow : on_grid(kWindow * j / shot.slices);
+          auto to = from;
+          while (to != shot.edges.end() && (info.last_slice || to->t < info.slice_to)) ++to;
+          const std::vector<Edge> slice(from, to);
+          from = to;
+          s.send(OrOutput{&info, &slice});
+        }
+        return i + 1 < shots.size();
+      });
 }
 
 TEST(Modules, CoincidenceModuleGivesTheKernelsTriggers) {
