@@ -850,6 +850,10 @@ double wall_s(const std::function<void()>& f) {
 // Table 1 through a 1 us x 2^18 = 0.26 s window: 4.9e7 SPAD detections in one
 // shot, streamed in slices; every estimator. Used to keep 57 B per detection (2.9 GB).
 TEST(StressBounds, FiftyMillionDetectionsInOneShotAreNotStored) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP()
+      << "5e7 detections take 46 s under AddressSanitizer; the Release suite runs this test";
+#endif
   Outcome o;
   const double t = wall_s([&] {
     o = run("huge_shot", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
@@ -972,6 +976,9 @@ TEST(StressBounds, TracingAHugeShotIsRefused) {
 }
 
 TEST(StressShots, TenMillionShotsInOneRun) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "1e7 shots take 28 s under AddressSanitizer; the Release suite runs this test";
+#endif
   const auto scene = sets({"pixel.spads=1", "background.rate=0 Hz", "pixel.dcr=0 Hz",
                            "acquisition.measurements=1", "readout.estimator=centroid"});
   const Outcome small = run("shots1e5", scene + sets({"acquisition.shots=100000"}));
