@@ -150,6 +150,11 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Pro
   nlohmann::json readout = nlohmann::json::object();
   for (const EstimatorResult& e : r.readout) readout[e.name] = assessment_json(e.assessment);
   j["readout"] = readout;
+  const readout::PrecisionBound& bound = r.precision_bound;
+  j["precision_bound"] = {{"precision_m", nullptr},
+                          {"signal_counts", bound.signal_counts},
+                          {"background_per_bin", bound.background_per_bin}};
+  if (bound.precision_m) j["precision_bound"]["precision_m"] = *bound.precision_m;
   j["budget"] = budget_json(r.budget);
   j["scene"] = s.resolved;
   return j;
@@ -196,6 +201,14 @@ std::string readout_text(const RunResult& r) {
         a.correct_fraction_truth ? fmt::format("{:.3f}", a.correct_fraction_truth->value) : "n/a",
         a.correct_fraction_blind.value);
   }
+  const readout::PrecisionBound& b = r.precision_bound;
+  out += b.precision_m
+             ? fmt::format(
+                   "  Cramer-Rao bound of the precision {:.4g} m (an echo of {:.4g} counts on "
+                   "{:.3g} per bin per measurement; pile-up ignored)\n",
+                   *b.precision_m, b.signal_counts, b.background_per_bin)
+             : std::string(
+                   "  Cramer-Rao bound of the precision: n/a (no echo above the background)\n");
   return out;
 }
 

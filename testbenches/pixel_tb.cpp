@@ -368,6 +368,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     for (std::size_t i = 0; i < histogrammer.filling().size(); ++i)
       r.histogram[i] -= histogrammer.filling()[i];
   r.readout = readout.results();
+  r.precision_bound =
+      readout.precision_bound(r.histogram, r.measurements, r.budget.tof_s + r.or_tree_latency_s);
   readout.close();
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);

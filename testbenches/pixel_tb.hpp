@@ -64,8 +64,9 @@ struct RunResult {
   double tdc_lsb_s = 0;
   std::vector<double> tdc_edges_lsb;  // codes + 1 code edges (DNL/INL); empty: k LSB
   std::uint64_t measurements = 0;
-  std::vector<EstimatorResult> readout;  // per estimator
-  ConvergenceTarget convergence;         // as asked (rel_error 0: none)
+  std::vector<EstimatorResult> readout;     // per estimator
+  readout::PrecisionBound precision_bound;  // Cramer-Rao, beside the estimators' precisions
+  ConvergenceTarget convergence;            // as asked (rel_error 0: none)
   // With a VCD: the shots it holds, in order, one every wave_stride_s.
   std::vector<std::uint64_t> traced_shots;
   double wave_stride_s = 0;

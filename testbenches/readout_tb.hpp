@@ -45,6 +45,11 @@ class ReadoutRunner {
   bool converged() const { return converged_; }
   bool needs_times() const;  // the histogram-less estimator is among them
   std::vector<EstimatorResult> results() const;
+  // The bound of the precision for the run's histogram (readout::precision_bound).
+  readout::PrecisionBound precision_bound(const std::vector<std::uint64_t>& total,
+                                          std::uint64_t measurements, double echo_time_s) const {
+    return readout::precision_bound(total, measurements, lsb_s_, echo_time_s, config_.estimator);
+  }
   void close();  // flushes the files; throws if a write failed
 
  private:

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <vector>
@@ -217,6 +218,96 @@ TEST(Estimators, PrecisionCheckDetectsAWrongDetectionCount) {
       precision_fits(Estimator::centroid, false, echo_sigma_s(table1_config(), kLsb), 150));
   EXPECT_FALSE(
       precision_fits(Estimator::mean_timestamp, true, echo_sigma_s(table1_config(), kLsb), 150));
+}
+
+// ------------------------------------------------- Cramer-Rao bound -----
+
+dtof::readout::EchoModel table1_echo(double signal, double background_per_bin) {
+  EchoModel m;
+  m.signal = signal;
+  m.background_per_bin = background_per_bin;
+  m.tof_s = 80.3 * kLsb;
+  m.bins = kBins;
+  m.lsb_s = kLsb;
+  m.shape = table1_config();
+  return m;
+}
+
+// Far from the edges and wide against a bin, the bound is the continuous one,
+// sigma / sqrt(signal) (binning costs a relative 1 / (24 sigma^2) = 4e-4 at
+// sigma = 10 bins); background only raises it; no signal, no bound.
+TEST(CramerRao, ContinuousLimitAndBackground) {
+  EchoModel m = table1_echo(200, 0);
+  m.shape.laser_sigma_s = 10 * kLsb;
+  m.shape.jitter_sigma_s = 0;
+  m.tof_s = 128.3 * kLsb;
+  EXPECT_NEAR(*tof_cramer_rao_s(m), 10 * kLsb / std::sqrt(200.0), 1e-3 * 10 * kLsb / 14.1);
+  const double table1 = *tof_cramer_rao_s(table1_echo(200, 0));
+  // Binned, the Table 1 echo (2.6 LSB of laser and jitter) is close to its
+  // quantised spread over root n, the centroid's precision.
+  EXPECT_NEAR(table1, echo_sigma_s(table1_config(), kLsb) / std::sqrt(200.0), 0.01 * table1);
+  EXPECT_GT(*tof_cramer_rao_s(table1_echo(200, 0.5)), table1);
+  EXPECT_GT(*tof_cramer_rao_s(table1_echo(200, 5)), *tof_cramer_rao_s(table1_echo(200, 0.5)));
+  EXPECT_FALSE(tof_cramer_rao_s(table1_echo(0, 1)).has_value());
+}
+
+// The Gaussian-shaped filter, the matched filter of additive white noise (and
+// dtofsim's before issue 13): the maximum of sum_i n_i g(i + 0.5 - tau) over the
+// window, by bisection on its derivative. For the twin below.
+double gaussian_correlation_peak(const Histogram& h) {
+  const double sigma = echo_sigma_s(table1_config(), kLsb) / kLsb;
+  const auto k = static_cast<double>(*peak_bin(h.counts));
+  const auto slope = [&](double tau) {
+    double d = 0;
+    for (std::size_t i = 0; i < h.counts.size(); ++i) {
+      const double x = (static_cast<double>(i) + 0.5 - tau) / sigma;
+      if (std::fabs(x) < 4) d += h.counts[i] * x * std::exp(-0.5 * x * x);
+    }
+    return d;
+  };
+  double lo = k - 2, hi = k + 3;
+  for (int i = 0; i < 60; ++i) (slope(0.5 * (lo + hi)) > 0 ? lo : hi) = 0.5 * (lo + hi);
+  return 0.5 * (lo + hi) * kLsb;
+}
+
+// The spread of an estimator over 2000 synthetic Table 1 measurements (Poisson
+// `signal` echoes, `background_per_bin`, no pile-up) against the Cramer-Rao
+// bound: not below it (3 standard errors) and at most 10 % above it.
+::testing::AssertionResult near_the_bound(const std::function<double(const Synthetic&)>& estimate,
+                                          double signal, double background_per_bin) {
+  Rng rng(0xB0B0 + static_cast<std::uint64_t>(background_per_bin * 10));
+  Sample est;
+  for (int m = 0; m < 2000; ++m)
+    est.x.push_back(estimate(synthetic(rng, 80.3 * kLsb, rng.poisson(signal), background_per_bin)));
+  const double bound = *tof_cramer_rao_s(table1_echo(signal, background_per_bin));
+  std::printf("background %4.1f/bin: sd %.2f ps +- %.2f ps, bound %.2f ps (ratio %.3f)\n",
+              background_per_bin, est.sd() * 1e12, est.se_sd() * 1e12, bound * 1e12,
+              est.sd() / bound);
+  if (est.sd() < bound - 3 * est.se_sd())
+    return ::testing::AssertionFailure() << "below the bound: " << est.sd() << " < " << bound;
+  if (est.sd() > 1.10 * bound)
+    return ::testing::AssertionFailure()
+           << "spread " << est.sd() / bound << " times the bound (at most 1.10)";
+  return ::testing::AssertionSuccess();
+}
+
+// Issue 13: where pile-up is negligible the matched filter is within 10 % of the bound,
+// with and without background (the centroid: 1.01, 1.15 and 1.66 times it at
+// 0, 0.5 and 5 background counts per bin).
+TEST(CramerRao, MatchedFilterIsWithinTenPercentOfTheBound) {
+  const auto filter = [](const Synthetic& s) {
+    return *estimate_matched_filter(s.histogram, table1_config());
+  };
+  for (double background : {0.0, 0.5, 5.0}) EXPECT_TRUE(near_the_bound(filter, 200, background));
+}
+
+// The twin: the Gaussian-shaped correlation filter spreads 24 % wider than the
+// bound without background (sqrt(8 / 3^1.5) for a Gaussian echo), and fails.
+TEST(CramerRao, BoundCheckRejectsTheGaussianShapedFilter) {
+  const auto correlation = [](const Synthetic& s) {
+    return gaussian_correlation_peak(s.histogram);
+  };
+  EXPECT_FALSE(near_the_bound(correlation, 200, 0.0));
 }
 
 // Fed the centres of the codes, the mean of the timestamps is the centroid.

@@ -98,11 +98,29 @@ std::optional<double> estimate_centroid(const Histogram& h, const EstimatorConfi
   return *bins * h.lsb_s;
 }
 
-std::optional<double> estimate_matched_filter(const Histogram& h, const EstimatorConfig& config) {
-  check_lsb(h);
-  validate(config);
-  if (!peak_bin(h.counts)) return std::nullopt;
-  // Expected echo: a Gaussian of the echo sigma sampled at the bin centres, +- 4 sigma.
+double echo_shape_sigma_bins(const EstimatorConfig& c, double lsb_s) {
+  // A delta-like echo would make the likelihood flat inside its bin: floor it.
+  return std::max(std::hypot(c.laser_sigma_s, c.jitter_sigma_s) / lsb_s, 0.05);
+}
+
+BinProbability binned_gaussian(double bin, double centre, double sigma) {
+  constexpr double kInvSqrt2 = 0.70710678118654752440, kInvSqrt2Pi = 0.39894228040143267794;
+  const double a = (bin - centre) / sigma, b = (bin + 1 - centre) / sigma;
+  // Each tail from its own erfc, so a bin far out keeps its relative precision.
+  double p;
+  if (a >= 0) p = 0.5 * (std::erfc(a * kInvSqrt2) - std::erfc(b * kInvSqrt2));
+  else if (b <= 0) p = 0.5 * (std::erfc(-b * kInvSqrt2) - std::erfc(-a * kInvSqrt2));
+  else p = 1.0 - 0.5 * (std::erfc(-a * kInvSqrt2) + std::erfc(b * kInvSqrt2));
+  const double dp = kInvSqrt2Pi * (std::exp(-0.5 * a * a) - std::exp(-0.5 * b * b)) / sigma;
+  return {p, dp};
+}
+
+namespace {
+
+// Bin of the maximum of the cross-correlation with the echo's shape (a
+// Gaussian of the echo sigma, +- 4 sigma): where the echo is, robust to a
+// lone high bin of background.
+std::size_t correlation_peak_bin(const Histogram& h, const EstimatorConfig& config) {
   const double sigma_bins = echo_sigma_s(config, h.lsb_s) / h.lsb_s;
   // No wider than the histogram itself, however large the jitter.
   const auto n = static_cast<std::int64_t>(h.counts.size());
@@ -122,15 +140,119 @@ std::optional<double> estimate_matched_filter(const Histogram& h, const Estimato
     for (std::int64_t j = std::max(-half, i - n + 1); j <= std::min(half, i); ++j)
       corr[static_cast<std::size_t>(i - j)] += c * shape[static_cast<std::size_t>(j + half)];
   }
-  const std::size_t k = *peak_bin(corr);
-  // Vertex of the parabola through the maximum and its neighbours; none at the edges.
-  double offset = 0;
-  if (k > 0 && k + 1 < corr.size()) {
-    const double left = corr[k - 1], mid = corr[k], right = corr[k + 1];
-    const double curvature = left - 2.0 * mid + right;
-    if (curvature < 0) offset = std::clamp(0.5 * (left - right) / curvature, -0.5, 0.5);
+  return *peak_bin(corr);
+}
+
+// Root of a continuous f on [lo, hi] with f(lo) > 0 > f(hi) (Brent's method:
+// inverse quadratic interpolation and secant steps, bisection when they stall).
+template <class F>
+double brent_root(F f, double lo, double hi, double flo, double fhi, double tol) {
+  double a = lo, b = hi, fa = flo, fb = fhi, c = a, fc = fa, d = b - a, e = d;
+  for (int iter = 0; iter < 100; ++iter) {
+    if ((fb > 0) == (fc > 0)) {
+      c = a;
+      fc = fa;
+      d = e = b - a;
+    }
+    if (std::fabs(fc) < std::fabs(fb)) {
+      a = b;
+      b = c;
+      c = a;
+      fa = fb;
+      fb = fc;
+      fc = fa;
+    }
+    const double m = 0.5 * (c - b);
+    if (std::fabs(m) <= tol || fb == 0) return b;
+    if (std::fabs(e) >= tol && std::fabs(fa) > std::fabs(fb)) {
+      double p, q;
+      const double s = fb / fa;
+      if (a == c) {
+        p = 2 * m * s;
+        q = 1 - s;
+      } else {
+        const double r = fb / fc, t = fa / fc;
+        p = s * (2 * m * t * (t - r) - (b - a) * (r - 1));
+        q = (t - 1) * (r - 1) * (s - 1);
+      }
+      if (p > 0) q = -q;
+      else p = -p;
+      if (2 * p < std::min(3 * m * q - std::fabs(tol * q), std::fabs(e * q))) {
+        e = d;
+        d = p / q;
+      } else {
+        d = e = m;
+      }
+    } else {
+      d = e = m;
+    }
+    a = b;
+    fa = fb;
+    b += std::fabs(d) > tol ? d : (m > 0 ? tol : -tol);
+    fb = f(b);
   }
-  return (static_cast<double>(k) + 0.5 + offset) * h.lsb_s;
+  return b;
+}
+
+}  // namespace
+
+std::optional<double> estimate_matched_filter(const Histogram& h, const EstimatorConfig& config) {
+  check_lsb(h);
+  validate(config);
+  if (!peak_bin(h.counts)) return std::nullopt;
+  const std::size_t k = correlation_peak_bin(h, config);
+  const Window win = window_around(k, h, config);
+  // Signal and flat background as the centroid estimates them; only their
+  // ratio r = b / s enters the likelihood. No net signal: r large, and the
+  // filter becomes the plain correlation with the echo's shape.
+  double total = 0, in_window = 0;
+  for (double n : h.counts) total += n;
+  for (std::size_t i = win.first; i <= win.last; ++i) in_window += h.counts[i];
+  const std::size_t outside = h.counts.size() - win.bins();
+  const double background = outside ? (total - in_window) / static_cast<double>(outside) : 0.0;
+  const double signal = in_window - background * static_cast<double>(win.bins());
+  const double r = signal > 0 ? std::clamp(background / signal, 1e-12, 1e12) : 1e12;
+  const double sigma = echo_shape_sigma_bins(config, h.lsb_s);
+  // Score of the Poisson log-likelihood sum_i n_i log(p_i(tau) + r) over the
+  // window: the weights log(1 + p_i / r) are the matched filter of photon
+  // counts (the Gaussian-shaped one is optimal for additive noise only, and
+  // spreads 24 % wider than this one without background). The expected-count
+  // term is constant in tau (the echo's p_i sum to 1 on an unbounded axis), so
+  // a window cut by the histogram's edge does not pull the estimate.
+  const auto score = [&](double tau) {
+    double u = 0;
+    for (std::size_t i = win.first; i <= win.last; ++i) {
+      if (h.counts[i] == 0) continue;
+      const BinProbability q = binned_gaussian(static_cast<double>(i), tau, sigma);
+      u += h.counts[i] * q.dp / (q.p + r);
+    }
+    return u;
+  };
+  // The correlation peak's bin holds the maximum to within a bin; search +- 1.5
+  // bins around its centre, which a single-bin histogram hits first.
+  const double mid = static_cast<double>(k) + 0.5, lo = mid - 1.5, hi = mid + 1.5;
+  const double at_mid = score(mid);
+  if (at_mid == 0) return mid * h.lsb_s;
+  const double end = at_mid > 0 ? hi : lo, at_end = score(end);
+  if ((at_end > 0) == (at_mid > 0)) return end * h.lsb_s;  // the maximum is beyond the search
+  const double tau = at_mid > 0 ? brent_root(score, mid, end, at_mid, at_end, 1e-9)
+                                : brent_root(score, end, mid, at_end, at_mid, 1e-9);
+  return tau * h.lsb_s;
+}
+
+std::optional<double> tof_cramer_rao_s(const EchoModel& m) {
+  if (!(m.signal > 0) || !(m.background_per_bin >= 0) || !(m.lsb_s > 0) || m.bins == 0)
+    return std::nullopt;
+  const double sigma = echo_shape_sigma_bins(m.shape, m.lsb_s), tau = m.tof_s / m.lsb_s;
+  // Fisher information of Poisson counts of mean s p_i(tau) + b: sum (s dp_i)^2 / mean.
+  double information = 0;
+  for (std::size_t i = 0; i < m.bins; ++i) {
+    const BinProbability q = binned_gaussian(static_cast<double>(i), tau, sigma);
+    const double mean = m.signal * q.p + m.background_per_bin;
+    if (mean > 0) information += m.signal * m.signal * q.dp * q.dp / mean;
+  }
+  if (!(information > 0)) return std::nullopt;
+  return m.lsb_s / std::sqrt(information);
 }
 
 void TimeSums::add(double t) {

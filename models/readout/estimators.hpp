@@ -43,9 +43,35 @@ std::optional<double> estimate_peak(const Histogram& h);
 // Background (mean of the bins outside the window) subtracted, centroid over the
 // window around the peak bin.
 std::optional<double> estimate_centroid(const Histogram& h, const EstimatorConfig& config);
-// Maximum of the cross-correlation with a Gaussian of echo_sigma_s, refined by a
-// parabola through the maximum and its two neighbours.
+// Poisson maximum likelihood of the echo's position: the histogram's counts in
+// the window around the echo (the cross-correlation peak with a Gaussian of
+// echo_sigma_s) fitted by a binned Gaussian of the laser and jitter on the flat
+// background estimated as the centroid does. See docs/readout.md.
 std::optional<double> estimate_matched_filter(const Histogram& h, const EstimatorConfig& config);
+
+// The echo model of the matched filter and of the bound: a Gaussian of the
+// laser and jitter (floored at 0.05 bin), sigma in bins; the binning is the quantisation.
+double echo_shape_sigma_bins(const EstimatorConfig& config, double lsb_s);
+// The probability p that an echo centred at `centre` falls in [bin, bin + 1)
+// (all in bins), and dp / d centre.
+struct BinProbability {
+  double p, dp;
+};
+BinProbability binned_gaussian(double bin, double centre, double sigma);
+
+// One measurement as the Cramer-Rao bound sees it: Poisson counts per bin of
+// mean signal p_i(tof) + background_per_bin, the echo's shape from `shape`.
+struct EchoModel {
+  double signal = 0;              // echo counts in the histogram
+  double background_per_bin = 0;  // flat
+  double tof_s = 0;               // the echo's centre in histogram time
+  std::size_t bins = 0;
+  double lsb_s = 0;
+  EstimatorConfig shape;
+};
+// The smallest standard deviation an unbiased estimator of tof_s can have on
+// such a measurement (signal and background known), or nullopt without signal.
+std::optional<double> tof_cramer_rao_s(const EchoModel& model);
 // Mean of the measured times inside the window around the histogram's peak bin,
 // with the background estimated from the times outside the window subtracted.
 // times_s: the measured times of the histogrammed shots (times outside

@@ -30,4 +30,16 @@ struct ReadoutConfig {
 std::vector<std::optional<double>> distances_m(const Measurement& m, Estimator e,
                                                const ReadoutConfig& config);
 
+// The Cramer-Rao bound of a run's precision, for its average measurement: the
+// echo's counts and the flat background per bin estimated from the run's
+// histogram as the centroid estimates them (window of +- window_sigmas echo
+// sigmas around echo_time_s, background the mean outside it), in the model of
+// tof_cramer_rao_s (pile-up, DNL and the OR-tree's losses ignored).
+struct PrecisionBound {
+  std::optional<double> precision_m;                 // nullopt: no echo above the background
+  double signal_counts = 0, background_per_bin = 0;  // per measurement
+};
+PrecisionBound precision_bound(const std::vector<std::uint64_t>& total, std::uint64_t measurements,
+                               double lsb_s, double echo_time_s, const EstimatorConfig& config);
+
 }  // namespace dtof::readout
