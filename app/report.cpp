@@ -153,7 +153,8 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Pro
   const readout::PrecisionBound& bound = r.precision_bound;
   j["precision_bound"] = {{"precision_m", nullptr},
                           {"signal_counts", bound.signal_counts},
-                          {"background_per_bin", bound.background_per_bin}};
+                          {"background_per_bin", bound.background_per_bin},
+                          {"reason", bound.precision_m ? "" : "no echo above the background"}};
   if (bound.precision_m) j["precision_bound"]["precision_m"] = *bound.precision_m;
   j["budget"] = budget_json(r.budget);
   j["scene"] = s.resolved;
