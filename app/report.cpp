@@ -165,9 +165,11 @@ std::string histogram_csv(const RunResult& r) {
   // Every code up to 2^16 codes; beyond, only the codes that were hit, so a
   // 24-bit TDC does not write 16 million rows of zeros.
   const bool dense = r.histogram.size() <= (std::size_t{1} << 16);
-  // Code k covers [edge_k, edge_k+1) LSB: k LSB when the TDC is linear.
+  // Code k covers [edge_k, edge_k+1) LSB (k LSB when the TDC is linear), half
+  // an LSB earlier when it rounds.
   const auto edge_s = [&](std::size_t k) {
-    return r.tdc_lsb_s * (r.tdc_edges_lsb.empty() ? static_cast<double>(k) : r.tdc_edges_lsb[k]);
+    return r.tdc_lsb_s * ((r.tdc_edges_lsb.empty() ? static_cast<double>(k) : r.tdc_edges_lsb[k]) +
+                          r.tdc_code_offset_lsb);
   };
   std::string out = "code,count,lower_s,upper_s\n";
   for (std::size_t i = 0; i < r.histogram.size(); ++i)

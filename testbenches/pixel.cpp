@@ -14,7 +14,8 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
     : envelope(s.emitter.pulse), tdc{s.tdc.lsb_s,
                                      s.tdc.bits,
                                      s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma,
-                                     {}} {
+                                     {},
+                                     s.tdc.quantization} {
   spads = s.pixel.spads;
   window_s = tdc.range_s();
   if (!s.tdc.dnl_lsb.empty()) tdc.edges_lsb = edges_from_dnl(s.tdc.dnl_lsb);

@@ -29,6 +29,12 @@ struct PixelConfigs {
   // What sets settling_s, for the message when the repetition period is too short.
   std::string settling_cause() const { return settling().second; }
   std::pair<double, std::string> settling() const;
+  // The histogram's frame: the readout takes code k as [k, k + 1) LSB, so it
+  // sees an echo this much after the laser plus the time of flight (the
+  // OR-tree's latency, and half an LSB when the TDC rounds); it calibrates it out.
+  double histogram_delay_s() const {
+    return or_tree.latency_s() - tdc.code_offset_lsb() * tdc.lsb_s;
+  }
 
   phys::Envelope envelope;
   int spads = 1;

@@ -260,11 +260,12 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
   r.tdc_edges_lsb = cfg.tdc.edges_lsb;
+  r.tdc_code_offset_lsb = cfg.tdc.code_offset_lsb();
   check_setup(s, {r.budget.tof_s, &cfg.envelope, cfg.or_tree, cfg.coincidence, cfg.window_s},
               r.warnings);
 
   ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
-                        cfg.or_tree.latency_s(), opt.convergence, opt.readout_files);
+                        cfg.histogram_delay_s(), opt.convergence, opt.readout_files);
   const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
   ProgressTicker progress(opt, planned);
   cfg.sequencer.should_stop = [&] {
@@ -274,8 +275,9 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   Sequencer sequencer("sequencer", cfg.sequencer);
   ShotRecorder recorder("recorder", cfg.spads);
   sequencer.done(recorder);
-  HistogrammerModule histogrammer("histogrammer", {cfg.spads, cfg.tdc.codes(), s.acquisition.shots,
-                                                   readout.needs_times(), cfg.tdc.lsb_s});
+  HistogrammerModule histogrammer(
+      "histogrammer", {cfg.spads, cfg.tdc.codes(), s.acquisition.shots, readout.needs_times(),
+                       cfg.tdc.lsb_s, -cfg.tdc.code_offset_lsb() * cfg.tdc.lsb_s});
   ReadoutFeed feed(readout, histogrammer, opt.stop_flag != nullptr, wall_start);
   histogrammer.measurements(feed);
   recorder.out(histogrammer);
@@ -368,8 +370,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     for (std::size_t i = 0; i < histogrammer.filling().size(); ++i)
       r.histogram[i] -= histogrammer.filling()[i];
   r.readout = readout.results();
-  r.precision_bound =
-      readout.precision_bound(r.histogram, r.measurements, r.budget.tof_s + r.or_tree_latency_s);
+  r.precision_bound = readout.precision_bound(r.histogram, r.measurements,
+                                              r.budget.tof_s + cfg.histogram_delay_s());
   readout.close();
   for (auto c : r.histogram) r.tdc_codes += c;
   const std::uint64_t stops = total(h.stopped);

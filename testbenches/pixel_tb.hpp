@@ -63,6 +63,7 @@ struct RunResult {
   std::vector<std::uint64_t> histogram;  // counts per TDC code, all measurements
   double tdc_lsb_s = 0;
   std::vector<double> tdc_edges_lsb;  // codes + 1 code edges (DNL/INL); empty: k LSB
+  double tdc_code_offset_lsb = 0;     // added to every edge: -1/2 when the TDC rounds
   std::uint64_t measurements = 0;
   std::vector<EstimatorResult> readout;     // per estimator
   readout::PrecisionBound precision_bound;  // Cramer-Rao, beside the estimators' precisions

@@ -3,6 +3,8 @@
 
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
 
 #include "cli.hpp"
 #include "moments.hpp"
@@ -77,6 +79,54 @@ TEST(PixelRun, ActiveDeadTimeRate) {
 }
 TEST(PixelRun, PassiveDeadTimeRate) {
   check_dead_time_rate("passive", dtof::pixel::Quenching::passive);
+}
+
+// tdc.quantization = round: the same shots (same seed), each code one higher
+// where the measured time's fraction of an LSB is >= 1/2, so the mean code
+// rises by half a code (Table 1 at 1.0 m without background: an echo 2.6 LSB
+// wide, whose fractions are uniform to 1e-6), the histogram's edges move half an
+// LSB earlier, and the readout, knowing it, gives the same distances as floor
+// within their standard errors (3, conservative: the runs share their shots).
+TEST(PixelRun, RoundingShiftsCodesByHalfAnLsbAndNotTheDistance) {
+  const auto scene = set_args(
+      {"target.distance=1.0 m", "background.irradiance=0 W/m^2", "acquisition.measurements=20"});
+  auto with = [&](const char* q) {
+    auto a = scene;
+    a.insert(a.end(), {"--set", std::string("tdc.quantization=") + q});
+    return a;
+  };
+  const SceneRun f = run_scene(kScene, "floor", with("floor"));
+  const SceneRun r = run_scene(kScene, "round", with("round"));
+  const auto mean_code = [](const SceneRun& run, double* lower0) {
+    std::istringstream in(read_file(run.dir + "/histogram.csv"));
+    std::string line;
+    std::getline(in, line);
+    double n = 0, sum = 0;
+    for (int code = 0; std::getline(in, line); ++code) {
+      std::istringstream row(line);
+      std::string cell[3];
+      for (auto& c : cell) std::getline(row, c, ',');
+      if (code == 0) *lower0 = std::stod(cell[2]);
+      n += std::stod(cell[1]);
+      sum += code * std::stod(cell[1]);
+    }
+    return std::make_pair(sum / n, n);
+  };
+  double lower_f = 1, lower_r = 1;
+  const auto [code_f, n] = mean_code(f, &lower_f);
+  const auto code_r = mean_code(r, &lower_r).first;
+  // Per shot the code rises by 0 or 1, each with probability 1/2: binomial.
+  EXPECT_TRUE(within_sigmas(code_r - code_f, 0.5, 0.5 / std::sqrt(n)));
+  EXPECT_FALSE(within_sigmas(code_r - code_f, 0.0, 0.5 / std::sqrt(n)));  // the twin
+  EXPECT_DOUBLE_EQ(lower_f, 0.0);
+  EXPECT_DOUBLE_EQ(lower_r, -125e-12);
+  for (const char* e : {"centroid", "matched_filter", "mean_timestamp"}) {
+    const auto& a = f.summary["readout"][e]["distance_m"];
+    const auto& b = r.summary["readout"][e]["distance_m"];
+    EXPECT_TRUE(within_sigmas(b["value"].get<double>(), a["value"].get<double>(),
+                              a["stderr"].get<double>()))
+        << e;
+  }
 }
 
 TEST(PixelRun, SameSeedSameOutputs) {

@@ -23,6 +23,7 @@ using dtof::pixel::edges_from_dnl;
 using dtof::pixel::edges_from_even_odd;
 using dtof::pixel::edges_from_inl;
 using dtof::pixel::kNever;
+using dtof::pixel::Quantization;
 using dtof::pixel::TdcConfig;
 using dtof::pixel::TdcKernel;
 using dtof::pixel::TdcSample;
@@ -154,6 +155,32 @@ TEST(Tdc, QuantiseWithEdges) {
   EXPECT_EQ(k.quantise(3.99), 3);
   EXPECT_EQ(k.quantise(4.0), 4);
   EXPECT_EQ(k.quantise(100.0), 4);
+}
+
+// Rounding (the seed's quantisation): code k covers [k - 1/2, k + 1/2) LSB, or
+// its edges less half an LSB; floor gives the same times other codes.
+TEST(Tdc, QuantiseByRounding) {
+  TdcConfig c;
+  c.bits = 2;
+  c.quantization = Quantization::round;
+  const TdcKernel ideal(c);
+  EXPECT_EQ(ideal.quantise(-0.51), -1);
+  EXPECT_EQ(ideal.quantise(-0.5), 0);
+  EXPECT_EQ(ideal.quantise(0.49), 0);
+  EXPECT_EQ(ideal.quantise(0.5), 1);
+  EXPECT_EQ(ideal.quantise(3.49), 3);
+  EXPECT_EQ(ideal.quantise(3.5), 4);  // overflow from half an LSB before the range's end
+  c.edges_lsb = {0.0, 1.2, 1.9, 3.1, 4.0};
+  const TdcKernel edges(c);
+  EXPECT_EQ(edges.quantise(-0.51), -1);
+  EXPECT_EQ(edges.quantise(0.69), 0);
+  EXPECT_EQ(edges.quantise(0.7), 1);
+  EXPECT_EQ(edges.quantise(1.4), 2);
+  EXPECT_EQ(edges.quantise(3.49), 3);
+  EXPECT_EQ(edges.quantise(3.5), 4);
+  c.quantization = Quantization::floor;  // the twin: floor puts 0.7 and 3.5 elsewhere
+  EXPECT_EQ(TdcKernel(c).quantise(0.7), 0);
+  EXPECT_EQ(TdcKernel(c).quantise(3.5), 3);
 }
 
 // ------------------------------------------------- uniform illumination -----

@@ -202,7 +202,7 @@ void HistogrammerModule::put(const ShotDone& in) {
   }
   if (c.tdc.kind == TdcSample::Kind::code) {
     ++measurement_[static_cast<std::size_t>(c.tdc.code)];
-    if (cfg_.keep_times) times_.add(c.tdc.measured_s);
+    if (cfg_.keep_times) times_.add(c.tdc.measured_s + cfg_.time_offset_s);
   }
   if ((in.shot->index + 1) % cfg_.shots_per_measurement != 0) return;
   put_all(measurements, MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement,

@@ -286,6 +286,9 @@ struct HistogrammerConfig {
   // estimator (16 bytes per bin, nothing per shot).
   bool keep_times = false;
   double lsb_s = 0;  // the TDC's nominal LSB: the bins of the time sums
+  // Added to each measured time so it sits in the histogram's frame (code k
+  // from k LSB): half an LSB when the TDC rounds.
+  double time_offset_s = 0;
 };
 
 // Per-shot statistics, the TDC histogram of the run, and one histogram per

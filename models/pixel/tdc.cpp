@@ -53,6 +53,7 @@ std::vector<double> edges_from_inl(const std::vector<double>& inl_lsb) {
 
 std::int64_t TdcKernel::quantise(double t_lsb) const {
   const auto& e = cfg_.edges_lsb;
+  t_lsb -= cfg_.code_offset_lsb();
   if (e.empty()) {
     const double code = std::floor(t_lsb);
     if (code < 0) return -1;

@@ -13,11 +13,18 @@
 
 namespace dtof::pixel {
 
+// How a measured time becomes a code: floor (code k from k LSB, dtofsim's
+// default) or round (code k centred on k LSB, as the seed quantises).
+enum class Quantization { floor, round };
+
 struct TdcConfig {
   double lsb_s = 250e-12;
   int bits = 8;
   double jitter_sigma_s = 0;
   std::vector<double> edges_lsb;  // codes + 1 lower edges, ending at codes; empty: ideal
+  Quantization quantization = Quantization::floor;
+  // Where code k starts, in LSB: the edges (or k), half an LSB earlier when rounding.
+  double code_offset_lsb() const { return quantization == Quantization::round ? -0.5 : 0.0; }
   std::int64_t codes() const { return std::int64_t{1} << bits; }
   double range_s() const { return lsb_s * static_cast<double>(codes()); }
 };
@@ -57,7 +64,8 @@ class TdcKernel {
   }
   double stop_s() const { return stop_s_; }           // the stopping trigger's stamp, or kNever
   std::uint64_t offered() const { return offered_; }  // triggers offered this shot
-  // Code of a measured time in LSB units, or -1 below the range / codes() beyond it.
+  // Code of a measured time in LSB units, or -1 below the range / codes() beyond it
+  // (rounding: code k covers [edge_k - 1/2, edge_k+1 - 1/2)).
   std::int64_t quantise(double t_lsb) const;
 
  private:

@@ -75,6 +75,8 @@ inline constexpr Named<StartState> kStartStates[] = {{"stationary", StartState::
                                                      {"synchronous", StartState::synchronous}};
 inline constexpr Named<Timestamp> kTimestamps[] = {{"first", Timestamp::first},
                                                    {"last", Timestamp::last}};
+inline constexpr Named<Quantization> kQuantizations[] = {{"floor", Quantization::floor},
+                                                         {"round", Quantization::round}};
 
 // The choice spec "a|b" of a table (kept for the life of the program).
 template <class E, std::size_t n>

@@ -13,6 +13,7 @@
 #include "physics/envelope.hpp"
 #include "pixel/coincidence.hpp"
 #include "pixel/spad.hpp"
+#include "pixel/tdc.hpp"
 
 namespace dtof::scene {
 
@@ -21,6 +22,7 @@ namespace dtof::scene {
 using phys::BackgroundKind;
 using phys::PulseShape;
 using phys::SpotShape;
+using pixel::Quantization;
 using pixel::Quenching;
 using pixel::StartState;
 using pixel::Timestamp;
@@ -97,6 +99,7 @@ struct Tdc {
   double dnl_even_odd = 0.0;             // even codes are (1 + x) LSB wide, odd codes (1 - x) LSB
   std::string dnl_file, inl_file;        // resolved paths of per-code tables (code, value in LSB)
   std::vector<double> dnl_lsb, inl_lsb;  // read from those files: one value per code
+  Quantization quantization = Quantization::floor;
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
 

@@ -104,6 +104,8 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
       {"tdc.jitter_fwhm", Qty, D::time, "[0 s, 1 ms]", "0 s",
        [](Scene& s, V v) { s.tdc.jitter_fwhm_s = v.x; }},
+      {"tdc.quantization", Choice, N, choice_spec(kQuantizations), "floor",
+       [](Scene& s, V v) { s.tdc.quantization = named(kQuantizations, v.s); }},
       {"tdc.dnl_even_odd", Qty, N, "[-0.999999, 0.999999]", "0",
        [](Scene& s, V v) { s.tdc.dnl_even_odd = v.x; }, kTdcLinearity, 0},
       {"tdc.dnl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.dnl_file = v.s; },
