@@ -115,15 +115,11 @@ class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
       : sc_module(name), path_(std::move(path)), out_(path_),
         shots_per_measurement_(shots_per_measurement) {
     if (!out_) throw std::runtime_error("cannot write " + path_);
-    out_ << "shot,measurement,result,code,measured_s\n";
+    out_ << kShotLogHeader;
     completed_bytes_ = out_.tellp();
   }
   void put(const ShotDone& in) override {
-    static const char* kinds[] = {"no_stop", "code", "overflow", "underflow"};
-    const TdcSample& t = in.counts->tdc;
-    out_ << fmt::format("{},{},{},{},{:.17g}\n", in.shot->index, in.shot->measurement,
-                        kinds[static_cast<int>(t.kind)], t.code,
-                        t.kind == TdcSample::Kind::no_stop ? 0.0 : t.measured_s);
+    out_ << shot_log_row(in);
     if ((in.shot->index + 1) % shots_per_measurement_ == 0) completed_bytes_ = out_.tellp();
   }
   // An interrupted run keeps the rows of its completed measurements only.
@@ -221,9 +217,37 @@ Estimate rate_of(const CountStat& per_shot, double window_s) {
   return {per_shot.mean() / window_s, per_shot.stderr_mean() / window_s};
 }
 
-std::uint64_t total(const CountStat& c) { return static_cast<std::uint64_t>(c.sum); }
+std::uint64_t total(const CountStat& c) { return c.sum; }
+
+// Expected photons and dark counts of a shot, all SPADs.
+double shot_events(const PixelConfigs& cfg) {
+  return (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) *
+         cfg.spads;
+}
+
+// Hands each finished shot, with the SPADs' work so far, to RunOptions::on_shot.
+class ShotTap : public sc_core::sc_module, public sink_if<ShotDone> {
+ public:
+  ShotTap(sc_core::sc_module_name name, const RunOptions& opt, std::function<std::uint64_t()> work)
+      : sc_module(name), opt_(opt), work_(std::move(work)) {}
+  void put(const ShotDone& in) override { opt_.on_shot(in, work_()); }
+
+ private:
+  const RunOptions& opt_;
+  std::function<std::uint64_t()> work_;
+};
 
 }  // namespace
+
+const char* const kShotLogHeader = "shot,measurement,result,code,measured_s\n";
+
+std::string shot_log_row(const ShotDone& in) {
+  static const char* kinds[] = {"no_stop", "code", "overflow", "underflow"};
+  const TdcSample& t = in.counts->tdc;
+  return fmt::format("{},{},{},{},{:.17g}\n", in.shot->index, in.shot->measurement,
+                     kinds[static_cast<int>(t.kind)], t.code,
+                     t.kind == TdcSample::Kind::no_stop ? 0.0 : t.measured_s);
+}
 
 void validate(const scene::Scene& s, Level level) {
   const phys::Budget b = scene::power_budget(s);
@@ -236,49 +260,68 @@ void elaborate_pixel(const scene::Scene& scene, RunOptions options,
   run_pixel(scene, options);
 }
 
-RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
-  const auto wall_start = std::chrono::steady_clock::now();
+RunResult begin_run(const scene::Scene& s, const RunOptions& opt) {
   RunResult r;
   r.budget = scene::power_budget(s);
-  PixelConfigs cfg(s, r.budget);
+  const PixelConfigs cfg(s, r.budget);
   r.window_s = cfg.window_s;
   r.or_tree_latency_s = cfg.or_tree.latency_s();
-  const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
   check_scene(s, r.budget, cfg, opt.level);
-  // Expected photons and dark counts of a shot, all SPADs.
-  const double shot_events =
-      (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) *
-      cfg.spads;
-  if (!opt.vcd_path.empty() && shot_events > kMaxTracedEventsPerShot)
+  const double events = shot_events(cfg);
+  if (!opt.vcd_path.empty() && events > kMaxTracedEventsPerShot)
     throw scene::SceneError(
         s.source, 0, "--vcd",
         fmt::format("a traced shot would hold about {:.3g} photons and dark counts to draw them, "
                     "above the 1e7 a waveform is limited to (trace a scene with a lower rate or a "
                     "shorter window)",
-                    shot_events));
+                    events));
   r.level = opt.level;
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
   r.tdc_edges_lsb = cfg.tdc.edges_lsb;
+  r.warnings = Warnings(opt.print_warnings);
   check_setup(s, {r.budget.tof_s, &cfg.envelope, cfg.or_tree, cfg.coincidence, cfg.window_s},
               r.warnings);
+  return r;
+}
 
-  ReadoutRunner readout(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
-                        cfg.or_tree.latency_s(), opt.convergence, opt.readout_files);
+ReadoutRunner make_readout(const scene::Scene& s, const RunOptions& opt) {
+  const PixelConfigs cfg(s, scene::power_budget(s));
+  return ReadoutRunner(s, cfg.envelope.sigma_s(), cfg.tdc.jitter_sigma_s, cfg.tdc.lsb_s,
+                       cfg.or_tree.latency_s(), opt.convergence, opt.readout_files);
+}
+
+RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  RunResult r = begin_run(s, opt);
+  PixelConfigs cfg(s, r.budget);
+  const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
+  ReadoutRunner readout = make_readout(s, opt);
   const auto interrupted = [flag = opt.stop_flag] { return flag && *flag; };
   ProgressTicker progress(opt, planned);
   cfg.sequencer.should_stop = [&] {
     progress.tick();
     return interrupted() || readout.converged();
   };
+  cfg.sequencer.next_range = opt.shot_ranges;
   Sequencer sequencer("sequencer", cfg.sequencer);
   ShotRecorder recorder("recorder", cfg.spads);
   sequencer.done(recorder);
   HistogrammerModule histogrammer("histogrammer", {cfg.spads, cfg.tdc.codes(), s.acquisition.shots,
                                                    readout.needs_times(), cfg.tdc.lsb_s});
   ReadoutFeed feed(readout, histogrammer, opt.stop_flag != nullptr, wall_start);
-  histogrammer.measurements(feed);
-  recorder.out(histogrammer);
+  std::unique_ptr<ShotLevelPixel> shot_pixel;
+  std::unique_ptr<PinLevelPixel> pin_pixel;
+  std::unique_ptr<ShotTap> tap;
+  if (opt.on_shot) {
+    tap = std::make_unique<ShotTap>("worker_tap", opt, [&] {
+      return shot_pixel ? shot_pixel->events_examined() : pin_pixel->events_examined();
+    });
+    recorder.out(*tap);
+  } else {
+    histogrammer.measurements(feed);
+    recorder.out(histogrammer);
+  }
   std::unique_ptr<ShotLog> shot_log;
   if (!opt.shot_log_path.empty()) {
     shot_log = std::make_unique<ShotLog>("shot_log", opt.shot_log_path, s.acquisition.shots);
@@ -304,8 +347,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     wave.spad = cfg.spad;
     r.wave_stride_s = wave.stride_s;
   }
-  std::unique_ptr<ShotLevelPixel> shot_pixel;
-  std::unique_ptr<PinLevelPixel> pin_pixel;
   if (opt.level == Level::shot) {
     shot_pixel = std::make_unique<ShotLevelPixel>("pixel", cfg, sequencer, recorder);
     if (!opt.vcd_path.empty()) shot_pixel->trace(wave, recorder);
@@ -317,10 +358,10 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   // A signal must not wait for the end of a long shot.
   std::unique_ptr<ShotWatch> watch;
   if (opt.stop_flag && shot_pixel) shot_pixel->source.abandon_when(interrupted);
-  if (opt.stop_flag && pin_pixel && shot_events > kEventsPerCheck) {
+  if (opt.stop_flag && pin_pixel && shot_events(cfg) > kEventsPerCheck) {
     watch = std::make_unique<ShotWatch>(
         "shot_watch", cfg.window_s,
-        static_cast<std::uint64_t>(std::ceil(shot_events / kEventsPerCheck)), interrupted);
+        static_cast<std::uint64_t>(std::ceil(shot_events(cfg) / kEventsPerCheck)), interrupted);
     watch->laser(sequencer.laser);
   }
 
@@ -341,11 +382,22 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
 
   r.spad_events_examined =
       shot_pixel ? shot_pixel->events_examined() : pin_pixel->events_examined();
+  std::vector<std::uint64_t> histogram = histogrammer.total();
+  if (r.interrupted)  // less the measurement it was filling
+    for (std::size_t i = 0; i < histogrammer.filling().size(); ++i)
+      histogram[i] -= histogrammer.filling()[i];
+  finish_run(s, !r.interrupted ? histogrammer.stats() : feed.completed.value_or(ShotTotals{}),
+             std::move(histogram), readout, r);
+  r.runtime_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  return r;
+}
+
+void finish_run(const scene::Scene& s, const ShotTotals& h, std::vector<std::uint64_t> histogram,
+                ReadoutRunner& readout, RunResult& r) {
   // Interrupted: the completed measurements only.
   r.measurements = r.shots_run / s.acquisition.shots;
   r.shots = r.measurements * s.acquisition.shots;
-  const ShotTotals h =
-      !r.interrupted ? histogrammer.stats() : feed.completed.value_or(ShotTotals{});
   r.photon_rate_hz = rate_of(h.photons, r.window_s);
   double det_mean = 0, det_var = 0;  // SPADs are independent: variances add
   for (const auto& d : h.detections) {
@@ -363,10 +415,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.triggers = total(h.triggers);
   r.tdc_overflows = h.overflows;
   r.tdc_underflows = h.underflows;
-  r.histogram = histogrammer.total();
-  if (r.interrupted)  // less the measurement it was filling
-    for (std::size_t i = 0; i < histogrammer.filling().size(); ++i)
-      r.histogram[i] -= histogrammer.filling()[i];
+  r.histogram = std::move(histogram);
   r.readout = readout.results();
   readout.close();
   for (auto c : r.histogram) r.tdc_codes += c;
@@ -375,9 +424,6 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   r.detected_fraction = readout::make_fraction(stops, r.shots, "shots");
   check_triggers(r.shots, r.triggers, r.warnings);
   r.events = r.spad_detections + r.or_tree_pulses + r.triggers + stops;
-  r.runtime_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
-  return r;
 }
 
 }  // namespace dtof::tb

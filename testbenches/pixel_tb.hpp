@@ -34,6 +34,13 @@ struct RunOptions {
   // Set: run_pixel elaborates the testbench, calls it and returns without
   // simulating a shot (elaborate_pixel).
   std::function<void()> elaborated;
+  // A worker of `run -j` (app/jobs.hpp): the shots come in ranges from
+  // shot_ranges (pixel::SequencerConfig::next_range), and with on_shot set
+  // every finished shot goes there, with the SPADs' work so far, instead of
+  // to the histogrammer and the readout (the parent merges them).
+  std::function<void(std::uint64_t& first, std::uint64_t& end)> shot_ranges;
+  std::function<void(const pixel::ShotDone&, std::uint64_t spad_events_examined)> on_shot;
+  bool print_warnings = true;
 };
 
 struct Estimate {
@@ -79,6 +86,19 @@ struct RunResult {
 void validate(const scene::Scene& scene, Level level);
 
 RunResult run_pixel(const scene::Scene& scene, const RunOptions& options);
+
+// The parts of run_pixel the parent of `run -j` shares (app/jobs.cpp).
+// The result as known before the first shot: the budget, the checks (throws
+// as run_pixel does), the static warnings.
+RunResult begin_run(const scene::Scene& scene, const RunOptions& options);
+ReadoutRunner make_readout(const scene::Scene& scene, const RunOptions& options);
+// Every figure from the totals of the completed measurements (r.shots_run,
+// shots_planned and interrupted set); closes the readout's files.
+void finish_run(const scene::Scene& scene, const pixel::ShotTotals& totals,
+                std::vector<std::uint64_t> histogram, ReadoutRunner& readout, RunResult& r);
+// The shot log: its header and one shot's row.
+extern const char* const kShotLogHeader;
+std::string shot_log_row(const pixel::ShotDone& shot);
 
 // Elaborates the testbench run_pixel would run with these options (the same
 // modules and bindings; no shot is simulated) and calls `inspect` while it

@@ -22,7 +22,7 @@ void Warnings::add(const std::string& code, const std::string& message) {
   for (const Warning& w : list_)
     if (w.code == code && w.message == message) return;
   list_.push_back({code, message});
-  std::fprintf(stderr, "dtofsim: warning: %s\n", message.c_str());
+  if (print_) std::fprintf(stderr, "dtofsim: warning: %s\n", message.c_str());
 }
 
 double echo_end_s(const SetupFacts& f) {

@@ -21,11 +21,13 @@ struct Warning {
 
 class Warnings {
  public:
+  explicit Warnings(bool print = true) : print_(print) {}  // false: a worker of `run -j`
   // Prints "dtofsim: warning: MESSAGE" to stderr unless this warning was given already.
   void add(const std::string& code, const std::string& message);
   const std::vector<Warning>& list() const { return list_; }
 
  private:
+  bool print_;
   std::vector<Warning> list_;
 };
 

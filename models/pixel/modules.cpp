@@ -14,7 +14,8 @@ std::uint64_t impinging_photons(const ShotInfo& shot, double mean) {
 }
 
 Sequencer::Sequencer(sc_core::sc_module_name name, SequencerConfig config)
-    : sc_module(name), cfg_(std::move(config)) {
+    : sc_module(name), cfg_(std::move(config)),
+      end_(cfg_.next_range ? 0 : cfg_.shots_per_measurement * cfg_.measurements) {
   SC_HAS_PROCESS(Sequencer);
   SC_METHOD(fire);  // first activation at t = 0, then one timed wake-up per shot
   SC_METHOD(laser_off);
@@ -28,8 +29,8 @@ void Sequencer::fire() {
     put_all(done, ShotOver{&shot_});
     ++committed_;
   }
-  const std::uint64_t total = cfg_.shots_per_measurement * cfg_.measurements;
-  if (next_ >= total || (cfg_.should_stop && cfg_.should_stop())) return;
+  if (next_ >= end_ && cfg_.next_range) cfg_.next_range(next_, end_);
+  if (next_ >= end_ || (cfg_.should_stop && cfg_.should_stop())) return;
   shot_.index = next_;
   shot_.measurement = next_ / cfg_.shots_per_measurement;
   shot_.key = cfg_.run_key;
@@ -175,25 +176,40 @@ void ShotRecorder::put(const ShotOver& in) {
   counts_.tdc = {};
 }
 
-HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, HistogrammerConfig config)
-    : sc_module(name), cfg_(config), total_(static_cast<std::size_t>(cfg_.codes), 0) {
-  stats_.detections.resize(static_cast<std::size_t>(cfg_.spads));
+void ShotTotals::add(const ShotCounts& c) {
+  photons.add(c.photons);
+  for (std::size_t i = 0; i < detections.size(); ++i) detections[i].add(c.detections[i]);
+  or_pulses.add(c.or_tree.pulses);
+  or_merged.add(c.or_tree.merged);
+  or_suppressed.add(c.or_tree.suppressed);
+  or_lost.add(c.or_tree.merged + c.or_tree.suppressed);
+  triggers.add(c.triggers);
+  stopped.add(c.tdc.kind == TdcSample::Kind::no_stop ? 0 : 1);
+  overflows += c.tdc.kind == TdcSample::Kind::overflow;
+  underflows += c.tdc.kind == TdcSample::Kind::underflow;
 }
+
+void ShotTotals::add(const ShotTotals& o) {
+  for (auto [a, b] : {std::pair{&photons, &o.photons},
+                      {&or_pulses, &o.or_pulses},
+                      {&or_merged, &o.or_merged},
+                      {&or_suppressed, &o.or_suppressed},
+                      {&or_lost, &o.or_lost},
+                      {&triggers, &o.triggers},
+                      {&stopped, &o.stopped}})
+    a->add(*b);
+  for (std::size_t i = 0; i < detections.size(); ++i) detections[i].add(o.detections[i]);
+  overflows += o.overflows;
+  underflows += o.underflows;
+}
+
+HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, HistogrammerConfig config)
+    : sc_module(name), cfg_(config), stats_(cfg_.spads),
+      total_(static_cast<std::size_t>(cfg_.codes), 0) {}
 
 void HistogrammerModule::put(const ShotDone& in) {
   const ShotCounts& c = *in.counts;
-  ShotTotals& s = stats_;
-  s.photons.add(static_cast<double>(c.photons));
-  for (std::size_t i = 0; i < s.detections.size(); ++i)
-    s.detections[i].add(static_cast<double>(c.detections[i]));
-  s.or_pulses.add(static_cast<double>(c.or_tree.pulses));
-  s.or_merged.add(static_cast<double>(c.or_tree.merged));
-  s.or_suppressed.add(static_cast<double>(c.or_tree.suppressed));
-  s.or_lost.add(static_cast<double>(c.or_tree.merged + c.or_tree.suppressed));
-  s.triggers.add(static_cast<double>(c.triggers));
-  s.stopped.add(c.tdc.kind == TdcSample::Kind::no_stop ? 0.0 : 1.0);
-  s.overflows += c.tdc.kind == TdcSample::Kind::overflow;
-  s.underflows += c.tdc.kind == TdcSample::Kind::underflow;
+  stats_.add(c);
   if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
   if (measurements.size() == 0) return;
   if (measurement_.empty()) {

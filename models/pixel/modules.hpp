@@ -135,6 +135,9 @@ struct SequencerConfig {
   int spads = 1;
   rng::StreamKey run_key;             // seed and pixel
   std::function<bool()> should_stop;  // asked before each shot: end the run early
+  // Set: the shots come in ranges [first, end) (a worker of `run -j`): asked
+  // when a range is done, it sets the next one, or leaves first == end.
+  std::function<void(std::uint64_t& first, std::uint64_t& end)> next_range;
 };
 
 // Fires the shots: at each one it ends the previous shot (`done`), then offers
@@ -153,7 +156,7 @@ class Sequencer : public sc_core::sc_module, public shot_if {
   void fire();
   void laser_off() { laser.write(false); }
   SequencerConfig cfg_;
-  std::uint64_t next_ = 0, committed_ = 0;
+  std::uint64_t next_ = 0, end_, committed_ = 0;
   ShotInfo shot_;
   sc_core::sc_event laser_off_;
 };
@@ -276,6 +279,9 @@ struct ShotTotals {
   CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
   std::vector<CountStat> detections;  // per SPAD
   std::uint64_t overflows = 0, underflows = 0;
+  explicit ShotTotals(int spads = 0) : detections(static_cast<std::size_t>(spads)) {}
+  void add(const ShotCounts& shot);
+  void add(const ShotTotals& other);  // the same SPADs; exact (stats.hpp)
 };
 
 struct HistogrammerConfig {

@@ -140,13 +140,25 @@ void TimeSums::add(double t) {
   if (k * lsb_s_ > t) k -= 1;
   else if ((k + 1) * lsb_s_ <= t) k += 1;
   if (!(k >= 0 && k < static_cast<double>(count.size()))) return;
-  sum_s[static_cast<std::size_t>(k)] += t;
+  sum_[static_cast<std::size_t>(k)] +=
+      static_cast<int128>(std::nearbyint(std::ldexp(t, kFractionBits)));
   ++count[static_cast<std::size_t>(k)];
 }
 
+void TimeSums::add(const TimeSums& other) {
+  for (std::size_t i = 0; i < count.size(); ++i) {
+    count[i] += other.count[i];
+    sum_[i] += other.sum_[i];
+  }
+}
+
 void TimeSums::clear() {
-  std::fill(sum_s.begin(), sum_s.end(), 0.0);
+  std::fill(sum_.begin(), sum_.end(), 0);
   std::fill(count.begin(), count.end(), 0);
+}
+
+double TimeSums::sum_s(std::size_t bin) const {
+  return std::ldexp(static_cast<double>(sum_[bin]), -kFractionBits);
 }
 
 std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s,
@@ -172,7 +184,7 @@ std::optional<double> estimate_mean_timestamp(const TimeSums& times, const Histo
     in_range += static_cast<double>(times.count[i]);
     if (i >= win.first && i <= win.last) {
       inside += static_cast<double>(times.count[i]);
-      sum += times.sum_s[i];
+      sum += times.sum_s(i);
     }
   }
   // As the centroid: a uniform background with the rate of the times outside the

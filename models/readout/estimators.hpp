@@ -54,16 +54,25 @@ std::optional<double> estimate_mean_timestamp(const std::vector<double>& times_s
                                               const Histogram& h, const EstimatorConfig& config);
 
 // The measured times summed per nominal bin [k lsb, (k + 1) lsb): all that the
-// mean-timestamp estimator needs, 16 bytes per bin whatever the shot count.
+// mean-timestamp estimator needs, 24 bytes per bin whatever the shot count.
+// The sums are fixed point (2^-80 s, below a double's round-off for any time
+// above 4 ns) in 128 bits, so partial sums (the workers of `run -j`) merge
+// exactly, in any grouping.
 struct TimeSums {
-  std::vector<double> sum_s;
   std::vector<std::uint64_t> count;
-  TimeSums(std::size_t bins = 0, double lsb_s = 0)
-      : sum_s(bins, 0.0), count(bins, 0), lsb_s_(lsb_s) {}
+  TimeSums(std::size_t bins = 0, double lsb_s = 0) : count(bins, 0), sum_(bins, 0), lsb_s_(lsb_s) {}
   void add(double t);  // times outside [0, bins x lsb) are ignored, as by the estimator
+  void add(const TimeSums& other);  // the same bins
   void clear();
+  double sum_s(std::size_t bin) const;
+
+  __extension__ using int128 = __int128;
+  static constexpr int kFractionBits = 80;
+  const std::vector<int128>& fixed_sums() const { return sum_; }
+  void set_fixed_sum(std::size_t bin, int128 sum) { sum_[bin] = sum; }
 
  private:
+  std::vector<int128> sum_;
   double lsb_s_;
 };
 std::optional<double> estimate_mean_timestamp(const TimeSums& times, const Histogram& h,
