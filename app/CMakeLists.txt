@@ -4,6 +4,7 @@ add_library(dtof_app STATIC
   cli.cpp
   compare.cpp
   gtkw.cpp
+  jobs.cpp
   output_set.cpp
   report.cpp)
 target_include_directories(dtof_app PUBLIC ${PROJECT_SOURCE_DIR}/app)

@@ -28,6 +28,7 @@
 #include "compare.hpp"
 #include "gtkw.hpp"
 #include "hierarchy.hpp"
+#include "jobs.hpp"
 #include "output_set.hpp"
 #include "physics/units.hpp"
 #include "report.hpp"
@@ -57,7 +58,8 @@ struct Args {
   bool json = false, progress = false, quiet = false;
   bool elaborate_vcd = false,
        elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
-  std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots;
+  std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots, jobs_text;
+  int jobs = 1;
   RunOptions run;
 };
 
@@ -135,6 +137,12 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->check(one_of(figures(), "figure"))
       ->needs(target)
       ->capture_default_str();
+  run->add_option("-j,--jobs", a.jobs_text,
+                  fmt::format("worker processes, each simulating ranges of shots (default: every "
+                              "core this process may use, here {}); every output is the same "
+                              "for every N",
+                              available_cores()))
+      ->type_name("N");
   CLI::Option* progress = run->add_flag("--progress", a.progress,
                                         "progress line on stderr even when it is not a terminal");
   run->add_flag("--quiet", a.quiet, "no progress line and no summary (errors still go to stderr)")
@@ -224,6 +232,9 @@ void refuse_extras(const CLI::App& app, const CLI::App* command) {
       fmt::format("unexpected argument {} for '{}'", phys::quoted(x), command->get_name()));
 }
 
+// More workers than this is a typo, not a machine.
+constexpr long kMaxJobs = 1024;
+
 // What the options mean beyond their syntax.
 void finish_args(Args& a, const CLI::App& command) {
   for (const char* path : {"--out", "--vcd", "--shot-log"})
@@ -240,6 +251,17 @@ void finish_args(Args& a, const CLI::App& command) {
       throw UsageError(
           fmt::format("--target-rel-error needs a number > 0, got {}", phys::quoted(t)));
     a.run.convergence.rel_error = x;
+  }
+  a.jobs = available_cores();
+  if (!a.jobs_text.empty()) {
+    const std::string& j = a.jobs_text;
+    char* end = nullptr;
+    errno = 0;
+    const long n = std::strtol(j.c_str(), &end, 10);
+    if (end == j.c_str() || *end || errno || n < 1 || n > kMaxJobs)
+      throw UsageError(fmt::format("--jobs needs a whole number from 1 to {}, got {}", kMaxJobs,
+                                   phys::quoted(j)));
+    a.jobs = static_cast<int>(n);
   }
   // --vcd-shots: which shots the VCD traces.
   if (!a.vcd_shots.empty()) {
@@ -384,7 +406,7 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
     opt.progress_interval_s = terminal ? 0.25 : 1.0;  // a log gets fewer lines
   }
   g_phase = simulating;
-  const RunResult r = run_pixel(s, opt);
+  const RunResult r = a.jobs > 1 ? run_jobs(s, opt, a.jobs) : run_pixel(s, opt);
   if (show_progress) progress.clear();
   const std::string stopped =
       fmt::format("dtofsim: interrupted after {} of {} shots", r.shots_run, r.shots_planned);

@@ -112,29 +112,15 @@ void check_scene(const scene::Scene& s, const phys::Budget& b, const PixelConfig
 class ShotLog : public sc_core::sc_module, public sink_if<ShotDone> {
  public:
   ShotLog(sc_core::sc_module_name name, std::string path, std::uint64_t shots_per_measurement)
-      : sc_module(name), path_(std::move(path)), out_(path_),
-        shots_per_measurement_(shots_per_measurement) {
-    if (!out_) throw std::runtime_error("cannot write " + path_);
-    out_ << kShotLogHeader;
-    completed_bytes_ = out_.tellp();
-  }
+      : sc_module(name), file_(std::move(path)), shots_per_measurement_(shots_per_measurement) {}
   void put(const ShotDone& in) override {
-    out_ << shot_log_row(in);
-    if ((in.shot->index + 1) % shots_per_measurement_ == 0) completed_bytes_ = out_.tellp();
+    file_.append(shot_log_row(in), (in.shot->index + 1) % shots_per_measurement_ == 0);
   }
-  // An interrupted run keeps the rows of its completed measurements only.
-  void close(bool interrupted) {
-    out_.close();
-    if (!out_) throw std::runtime_error("error writing the shot log " + path_);
-    if (interrupted)
-      std::filesystem::resize_file(path_, static_cast<std::uintmax_t>(completed_bytes_));
-  }
+  void close(bool interrupted) { file_.close(interrupted); }
 
  private:
-  std::string path_;
-  std::ofstream out_;
+  ShotLogFile file_;
   std::uint64_t shots_per_measurement_;
-  std::streamoff completed_bytes_ = 0;
 };
 
 // Pin level: a shot runs event by event, up to 1e7 events. Where it holds
@@ -239,7 +225,23 @@ class ShotTap : public sc_core::sc_module, public sink_if<ShotDone> {
 
 }  // namespace
 
-const char* const kShotLogHeader = "shot,measurement,result,code,measured_s\n";
+ShotLogFile::ShotLogFile(std::string path) : path_(std::move(path)), out_(path_) {
+  if (!out_) throw std::runtime_error("cannot write " + path_);
+  out_ << "shot,measurement,result,code,measured_s\n";
+  completed_bytes_ = out_.tellp();
+}
+
+void ShotLogFile::append(const std::string& rows, bool measurement_complete) {
+  out_ << rows;
+  if (measurement_complete) completed_bytes_ = out_.tellp();
+}
+
+void ShotLogFile::close(bool interrupted) {
+  out_.close();
+  if (!out_) throw std::runtime_error("error writing the shot log " + path_);
+  if (interrupted)
+    std::filesystem::resize_file(path_, static_cast<std::uintmax_t>(completed_bytes_));
+}
 
 std::string shot_log_row(const ShotDone& in) {
   static const char* kinds[] = {"no_stop", "code", "overflow", "underflow"};

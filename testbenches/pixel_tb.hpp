@@ -4,6 +4,7 @@
 
 #include <csignal>
 #include <cstdint>
+#include <fstream>
 #include <functional>
 #include <string>
 #include <vector>
@@ -96,9 +97,20 @@ ReadoutRunner make_readout(const scene::Scene& scene, const RunOptions& options)
 // shots_planned and interrupted set); closes the readout's files.
 void finish_run(const scene::Scene& scene, const pixel::ShotTotals& totals,
                 std::vector<std::uint64_t> histogram, ReadoutRunner& readout, RunResult& r);
-// The shot log: its header and one shot's row.
-extern const char* const kShotLogHeader;
+// The shot log (--shot-log): one CSV row per shot, in shot order.
 std::string shot_log_row(const pixel::ShotDone& shot);
+class ShotLogFile {
+ public:
+  explicit ShotLogFile(std::string path);  // writes the header
+  void append(const std::string& rows, bool measurement_complete);
+  // An interrupted run keeps the rows of its completed measurements only.
+  void close(bool interrupted);
+
+ private:
+  std::string path_;
+  std::ofstream out_;
+  std::streamoff completed_bytes_ = 0;
+};
 
 // Elaborates the testbench run_pixel would run with these options (the same
 // modules and bindings; no shot is simulated) and calls `inspect` while it
