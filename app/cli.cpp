@@ -253,7 +253,7 @@ void finish_args(Args& a, const CLI::App& command) {
     a.run.convergence.rel_error = x;
   }
   a.jobs = available_cores();
-  if (!a.jobs_text.empty()) {
+  if (const CLI::Option* o = command.get_option_no_throw("--jobs"); o && o->count()) {
     const std::string& j = a.jobs_text;
     char* end = nullptr;
     errno = 0;

@@ -441,11 +441,14 @@ void resize(Worker& w) {
   w.size = std::clamp<std::uint64_t>(static_cast<std::uint64_t>(next), 1, kMaxUnitShots);
 }
 
-void assign(Worker& w, const Unit& u) {
-  write_all(w.to, reinterpret_cast<const char*>(&u), sizeof u);
+// False: the worker is gone (its pipe is closed).
+bool assign(Worker& w, const Unit& u) {
+  const ssize_t n = ::write(w.to, &u, sizeof u);  // never blocks: one unit at a time
+  if (n != static_cast<ssize_t>(sizeof u)) return false;
   w.unit = u;
   w.busy = true;
   w.since = Clock::now();
+  return true;
 }
 
 // The traced shots of `selection` in [from, to), as ranges.
@@ -508,17 +511,22 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
   // Reads worker i's message; false: its unit is not done (an ordinary
   // worker's result goes to `ready`).
   std::map<std::uint64_t, std::string> ready;  // by first shot
+  const auto gone = [&](std::size_t i) {
+    Worker& wk = pool.workers[i];
+    const int status = reap(std::exchange(wk.pid, -1));
+    return failed(i, exit_text(status));
+  };
+  const auto give = [&](std::size_t i, const Unit& u) {
+    if (!assign(pool.workers[i], u)) throw gone(i);
+  };
   const auto take = [&](std::size_t i, Tag expected) {
     Worker& wk = pool.workers[i];
     Tag tag{};
     std::string payload;
-    if (!receive(wk.from, tag, payload)) {
-      const int status = reap(wk.pid);
-      wk.pid = -1;
-      throw failed(i, exit_text(status));
-    }
+    if (!receive(wk.from, tag, payload)) throw gone(i);
     if (tag == kError) throw failed(i, "failed: " + payload);
-    if (tag != expected) throw failed(i, "sent an unexpected message");
+    if (tag != expected || (tag == kResult && !wk.busy))
+      throw failed(i, "sent an unexpected message");
     if (tag == kTraced) {
       Reader rd(payload);
       r.wave_stride_s = rd.get<double>();
@@ -544,13 +552,13 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
       if (wk.busy || next >= planned || waiting >= kUnitsPerWorker * jobs) continue;
       const std::uint64_t left = planned - next;
       const std::uint64_t n = std::min({wk.size, left, std::max<std::uint64_t>(1, left / jobs)});
-      assign(wk, {next, next + n});
+      give(i, {next, next + n});
       next += n;
       ++waiting;
     }
     if (tracer && !pool.workers[*tracer].busy)
       if (auto u = traced_range(opt.vcd_shots, traced_to, merger.merged())) {
-        assign(pool.workers[*tracer], *u);
+        give(*tracer, *u);
         traced_to = u->end;
       }
     if (opt.progress && std::chrono::duration<double>(Clock::now() - last_progress).count() >=
@@ -561,8 +569,8 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
     }
     fds.clear();
     of.clear();
-    for (std::size_t i = 0; i < pool.workers.size(); ++i)
-      if (pool.workers[i].busy) {
+    for (std::size_t i = 0; i < pool.workers.size(); ++i)  // an idle one may die too
+      if (pool.workers[i].pid > 0) {
         fds.push_back({pool.workers[i].from, POLLIN, 0});
         of.push_back(i);
       }
@@ -586,7 +594,7 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
       if (t.busy) take(*tracer, kResult);
       const auto u = traced_range(opt.vcd_shots, traced_to, merger.merged());
       if (!u) break;
-      assign(t, *u);
+      give(*tracer, *u);
       traced_to = u->end;
     }
     ::close(std::exchange(t.to, -1));  // no more: the worker writes the VCD and exits

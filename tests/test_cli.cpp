@@ -86,11 +86,12 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
       "help takes one command (valid: budget, run, elaborate, plot, compare, keys, help)",
       top_help);
   expect_usage_error({"run"}, "SCENE is required", run_help);
-  expect_usage_error({"run", kTable1, "--figur", "x"},
-                     "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
-                     "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --progress, "
-                     "--quiet)",
-                     run_help);
+  expect_usage_error(
+      {"run", kTable1, "--figur", "x"},
+      "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
+      "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --jobs, --progress, "
+      "--quiet)",
+      run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "0.1", "--figure", "precison_m"},
                      "--figure: unknown figure 'precison_m' (valid: distance_m, precision_m, "
                      "accuracy_m, correct_fraction, correct_fraction_blind, detected_fraction)",
@@ -134,11 +135,12 @@ TEST(Cli, OptionsWithoutEffectAreRefused) {
   expect_usage_error({"run", kTable1, "--vcd-shots", "3"}, "--vcd-shots requires --vcd", run_help);
   expect_usage_error({"run", kTable1, "--figure", "accuracy_m"},
                      "--figure requires --target-rel-error", run_help);
-  expect_usage_error({"run", kTable1, "--json"},
-                     "unknown option '--json' for 'run' (valid: --help, --set, --out, --level, "
-                     "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --progress, "
-                     "--quiet)",
-                     run_help);
+  expect_usage_error(
+      {"run", kTable1, "--json"},
+      "unknown option '--json' for 'run' (valid: --help, --set, --out, --level, "
+      "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --jobs, --progress, "
+      "--quiet)",
+      run_help);
   expect_usage_error({"run", kTable1, "--progress", "--quiet"}, "--progress excludes --quiet",
                      run_help);
   expect_usage_error({"keys", "--set", "a=1"}, "unknown option '--set' for 'keys' (valid: --help)",
