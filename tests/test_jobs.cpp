@@ -163,6 +163,24 @@ TEST(Jobs, BadValuesAreRefused) {
   EXPECT_FALSE(fs::exists(temp_dir() + "/bad"));
 }
 
+// Each warning once, from the parent: a static one (the echo beyond the TDC
+// range) and one found after the run (no trigger at all).
+TEST(Jobs, WarningsArePrintedOnceAsWithOneWorker) {
+  const auto stderr_of = [](const char* j) {
+    const CliResult r =
+        run_cli({"run", kTable1, "-j", j, "--quiet", "--out", temp_dir() + "/warn" + j, "--set",
+                 "tdc.bits=3", "--set", "emitter.pulse_energy=1e-30 J", "--set",
+                 "background.rate=0 Hz", "--set", "pixel.dcr=0 Hz", "--set",
+                 "acquisition.shots=100", "--set", "acquisition.measurements=5"});
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return r.err;
+  };
+  const std::string one = stderr_of("1");
+  EXPECT_NE(one.find("beyond the TDC range"), std::string::npos) << one;
+  EXPECT_NE(one.find("no trigger in 500 shots"), std::string::npos) << one;
+  EXPECT_EQ(stderr_of("3"), one);
+}
+
 TEST(Jobs, MoreWorkersThanShotsIsFine) {
   const Outputs a = run_with(kFig15, "few1", {"-j", "1", "--set", "acquisition.shots=2"});
   const Outputs b = run_with(kFig15, "few8", {"-j", "8", "--set", "acquisition.shots=2"});
