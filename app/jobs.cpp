@@ -392,13 +392,11 @@ class Merger {
       const auto code = r.get<std::uint64_t>();
       f.counts.at(code) += r.get<std::uint64_t>();
     }
-    TimeSums add(f.times.count.size(), 0);
     for (auto n = r.get<std::uint64_t>(); n > 0; --n) {
       const auto bin = r.get<std::uint64_t>();
-      add.count.at(bin) = r.get<std::uint64_t>();
-      add.set_fixed_sum(bin, r.get<TimeSums::int128>());
+      const auto count = r.get<std::uint64_t>();
+      f.times.add_fixed(bin, count, r.get<TimeSums::int128>());
     }
-    f.times.add(add);
     merged_ += shots;
     const bool complete = merged_ % spm_ == 0;
     if (log_) log_->append(r.text(), complete);
@@ -431,7 +429,8 @@ class Merger {
 // against the run (a slow worker holds the merge up by at most that much).
 constexpr double kUnitSeconds = 0.05;
 constexpr std::uint64_t kMaxUnitShots = 65536;
-constexpr std::size_t kUnitsPerWorker = 4;  // in flight or waiting to be merged
+constexpr std::uint64_t kMaxUnitMeasurements = 1024;  // segments: about 0.5 kB each
+constexpr std::size_t kUnitsPerWorker = 4;            // in flight or waiting to be merged
 
 void resize(Worker& w) {
   const std::uint64_t n = w.unit.end - w.unit.first;
@@ -551,7 +550,8 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
       Worker& wk = pool.workers[i];
       if (wk.busy || next >= planned || waiting >= kUnitsPerWorker * jobs) continue;
       const std::uint64_t left = planned - next;
-      const std::uint64_t n = std::min({wk.size, left, std::max<std::uint64_t>(1, left / jobs)});
+      const std::uint64_t n = std::min({wk.size, left, std::max<std::uint64_t>(1, left / jobs),
+                                        kMaxUnitMeasurements * s.acquisition.shots});
       give(i, {next, next + n});
       next += n;
       ++waiting;

@@ -289,7 +289,7 @@ struct HistogrammerConfig {
   std::int64_t codes = 256;
   std::uint64_t shots_per_measurement = 1;
   // Sum each measurement's measured times per bin for the mean-timestamp
-  // estimator (16 bytes per bin, nothing per shot).
+  // estimator (24 bytes per bin, nothing per shot).
   bool keep_times = false;
   double lsb_s = 0;  // the TDC's nominal LSB: the bins of the time sums
 };

@@ -69,7 +69,10 @@ struct TimeSums {
   __extension__ using int128 = __int128;
   static constexpr int kFractionBits = 80;
   const std::vector<int128>& fixed_sums() const { return sum_; }
-  void set_fixed_sum(std::size_t bin, int128 sum) { sum_[bin] = sum; }
+  void add_fixed(std::size_t bin, std::uint64_t count_in_bin, int128 sum) {
+    count.at(bin) += count_in_bin;
+    sum_[bin] += sum;
+  }
 
  private:
   std::vector<int128> sum_;
