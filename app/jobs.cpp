@@ -507,8 +507,8 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
     return std::runtime_error(fmt::format("run -j: worker {} of {} {}; no outputs written", i + 1,
                                           pool.workers.size(), why));
   };
-  // Reads worker i's message; false: its unit is not done (an ordinary
-  // worker's result goes to `ready`).
+  // Reads worker i's message: an ordinary worker's unit result goes to
+  // `ready`, the tracer's last one to r; a dead worker or an error throws.
   std::map<std::uint64_t, std::string> ready;  // by first shot
   const auto gone = [&](std::size_t i) {
     Worker& wk = pool.workers[i];
