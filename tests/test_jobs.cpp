@@ -273,4 +273,47 @@ TEST(JobsSignals, AKilledWorkerFailsTheRunWithNoOutput) {
   EXPECT_EQ(processes_naming(root), 0) << "a worker is left";
 }
 
+// True once `sig` is no longer pending for `pid` (its handler has taken it).
+bool delivered(int pid, int sig) {
+  for (const auto deadline = std::chrono::steady_clock::now() + 5s;
+       std::chrono::steady_clock::now() < deadline; std::this_thread::sleep_for(1ms)) {
+    std::istringstream status(read_file("/proc/" + std::to_string(pid) + "/status"));
+    bool pending = false;
+    for (std::string line; std::getline(status, line);)
+      if (line.rfind("SigPnd:", 0) == 0 || line.rfind("ShdPnd:", 0) == 0)
+        pending = pending || ((std::stoull(line.substr(7), nullptr, 16) >> (sig - 1)) & 1);
+    if (!pending) return true;
+  }
+  return false;
+}
+
+// The parent is held (SIGSTOP) around each SIGINT, so that the second comes
+// after the first's handler and, mostly, before the run can act on it.
+TEST(JobsSignals, ASecondSigintAbortsAtOnceAndLeavesNoWorker) {
+  const std::string root = temp_dir() + "/jobs_twice";
+  int aborted = 0;
+  for (int attempt = 0; attempt < 3 && aborted == 0; ++attempt) {
+    const CliResult r = interrupt(root, [](int pid, std::vector<int>) {
+      kill(pid, SIGSTOP);
+      kill(pid, SIGINT);
+      kill(pid, SIGCONT);
+      ASSERT_TRUE(delivered(pid, SIGINT));
+      kill(pid, SIGSTOP);
+      kill(pid, SIGINT);
+      kill(pid, SIGCONT);
+    });
+    EXPECT_EQ(r.exit_code, 130) << r.err;
+    // The rare attempt whose first signal had already ended the run: try again.
+    if (r.err.find("dtofsim: aborted by a second signal; no outputs written") !=
+        std::string::npos) {
+      ++aborted;
+      EXPECT_FALSE(fs::exists(root + "/out")) << "an abort writes nothing";
+    }
+    std::this_thread::sleep_for(100ms);  // the workers die with the parent
+    EXPECT_EQ(processes_naming(root), 0) << "a worker is left";
+    fs::remove_all(root);
+  }
+  EXPECT_EQ(aborted, 1) << "no attempt saw the second signal abort";
+}
+
 }  // namespace
