@@ -105,7 +105,7 @@ TEST_P(Jobs, OutputsAreIdenticalForOneTwoAndThreeWorkers) {
   const auto s = nlohmann::json::parse(one.summary);
   ASSERT_GE(s["measurements"].get<int>(), 3) << "several measurements";
   EXPECT_GT(s["counts"]["tdc_codes"].get<int>(), 100);
-  EXPECT_NE(one.vcd.find("#"), std::string::npos) << "the VCD holds traced shots";
+  EXPECT_NE(one.vcd.find('#'), std::string::npos) << "the VCD holds traced shots";
   if (c.target)  // the target ends the run early: the units beyond it are abandoned
     EXPECT_LT(s["shots"].get<std::uint64_t>(), s["shots_planned"].get<std::uint64_t>());
   else EXPECT_EQ(s["shots"].get<std::uint64_t>(), s["shots_planned"].get<std::uint64_t>());
@@ -212,7 +212,7 @@ int processes_naming(const std::string& marker) {
 // Starts a long -j 2 run into ROOT/out, waits for its progress line and its
 // two workers, calls act(pid, workers), and waits for the end.
 CliResult interrupt(const std::string& root,
-                    const std::function<void(int, std::vector<int>)>& act) {
+                    const std::function<void(int, const std::vector<int>&)>& act) {
   const Process p =
       start_process({DTOFSIM_EXE, "run", kTable1, "-j", "2", "--progress", "--out", root + "/out",
                      "--shot-log", root + "/out/s.csv", "--set", "acquisition.shots=1000", "--set",
@@ -228,8 +228,8 @@ CliResult interrupt(const std::string& root,
 TEST(JobsSignals, SigintWritesTheCompletedMeasurementsAndLeavesNoWorker) {
   const std::string root = temp_dir() + "/jobs_int";
   std::vector<int> workers;
-  const CliResult r = interrupt(root, [&](int pid, std::vector<int> w) {
-    workers = std::move(w);
+  const CliResult r = interrupt(root, [&](int pid, const std::vector<int>& w) {
+    workers = w;
     kill(pid, SIGINT);
   });
   EXPECT_EQ(workers.size(), 2u);
@@ -253,7 +253,7 @@ TEST(JobsSignals, SigintWritesTheCompletedMeasurementsAndLeavesNoWorker) {
 
 TEST(JobsSignals, SigtermWritesNothing) {
   const std::string root = temp_dir() + "/jobs_term";
-  const CliResult r = interrupt(root, [](int pid, std::vector<int>) { kill(pid, SIGTERM); });
+  const CliResult r = interrupt(root, [](int pid, const std::vector<int>&) { kill(pid, SIGTERM); });
   EXPECT_EQ(r.exit_code, 143) << r.err;
   EXPECT_NE(r.err.find("no outputs written"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(root + "/out"));
@@ -262,7 +262,7 @@ TEST(JobsSignals, SigtermWritesNothing) {
 
 TEST(JobsSignals, AKilledWorkerFailsTheRunWithNoOutput) {
   const std::string root = temp_dir() + "/jobs_kill";
-  const CliResult r = interrupt(root, [](int, std::vector<int> w) {
+  const CliResult r = interrupt(root, [](int, const std::vector<int>& w) {
     ASSERT_FALSE(w.empty());
     kill(w.front(), SIGKILL);
   });
@@ -293,7 +293,7 @@ TEST(JobsSignals, ASecondSigintAbortsAtOnceAndLeavesNoWorker) {
   const std::string root = temp_dir() + "/jobs_twice";
   int aborted = 0;
   for (int attempt = 0; attempt < 3 && aborted == 0; ++attempt) {
-    const CliResult r = interrupt(root, [](int pid, std::vector<int>) {
+    const CliResult r = interrupt(root, [](int pid, const std::vector<int>&) {
       kill(pid, SIGSTOP);
       kill(pid, SIGINT);
       kill(pid, SIGCONT);
