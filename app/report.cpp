@@ -87,10 +87,12 @@ std::string utc_now_iso8601() {
 }
 
 // Peak resident memory of this process so far (Linux reports KiB).
+// Of the largest process of the run: itself or a worker of -j (reaped by now).
 double peak_rss_mb() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return static_cast<double>(u.ru_maxrss) / 1024.0;
+  rusage self{}, workers{};
+  getrusage(RUSAGE_SELF, &self);
+  getrusage(RUSAGE_CHILDREN, &workers);
+  return static_cast<double>(std::max(self.ru_maxrss, workers.ru_maxrss)) / 1024.0;
 }
 
 nlohmann::json assessment_json(const readout::Assessment& a) {

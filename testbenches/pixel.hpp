@@ -32,9 +32,9 @@ struct PixelConfigs {
   // The histogram's frame: the readout takes code k as [k, k + 1) LSB, so it
   // sees an echo this much after the laser plus the time of flight (the
   // OR-tree's latency, and half an LSB when the TDC rounds); it calibrates it out.
-  double histogram_delay_s() const {
-    return or_tree.latency_s() - tdc.code_offset_lsb() * tdc.lsb_s;
-  }
+  double histogram_delay_s() const { return or_tree.latency_s() + histogram_shift_s(); }
+  // What takes the TDC's measured times into the histogram's frame.
+  double histogram_shift_s() const { return -tdc.code_offset_lsb() * tdc.lsb_s; }
 
   phys::Envelope envelope;
   int spads = 1;

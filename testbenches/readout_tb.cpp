@@ -11,19 +11,20 @@
 namespace dtof::tb {
 
 ReadoutRunner::ReadoutRunner(const scene::Scene& s, double laser_sigma_s, double jitter_sigma_s,
-                             double lsb_s, double latency_s, ConvergenceTarget target,
+                             double lsb_s, double delay_s, ConvergenceTarget target,
                              const ReadoutFiles& files)
     : estimator_(readout::parse_estimator(s.readout.estimator)),
-      estimators_(readout::expand(estimator_)), lsb_s_(lsb_s), target_(std::move(target)),
-      paths_(files) {
+      estimators_(readout::expand(estimator_)), lsb_s_(lsb_s), delay_s_(delay_s),
+      target_(std::move(target)), paths_(files) {
   readout::figure_info(target_.figure);  // validates the name
   config_.estimator.laser_sigma_s = laser_sigma_s;
   config_.estimator.jitter_sigma_s = jitter_sigma_s;
   config_.estimator.window_sigmas = s.readout.window_sigmas;
   config_.pileup_correction = s.readout.pileup_correction;
-  // The pixel's constant latency (the OR-tree's decisions) is known: calibrate it out.
+  // The echo's constant delay in the histogram (the OR-tree's decisions, half an LSB
+  // when the TDC rounds) is known: calibrate it out.
   config_.calibration_offset_m =
-      s.readout.calibration_offset_m + phys::kSpeedOfLight * latency_s / 2;
+      s.readout.calibration_offset_m + phys::kSpeedOfLight * delay_s / 2;
   readout::validate(config_.estimator);
   assessment_.required_precision_m = s.readout.required_precision_m;
   assessment_.truth_m = s.target.distance_m;

@@ -39,16 +39,18 @@ struct ReadoutFiles {
 class ReadoutRunner {
  public:
   ReadoutRunner(const scene::Scene& scene, double laser_sigma_s, double jitter_sigma_s,
-                double lsb_s, double latency_s, ConvergenceTarget target,
+                double lsb_s, double delay_s, ConvergenceTarget target,
                 const ReadoutFiles& files);
   void add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far, double runtime_s);
   bool converged() const { return converged_; }
   bool needs_times() const;  // the histogram-less estimator is among them
   std::vector<EstimatorResult> results() const;
-  // The bound of the precision for the run's histogram (readout::precision_bound).
+  // The bound of the precision for the run's histogram (readout::precision_bound),
+  // the echo at the time of flight plus the delay the runner calibrates out.
   readout::PrecisionBound precision_bound(const std::vector<std::uint64_t>& total,
-                                          std::uint64_t measurements, double echo_time_s) const {
-    return readout::precision_bound(total, measurements, lsb_s_, echo_time_s, config_.estimator);
+                                          std::uint64_t measurements, double tof_s) const {
+    return readout::precision_bound(total, measurements, lsb_s_, tof_s + delay_s_,
+                                    config_.estimator);
   }
   void close();  // flushes the files; throws if a write failed
 
@@ -57,7 +59,7 @@ class ReadoutRunner {
   readout::AssessmentConfig assessment_;
   readout::Estimator estimator_;
   std::vector<readout::Estimator> estimators_;
-  double lsb_s_;
+  double lsb_s_, delay_s_;
   ConvergenceTarget target_;
   std::vector<readout::Assessor> assessors_;  // one per estimator
   std::uint64_t next_blind_check_ = 0;  // the target is the blind fraction: when to look again
