@@ -99,6 +99,39 @@ TEST(Streams, SkippingAheadGivesTheSamePhotons) {
   }
 }
 
+// Over many slots (about 1000 points, 16 per slot), in any order: exactly at a
+// point, between points, back before points already passed, across slot ends.
+TEST(Streams, PoissonStreamAnswersAnyQueryOrderAlike) {
+  const double rate = 1e10, limit = 100e-9;
+  PoissonStream a, b;
+  a.reset(rate, 77);
+  b.reset(rate, 77);
+  std::vector<double> all;
+  for (double t = a.next_after(-1.0, limit); t != kNever; t = a.next_after(t, limit))
+    all.push_back(t);
+  ASSERT_GT(all.size(), 800u);
+  ASSERT_TRUE(std::is_sorted(all.begin(), all.end()));
+  dtof::rng::Rng pick(5);
+  for (int i = 0; i < 3000; ++i) {
+    const std::size_t j = pick.next() % all.size();
+    const double x = i % 3 == 0 ? all[j] : all[j] - (i % 3 == 1 ? 1e-13 : 0.0) * pick.uniform();
+    const auto it = std::upper_bound(all.begin(), all.end(), x);
+    ASSERT_EQ(b.next_after(x, limit), it == all.end() ? kNever : *it) << "query " << i;
+  }
+}
+
+// The cached key hash is StreamKey::hash, for every shot and SPAD it is asked for.
+TEST(Random, KeyHasherGivesTheStreamKeyHash) {
+  dtof::rng::KeyHasher keys;
+  for (std::uint64_t spad : {0ULL, 1ULL, 1ULL, 0ULL})
+    for (std::uint64_t shot : {0ULL, 5ULL, 1ULL << 40}) {
+      dtof::rng::StreamKey k{15, 2, spad, shot, dtof::rng::Purpose::dark};
+      EXPECT_EQ(keys(k, dtof::rng::Purpose::dark), k.hash());
+      k.purpose = dtof::rng::Purpose::echo;
+      EXPECT_EQ(keys(k, dtof::rng::Purpose::echo, 3), k.hash(3));
+    }
+}
+
 TEST(Streams, PhotonsAreTaggedWithTheStreamTheyCameFrom) {
   // The merged stream is the union of a background-only and an echo-only one
   // (same keys), and each photon carries the kind of the stream it came from.

@@ -3,6 +3,7 @@
 // changes for the same shots.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 #include <sstream>
 
@@ -30,6 +31,31 @@ Traced trace(const std::string& scene, const std::string& tag, const std::string
   const CliResult r = run_cli(args);
   EXPECT_EQ(r.exit_code, 0) << r.err;
   return {parse_vcd(read_file(dir + "/w.vcd")), dir, read_file(dir + "/shots.csv")};
+}
+
+// The first n shots from `from` on of `dtofsim run scene` that end with a TDC code (so they
+// show the whole chain), from its shot log: which shots do depends on the
+// random streams, the tests that need busy shots pick them this way.
+std::vector<int> coded_shots(const std::string& scene, const std::string& tag, int shots, int from,
+                             std::size_t n, const std::vector<std::string>& sets) {
+  const std::string dir = temp_dir() + "/" + tag + "_log";
+  std::vector<std::string> args{"run",        scene,
+                                "--out",      dir,
+                                "--set",      "acquisition.shots=" + std::to_string(shots),
+                                "--set",      "acquisition.measurements=1",
+                                "--shot-log", dir + "/shots.csv"};
+  for (const auto& s : sets) args.insert(args.end(), {"--set", s});
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  std::istringstream log(read_file(dir + "/shots.csv"));
+  std::string line;
+  std::getline(log, line);  // shot,measurement,result,code,measured_s
+  std::vector<int> coded;
+  while (coded.size() < n && std::getline(log, line))
+    if (line.find(",code,") != std::string::npos && std::stoi(line) >= from)
+      coded.push_back(std::stoi(line));
+  EXPECT_EQ(coded.size(), n) << "too few shots with a code in " << shots;
+  return coded;
 }
 
 // One traced shot's slot: its shot number and changes (times from the slot start).
@@ -95,18 +121,21 @@ void expect_same_changes(const Vcd& shot, const Vcd& pin) {
   EXPECT_EQ(shot.changes.size(), pin.changes.size());
 }
 
+// Shots 0-9 and three later shots with a code, of 60.
 Traced fig15(const std::string& level, const std::string& tag, std::vector<std::string> sets) {
+  std::string picks = "0-9";
+  for (int shot : coded_shots(kFig15, tag, 60, 10, 3, sets)) picks += "," + std::to_string(shot);
   std::vector<std::string> extra{
-      "--level", level, "--set", "acquisition.shots=12", "--set", "acquisition.measurements=1"};
+      "--level", level, "--set", "acquisition.shots=60", "--set", "acquisition.measurements=1"};
   for (const auto& s : sets) extra.insert(extra.end(), {"--set", s});
-  return trace(kFig15, tag + "_" + level, "0-9", extra);
+  return trace(kFig15, tag + "_" + level, picks, extra);
 }
 
 TEST(Waveforms, PinAndShotLevelDrawTheSameChanges) {
   const Traced shot = fig15("shot", "active", {}), pin = fig15("pin", "active", {});
   ASSERT_EQ(shot.shot_log, pin.shot_log);
   const auto s = slots(shot.vcd);
-  ASSERT_EQ(s.size(), 10u);
+  ASSERT_EQ(s.size(), 13u);
   EXPECT_GE(busy_slots(s), 3) << "too few traced shots with activity to compare";
   expect_same_changes(shot.vcd, pin.vcd);
 }
@@ -154,18 +183,26 @@ class PickedShots : public ::testing::TestWithParam<const char*> {};
 
 TEST_P(PickedShots, AreExactlyThoseAndShowTheirCodes) {
   const std::string level = GetParam();
+  // A range and single shots, out of order: two shots with a code (a, b) and
+  // the shot after b and one before a, if any.
+  const std::vector<int> c = coded_shots(kFig15, "picked_" + level, 40, 0, 2, {});
+  ASSERT_EQ(c.size(), 2u);
+  const int a = c[0], b = c[1], before = a > 0 ? a - 1 : b + 2;
   const Traced t = trace(
-      kFig15, "picked_" + level, "12-13,3,1",
-      {"--level", level, "--set", "acquisition.shots=20", "--set", "acquisition.measurements=1"});
+      kFig15, "picked_" + level,
+      std::to_string(b) + "-" + std::to_string(b + 1) + "," + std::to_string(before) + "," +
+          std::to_string(a),
+      {"--level", level, "--set", "acquisition.shots=40", "--set", "acquisition.measurements=1"});
   const auto s = slots(t.vcd);
   ASSERT_EQ(s.size(), 4u);
-  const long long expected[] = {1, 3, 12, 13};
+  std::vector<long long> expected{a, b, b + 1, before};
+  std::sort(expected.begin(), expected.end());
   std::istringstream log(t.shot_log);
   std::string line;
   std::getline(log, line);
   std::vector<std::string> rows;
   while (std::getline(log, line)) rows.push_back(line);
-  ASSERT_EQ(rows.size(), 20u);
+  ASSERT_EQ(rows.size(), 40u);
   int codes = 0;
   for (std::size_t k = 0; k < s.size(); ++k) {
     EXPECT_EQ(s[k].shot, expected[k]);
@@ -249,8 +286,8 @@ TEST(Waveforms, ShippedGtkwFilesMatchTheGeneratedOnes) {
        {Case{kTable1, "pixel", "4", {"acquisition.shots=4", "acquisition.measurements=1"}},
         Case{kFig15,
              "dsipm_pixel",
-             "0,1,3",
-             {"acquisition.shots=4", "acquisition.measurements=1"}}}) {
+             "7,24,25",
+             {"acquisition.shots=26", "acquisition.measurements=1"}}}) {
     const std::string dir = temp_dir() + "/gtkw_" + c.vcd;
     std::vector<std::string> args{
         "run", c.scene, "--out", dir, "--vcd", dir + "/" + c.vcd + ".vcd", "--vcd-shots", c.shots};

@@ -4,34 +4,13 @@
 
 namespace dtof::rng {
 
-std::uint64_t hash_words(std::initializer_list<std::uint64_t> words) {
-  std::uint64_t h = 0x6A09E667F3BCC908ULL;
+std::uint64_t hash_more(std::uint64_t h, std::initializer_list<std::uint64_t> words) {
   for (std::uint64_t w : words) {
     std::uint64_t x = h ^ w;
     h = splitmix64(x);
   }
   return h;
 }
-
-Rng::Rng(std::uint64_t key) {
-  for (auto& s : s_) s = splitmix64(key);
-}
-
-static inline std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-
-std::uint64_t Rng::next() {
-  const std::uint64_t result = rotl(s_[1] * 5, 7) * 9;
-  const std::uint64_t t = s_[1] << 17;
-  s_[2] ^= s_[0];
-  s_[3] ^= s_[1];
-  s_[1] ^= s_[2];
-  s_[0] ^= s_[3];
-  s_[2] ^= t;
-  s_[3] = rotl(s_[3], 45);
-  return result;
-}
-
-double Rng::uniform() { return (static_cast<double>(next() >> 11) + 1.0) * 0x1.0p-53; }
 
 double Rng::exponential() { return -std::log(uniform()); }
 

@@ -25,8 +25,12 @@ inline std::uint64_t splitmix64(std::uint64_t& x) {
   return z ^ (z >> 31);
 }
 
-// Order-sensitive hash of a list of words.
-std::uint64_t hash_words(std::initializer_list<std::uint64_t> words);
+// Order-sensitive hash of a list of words: h = mix(h ^ word) word by word, so a
+// hash of a list continues the hash of its prefix (hash_more).
+std::uint64_t hash_more(std::uint64_t h, std::initializer_list<std::uint64_t> words);
+inline std::uint64_t hash_words(std::initializer_list<std::uint64_t> words) {
+  return hash_more(0x6A09E667F3BCC908ULL, words);
+}
 
 struct StreamKey {
   std::uint64_t seed = 0, pixel = 0, spad = 0, shot = 0;
@@ -36,18 +40,42 @@ struct StreamKey {
   }
 };
 
-// xoshiro256** seeded from one 64-bit key.
+// StreamKey::hash with the run-constant part (seed, pixel, SPAD) hashed once and
+// reused while it stays the same: per shot and purpose only the last three words
+// are mixed in. Same values as StreamKey::hash.
+class KeyHasher {
+ public:
+  std::uint64_t operator()(const StreamKey& k, Purpose purpose, std::uint64_t sub = 0) {
+    if (!valid_ || k.seed != seed_ || k.pixel != pixel_ || k.spad != spad_) {
+      seed_ = k.seed, pixel_ = k.pixel, spad_ = k.spad, valid_ = true;
+      base_ = hash_words({seed_, pixel_, spad_});
+    }
+    return hash_more(base_, {k.shot, static_cast<std::uint64_t>(purpose), sub});
+  }
+
+ private:
+  std::uint64_t seed_ = 0, pixel_ = 0, spad_ = 0, base_ = 0;
+  bool valid_ = false;
+};
+
+// SplitMix64 (Steele, Lea and Flood 2014; Java's SplittableRandom): output n of
+// the stream keyed k is mix(k + (n + 1) * golden gamma). Counter-based, so
+// construction is storing the key (the streams are keyed per SPAD, shot and
+// purpose and draw a handful of numbers each), and it passes BigCrush. Keys are
+// hashed, so two streams overlap only as rarely as 64-bit keys collide.
 class Rng {
  public:
-  explicit Rng(std::uint64_t key);
-  std::uint64_t next();
-  double uniform();      // in (0, 1]: safe for -log(U)
+  explicit Rng(std::uint64_t key) : s_(key) {}
+  std::uint64_t next() { return splitmix64(s_); }
+  double uniform() {  // in (0, 1]: safe for -log(U)
+    return (static_cast<double>(next() >> 11) + 1.0) * 0x1.0p-53;
+  }
   double exponential();  // unit mean
   double normal();       // standard normal
   std::uint64_t poisson(double mean);
 
  private:
-  std::uint64_t s_[4];
+  std::uint64_t s_;
 };
 
 }  // namespace dtof::rng

@@ -12,27 +12,31 @@ void PoissonStream::reset(double rate, std::uint64_t key) {
   key_ = key;
   slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
   slot_ = -1;
-  points_.clear();
 }
 
-void PoissonStream::load_slot(std::int64_t slot) {
-  rng::Rng rng(rng::hash_words({key_, static_cast<std::uint64_t>(slot)}));
-  const double start = static_cast<double>(slot) * slot_len_;
-  points_.resize(rng.poisson(kPointsPerSlot));
-  for (double& p : points_) p = start + slot_len_ * (1.0 - rng.uniform());  // in [start, end)
-  std::sort(points_.begin(), points_.end());
+void PoissonStream::start_slot(std::int64_t slot) {
+  rng_ = rng::Rng(rng::hash_more(key_, {static_cast<std::uint64_t>(slot)}));
   slot_ = slot;
+  prev_ = -kNever;
+  end_ = static_cast<double>(slot + 1) * slot_len_;
+  cur_ = static_cast<double>(slot) * slot_len_ + rng_.exponential() / rate_;
 }
 
 double PoissonStream::next_after(double x, double limit) {
   if (!(rate_ > 0)) return kNever;
   std::int64_t slot = x < 0 ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
-  for (; static_cast<double>(slot) * slot_len_ < limit; ++slot) {
-    if (slot != slot_) load_slot(slot);
-    const auto it = std::upper_bound(points_.begin(), points_.end(), x);
-    if (it != points_.end()) return *it < limit ? *it : kNever;
+  // x / slot_len_ may round up onto the next slot: x must not lie before its start.
+  if (slot > 0 && x < static_cast<double>(slot) * slot_len_) --slot;
+  if (slot != slot_ || x < prev_) start_slot(slot);
+  for (;;) {
+    while (cur_ <= x) {
+      prev_ = cur_;
+      cur_ += rng_.exponential() / rate_;
+    }
+    if (cur_ < end_) return cur_ < limit ? cur_ : kNever;
+    if (end_ >= limit) return kNever;
+    start_slot(slot_ + 1);
   }
-  return kNever;
 }
 
 double per_bin_count(const phys::Envelope& envelope, double per_bin_s) {
@@ -65,9 +69,16 @@ double EchoStream::next_after_per_bin(double t, double limit) const {
 }
 
 double EchoStream::next_after(double t, double limit) {
-  const double n = cfg_.detections_per_pulse;
-  if (!(n > 0)) return kNever;
+  if (!(cfg_.detections_per_pulse > 0)) return kNever;
   if (cfg_.per_bin_s > 0) return next_after_per_bin(t, limit);
+  if (t >= asked_ && t < answer_ && limit == asked_limit_) return answer_;
+  asked_ = t;
+  asked_limit_ = limit;
+  return answer_ = search(t, limit);
+}
+
+double EchoStream::search(double t, double limit) {
+  const double n = cfg_.detections_per_pulse;
   double u = n * env_->cdf(t - cfg_.delay_s);
   for (;;) {
     u = unit_.next_after(u, n);
@@ -79,11 +90,8 @@ double EchoStream::next_after(double t, double limit) {
 }
 
 void PhotonStream::reset(const rng::StreamKey& shot_key) {
-  rng::StreamKey k = shot_key;
-  k.purpose = rng::Purpose::background;
-  background_.reset(cfg_.background_rate_hz, k.hash());
-  k.purpose = rng::Purpose::echo;
-  echo_.reset(k.hash());
+  background_.reset(cfg_.background_rate_hz, keys_(shot_key, rng::Purpose::background));
+  echo_.reset(keys_(shot_key, rng::Purpose::echo));
 }
 
 double PhotonStream::next_tagged(double t, double limit, PhotonKind* kind) {

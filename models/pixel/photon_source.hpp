@@ -22,22 +22,34 @@ inline constexpr double kNever = std::numeric_limits<double>::infinity();
 
 // Homogeneous Poisson process on [0, inf) of a given rate (points per unit of its
 // coordinate). The axis is cut into slots holding kPointsPerSlot points on
-// average; each slot is drawn from its own hashed stream, so any slot can be
-// generated alone.
+// average, each drawn from its own keyed generator, so any slot can be generated
+// alone. Inside a slot the points are drawn lazily from its start by exponential
+// gaps (exact for a Poisson process restricted to the slot; the gap that
+// crosses the slot end is dropped, memoryless), so monotone queries continue
+// where they are (amortised O(1)) and an empty stretch costs one draw. A query
+// before the point already passed restarts the slot: the same points again.
+//
+// kPointsPerSlot: the usual scenes have well under 16 points per SPAD and shot
+// (900 Mcps on 8 SPADs: about 7 in 64 ns), so a shot is one slot; at extreme
+// rates a jump over a dead time lands in a fresh slot and costs at most about
+// 16 draws, not one per photon while dead.
 class PoissonStream {
  public:
-  static constexpr double kPointsPerSlot = 4.0;
+  static constexpr double kPointsPerSlot = 16.0;
   PoissonStream() = default;
   void reset(double rate, std::uint64_t key);
   // First point strictly after x and before limit, or kNever.
   double next_after(double x, double limit);
 
  private:
-  void load_slot(std::int64_t slot);
+  void start_slot(std::int64_t slot);
   double rate_ = 0, slot_len_ = 0;
   std::uint64_t key_ = 0;
   std::int64_t slot_ = -1;
-  std::vector<double> points_;
+  rng::Rng rng_{0};
+  double end_ = 0;   // of the slot
+  double prev_ = 0;  // the last point passed over (-kNever: none yet)
+  double cur_ = 0;   // the next point of the slot (>= end_: the slot holds no more)
 };
 
 struct EchoConfig {
@@ -62,11 +74,16 @@ class EchoStream {
   void reset(std::uint64_t key) {
     key_ = key;
     unit_.reset(1.0, key);
+    asked_ = kNever;
   }
   double next_after(double t, double limit);
 
  private:
   double next_after_per_bin(double t, double limit) const;
+  double search(double t, double limit);
+  // The last query and its answer: a later query before that answer (same
+  // limit) has the same one, with no envelope CDF to evaluate.
+  double asked_ = kNever, asked_limit_ = 0, answer_ = kNever;
   const phys::Envelope* env_;
   EchoConfig cfg_;
   PoissonStream unit_;
@@ -108,6 +125,7 @@ class PhotonStream {
   PhotonSourceConfig cfg_;
   PoissonStream background_;
   EchoStream echo_;
+  rng::KeyHasher keys_;
 };
 
 }  // namespace dtof::pixel

@@ -16,11 +16,8 @@ SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
 }
 
 void SpadKernel::start_window(const rng::StreamKey& shot_key) {
-  rng::StreamKey k = shot_key;
-  k.purpose = rng::Purpose::dark;
-  dark_.reset(cfg_.dcr_hz, k.hash());
-  k.purpose = rng::Purpose::spad_state;
-  rng::Rng rng(k.hash());
+  dark_.reset(cfg_.dcr_hz, keys_(shot_key, rng::Purpose::dark));
+  rng::Rng rng(keys_(shot_key, rng::Purpose::spad_state));
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
   forced_ = kNever;

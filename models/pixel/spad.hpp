@@ -75,6 +75,7 @@ class SpadKernel {
  private:
   SpadConfig cfg_;
   PoissonStream dark_;
+  rng::KeyHasher keys_;
   double dead_until_ = 0;
   double forced_ = kNever;  // offset trick: the first detection, placed by hand
   std::uint64_t events_examined_ = 0;
