@@ -58,6 +58,7 @@ struct Args {
   bool elaborate_vcd = false,
        elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots;
+  std::string batch;
   RunOptions run;
 };
 
@@ -124,6 +125,11 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->needs(vcd);
   run->add_option("--shot-log", a.run.shot_log_path, "write every shot's TDC result (CSV)")
       ->type_name("FILE");
+  run->add_option("--batch", a.batch,
+                  "shot level: shots per SystemC activation (speed only; results do not depend "
+                  "on it)")
+      ->type_name("N")
+      ->default_str(std::to_string(kDefaultBatch));
   CLI::Option* target =
       run->add_option("--target-rel-error", a.target_rel_error,
                       "add measurements (up to acquisition.measurements) until the relative "
@@ -232,6 +238,17 @@ void finish_args(Args& a, const CLI::App& command) {
       throw InputError(fmt::format("{}: empty path", path));
   for (const std::string& s : a.sets) a.overrides.push_back(scene::parse_override(s));
   a.run.level = a.level == "pin" ? Level::pin : Level::shot;
+  if (!a.batch.empty()) {
+    const std::string& b = a.batch;
+    if (a.run.level == Level::pin)
+      throw UsageError("--batch needs --level shot (the pin level runs one shot per laser pulse)");
+    const bool digits = b.find_first_not_of("0123456789") == std::string::npos;
+    errno = 0;
+    const unsigned long long n = digits ? std::strtoull(b.c_str(), nullptr, 10) : 0;
+    if (!digits || n < 1 || errno == ERANGE)
+      throw UsageError(fmt::format("--batch needs a whole number >= 1, got {}", phys::quoted(b)));
+    a.run.batch = n;
+  }
   if (!a.target_rel_error.empty()) {
     const std::string& t = a.target_rel_error;
     char* end = nullptr;

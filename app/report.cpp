@@ -71,6 +71,7 @@ nlohmann::json provenance_json(const scene::Scene& s, const RunResult& r, const 
           {"scene_sha256", s.sha256},
           {"sets", s.sets},
           {"level", level_name(r.level)},
+          {"batch", r.batch},
           {"started_utc", p.started_utc},
           {"scene_as_written", written}};
 }

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <systemc>
 
 #include "physics/constants.hpp"
@@ -257,6 +258,8 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
                     "shorter window)",
                     shot_events));
   r.level = opt.level;
+  if (opt.batch < 1) throw std::invalid_argument("run_pixel: batch must be >= 1");
+  r.batch = cfg.sequencer.batch = opt.level == Level::shot ? opt.batch : 1;
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
   r.tdc_edges_lsb = cfg.tdc.edges_lsb;

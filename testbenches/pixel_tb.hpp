@@ -18,8 +18,13 @@ namespace dtof::tb {
 
 enum class Level { shot, pin };
 
+// Shot level: shots per SystemC activation of the sequencer (the pin level
+// runs one per laser pulse). Results do not depend on it.
+inline constexpr std::uint64_t kDefaultBatch = 64;
+
 struct RunOptions {
   Level level = Level::shot;
+  std::uint64_t batch = kDefaultBatch;  // shot level: shots per activation
   // Written in place (the command line gives temporaries and renames them).
   std::string vcd_path;            // empty: no tracing is elaborated
   pixel::ShotSelection vcd_shots;  // the traced shots (default: the first)
@@ -50,6 +55,7 @@ struct RunResult {
   std::uint64_t shots_run = 0, shots_planned = 0;
   double runtime_s = 0;
   Level level = Level::shot;
+  std::uint64_t batch = 1;              // shots per activation as run (pin level: 1)
   Warnings warnings;                    // printed as they are found
   readout::Fraction detected_fraction;  // shots with a TDC stop
   // Pixel totals over the observation window, stage by stage.

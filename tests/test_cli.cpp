@@ -86,17 +86,22 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
       "help takes one command (valid: budget, run, elaborate, plot, compare, keys, help)",
       top_help);
   expect_usage_error({"run"}, "SCENE is required", run_help);
-  expect_usage_error({"run", kTable1, "--figur", "x"},
-                     "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
-                     "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --progress, "
-                     "--quiet)",
-                     run_help);
+  expect_usage_error(
+      {"run", kTable1, "--figur", "x"},
+      "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
+      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --progress, "
+      "--quiet)",
+      run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "0.1", "--figure", "precison_m"},
                      "--figure: unknown figure 'precison_m' (valid: distance_m, precision_m, "
                      "accuracy_m, correct_fraction, correct_fraction_blind, detected_fraction)",
                      run_help);
   expect_usage_error({"run", kTable1, "--level", "gate"},
                      "--level: unknown level 'gate' (valid: shot, pin)", run_help);
+  for (const char* batch : {"0", "-1", "7x", "99999999999999999999"})
+    expect_usage_error({"run", kTable1, "--batch", batch},
+                       std::string("--batch needs a whole number >= 1, got '") + batch + "'",
+                       run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "-1"},
                      "--target-rel-error needs a number > 0, got '-1'", run_help);
   expect_usage_error({"run", kTable1, "--vcd", "x.vcd", "--vcd-shots", "0"},
@@ -134,10 +139,14 @@ TEST(Cli, OptionsWithoutEffectAreRefused) {
   expect_usage_error({"run", kTable1, "--vcd-shots", "3"}, "--vcd-shots requires --vcd", run_help);
   expect_usage_error({"run", kTable1, "--figure", "accuracy_m"},
                      "--figure requires --target-rel-error", run_help);
-  expect_usage_error({"run", kTable1, "--json"},
-                     "unknown option '--json' for 'run' (valid: --help, --set, --out, --level, "
-                     "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --progress, "
-                     "--quiet)",
+  expect_usage_error(
+      {"run", kTable1, "--json"},
+      "unknown option '--json' for 'run' (valid: --help, --set, --out, --level, "
+      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --progress, "
+      "--quiet)",
+      run_help);
+  expect_usage_error({"run", kTable1, "--level", "pin", "--batch", "7"},
+                     "--batch needs --level shot (the pin level runs one shot per laser pulse)",
                      run_help);
   expect_usage_error({"run", kTable1, "--progress", "--quiet"}, "--progress excludes --quiet",
                      run_help);

@@ -1,11 +1,14 @@
 // The same scene and seed give byte-identical outputs (cost fields aside:
 // runtime_s, peak_rss_mb, counts.spad_events_examined, and the provenance of how
-// the run was started: command line, level, start time) across repeated runs and
-// across the two abstraction levels.
+// the run was started: command line, level, batch, start time) across repeated
+// runs, across the two abstraction levels and across shot-level batch sizes.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "cli.hpp"
 
@@ -26,7 +29,8 @@ Outputs run(const std::string& tag, const std::string& level) {
             read_file(dir + "/histogram.csv"), read_file(dir + "/measurements.csv")};
   o.summary.erase("runtime_s");
   o.summary.erase("peak_rss_mb");
-  for (const char* run_specific : {"command_line", "level", "started_utc"})  // how it was started
+  for (const char* run_specific :
+       {"command_line", "level", "batch", "started_utc"})  // how it was started
     o.summary["provenance"].erase(run_specific);
   o.summary["counts"].erase("spad_events_examined");
   return o;
@@ -39,6 +43,77 @@ TEST(Determinism, RepeatedRunsAndBothLevelsGiveIdenticalOutputs) {
     EXPECT_EQ(a.summary.dump(), o->summary.dump());
     EXPECT_EQ(a.histogram, o->histogram);
     EXPECT_EQ(a.measurements, o->measurements);
+  }
+}
+
+std::string from_timescale(const std::string& vcd) {  // the header carries a date
+  const auto at = vcd.find("$timescale");
+  return at == std::string::npos ? "" : vcd.substr(at);
+}
+
+// convergence.csv less its runtime_s column (the second).
+std::string without_runtime(const std::string& csv) {
+  std::istringstream in(csv);
+  std::string line, out;
+  while (std::getline(in, line)) {
+    const auto a = line.find(','), b = line.find(',', a + 1);
+    out += line.substr(0, a) + line.substr(b) + "\n";
+  }
+  return out;
+}
+
+// Shots per activation change nothing: batch 1, an odd 7 and the default,
+// with traced shots inside and across batches, a shot log, several
+// measurements and a convergence target that stops the run inside a batch
+// (2000 = 31 x 64 + 16 = 285 x 7 + 5 shots).
+TEST(Determinism, BatchSizeChangesNoOutput) {
+  struct Run {
+    Outputs o;
+    std::string shots, convergence, vcd;
+  };
+  const auto run_batch = [](const std::string& batch) {
+    const std::string dir = temp_dir() + "/batch_" + (batch.empty() ? "default" : batch);
+    std::vector<std::string> args{"run",
+                                  DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml",
+                                  "--out",
+                                  dir,
+                                  "--set",
+                                  "acquisition.shots=100",
+                                  "--set",
+                                  "acquisition.measurements=30",
+                                  "--target-rel-error",
+                                  "0.2",
+                                  "--shot-log",
+                                  dir + "/shots.csv",
+                                  "--vcd",
+                                  dir + "/w.vcd",
+                                  "--vcd-shots",
+                                  "0,6-8,63-65,127,1999"};
+    if (!batch.empty()) args.insert(args.end(), {"--batch", batch});
+    const CliResult r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    Run x{{nlohmann::json::parse(read_file(dir + "/summary.json")),
+           read_file(dir + "/histogram.csv"), read_file(dir + "/measurements.csv")},
+          read_file(dir + "/shots.csv"),
+          without_runtime(read_file(dir + "/convergence.csv")),
+          from_timescale(read_file(dir + "/w.vcd"))};
+    x.o.summary.erase("runtime_s");
+    x.o.summary.erase("peak_rss_mb");
+    for (const char* run_specific : {"command_line", "batch", "started_utc"})
+      x.o.summary["provenance"].erase(run_specific);
+    return x;
+  };
+  const Run one = run_batch("1"), seven = run_batch("7"), dflt = run_batch("");
+  EXPECT_EQ(std::count(one.shots.begin(), one.shots.end(), '\n'), 2001)
+      << "the target should stop the run after 2000 of the 3000 shots";
+  EXPECT_NE(one.vcd.find("#"), std::string::npos);
+  for (const Run* x : {&seven, &dflt}) {
+    EXPECT_EQ(one.o.summary.dump(), x->o.summary.dump());
+    EXPECT_EQ(one.o.histogram, x->o.histogram);
+    EXPECT_EQ(one.o.measurements, x->o.measurements);
+    EXPECT_EQ(one.shots, x->shots);
+    EXPECT_EQ(one.convergence, x->convergence);
+    EXPECT_EQ(one.vcd, x->vcd);
   }
 }
 

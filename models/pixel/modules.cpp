@@ -23,22 +23,28 @@ Sequencer::Sequencer(sc_core::sc_module_name name, SequencerConfig config)
 }
 
 void Sequencer::fire() {
-  // Everything of the previous shot is over: commit it.
-  if (next_ > committed_) {
-    put_all(done, ShotOver{&shot_});
-    ++committed_;
-  }
   const std::uint64_t total = cfg_.shots_per_measurement * cfg_.measurements;
-  if (next_ >= total || (cfg_.should_stop && cfg_.should_stop())) return;
-  shot_.index = next_;
-  shot_.measurement = next_ / cfg_.shots_per_measurement;
-  shot_.key = cfg_.run_key;
-  shot_.key.shot = next_;
-  ++next_;
-  laser.write(true);
-  laser_off_.notify(sc_core::sc_time(cfg_.laser_width_s, sc_core::SC_SEC));
-  put_all(out, shot_);
-  next_trigger(sc_core::sc_time(cfg_.repetition_period_s, sc_core::SC_SEC));
+  for (std::uint64_t i = 0; i < cfg_.batch; ++i) {
+    // Everything of the previous shot is over, unless it was abandoned: commit it.
+    if (sc_core::sc_get_simulator_status() == sc_core::SC_SIM_USER_STOP) return;
+    if (next_ > committed_) {
+      put_all(done, ShotOver{&shot_});
+      ++committed_;
+    }
+    if (next_ >= total || (cfg_.should_stop && cfg_.should_stop())) return;
+    shot_.index = next_;
+    shot_.measurement = next_ / cfg_.shots_per_measurement;
+    shot_.key = cfg_.run_key;
+    shot_.key.shot = next_;
+    ++next_;
+    if (i == 0) {
+      laser.write(true);
+      laser_off_.notify(sc_core::sc_time(cfg_.laser_width_s, sc_core::SC_SEC));
+    }
+    put_all(out, shot_);
+  }
+  next_trigger(sc_core::sc_time(cfg_.repetition_period_s * static_cast<double>(cfg_.batch),
+                                sc_core::SC_SEC));
 }
 
 PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name, const phys::Envelope& envelope,

@@ -135,10 +135,15 @@ struct SequencerConfig {
   int spads = 1;
   rng::StreamKey run_key;             // seed and pixel
   std::function<bool()> should_stop;  // asked before each shot: end the run early
+  // Shots per activation. Shot level: any number (the blocks finish a shot
+  // within its put, and nothing there reads the simulation time); the pin
+  // level needs 1, a shot per laser pulse.
+  std::uint64_t batch = 1;
 };
 
-// Fires the shots: at each one it ends the previous shot (`done`), then offers
-// the new shot to `out` (shot level) and raises `laser` (pin level).
+// Fires the shots, `batch` per activation, one repetition period apart: at
+// each one it ends the previous shot (`done`), then offers the new shot to
+// `out` (shot level). The first shot of an activation raises `laser` (pin level).
 class Sequencer : public sc_core::sc_module, public shot_if {
  public:
   out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
