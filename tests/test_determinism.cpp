@@ -65,7 +65,7 @@ std::string without_runtime(const std::string& csv) {
 // Shots per activation change nothing: batch 1, an odd 7 and the default,
 // with traced shots inside and across batches, a shot log, several
 // measurements and a convergence target that stops the run inside a batch
-// (2000 = 31 x 64 + 16 = 285 x 7 + 5 shots).
+// (the odd size is 7, or 11 or 13 if 7 divides the shots run).
 TEST(Determinism, BatchSizeChangesNoOutput) {
   struct Run {
     Outputs o;
@@ -103,11 +103,16 @@ TEST(Determinism, BatchSizeChangesNoOutput) {
       x.o.summary["provenance"].erase(run_specific);
     return x;
   };
-  const Run one = run_batch("1"), seven = run_batch("7"), dflt = run_batch("");
-  EXPECT_EQ(std::count(one.shots.begin(), one.shots.end(), '\n'), 2001)
-      << "the target should stop the run after 2000 of the 3000 shots";
+  const Run one = run_batch("1");
+  const long shots_run = std::count(one.shots.begin(), one.shots.end(), '\n') - 1;
+  EXPECT_LT(shots_run, 3000) << "the target should stop the run early";
+  EXPECT_NE(shots_run % 64, 0) << "the run should stop inside a batch of the default size";
+  int odd = 13;
+  for (int b : {11, 7})
+    if (shots_run % b != 0) odd = b;
+  const Run odd_run = run_batch(std::to_string(odd)), dflt = run_batch("");
   EXPECT_NE(one.vcd.find("#"), std::string::npos);
-  for (const Run* x : {&seven, &dflt}) {
+  for (const Run* x : {&odd_run, &dflt}) {
     EXPECT_EQ(one.o.summary.dump(), x->o.summary.dump());
     EXPECT_EQ(one.o.histogram, x->o.histogram);
     EXPECT_EQ(one.o.measurements, x->o.measurements);

@@ -1,5 +1,5 @@
 // Golden VCD of a short fixed-seed run of the d-SiPM pixel (seed Fig. 15
-// scene, traced shots 7, 24 and 25, each with photons, triggers and a stop),
+// scene, traced shots 7, 16 and 20, each with photons, triggers and a stop),
 // compared from $timescale on (the header carries a date).
 // After an intended change: scripts/update-golden, and review the diff.
 #include <gtest/gtest.h>
@@ -20,8 +20,8 @@ TEST(GoldenVcd, DsipmPixelMatchesTheGolden) {
   const std::string out = temp_dir() + "/golden";
   const CliResult r =
       run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml", "--out", out, "--set",
-               "acquisition.shots=26", "--set", "acquisition.measurements=1", "--vcd",
-               out + "/run.vcd", "--vcd-shots", "7,24,25"});
+               "acquisition.shots=21", "--set", "acquisition.measurements=1", "--vcd",
+               out + "/run.vcd", "--vcd-shots", "7,16,20"});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string golden =
       from_timescale(DTOFSIM_SOURCE_DIR "/tests/golden/dsipm_fig15_3shots.golden");

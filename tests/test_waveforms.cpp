@@ -286,8 +286,8 @@ TEST(Waveforms, ShippedGtkwFilesMatchTheGeneratedOnes) {
        {Case{kTable1, "pixel", "4", {"acquisition.shots=4", "acquisition.measurements=1"}},
         Case{kFig15,
              "dsipm_pixel",
-             "7,24,25",
-             {"acquisition.shots=26", "acquisition.measurements=1"}}}) {
+             "7,16,20",
+             {"acquisition.shots=21", "acquisition.measurements=1"}}}) {
     const std::string dir = temp_dir() + "/gtkw_" + c.vcd;
     std::vector<std::string> args{
         "run", c.scene, "--out", dir, "--vcd", dir + "/" + c.vcd + ".vcd", "--vcd-shots", c.shots};

@@ -41,20 +41,25 @@ struct StreamKey {
 };
 
 // StreamKey::hash with the run-constant part (seed, pixel, SPAD) hashed once and
-// reused while it stays the same: per shot and purpose only the last three words
-// are mixed in. Same values as StreamKey::hash.
+// reused while it stays the same, and the shot mixed in once per shot: per
+// purpose only the last two words are. Same values as StreamKey::hash.
 class KeyHasher {
  public:
   std::uint64_t operator()(const StreamKey& k, Purpose purpose, std::uint64_t sub = 0) {
     if (!valid_ || k.seed != seed_ || k.pixel != pixel_ || k.spad != spad_) {
       seed_ = k.seed, pixel_ = k.pixel, spad_ = k.spad, valid_ = true;
       base_ = hash_words({seed_, pixel_, spad_});
+      shot_ = k.shot;
+      shot_hash_ = hash_more(base_, {shot_});
+    } else if (k.shot != shot_) {
+      shot_ = k.shot;
+      shot_hash_ = hash_more(base_, {shot_});
     }
-    return hash_more(base_, {k.shot, static_cast<std::uint64_t>(purpose), sub});
+    return hash_more(shot_hash_, {static_cast<std::uint64_t>(purpose), sub});
   }
 
  private:
-  std::uint64_t seed_ = 0, pixel_ = 0, spad_ = 0, base_ = 0;
+  std::uint64_t seed_ = 0, pixel_ = 0, spad_ = 0, shot_ = 0, base_ = 0, shot_hash_ = 0;
   bool valid_ = false;
 };
 

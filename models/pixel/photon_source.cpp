@@ -8,27 +8,56 @@
 namespace dtof::pixel {
 
 void PoissonStream::reset(double rate, std::uint64_t key) {
+  if (rate != rate_) beyond_limit_ = -kNever;
   rate_ = rate;
   key_ = key;
   slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
   slot_ = -1;
+  start_ = kNever;
+  end_ = -kNever;
 }
 
 void PoissonStream::start_slot(std::int64_t slot) {
-  rng_ = rng::Rng(rng::hash_more(key_, {static_cast<std::uint64_t>(slot)}));
+  // Slot 0 (a whole shot, usually) draws from the key itself; the others from
+  // the key hashed with their index.
+  rng_ = rng::Rng(slot == 0 ? key_ : rng::hash_more(key_, {static_cast<std::uint64_t>(slot)}));
   slot_ = slot;
   prev_ = -kNever;
+  start_ = static_cast<double>(slot) * slot_len_;
   end_ = static_cast<double>(slot + 1) * slot_len_;
-  cur_ = static_cast<double>(slot) * slot_len_ + rng_.exponential() / rate_;
+  first_u_ = rng_.uniform();
+  pending_ = true;
+}
+
+// True if slot 0's first point lies surely at or after limit, decided without
+// its logarithm: u < exp(-rate limit), the exponential computed once per limit
+// (the window, every shot). The margin of 1e-9 (where rate x limit <= 1) keeps
+// the test far from rounding, so the point is start_ - log(u) / rate_ however
+// it is asked for.
+bool PoissonStream::first_beyond(double limit) {
+  if (slot_ != 0) return false;
+  if (limit != beyond_limit_) {
+    beyond_limit_ = limit;
+    beyond_u_ = rate_ * limit <= 1 ? std::exp(-rate_ * limit) * (1 - 1e-9) : 0;
+  }
+  return first_u_ < beyond_u_;
 }
 
 double PoissonStream::next_after(double x, double limit) {
   if (!(rate_ > 0)) return kNever;
-  std::int64_t slot = x < 0 ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
-  // x / slot_len_ may round up onto the next slot: x must not lie before its start.
-  if (slot > 0 && x < static_cast<double>(slot) * slot_len_) --slot;
-  if (slot != slot_ || x < prev_) start_slot(slot);
+  // Not in the slot at hand, or before a point it has passed: find the slot.
+  if (!((x >= start_ || slot_ == 0) && x < end_ && x >= prev_)) {
+    std::int64_t slot = x < 0 ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
+    // x / slot_len_ may round up onto the next slot: x must not lie before its start.
+    if (slot > 0 && x < static_cast<double>(slot) * slot_len_) --slot;
+    if (slot != slot_ || x < prev_) start_slot(slot);
+  }
   for (;;) {
+    if (pending_) {
+      if (first_beyond(limit)) return kNever;
+      pending_ = false;
+      cur_ = start_ + -std::log(first_u_) / rate_;
+    }
     while (cur_ <= x) {
       prev_ = cur_;
       cur_ += rng_.exponential() / rate_;
@@ -79,7 +108,12 @@ double EchoStream::next_after(double t, double limit) {
 
 double EchoStream::search(double t, double limit) {
   const double n = cfg_.detections_per_pulse;
-  double u = n * env_->cdf(t - cfg_.delay_s);
+  // Every shot asks first at the same instant: its CDF is kept.
+  if (t != cdf_t_) {
+    cdf_t_ = t;
+    cdf_u_ = n * env_->cdf(t - cfg_.delay_s);
+  }
+  double u = cdf_u_;
   for (;;) {
     u = unit_.next_after(u, n);
     if (u == kNever) return kNever;
@@ -90,8 +124,10 @@ double EchoStream::search(double t, double limit) {
 }
 
 void PhotonStream::reset(const rng::StreamKey& shot_key) {
-  background_.reset(cfg_.background_rate_hz, keys_(shot_key, rng::Purpose::background));
-  echo_.reset(keys_(shot_key, rng::Purpose::echo));
+  // A stream that draws nothing needs no key.
+  const double rate = cfg_.background_rate_hz;
+  background_.reset(rate, rate > 0 ? keys_(shot_key, rng::Purpose::background) : 0);
+  echo_.reset(cfg_.echo.detections_per_pulse > 0 ? keys_(shot_key, rng::Purpose::echo) : 0);
 }
 
 double PhotonStream::next_tagged(double t, double limit, PhotonKind* kind) {

@@ -32,7 +32,8 @@ inline constexpr double kNever = std::numeric_limits<double>::infinity();
 // kPointsPerSlot: the usual scenes have well under 16 points per SPAD and shot
 // (900 Mcps on 8 SPADs: about 7 in 64 ns), so a shot is one slot; at extreme
 // rates a jump over a dead time lands in a fresh slot and costs at most about
-// 16 draws, not one per photon while dead.
+// 16 draws, not one per photon while dead. A shot with (nearly) no point, the
+// usual case at low rates, costs no logarithm: see first_beyond.
 class PoissonStream {
  public:
   static constexpr double kPointsPerSlot = 16.0;
@@ -43,13 +44,19 @@ class PoissonStream {
 
  private:
   void start_slot(std::int64_t slot);
+  bool first_beyond(double limit);
   double rate_ = 0, slot_len_ = 0;
   std::uint64_t key_ = 0;
   std::int64_t slot_ = -1;
   rng::Rng rng_{0};
-  double end_ = 0;   // of the slot
-  double prev_ = 0;  // the last point passed over (-kNever: none yet)
-  double cur_ = 0;   // the next point of the slot (>= end_: the slot holds no more)
+  double start_ = kNever, end_ = -kNever;  // of the slot
+  double prev_ = 0;                        // the last point passed over (-kNever: none yet)
+  double cur_ = 0;  // the next point of the slot (>= end_: the slot holds no more)
+  // The slot's first point is start_ - log(first_u_) / rate_, computed when
+  // needed (pending_ until then).
+  double first_u_ = 1;
+  bool pending_ = false;
+  double beyond_limit_ = -kNever, beyond_u_ = 0;  // first_beyond's threshold for that limit
 };
 
 struct EchoConfig {
@@ -84,6 +91,7 @@ class EchoStream {
   // The last query and its answer: a later query before that answer (same
   // limit) has the same one, with no envelope CDF to evaluate.
   double asked_ = kNever, asked_limit_ = 0, answer_ = kNever;
+  double cdf_t_ = kNever, cdf_u_ = 0;  // the last instant searched from, its cumulative intensity
   const phys::Envelope* env_;
   EchoConfig cfg_;
   PoissonStream unit_;

@@ -16,14 +16,14 @@ SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
 }
 
 void SpadKernel::start_window(const rng::StreamKey& shot_key) {
-  dark_.reset(cfg_.dcr_hz, keys_(shot_key, rng::Purpose::dark));
-  rng::Rng rng(keys_(shot_key, rng::Purpose::spad_state));
+  dark_.reset(cfg_.dcr_hz, cfg_.dcr_hz > 0 ? keys_(shot_key, rng::Purpose::dark) : 0);
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
   forced_ = kNever;
   last_ = 0;
   paralysed_ = false;
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
+  rng::Rng rng(keys_(shot_key, rng::Purpose::spad_state));
   if (cfg_.start_state == StartState::offset_trick) {
     // Seed Section 4.2: the train's first arrival T0 ~ Exp(lambda) is shifted by
     // an offset ~ U(-T0, tau), so the first detection is uniform on (0, T0 + tau);
@@ -76,9 +76,7 @@ void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
     // Nothing that arrives while dead matters: jump straight to the recharge.
     // An event exactly at the recharge fires (push: t >= dead_until), so the
     // search starts just below it, but after the last detection (dead time 0).
-    auto recharge = [&] {
-      return std::max(last_, std::nextafter(std::max(0.0, dead_until_), -kNever));
-    };
+    auto recharge = [&] { return dead_until_ > 0 ? std::max(last_, below(dead_until_)) : last_; };
     for (double t = next_event(recharge()); t != kNever; t = next_event(recharge())) {
       last_ = t;
       ++events_examined_;

@@ -7,11 +7,25 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 
 namespace dtof::pixel {
 
 inline constexpr double kGridS = 1e-15;
+
+// std::nextafter(d, -inf), without the library call for the usual positive d:
+// the next double down is one step down of its bit pattern.
+inline double below(double d) {
+  if (!(d > 0) || !std::isfinite(d))
+    return std::nextafter(d, -std::numeric_limits<double>::infinity());
+  std::uint64_t bits;
+  std::memcpy(&bits, &d, sizeof bits);
+  --bits;
+  std::memcpy(&d, &bits, sizeof d);
+  return d;
+}
 
 inline double on_grid(double t) { return std::isfinite(t) ? std::round(t / kGridS) * kGridS : t; }
 
@@ -31,7 +45,7 @@ inline double last_raw_at_or_before(double x) {
   while ((m + 1) * kGridS <= x) m += 1;
   while (m > 0 && m * kGridS > x) m -= 1;
   double c = (m + 0.5) * kGridS;
-  while (std::round(c / kGridS) > m) c = std::nextafter(c, -1.0);
+  while (std::round(c / kGridS) > m) c = below(c);
   return c;
 }
 
