@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
+#include <cmath>
 #include <vector>
 
 #include "pixel/spad.hpp"
@@ -20,6 +21,36 @@ using dtof::pixel::SpadKernel;
 using dtof::pixel::StartState;
 
 const dtof::phys::Envelope kNoEcho{dtof::phys::EnvelopeParams{}};
+
+// The grid's rounding and step down are std::round and std::nextafter, to the
+// bit (sign of zero included), on halves, near-halves, huge and tiny values.
+TEST(TimeGrid, FastRoundingAndStepDownAreTheLibraryOnes) {
+  std::vector<double> xs{0.0,
+                         -0.0,
+                         0.5,
+                         -0.5,
+                         1.5,
+                         2.5,
+                         -2.5,
+                         0x1p52,
+                         -0x1p52 - 1,
+                         0x1p53 + 2,
+                         1e300,
+                         -1e-300,
+                         5e-324,
+                         std::nextafter(0.5, 0.0),
+                         4503599627370495.5};
+  dtof::rng::Rng rng(9);
+  for (int i = 0; i < 10000; ++i)
+    xs.push_back((rng.uniform() - 0.5) * std::ldexp(1.0, static_cast<int>(rng.next() % 120) - 40));
+  for (double x : xs) {
+    const double a = dtof::pixel::round_half_away(x), b = std::round(x);
+    EXPECT_TRUE(a == b && std::signbit(a) == std::signbit(b)) << x;
+    if (x > 0) {
+      EXPECT_EQ(dtof::pixel::below(x), std::nextafter(x, -1.0)) << x;
+    }
+  }
+}
 
 TEST(Spad, ActiveIgnoresEventsWhileDead) {
   SpadKernel spad(SpadConfig{10e-9, Quenching::active, 0, 0});

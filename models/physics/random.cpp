@@ -4,14 +4,6 @@
 
 namespace dtof::rng {
 
-std::uint64_t hash_more(std::uint64_t h, std::initializer_list<std::uint64_t> words) {
-  for (std::uint64_t w : words) {
-    std::uint64_t x = h ^ w;
-    h = splitmix64(x);
-  }
-  return h;
-}
-
 double Rng::exponential() { return -std::log(uniform()); }
 
 double Rng::normal() {

@@ -27,7 +27,13 @@ inline std::uint64_t splitmix64(std::uint64_t& x) {
 
 // Order-sensitive hash of a list of words: h = mix(h ^ word) word by word, so a
 // hash of a list continues the hash of its prefix (hash_more).
-std::uint64_t hash_more(std::uint64_t h, std::initializer_list<std::uint64_t> words);
+inline std::uint64_t hash_more(std::uint64_t h, std::initializer_list<std::uint64_t> words) {
+  for (std::uint64_t w : words) {
+    std::uint64_t x = h ^ w;
+    h = splitmix64(x);
+  }
+  return h;
+}
 inline std::uint64_t hash_words(std::initializer_list<std::uint64_t> words) {
   return hash_more(0x6A09E667F3BCC908ULL, words);
 }

@@ -27,12 +27,25 @@ inline double below(double d) {
   return d;
 }
 
-inline double on_grid(double t) { return std::isfinite(t) ? std::round(t / kGridS) * kGridS : t; }
+// std::round (half away from zero) without the library call: below 2^52 the
+// fraction x - trunc(x) is exact; above, every double is an integer.
+inline double round_half_away(double x) {
+  if (!(std::fabs(x) < 0x1p52)) return std::round(x);
+  double t = static_cast<double>(static_cast<std::int64_t>(x));
+  const double f = x - t;
+  if (f >= 0.5) t += 1;
+  else if (f <= -0.5) t -= 1;
+  return std::copysign(t, x);
+}
+
+inline double on_grid(double t) {
+  return std::isfinite(t) ? round_half_away(t / kGridS) * kGridS : t;
+}
 
 // The first grid instant at or after t: a wake-up there sees now >= t. A time
 // already on the grid is its own ceiling (t / kGridS may be k +- 1 ulp).
 inline double grid_ceil(double t) {
-  double k = std::round(t / kGridS);
+  double k = round_half_away(t / kGridS);
   if (k * kGridS < t) k += 1;
   return k * kGridS;
 }
@@ -45,7 +58,7 @@ inline double last_raw_at_or_before(double x) {
   while ((m + 1) * kGridS <= x) m += 1;
   while (m > 0 && m * kGridS > x) m -= 1;
   double c = (m + 0.5) * kGridS;
-  while (std::round(c / kGridS) > m) c = below(c);
+  while (round_half_away(c / kGridS) > m) c = below(c);
   return c;
 }
 
