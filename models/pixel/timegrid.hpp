@@ -68,11 +68,19 @@ inline double last_raw_at_or_before(double x) {
 // there, so a rate of many points per grid step costs a few draws, not one per point.
 template <class RawNext>
 double next_on_grid(double x, double limit, RawNext raw_next) {
+  // Usually the first raw point after x already lies on a later grid step; the
+  // skip (every raw point up to it rounds onto or before x) is needed only when
+  // it does not, and gives the same answer as starting there.
+  double raw = raw_next(x);
+  if (!std::isfinite(raw)) return raw;
+  double t = on_grid(raw);
+  if (t >= limit) return std::numeric_limits<double>::infinity();
+  if (t > x && t > 0) return t;
   const double skip_to = last_raw_at_or_before(x);
-  for (double raw = x;;) {
+  for (;;) {
     raw = raw_next(std::max(raw, skip_to));
     if (!std::isfinite(raw)) return raw;
-    const double t = on_grid(raw);
+    t = on_grid(raw);
     if (t >= limit) return std::numeric_limits<double>::infinity();
     if (t > x && t > 0) return t;
   }
