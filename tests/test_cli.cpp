@@ -202,14 +202,14 @@ TEST(Cli, ProgressAndQuiet) {
   // than one refresh interval may print none, so this one lasts a few seconds.
   const CliResult p =
       run_cli({"run", kTable1, "--out", temp_dir() + "/progress", "--set", "acquisition.shots=1000",
-               "--set", "acquisition.measurements=300", "--progress"});
+               "--set", "acquisition.measurements=1000", "--progress"});
   ASSERT_EQ(p.exit_code, 0) << p.err;
   const auto first = p.err.find("dtofsim: ");
   ASSERT_NE(first, std::string::npos) << "no progress line: " << p.err;
-  EXPECT_NE(p.err.find(" / 300000 shots ("), std::string::npos) << p.err;
+  EXPECT_NE(p.err.find(" / 1000000 shots ("), std::string::npos) << p.err;
   EXPECT_NE(p.err.find(" shots/s, ETA "), std::string::npos) << p.err;
   EXPECT_EQ(p.err.find('\r'), std::string::npos) << "no terminal: plain lines";
-  EXPECT_NE(p.out.find("readout over 300 measurements"), std::string::npos);
+  EXPECT_NE(p.out.find("readout over 1000 measurements"), std::string::npos);
 
   const CliResult q = run_cli(short_run({"--out", temp_dir() + "/quiet", "--quiet"}));
   EXPECT_EQ(q.exit_code, 0) << q.err;

@@ -244,7 +244,7 @@ TEST(AllOrNone, ADestinationThatAppearsDuringTheRunIsRefused) {
   fs::remove(dir + "/shots.csv");
   const auto before = snapshot(dir);
   const Process p = start_process({DTOFSIM_EXE, "run", kTable1, "--set", "acquisition.shots=1000",
-                                   "--set", "acquisition.measurements=200", "--set",
+                                   "--set", "acquisition.measurements=1000", "--set",
                                    "acquisition.seed=2", "--out", dir, "--progress"});
   for (const auto deadline = std::chrono::steady_clock::now() + 60s;
        read_file(p.err_path).find("shots/s") == std::string::npos;) {
