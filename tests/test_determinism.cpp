@@ -71,10 +71,11 @@ TEST(Determinism, BatchSizeChangesNoOutput) {
     Outputs o;
     std::string shots, convergence, vcd;
   };
-  const auto run_batch = [](const std::string& batch) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml";
+  const auto run_batch = [&scene](const std::string& batch) {
     const std::string dir = temp_dir() + "/batch_" + (batch.empty() ? "default" : batch);
     std::vector<std::string> args{"run",
-                                  DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml",
+                                  scene,
                                   "--out",
                                   dir,
                                   "--set",
@@ -111,7 +112,7 @@ TEST(Determinism, BatchSizeChangesNoOutput) {
   for (int b : {11, 7})
     if (shots_run % b != 0) odd = b;
   const Run odd_run = run_batch(std::to_string(odd)), dflt = run_batch("");
-  EXPECT_NE(one.vcd.find("#"), std::string::npos);
+  EXPECT_NE(one.vcd.find('#'), std::string::npos);
   for (const Run* x : {&odd_run, &dflt}) {
     EXPECT_EQ(one.o.summary.dump(), x->o.summary.dump());
     EXPECT_EQ(one.o.histogram, x->o.histogram);

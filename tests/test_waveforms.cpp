@@ -122,7 +122,8 @@ void expect_same_changes(const Vcd& shot, const Vcd& pin) {
 }
 
 // Shots 0-9 and three later shots with a code, of 60.
-Traced fig15(const std::string& level, const std::string& tag, std::vector<std::string> sets) {
+Traced fig15(const std::string& level, const std::string& tag,
+             const std::vector<std::string>& sets) {
   std::string picks = "0-9";
   for (int shot : coded_shots(kFig15, tag, 60, 10, 3, sets)) picks += "," + std::to_string(shot);
   std::vector<std::string> extra{
