@@ -242,15 +242,15 @@ struct IgnoreSigpipe {
 // ---------------------------------------------------------------- the pixel's results
 
 // What a unit's shots of one measurement add up to: the unit's result is its
-// segments in shot order.
+// segments in shot order. Sparse (the shots' codes and times, not a histogram),
+// so a 24-bit TDC costs a unit its shots, not its 2^24 codes.
 struct Segment {
   std::uint64_t first = 0, shots = 0, examined = 0;  // examined: the SPADs' work
   ShotTotals totals;
-  std::vector<std::uint64_t> counts;  // per TDC code
-  TimeSums times;                     // empty without the mean-timestamp estimator
-  std::string log;                    // shot log rows
-  Segment(int spads, std::size_t codes, bool keep_times, double lsb_s, double shift_s)
-      : totals(spads), counts(codes, 0), times(keep_times ? codes : 0, lsb_s, shift_s) {}
+  std::vector<std::int64_t> codes;  // of the shots that gave one, in shot order
+  std::vector<double> times;        // their measured times (with the mean-timestamp estimator)
+  std::string log;                  // shot log rows
+  explicit Segment(int spads) : totals(spads) {}
 };
 
 void put(Writer& w, const pixel::CountStat& c) { w.put(c); }
@@ -275,37 +275,25 @@ ShotTotals get_totals(Reader& r, int spads) {
   return t;
 }
 
-// Sparse: the codes and bins a segment hit.
 void put(Writer& w, const Segment& s) {
   w.put(s.first);
   w.put(s.shots);
   w.put(s.examined);
   put(w, s.totals);
-  const auto hit = [](std::uint64_t c) { return c != 0; };
-  w.put<std::uint64_t>(
-      static_cast<std::uint64_t>(std::count_if(s.counts.begin(), s.counts.end(), hit)));
-  for (std::size_t i = 0; i < s.counts.size(); ++i)
-    if (s.counts[i]) {
-      w.put<std::uint64_t>(i);
-      w.put(s.counts[i]);
-    }
-  w.put<std::uint64_t>(
-      static_cast<std::uint64_t>(std::count_if(s.times.count.begin(), s.times.count.end(), hit)));
-  for (std::size_t i = 0; i < s.times.count.size(); ++i)
-    if (s.times.count[i]) {
-      w.put<std::uint64_t>(i);
-      w.put(s.times.count[i]);
-      w.put(s.times.fixed_sums()[i]);
-    }
+  w.put<std::uint64_t>(s.codes.size());
+  for (std::int64_t c : s.codes) w.put(c);
+  w.put<std::uint64_t>(s.times.size());
+  for (double t : s.times) w.put(t);
   w.put_text(s.log);
 }
 
 // A worker: one elaboration, the shots of every unit it is given, each
 // unit's segments sent back when its last shot is done.
-void pixel_worker(const scene::Scene& s, RunOptions o, const Segment& empty, int in, int out) {
+void pixel_worker(const scene::Scene& s, RunOptions o, bool keep_times, int in, int out) {
   const std::uint64_t spm = s.acquisition.shots;
   const bool log = !o.shot_log_path.empty();
   o.shot_log_path.clear();
+  const Segment empty(s.pixel.spads);
   Segment seg = empty;
   Writer unit;
   bool open = false;
@@ -330,8 +318,8 @@ void pixel_worker(const scene::Scene& s, RunOptions o, const Segment& empty, int
     const pixel::ShotCounts& c = *d.counts;
     seg.totals.add(c);
     if (c.tdc.kind == pixel::TdcSample::Kind::code) {
-      ++seg.counts[static_cast<std::size_t>(c.tdc.code)];
-      if (!seg.times.count.empty()) seg.times.add(c.tdc.measured_s);
+      seg.codes.push_back(c.tdc.code);
+      if (keep_times) seg.times.push_back(c.tdc.measured_s);
     }
     seg.examined += examined - examined_before;
     examined_before = examined;
@@ -360,10 +348,20 @@ void trace_worker(const scene::Scene& s, RunOptions o, int in, int out) {
   send(out, kTraced, w.bytes);
 }
 
+// The measurement the parent is filling: dense, as the histogrammer holds it.
+struct Filling {
+  std::uint64_t examined = 0;
+  ShotTotals totals;
+  std::vector<std::uint64_t> counts;  // per TDC code
+  TimeSums times;                     // empty without the mean-timestamp estimator
+  Filling(int spads, std::size_t codes, bool keep_times, double lsb_s, double shift_s)
+      : totals(spads), counts(codes, 0), times(keep_times ? codes : 0, lsb_s, shift_s) {}
+};
+
 // The parent's side: segments in shot order into the run's figures.
 class Merger {
  public:
-  Merger(const scene::Scene& s, const Segment& empty, ReadoutRunner& readout,
+  Merger(const scene::Scene& s, const Filling& empty, ReadoutRunner& readout,
          std::optional<ShotLogFile>& log, Clock::time_point start)
       : spm_(s.acquisition.shots), spads_(s.pixel.spads), totals_(empty.totals), filling_(empty),
         histogram_(empty.counts), readout_(readout), log_(log), start_(start) {}
@@ -382,21 +380,15 @@ class Merger {
 
  private:
   void segment(Reader& r) {
-    Segment& f = filling_;
+    Filling& f = filling_;
     const auto first = r.get<std::uint64_t>();
     const auto shots = r.get<std::uint64_t>();
     if (first != merged_) throw std::runtime_error("run -j: a segment out of order");
     f.examined += r.get<std::uint64_t>();
     f.totals.add(get_totals(r, spads_));
-    for (auto n = r.get<std::uint64_t>(); n > 0; --n) {
-      const auto code = r.get<std::uint64_t>();
-      f.counts.at(code) += r.get<std::uint64_t>();
-    }
-    for (auto n = r.get<std::uint64_t>(); n > 0; --n) {
-      const auto bin = r.get<std::uint64_t>();
-      const auto count = r.get<std::uint64_t>();
-      f.times.add_fixed(bin, count, r.get<TimeSums::int128>());
-    }
+    for (auto n = r.get<std::uint64_t>(); n > 0; --n)
+      ++f.counts.at(static_cast<std::size_t>(r.get<std::int64_t>()));
+    for (auto n = r.get<std::uint64_t>(); n > 0; --n) f.times.add(r.get<double>());
     merged_ += shots;
     const bool complete = merged_ % spm_ == 0;
     if (log_) log_->append(r.text(), complete);
@@ -417,7 +409,7 @@ class Merger {
   std::uint64_t spm_;
   int spads_;
   ShotTotals totals_;
-  Segment filling_;  // the measurement being filled
+  Filling filling_;  // the measurement being filled
   std::vector<std::uint64_t> histogram_;
   std::uint64_t examined_ = 0, merged_ = 0;
   ReadoutRunner& readout_;
@@ -475,7 +467,7 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
   const PixelConfigs cfg(s, r.budget);
   ReadoutRunner readout = make_readout(s, opt);
   const std::uint64_t planned = s.acquisition.shots * s.acquisition.measurements;
-  const Segment empty(cfg.spads, static_cast<std::size_t>(cfg.tdc.codes()), readout.needs_times(),
+  const Filling empty(cfg.spads, static_cast<std::size_t>(cfg.tdc.codes()), readout.needs_times(),
                       cfg.tdc.lsb_s, cfg.histogram_shift_s());
   std::optional<ShotLogFile> log;
   if (!opt.shot_log_path.empty()) log.emplace(opt.shot_log_path);
@@ -492,7 +484,8 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
   Pool pool;
   for (int i = 0; i < jobs; ++i)
     pool.workers.push_back(
-        spawn([&](int in, int out) { pixel_worker(s, w, empty, in, out); }, pool.workers));
+        spawn([&](int in, int out) { pixel_worker(s, w, readout.needs_times(), in, out); },
+              pool.workers));
   std::optional<std::size_t> tracer;  // its index in pool.workers
   if (!opt.vcd_path.empty()) {
     RunOptions t = w;

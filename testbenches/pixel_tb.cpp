@@ -8,6 +8,7 @@
 #include <fstream>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <systemc>
 
 #include "physics/constants.hpp"
@@ -278,6 +279,8 @@ RunResult begin_run(const scene::Scene& s, const RunOptions& opt) {
                     "shorter window)",
                     events));
   r.level = opt.level;
+  if (opt.batch < 1) throw std::invalid_argument("run_pixel: batch must be >= 1");
+  r.batch = opt.level == Level::shot ? opt.batch : 1;
   r.convergence = opt.convergence;
   r.tdc_lsb_s = cfg.tdc.lsb_s;
   r.tdc_edges_lsb = cfg.tdc.edges_lsb;
@@ -307,6 +310,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     return interrupted() || readout.converged();
   };
   cfg.sequencer.next_range = opt.shot_ranges;
+  cfg.sequencer.batch = r.batch;
   Sequencer sequencer("sequencer", cfg.sequencer);
   ShotRecorder recorder("recorder", cfg.spads);
   sequencer.done(recorder);

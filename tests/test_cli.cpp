@@ -89,7 +89,7 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
   expect_usage_error(
       {"run", kTable1, "--figur", "x"},
       "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
-      "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --jobs, --progress, "
+      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --jobs, --progress, "
       "--quiet)",
       run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "0.1", "--figure", "precison_m"},
@@ -98,6 +98,10 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
                      run_help);
   expect_usage_error({"run", kTable1, "--level", "gate"},
                      "--level: unknown level 'gate' (valid: shot, pin)", run_help);
+  for (const char* batch : {"0", "-1", "7x", "99999999999999999999"})
+    expect_usage_error({"run", kTable1, "--batch", batch},
+                       std::string("--batch needs a whole number >= 1, got '") + batch + "'",
+                       run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "-1"},
                      "--target-rel-error needs a number > 0, got '-1'", run_help);
   expect_usage_error({"run", kTable1, "--vcd", "x.vcd", "--vcd-shots", "0"},
@@ -138,9 +142,12 @@ TEST(Cli, OptionsWithoutEffectAreRefused) {
   expect_usage_error(
       {"run", kTable1, "--json"},
       "unknown option '--json' for 'run' (valid: --help, --set, --out, --level, "
-      "--vcd, --vcd-shots, --shot-log, --target-rel-error, --figure, --jobs, --progress, "
+      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --jobs, --progress, "
       "--quiet)",
       run_help);
+  expect_usage_error({"run", kTable1, "--level", "pin", "--batch", "7"},
+                     "--batch needs --level shot (the pin level runs one shot per laser pulse)",
+                     run_help);
   expect_usage_error({"run", kTable1, "--progress", "--quiet"}, "--progress excludes --quiet",
                      run_help);
   expect_usage_error({"keys", "--set", "a=1"}, "unknown option '--set' for 'keys' (valid: --help)",
@@ -195,14 +202,14 @@ TEST(Cli, ProgressAndQuiet) {
   // than one refresh interval may print none, so this one lasts a few seconds.
   const CliResult p =
       run_cli({"run", kTable1, "--out", temp_dir() + "/progress", "--set", "acquisition.shots=1000",
-               "--set", "acquisition.measurements=300", "--progress"});
+               "--set", "acquisition.measurements=1000", "--progress"});
   ASSERT_EQ(p.exit_code, 0) << p.err;
   const auto first = p.err.find("dtofsim: ");
   ASSERT_NE(first, std::string::npos) << "no progress line: " << p.err;
-  EXPECT_NE(p.err.find(" / 300000 shots ("), std::string::npos) << p.err;
+  EXPECT_NE(p.err.find(" / 1000000 shots ("), std::string::npos) << p.err;
   EXPECT_NE(p.err.find(" shots/s, ETA "), std::string::npos) << p.err;
   EXPECT_EQ(p.err.find('\r'), std::string::npos) << "no terminal: plain lines";
-  EXPECT_NE(p.out.find("readout over 300 measurements"), std::string::npos);
+  EXPECT_NE(p.out.find("readout over 1000 measurements"), std::string::npos);
 
   const CliResult q = run_cli(short_run({"--out", temp_dir() + "/quiet", "--quiet"}));
   EXPECT_EQ(q.exit_code, 0) << q.err;

@@ -138,10 +138,15 @@ struct SequencerConfig {
   // Set: the shots come in ranges [first, end) (a worker of `run -j`): asked
   // when a range is done, it sets the next one, or leaves first == end.
   std::function<void(std::uint64_t& first, std::uint64_t& end)> next_range;
+  // Shots per activation. Shot level: any number (the blocks finish a shot
+  // within its put, and nothing there reads the simulation time); the pin
+  // level needs 1, a shot per laser pulse.
+  std::uint64_t batch = 1;
 };
 
-// Fires the shots: at each one it ends the previous shot (`done`), then offers
-// the new shot to `out` (shot level) and raises `laser` (pin level).
+// Fires the shots, `batch` per activation, one repetition period apart: at
+// each one it ends the previous shot (`done`), then offers the new shot to
+// `out` (shot level). The first shot of an activation raises `laser` (pin level).
 class Sequencer : public sc_core::sc_module, public shot_if {
  public:
   out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};

@@ -7,18 +7,45 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 
 namespace dtof::pixel {
 
 inline constexpr double kGridS = 1e-15;
 
-inline double on_grid(double t) { return std::isfinite(t) ? std::round(t / kGridS) * kGridS : t; }
+// std::nextafter(d, -inf), without the library call for the usual positive d:
+// the next double down is one step down of its bit pattern.
+inline double below(double d) {
+  if (!(d > 0) || !std::isfinite(d))
+    return std::nextafter(d, -std::numeric_limits<double>::infinity());
+  std::uint64_t bits;
+  std::memcpy(&bits, &d, sizeof bits);
+  --bits;
+  std::memcpy(&d, &bits, sizeof d);
+  return d;
+}
+
+// std::round (half away from zero) without the library call: below 2^52 the
+// fraction x - trunc(x) is exact; above, every double is an integer.
+inline double round_half_away(double x) {
+  if (!(std::fabs(x) < 0x1p52)) return std::round(x);
+  double t = static_cast<double>(static_cast<std::int64_t>(x));
+  const double f = x - t;
+  if (f >= 0.5) t += 1;
+  else if (f <= -0.5) t -= 1;
+  return std::copysign(t, x);
+}
+
+inline double on_grid(double t) {
+  return std::isfinite(t) ? round_half_away(t / kGridS) * kGridS : t;
+}
 
 // The first grid instant at or after t: a wake-up there sees now >= t. A time
 // already on the grid is its own ceiling (t / kGridS may be k +- 1 ulp).
 inline double grid_ceil(double t) {
-  double k = std::round(t / kGridS);
+  double k = round_half_away(t / kGridS);
   if (k * kGridS < t) k += 1;
   return k * kGridS;
 }
@@ -31,7 +58,7 @@ inline double last_raw_at_or_before(double x) {
   while ((m + 1) * kGridS <= x) m += 1;
   while (m > 0 && m * kGridS > x) m -= 1;
   double c = (m + 0.5) * kGridS;
-  while (std::round(c / kGridS) > m) c = std::nextafter(c, -1.0);
+  while (round_half_away(c / kGridS) > m) c = below(c);
   return c;
 }
 
@@ -41,11 +68,19 @@ inline double last_raw_at_or_before(double x) {
 // there, so a rate of many points per grid step costs a few draws, not one per point.
 template <class RawNext>
 double next_on_grid(double x, double limit, RawNext raw_next) {
+  // Usually the first raw point after x already lies on a later grid step; the
+  // skip (every raw point up to it rounds onto or before x) is needed only when
+  // it does not, and gives the same answer as starting there.
+  double raw = raw_next(x);
+  if (!std::isfinite(raw)) return raw;
+  double t = on_grid(raw);
+  if (t >= limit) return std::numeric_limits<double>::infinity();
+  if (t > x && t > 0) return t;
   const double skip_to = last_raw_at_or_before(x);
-  for (double raw = x;;) {
+  for (;;) {
     raw = raw_next(std::max(raw, skip_to));
     if (!std::isfinite(raw)) return raw;
-    const double t = on_grid(raw);
+    t = on_grid(raw);
     if (t >= limit) return std::numeric_limits<double>::infinity();
     if (t > x && t > 0) return t;
   }
