@@ -23,8 +23,7 @@ ReadoutRunner::ReadoutRunner(const scene::Scene& s, double laser_sigma_s, double
   config_.pileup_correction = s.readout.pileup_correction;
   // The echo's constant delay in the histogram (the OR-tree's decisions, half an LSB
   // when the TDC rounds) is known: calibrate it out.
-  config_.calibration_offset_m =
-      s.readout.calibration_offset_m + phys::kSpeedOfLight * delay_s / 2;
+  config_.calibration_offset_m = s.readout.calibration_offset_m + phys::kSpeedOfLight * delay_s / 2;
   readout::validate(config_.estimator);
   assessment_.required_precision_m = s.readout.required_precision_m;
   assessment_.truth_m = s.target.distance_m;

@@ -39,8 +39,7 @@ struct ReadoutFiles {
 class ReadoutRunner {
  public:
   ReadoutRunner(const scene::Scene& scene, double laser_sigma_s, double jitter_sigma_s,
-                double lsb_s, double delay_s, ConvergenceTarget target,
-                const ReadoutFiles& files);
+                double lsb_s, double delay_s, ConvergenceTarget target, const ReadoutFiles& files);
   void add(const pixel::MeasurementDone& m, std::uint64_t shots_so_far, double runtime_s);
   bool converged() const { return converged_; }
   bool needs_times() const;  // the histogram-less estimator is among them
