@@ -74,9 +74,9 @@ class KeyHasher {
 // construction is storing the key (the streams are keyed per SPAD, shot and
 // purpose and draw a handful of numbers each), and it passes BigCrush. Keys are
 // hashed, so two streams of L draws share draws only when their keys lie within
-// L gammas of each other: among N streams about N^2 L / 2^64 pairs do (a few
-// numbers shared by two unrelated shots of a 1e10-stream run), which no
-// statistic of a run can see.
+// L gammas of each other: among N streams about N^2 L / 2^64 pairs do (some
+// 50 pairs in a run of 1e10 streams of 10 draws, each pair two unrelated
+// shots sharing a few numbers), which no statistic of a run can see.
 class Rng {
  public:
   explicit Rng(std::uint64_t key) : s_(key) {}
