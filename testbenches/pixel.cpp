@@ -118,7 +118,7 @@ ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs&
   tdc.out(rec);
 }
 
-void ShotLevelPixel::trace(const WaveConfig& w, ShotRecorder& rec) {
+void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
   tracer = std::make_unique<Tracer>("tracer", w);
   rec.out(*tracer);
   for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
@@ -178,7 +178,7 @@ PinLevelPixel::PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c
   }
 }
 
-void PinLevelPixel::trace(const WaveConfig& w, Sequencer& seq, ShotRecorder& rec) {
+void PinLevelPixel::attach_tracer(const WaveConfig& w, Sequencer& seq, ShotRecorder& rec) {
   const WaveLayout l(w.spads, w.coincidence);
   PinProbes p;
   p.laser = &seq.laser;

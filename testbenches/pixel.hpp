@@ -57,7 +57,7 @@ class ShotLevelPixel : public sc_core::sc_module {
   ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
                  pixel::ShotRecorder& rec);
   // A tracer (a monitor, at the top level) on the blocks' outputs.
-  void trace(const pixel::WaveConfig& w, pixel::ShotRecorder& rec);
+  void attach_tracer(const pixel::WaveConfig& w, pixel::ShotRecorder& rec);
   std::uint64_t events_examined() const;  // the SPAD kernels' work so far
 
   pixel::PhotonSourceModule source;
@@ -74,7 +74,7 @@ class PinLevelPixel : public sc_core::sc_module {
  public:
   PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
                 pixel::ShotRecorder& rec);
-  void trace(const pixel::WaveConfig& w, pixel::Sequencer& seq, pixel::ShotRecorder& rec);
+  void attach_tracer(const pixel::WaveConfig& w, pixel::Sequencer& seq, pixel::ShotRecorder& rec);
   std::uint64_t events_examined() const;  // every photon and dark count fed to the SPADs
 
   // A block may drive a line from more than one of its processes (a SPAD rises

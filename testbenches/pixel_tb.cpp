@@ -357,10 +357,10 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
   }
   if (opt.level == Level::shot) {
     shot_pixel = std::make_unique<ShotLevelPixel>("pixel", cfg, sequencer, recorder);
-    if (!opt.vcd_path.empty()) shot_pixel->trace(wave, recorder);
+    if (!opt.vcd_path.empty()) shot_pixel->attach_tracer(wave, recorder);
   } else {
     pin_pixel = std::make_unique<PinLevelPixel>("pixel", cfg, sequencer, recorder);
-    if (!opt.vcd_path.empty()) pin_pixel->trace(wave, sequencer, recorder);
+    if (!opt.vcd_path.empty()) pin_pixel->attach_tracer(wave, sequencer, recorder);
   }
 
   // A signal must not wait for the end of a long shot.
