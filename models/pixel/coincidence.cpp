@@ -14,32 +14,51 @@ CoincidenceKernel::CoincidenceKernel(CoincidenceConfig config) : cfg_(config) {
 
 void CoincidenceKernel::reset() {
   recent_.clear();
-  counted_.clear();
+  next_recent_ = 0;
+  leaves_.clear();
+  first_leave_ = 0;
   triggers_ = 0;
 }
 
+void CoincidenceKernel::drop_leaves_before(double t) {
+  while (first_leave_ < leaves_.size() && leaves_[first_leave_] <= t) ++first_leave_;
+  if (first_leave_ == leaves_.size()) {
+    leaves_.clear();
+    first_leave_ = 0;
+  }
+}
+
 bool CoincidenceKernel::push(double t, double* stamp) {
-  while (!counted_.empty() && next_leave() <= t) counted_.pop_front();
-  counted_.push_back(t);
-  recent_.push_back(t);
-  if (recent_.size() > static_cast<std::size_t>(cfg_.photons)) recent_.pop_front();
-  if (recent_.size() < static_cast<std::size_t>(cfg_.photons) ||
-      t - recent_.front() > cfg_.window_s)
-    return false;
+  drop_leaves_before(t);
+  leaves_.push_back(on_grid(on_grid(t + cfg_.window_s) + kGridS));
+  const auto n = static_cast<std::size_t>(cfg_.photons);
+  if (recent_.size() < n) {
+    recent_.push_back(t);
+    if (recent_.size() < n) return false;
+  } else {
+    recent_[next_recent_] = t;
+    next_recent_ = (next_recent_ + 1) % n;
+  }
+  // The oldest of the last N edges, N - 1 places before t.
+  const double first = recent_[next_recent_];
+  if (t - first > cfg_.window_s) return false;
   ++triggers_;
-  *stamp = cfg_.timestamp == Timestamp::first ? recent_.front() : t;
+  *stamp = cfg_.timestamp == Timestamp::first ? first : t;
   return true;
 }
 
 double CoincidenceKernel::next_leave() const {
-  return counted_.empty() ? kNever : on_grid(on_grid(counted_.front() + cfg_.window_s) + kGridS);
+  return first_leave_ < leaves_.size() ? leaves_[first_leave_] : kNever;
 }
 
 void CoincidenceKernel::advance(double now, std::vector<std::pair<double, int>>& changes) {
-  while (!counted_.empty() && next_leave() <= now) {
-    const double left = next_leave();
-    counted_.pop_front();
+  while (first_leave_ < leaves_.size() && leaves_[first_leave_] <= now) {
+    const double left = leaves_[first_leave_++];
     changes.emplace_back(left, count());
+  }
+  if (first_leave_ == leaves_.size()) {
+    leaves_.clear();
+    first_leave_ = 0;
   }
 }
 

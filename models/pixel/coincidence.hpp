@@ -11,7 +11,6 @@
 #pragma once
 
 #include <cstdint>
-#include <deque>
 #include <utility>
 #include <vector>
 
@@ -42,7 +41,7 @@ class CoincidenceKernel {
   std::uint64_t triggers() const { return triggers_; }
 
   // The rolling count of edges in the window, as of the last push or advance.
-  int count() const { return static_cast<int>(counted_.size()); }
+  int count() const { return static_cast<int>(leaves_.size() - first_leave_); }
   // When the oldest counted edge leaves the window (kNever if none).
   double next_leave() const;
   // Time passes to `now` (non-decreasing, before each push): edges that left
@@ -51,8 +50,15 @@ class CoincidenceKernel {
 
  private:
   CoincidenceConfig cfg_;
-  std::deque<double> recent_;   // the last N edges
-  std::deque<double> counted_;  // edges still inside the window
+  void drop_leaves_before(double t);
+  // The last N edges, a ring: recent_[next_recent_] is the oldest once full.
+  std::vector<double> recent_;
+  std::size_t next_recent_ = 0;
+  // When each edge still inside the window leaves it (computed once per edge:
+  // two grid roundings), oldest from first_leave_; the vector is emptied when
+  // the window is.
+  std::vector<double> leaves_;
+  std::size_t first_leave_ = 0;
   std::uint64_t triggers_ = 0;
 };
 
