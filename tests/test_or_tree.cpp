@@ -10,6 +10,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <stdexcept>
 #include <vector>
 
@@ -28,6 +29,7 @@ using dtof::pixel::on_grid;
 using dtof::pixel::OrTreeConfig;
 using dtof::pixel::OrTreeCounts;
 using dtof::pixel::OrTreeKernel;
+using dtof::pixel::round_half_away;
 using dtof::rng::Rng;
 
 constexpr double ns = 1e-9;
@@ -506,3 +508,29 @@ TEST(OrTree, PoissonCountsDetectAWrongMinimumGap) {
 }
 
 }  // namespace
+
+// on_grid's fast path (a multiplication) must give the very double of the
+// division it replaces, also at and next to the ties (k + 0.5) fs, where the
+// two may round differently and the division decides.
+TEST(TimeGrid, OnGridEqualsTheDivisionAtAndNearTies) {
+  auto reference = [](double t) {
+    return std::isfinite(t) ? round_half_away(t / kGridS) * kGridS : t;
+  };
+  auto same = [](double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  Rng rng(11);
+  int checked = 0;
+  for (int i = 0; i < 200000; ++i) {
+    const double t = std::pow(10.0, -20.0 + 23.0 * rng.uniform());  // 1e-20 .. 1e3 s
+    const double k = std::floor(t / kGridS);
+    for (double x : {t, (k + 0.5) * kGridS, k * kGridS}) {
+      for (double y : {x, std::nextafter(x, 0.0), std::nextafter(x, 1.0)}) {
+        ASSERT_TRUE(same(on_grid(y), reference(y))) << y;
+        ASSERT_TRUE(same(on_grid(-y), reference(-y))) << -y;
+        checked += 2;
+      }
+    }
+  }
+  for (double x : {0.0, -0.0, 0.5e-15, 1.5e-15, 2.5e-15, 1e300, -1e300, 5e-324, kNever})
+    EXPECT_TRUE(same(on_grid(x), reference(x))) << x;
+  EXPECT_EQ(checked, 200000 * 18);
+}

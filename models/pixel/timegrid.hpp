@@ -38,9 +38,21 @@ inline double round_half_away(double x) {
   return std::copysign(t, x);
 }
 
-inline double on_grid(double t) {
-  return std::isfinite(t) ? round_half_away(t / kGridS) * kGridS : t;
+// The grid index, as round_half_away(t / kGridS) gives it. Fast path: t * 1e15
+// (a multiplication, not a division) lies within 4 ulp of t / kGridS, so
+// wherever it is farther than 16 ulp from a half-integer, both round to the
+// same integer; only near a tie is the division done.
+inline double grid_index(double t) {
+  const double a = std::fabs(t * 1e15);
+  if (a < 0x1p52) {
+    const double i = static_cast<double>(static_cast<std::int64_t>(a));
+    const double f = a - i;  // exact
+    if (std::fabs(f - 0.5) > a * 0x1p-49) return std::copysign(f > 0.5 ? i + 1 : i, t);
+  }
+  return round_half_away(t / kGridS);
 }
+
+inline double on_grid(double t) { return std::isfinite(t) ? grid_index(t) * kGridS : t; }
 
 // The first grid instant at or after t: a wake-up there sees now >= t. A time
 // already on the grid is its own ceiling (t / kGridS may be k +- 1 ulp).
