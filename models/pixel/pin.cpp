@@ -20,12 +20,15 @@ void notify_at(sc_core::sc_event& e, const sc_core::sc_time& when) {
 
 }  // namespace
 
-void LineScheduler::at(const sc_core::sc_time& when, int line, bool value) {
+void LineScheduler::add(const sc_core::sc_time& when, int line, bool value) {
   // sc_time is unsigned: a change in the past would wrap to the far future.
   if (when < sc_core::sc_time_stamp())
     throw std::logic_error("pin level: an output change was scheduled in the past");
   queue_.push(Change{when, order_++, line, value});
-  wake.notify(queue_.top().at - sc_core::sc_time_stamp());  // an earlier pending wake-up wins
+}
+
+void LineScheduler::arm() {
+  if (!queue_.empty()) wake.notify(queue_.top().at - sc_core::sc_time_stamp());
 }
 
 // ----------------------------------------------------------------- source --
@@ -56,9 +59,10 @@ void PinPhotonSource::on_laser() {
     streams_[i].reset(k);
     for (double t : streams_[i].all_before(window_s_)) {
       level_[i] = !level_[i];
-      lines_.at(t0 + seconds(t), static_cast<int>(i), level_[i]);
+      lines_.add(t0 + seconds(t), static_cast<int>(i), level_[i]);
     }
   }
+  lines_.arm();
 }
 
 void PinPhotonSource::on_due() {

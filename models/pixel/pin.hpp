@@ -18,7 +18,13 @@ namespace dtof::pixel {
 // Timed writes of one module's output lines, replayed in time order.
 class LineScheduler {
  public:
-  void at(const sc_core::sc_time& when, int line, bool value);
+  void at(const sc_core::sc_time& when, int line, bool value) {
+    add(when, line, value);
+    arm();
+  }
+  // add() many changes, then arm() once: one timed notification, not one per change.
+  void add(const sc_core::sc_time& when, int line, bool value);
+  void arm();  // the wake-up at the earliest change (an earlier pending one wins)
   template <class Write>
   void due(Write write);  // applies the changes due now; re-arms the wake-up
   sc_core::sc_event wake;
