@@ -4,8 +4,6 @@
 
 namespace dtof::rng {
 
-double Rng::exponential() { return -std::log(uniform()); }
-
 double Rng::normal() {
   // Marsaglia polar method.
   for (;;) {

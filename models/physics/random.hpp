@@ -3,6 +3,7 @@
 // order in which blocks, shots or processes run.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <initializer_list>
 
@@ -81,8 +82,8 @@ class Rng {
   double uniform() {  // in (0, 1]: safe for -log(U)
     return (static_cast<double>(next() >> 11) + 1.0) * 0x1.0p-53;
   }
-  double exponential();  // unit mean
-  double normal();       // standard normal
+  double exponential() { return -std::log(uniform()); }  // unit mean
+  double normal();                                       // standard normal
   std::uint64_t poisson(double mean);
 
  private:
