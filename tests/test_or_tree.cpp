@@ -516,7 +516,12 @@ TEST(TimeGrid, OnGridEqualsTheDivisionAtAndNearTies) {
   auto reference = [](double t) {
     return std::isfinite(t) ? round_half_away(t / kGridS) * kGridS : t;
   };
-  auto same = [](double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; };
+  auto bits = [](double d) {
+    std::uint64_t u;
+    std::memcpy(&u, &d, sizeof u);
+    return u;
+  };
+  auto same = [&](double a, double b) { return bits(a) == bits(b); };  // -0.0 too
   Rng rng(11);
   int checked = 0;
   for (int i = 0; i < 200000; ++i) {
