@@ -93,17 +93,15 @@ void write_all(int fd, const char* data, std::size_t n) {
   }
 }
 
-// False at the end of the stream before the first byte.
+// False at the end of the stream, also in the middle of a message (the writer
+// died: its exit status says why).
 bool read_all(int fd, char* data, std::size_t n) {
   std::size_t got = 0;
   while (got < n) {
     const ssize_t r = ::read(fd, data + got, n - got);
     if (r < 0 && errno == EINTR) continue;
     if (r < 0) throw std::runtime_error(fmt::format("run -j: pipe read: {}", std::strerror(errno)));
-    if (r == 0) {
-      if (got == 0) return false;
-      throw std::runtime_error("run -j: a worker's message was cut off");
-    }
+    if (r == 0) return false;
     got += static_cast<std::size_t>(r);
   }
   return true;
@@ -118,14 +116,13 @@ void send(int fd, Tag tag, const std::string& payload) {
   write_all(fd, payload.data(), payload.size());
 }
 
+// False at the end of the stream, the message whole or not (the worker died).
 bool receive(int fd, Tag& tag, std::string& payload) {
   std::uint64_t header[2];
   if (!read_all(fd, reinterpret_cast<char*>(header), sizeof header)) return false;
   tag = static_cast<Tag>(header[0]);
   payload.resize(header[1]);
-  if (!read_all(fd, payload.data(), payload.size()))
-    throw std::runtime_error("run -j: a worker's message was cut off");
-  return true;
+  return read_all(fd, payload.data(), payload.size());
 }
 
 // ---------------------------------------------------------------- worker processes
