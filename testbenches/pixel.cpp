@@ -71,7 +71,7 @@ std::pair<double, std::string> PixelConfigs::settling() const {
 // 1 fs grid); docs/stress.md.
 double spad_work_per_shot(const PixelConfigs& c) {
   const double w = c.window_s, lambda = c.spad.stationary_rate_hz, tau = c.spad.dead_time_s;
-  double work = std::min(lambda * w + c.source.echo.detections_per_pulse, w / kGridS);
+  double work = std::min(c.raw_events_per_spad(), w / kGridS);
   const bool paralysed = lambda * tau > std::log(1e30) + std::log1p(lambda * w) + 1;
   if (c.spad.quenching == Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
   else if (c.spad.quenching == Quenching::passive && paralysed) work = std::min(work, 2.0);

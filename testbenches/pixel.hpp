@@ -29,6 +29,11 @@ struct PixelConfigs {
   // What sets settling_s, for the message when the repetition period is too short.
   std::string settling_cause() const { return settling().second; }
   std::pair<double, std::string> settling() const;
+  // Expected photons and dark counts one SPAD is offered in a shot (the rate
+  // outside the echo over the window, plus the echo's mean detections).
+  double raw_events_per_spad() const {
+    return spad.stationary_rate_hz * window_s + source.echo.detections_per_pulse;
+  }
   // The histogram's frame: the readout takes code k as [k, k + 1) LSB, so it
   // sees an echo this much after the laser plus the time of flight (the
   // OR-tree's latency, and half an LSB when the TDC rounds); it calibrates it out.

@@ -71,7 +71,7 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
         fmt::format("{} s cuts the envelope into {:.3g} bins, one draw each per SPAD and shot; at "
                     "most 1e6 (use a wider bin, or 0 s for exact sampling)",
                     c.source.echo.per_bin_s, bins));
-  const double events = lambda * w + n;  // expected raw events per SPAD and shot
+  const double events = c.raw_events_per_spad();
   if (level == Level::pin) {
     if (events * c.spads > kMaxPinEventsPerShot)
       refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(s, b),
@@ -207,10 +207,7 @@ Estimate rate_of(const CountStat& per_shot, double window_s) {
 std::uint64_t total(const CountStat& c) { return c.sum; }
 
 // Expected photons and dark counts of a shot, all SPADs.
-double shot_events(const PixelConfigs& cfg) {
-  return (cfg.spad.stationary_rate_hz * cfg.window_s + cfg.source.echo.detections_per_pulse) *
-         cfg.spads;
-}
+double shot_events(const PixelConfigs& cfg) { return cfg.raw_events_per_spad() * cfg.spads; }
 
 // Hands each finished shot, with the SPADs' work so far, to RunOptions::on_shot.
 class ShotTap : public sc_core::sc_module, public sink_if<ShotDone> {
