@@ -1,5 +1,8 @@
 # The dtofsim program: command line, signals, output files (all or none),
 # reports, comparison of runs, the .gtkw layout. It runs the testbench.
+if(DTOFSIM_DRIVERS_O0)
+  add_compile_options(-O0)  # after the preset's -O1: the last -O wins
+endif()
 add_library(dtof_app STATIC
   cli.cpp
   compare.cpp
