@@ -27,9 +27,22 @@ std::uint64_t Rng::poisson(double mean) {
     return k;
   }
   // PTRS: transformed rejection with squeeze (Hoermann 1993), exact for mean >= 10.
-  const double slam = std::sqrt(mean), loglam = std::log(mean);
-  const double b = 0.931 + 2.53 * slam, a = -0.059 + 0.02483 * b;
-  const double invalpha = 1.1239 + 1.1328 / (b - 3.4), vr = 0.9277 - 3.6224 / (b - 2.0);
+  // Its constants depend on the mean only, and a run asks with the same mean
+  // every shot (the impinging photons): kept for the last mean, per thread.
+  struct Setup {
+    double mean = -1, loglam = 0, b = 0, a = 0, invalpha = 0, vr = 0;
+  };
+  thread_local Setup c;
+  if (mean != c.mean) {
+    const double slam = std::sqrt(mean);
+    c.mean = mean;
+    c.loglam = std::log(mean);
+    c.b = 0.931 + 2.53 * slam;
+    c.a = -0.059 + 0.02483 * c.b;
+    c.invalpha = 1.1239 + 1.1328 / (c.b - 3.4);
+    c.vr = 0.9277 - 3.6224 / (c.b - 2.0);
+  }
+  const double loglam = c.loglam, b = c.b, a = c.a, invalpha = c.invalpha, vr = c.vr;
   for (;;) {
     const double u = uniform() - 0.5, v = uniform();
     const double us = 0.5 - std::fabs(u);

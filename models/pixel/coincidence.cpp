@@ -37,7 +37,7 @@ bool CoincidenceKernel::push(double t, double* stamp) {
     if (recent_.size() < n) return false;
   } else {
     recent_[next_recent_] = t;
-    next_recent_ = (next_recent_ + 1) % n;
+    if (++next_recent_ == n) next_recent_ = 0;
   }
   // The oldest of the last N edges, N - 1 places before t.
   const double first = recent_[next_recent_];

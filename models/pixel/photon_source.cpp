@@ -47,7 +47,8 @@ double PoissonStream::next_after(double x, double limit) {
   if (!(rate_ > 0)) return kNever;
   // Not in the slot at hand, or before a point it has passed: find the slot.
   if (!((x >= start_ || slot_ == 0) && x < end_ && x >= prev_)) {
-    std::int64_t slot = x < 0 ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
+    // Slot 0 (usually the whole shot) without the division.
+    std::int64_t slot = x < slot_len_ ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
     // x / slot_len_ may round up onto the next slot: x must not lie before its start.
     if (slot > 0 && x < static_cast<double>(slot) * slot_len_) --slot;
     if (slot != slot_ || x < prev_) start_slot(slot);

@@ -13,10 +13,15 @@ SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
   if (!(cfg_.dcr_hz >= 0)) throw std::invalid_argument("spad: dcr_hz must be >= 0");
   if (!(cfg_.stationary_rate_hz >= 0))
     throw std::invalid_argument("spad: stationary_rate_hz must be >= 0");
+  // Renewal intervals tau + Exp(lambda): a random instant falls in a dead time
+  // with probability lambda tau / (1 + lambda tau), uniformly within it.
+  const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
+  p_dead_ = lambda * tau / (1.0 + lambda * tau);
 }
 
 void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   dark_.reset(cfg_.dcr_hz, cfg_.dcr_hz > 0 ? keys_(shot_key, rng::Purpose::dark) : 0);
+  dark_asked_ = kNever;
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
   forced_ = kNever;
@@ -35,10 +40,8 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   }
   if (!(tau > 0)) return;
   if (cfg_.quenching == Quenching::active) {
-    // Renewal intervals tau + Exp(lambda): a random instant falls in a dead time
-    // with probability lambda tau / (1 + lambda tau), uniformly within it.
-    const double p_dead = lambda * tau / (1.0 + lambda * tau);
-    if (rng.uniform() <= p_dead) dead_until_ = tau * (1.0 - rng.uniform());
+    // Dead with probability p_dead_ (see the constructor), uniformly within it.
+    if (rng.uniform() <= p_dead_) dead_until_ = tau * (1.0 - rng.uniform());
   } else {
     // Paralysable: dead iff the last event (backward recurrence ~ Exp(lambda))
     // came less than tau ago; then dead until that event plus tau.
@@ -48,7 +51,12 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
 }
 
 double SpadKernel::next_dark_after(double t, double limit) {
-  const double dark = next_on_grid(t, limit, [&](double x) { return dark_.next_after(x, limit); });
+  if (!(t >= dark_asked_ && t < dark_answer_ && limit == dark_limit_)) {
+    dark_asked_ = t;
+    dark_limit_ = limit;
+    dark_answer_ = next_on_grid(t, limit, [&](double x) { return dark_.next_after(x, limit); });
+  }
+  const double dark = dark_answer_;
   return forced_ > t && forced_ < limit && forced_ < dark ? forced_ : dark;
 }
 

@@ -74,7 +74,11 @@ class SpadKernel {
 
  private:
   SpadConfig cfg_;
+  double p_dead_ = 0;  // active, stationary: dead at the window start with this probability
   PoissonStream dark_;
+  // next_dark_after's last query and answer: a later query before that answer
+  // (same limit) has the same one (the shot level asks after every detection).
+  double dark_asked_ = kNever, dark_limit_ = 0, dark_answer_ = kNever;
   rng::KeyHasher keys_;
   double dead_until_ = 0;
   double forced_ = kNever;  // offset trick: the first detection, placed by hand
