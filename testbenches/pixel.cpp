@@ -108,6 +108,7 @@ ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs&
   or_tree.counted(rec);
   if (c.has_coincidence()) {
     coincidence = std::make_unique<CoincidenceModule>("coincidence", c.coincidence);
+    coincidence->keep_counts(false);  // attach_tracer turns them on
     or_tree.out(*coincidence);
     coincidence->out(tdc);
     coincidence->counted(rec);
@@ -123,7 +124,10 @@ void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
   rec.out(*tracer);
   for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
   or_tree.out(*tracer);
-  if (coincidence) coincidence->out(*tracer);
+  if (coincidence) {
+    coincidence->keep_counts(true);
+    coincidence->out(*tracer);
+  }
 }
 
 std::uint64_t ShotLevelPixel::events_examined() const {

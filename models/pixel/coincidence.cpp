@@ -29,8 +29,10 @@ void CoincidenceKernel::drop_leaves_before(double t) {
 }
 
 bool CoincidenceKernel::push(double t, double* stamp) {
-  drop_leaves_before(t);
-  leaves_.push_back(on_grid(on_grid(t + cfg_.window_s) + kGridS));
+  if (keep_count_) {
+    drop_leaves_before(t);
+    leaves_.push_back(on_grid(on_grid(t + cfg_.window_s) + kGridS));
+  }
   const auto n = static_cast<std::size_t>(cfg_.photons);
   if (recent_.size() < n) {
     recent_.push_back(t);

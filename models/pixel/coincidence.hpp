@@ -35,6 +35,9 @@ class CoincidenceKernel {
  public:
   explicit CoincidenceKernel(CoincidenceConfig config);
   const CoincidenceConfig& config() const { return cfg_; }
+  // The rolling count is for waveforms only; without it (off) push decides the
+  // same triggers and count() stays 0. On by default.
+  void keep_count(bool on) { keep_count_ = on; }
   void reset();
   // A rising edge at t (non-decreasing). Returns true and sets *stamp if it fires.
   bool push(double t, double* stamp);
@@ -60,6 +63,7 @@ class CoincidenceKernel {
   std::vector<double> leaves_;
   std::size_t first_leave_ = 0;
   std::uint64_t triggers_ = 0;
+  bool keep_count_ = true;
 };
 
 }  // namespace dtof::pixel

@@ -137,7 +137,8 @@ void CoincidenceModule::put(const OrOutput& in) {
     kernel_.advance(e.t, counts_);
     double stamp;
     if (kernel_.push(e.t, &stamp)) triggers_.push_back({e.t, stamp});
-    counts_.emplace_back(e.t, kernel_.count());
+    // count() is at least 1 after a push, unless the count is not kept.
+    if (kernel_.count() > 0) counts_.emplace_back(e.t, kernel_.count());
   }
   if (in.shot->last_slice) {
     kernel_.advance(kNever, counts_);  // the last edges leave the window

@@ -222,6 +222,8 @@ class CoincidenceModule : public sc_core::sc_module, public sink_if<OrOutput> {
   observer_port<TriggerCount> counted{"counted"};
   CoincidenceModule(sc_core::sc_module_name name, CoincidenceConfig config);
   void put(const OrOutput& in) override;
+  // The rolling count in each output (for a tracer); on by default.
+  void keep_counts(bool on) { kernel_.keep_count(on); }
 
  private:
   CoincidenceKernel kernel_;
