@@ -53,6 +53,11 @@ struct StreamKey {
 class KeyHasher {
  public:
   std::uint64_t operator()(const StreamKey& k, Purpose purpose, std::uint64_t sub = 0) {
+    return of(shot(k), purpose, sub);
+  }
+  // The same in two steps, for several purposes of one shot: the key's hash up
+  // to the shot, then each purpose's key from it.
+  std::uint64_t shot(const StreamKey& k) {
     if (!valid_ || k.seed != seed_ || k.pixel != pixel_ || k.spad != spad_) {
       seed_ = k.seed, pixel_ = k.pixel, spad_ = k.spad, valid_ = true;
       base_ = hash_words({seed_, pixel_, spad_});
@@ -62,7 +67,10 @@ class KeyHasher {
       shot_ = k.shot;
       shot_hash_ = hash_more(base_, {shot_});
     }
-    return hash_more(shot_hash_, {static_cast<std::uint64_t>(purpose), sub});
+    return shot_hash_;
+  }
+  static std::uint64_t of(std::uint64_t shot_hash, Purpose purpose, std::uint64_t sub = 0) {
+    return hash_more(shot_hash, {static_cast<std::uint64_t>(purpose), sub});
   }
 
  private:

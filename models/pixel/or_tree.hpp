@@ -46,9 +46,13 @@ class OrTreeKernel {
   const OrTreeConfig& config() const { return cfg_; }  // as resolved to the grid
   void reset();
 
-  // When a firing of input `input` at t reaches the tree: its skew later, on the grid.
-  // (Inline: the shot level calls it once per detection.)
-  double arrival(int input, double t) const { return on_grid(t + cfg_.skew(input)); }
+  // When a firing of input `input` at t (on the grid, as every detection is)
+  // reaches the tree: its skew later, on the grid; without a skew t itself
+  // (on_grid(t) == t). (Inline: the shot level calls it once per detection.)
+  double arrival(int input, double t) const {
+    const double skew = cfg_.skew(input);
+    return skew == 0 ? t : on_grid(t + skew);
+  }
   // A monostable pulse starting at s (already skewed; s non-decreasing).
   // Appends the output edges that became certain; all at or after s.
   void push(double s, std::vector<Edge>& out);

@@ -8,10 +8,12 @@
 namespace dtof::pixel {
 
 void PoissonStream::reset(double rate, std::uint64_t key) {
-  if (rate != rate_) beyond_limit_ = -kNever;
+  if (rate != rate_ || slot_len_ == 0) {  // the same rate every shot, usually
+    beyond_limit_ = -kNever;
+    slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
+  }
   rate_ = rate;
   key_ = key;
-  slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
   slot_ = -1;
   start_ = kNever;
   end_ = -kNever;
@@ -127,8 +129,10 @@ double EchoStream::search(double t, double limit) {
 void PhotonStream::reset(const rng::StreamKey& shot_key) {
   // A stream that draws nothing needs no key.
   const double rate = cfg_.background_rate_hz;
-  background_.reset(rate, rate > 0 ? keys_(shot_key, rng::Purpose::background) : 0);
-  echo_.reset(cfg_.echo.detections_per_pulse > 0 ? keys_(shot_key, rng::Purpose::echo) : 0);
+  const std::uint64_t shot = keys_.shot(shot_key);
+  background_.reset(rate, rate > 0 ? rng::KeyHasher::of(shot, rng::Purpose::background) : 0);
+  echo_.reset(cfg_.echo.detections_per_pulse > 0 ? rng::KeyHasher::of(shot, rng::Purpose::echo)
+                                                 : 0);
 }
 
 double PhotonStream::next_tagged(double t, double limit, PhotonKind* kind) {

@@ -20,7 +20,8 @@ SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
 }
 
 void SpadKernel::start_window(const rng::StreamKey& shot_key) {
-  dark_.reset(cfg_.dcr_hz, cfg_.dcr_hz > 0 ? keys_(shot_key, rng::Purpose::dark) : 0);
+  const std::uint64_t shot = keys_.shot(shot_key);
+  dark_.reset(cfg_.dcr_hz, cfg_.dcr_hz > 0 ? rng::KeyHasher::of(shot, rng::Purpose::dark) : 0);
   dark_asked_ = kNever;
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
@@ -28,7 +29,7 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   last_ = 0;
   paralysed_ = false;
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
-  rng::Rng rng(keys_(shot_key, rng::Purpose::spad_state));
+  rng::Rng rng(rng::KeyHasher::of(shot, rng::Purpose::spad_state));
   if (cfg_.start_state == StartState::offset_trick) {
     // Seed Section 4.2: the train's first arrival T0 ~ Exp(lambda) is shifted by
     // an offset ~ U(-T0, tau), so the first detection is uniform on (0, T0 + tau);
