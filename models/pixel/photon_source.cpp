@@ -17,6 +17,9 @@ void PoissonStream::reset(double rate, std::uint64_t key) {
   slot_ = -1;
   start_ = kNever;
   end_ = -kNever;
+  // Every shot asks in slot 0 first: start it here, which spares the first
+  // query finding its slot.
+  if (rate > 0) start_slot(0);
 }
 
 void PoissonStream::start_slot(std::int64_t slot) {
