@@ -6,6 +6,7 @@
 
 #include "moments.hpp"
 
+#include <algorithm>
 #include <boost/math/special_functions/gamma.hpp>
 #include <cmath>
 #include <cstdint>
@@ -104,6 +105,30 @@ TEST(Coincidence, RollingWindowFiresOnEveryCompletingEdge) {
     EXPECT_EQ(sl[0], 0.1 * ns * (n - 1));
     EXPECT_EQ(sl[1], 0.1 * ns * n);
   }
+}
+
+// The rolling count is for waveforms: without it the same edges fire the same
+// triggers with the same stamps, and the count stays 0 (with it, it does not).
+TEST(Coincidence, WithoutTheRollingCountTheTriggersAreTheSame) {
+  Rng rng(41);
+  auto counted = make(3, 2 * ns), uncounted = make(3, 2 * ns);
+  uncounted.keep_count(false);
+  int max_count = 0, fired = 0;
+  double t = 0;
+  for (int i = 0; i < 2000; ++i) {
+    t = dtof::pixel::on_grid(t + rng.exponential() * ns);
+    double a = -1, b = -1;
+    const bool fa = counted.push(t, &a), fb = uncounted.push(t, &b);
+    ASSERT_EQ(fa, fb) << "edge " << i;
+    ASSERT_EQ(a, b) << "edge " << i;
+    fired += fa;
+    max_count = std::max(max_count, counted.count());
+    EXPECT_EQ(uncounted.count(), 0);
+    EXPECT_EQ(uncounted.next_leave(), std::numeric_limits<double>::infinity());
+  }
+  EXPECT_EQ(counted.triggers(), uncounted.triggers());
+  EXPECT_GT(fired, 100);
+  EXPECT_GE(max_count, 3);
 }
 
 TEST(Coincidence, ResetEmptiesTheWindow) {

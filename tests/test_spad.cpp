@@ -121,6 +121,34 @@ TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
   }
 }
 
+// next_dark_after keeps its last answer for later queries before it: asked
+// forwards, backwards and with another limit, it answers as a kernel asked
+// only that once.
+TEST(Spad, DarkCountsDoNotDependOnTheQueriesBefore) {
+  const SpadConfig c{15e-9, Quenching::active, 3e7, 3e7};
+  const dtof::rng::StreamKey key{3, 0, 2, 11};
+  SpadKernel asked(c);
+  asked.start_window(key);
+  auto once = [&](double t, double limit) {
+    SpadKernel k(c);
+    k.start_window(key);
+    return k.next_dark_after(t, limit);
+  };
+  dtof::rng::Rng rng(5);
+  int finite = 0;
+  for (int i = 0; i < 400; ++i) {
+    const double t = i % 7 == 0 ? 0 : dtof::pixel::on_grid(rng.uniform() * 200e-9);
+    const double limit = i % 5 == 0 ? 120e-9 : 200e-9;
+    const double a = asked.next_dark_after(t, limit);
+    ASSERT_EQ(a, once(t, limit)) << "query " << i;
+    finite += a != dtof::pixel::kNever;
+    const double b =
+        asked.next_dark_after(a == dtof::pixel::kNever ? t : dtof::pixel::below(a), limit);
+    ASSERT_EQ(b, a) << "query " << i;  // just before the answer: the answer
+  }
+  EXPECT_GT(finite, 100);
+}
+
 // A window run in slices (the shot level's bounded memory) gives exactly the
 // detections and the work of one run, at any slice count and for both
 // quenchings, with dead time 0 and at a rate of many photons per 1 fs step.

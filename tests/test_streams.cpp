@@ -129,6 +129,10 @@ TEST(Random, KeyHasherGivesTheStreamKeyHash) {
       EXPECT_EQ(keys(k, dtof::rng::Purpose::dark), k.hash());
       k.purpose = dtof::rng::Purpose::echo;
       EXPECT_EQ(keys(k, dtof::rng::Purpose::echo, 3), k.hash(3));
+      // In two steps: up to the shot, then the purpose.
+      EXPECT_EQ(dtof::rng::KeyHasher::of(keys.shot(k), dtof::rng::Purpose::echo, 3), k.hash(3));
+      k.purpose = dtof::rng::Purpose::spad_state;
+      EXPECT_EQ(dtof::rng::KeyHasher::of(keys.shot(k), dtof::rng::Purpose::spad_state), k.hash());
     }
 }
 
