@@ -29,15 +29,17 @@ void CoincidenceKernel::drop_leaves_before(double t) {
 }
 
 bool CoincidenceKernel::push(double t, double* stamp) {
-  drop_leaves_before(t);
-  leaves_.push_back(on_grid(on_grid(t + cfg_.window_s) + kGridS));
+  if (keep_count_) {
+    drop_leaves_before(t);
+    leaves_.push_back(on_grid(on_grid(t + cfg_.window_s) + kGridS));
+  }
   const auto n = static_cast<std::size_t>(cfg_.photons);
   if (recent_.size() < n) {
     recent_.push_back(t);
     if (recent_.size() < n) return false;
   } else {
     recent_[next_recent_] = t;
-    next_recent_ = (next_recent_ + 1) % n;
+    if (++next_recent_ == n) next_recent_ = 0;
   }
   // The oldest of the last N edges, N - 1 places before t.
   const double first = recent_[next_recent_];

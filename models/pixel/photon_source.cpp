@@ -8,13 +8,18 @@
 namespace dtof::pixel {
 
 void PoissonStream::reset(double rate, std::uint64_t key) {
-  if (rate != rate_) beyond_limit_ = -kNever;
+  if (rate != rate_ || slot_len_ == 0) {  // the same rate every shot, usually
+    beyond_limit_ = -kNever;
+    slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
+  }
   rate_ = rate;
   key_ = key;
-  slot_len_ = rate > 0 ? kPointsPerSlot / rate : kNever;
   slot_ = -1;
   start_ = kNever;
   end_ = -kNever;
+  // Every shot asks in slot 0 first: start it here, which spares the first
+  // query finding its slot.
+  if (rate > 0) start_slot(0);
 }
 
 void PoissonStream::start_slot(std::int64_t slot) {
@@ -47,7 +52,8 @@ double PoissonStream::next_after(double x, double limit) {
   if (!(rate_ > 0)) return kNever;
   // Not in the slot at hand, or before a point it has passed: find the slot.
   if (!((x >= start_ || slot_ == 0) && x < end_ && x >= prev_)) {
-    std::int64_t slot = x < 0 ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
+    // Slot 0 (usually the whole shot) without the division.
+    std::int64_t slot = x < slot_len_ ? 0 : static_cast<std::int64_t>(std::floor(x / slot_len_));
     // x / slot_len_ may round up onto the next slot: x must not lie before its start.
     if (slot > 0 && x < static_cast<double>(slot) * slot_len_) --slot;
     if (slot != slot_ || x < prev_) start_slot(slot);
@@ -126,8 +132,10 @@ double EchoStream::search(double t, double limit) {
 void PhotonStream::reset(const rng::StreamKey& shot_key) {
   // A stream that draws nothing needs no key.
   const double rate = cfg_.background_rate_hz;
-  background_.reset(rate, rate > 0 ? keys_(shot_key, rng::Purpose::background) : 0);
-  echo_.reset(cfg_.echo.detections_per_pulse > 0 ? keys_(shot_key, rng::Purpose::echo) : 0);
+  const std::uint64_t shot = keys_.shot(shot_key);
+  background_.reset(rate, rate > 0 ? rng::KeyHasher::of(shot, rng::Purpose::background) : 0);
+  echo_.reset(cfg_.echo.detections_per_pulse > 0 ? rng::KeyHasher::of(shot, rng::Purpose::echo)
+                                                 : 0);
 }
 
 double PhotonStream::next_tagged(double t, double limit, PhotonKind* kind) {
