@@ -25,6 +25,11 @@ find_package(fmt REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 2 CONFIG REQUIRED)  # Debian libcli11-dev: header-only, CLI11::CLI11
+# Array outputs: 16-bit PNG images (Debian libpng-dev), the histogram cube in
+# HDF5 through its C API (Debian libhdf5-dev; its pkg-config file, as
+# FindHDF5 needs the C language enabled).
+find_package(PNG REQUIRED)
+pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
 
 # The version summary.json records: `git describe` of the source tree when it is
 # configured, else (no git, or a tarball without .git) the project version.

@@ -1,6 +1,7 @@
 # The dtofsim program: command line, signals, output files (all or none),
 # reports, comparison of runs, the .gtkw layout. It runs the testbench.
 add_library(dtof_app STATIC
+  array_outputs.cpp
   cli.cpp
   compare.cpp
   gtkw.cpp
@@ -9,7 +10,7 @@ add_library(dtof_app STATIC
   report.cpp)
 target_include_directories(dtof_app PUBLIC ${PROJECT_SOURCE_DIR}/app)
 target_link_libraries(dtof_app PUBLIC dtof_testbench nlohmann_json::nlohmann_json
-  PRIVATE CLI11::CLI11)
+  PRIVATE CLI11::CLI11 PNG::PNG PkgConfig::HDF5)
 target_compile_definitions(dtof_app PRIVATE DTOFSIM_VERSION="${DTOFSIM_VERSION}"
   DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")  # dtofsim plot runs scripts/plot.py
 

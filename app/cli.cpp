@@ -25,6 +25,7 @@
 #include <systemc>
 #include <vector>
 
+#include "array_outputs.hpp"
 #include "compare.hpp"
 #include "gtkw.hpp"
 #include "hierarchy.hpp"
@@ -59,7 +60,7 @@ struct Args {
   bool elaborate_vcd = false,
        elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots, jobs_text;
-  std::string batch;
+  std::string batch, pixel;  // --pixel R,C of an array scene
   int jobs = 1;
   RunOptions run;
 };
@@ -149,6 +150,10 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
                               "for every N",
                               available_cores()))
       ->type_name("N");
+  run->add_option("--pixel", a.pixel,
+                  "an array scene: run pixel (R, C) alone, as a one-pixel run (every output of "
+                  "run, --vcd too); its results are those it has in the array")
+      ->type_name("R,C");
   CLI::Option* progress = run->add_flag("--progress", a.progress,
                                         "progress line on stderr even when it is not a terminal");
   run->add_flag("--quiet", a.quiet, "no progress line and no summary (errors still go to stderr)")
@@ -478,8 +483,79 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
   return 128 + SIGINT;
 }
 
-int run(const Args& a, const Provenance& provenance) {
-  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+// --pixel R,C of an array scene: the one-pixel scene of that pixel.
+scene::Scene array_pixel(const scene::Scene& s, const std::string& text) {
+  if (!s.array.enabled)
+    throw UsageError("--pixel needs an array scene (one with an [array] table); " + s.source +
+                     " has none");
+  int row = -1, col = -1;
+  char end = 0;
+  if (std::sscanf(text.c_str(), "%d,%d%c", &row, &col, &end) != 2 || row < 0 ||
+      row >= s.array.rows || col < 0 || col >= s.array.columns)
+    throw UsageError(fmt::format("--pixel needs R,C with R from 0 to {} and C from 0 to {} (the "
+                                 "array's rows and columns), got {}",
+                                 s.array.rows - 1, s.array.columns - 1, phys::quoted(text)));
+  return scene::pixel_scene(s, row, col);
+}
+
+// An array scene without --pixel: every pixel in this process, then its outputs.
+int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& command,
+                    const Provenance& provenance) {
+  for (const char* option : {"--vcd", "--shot-log", "--target-rel-error", "--batch"})
+    if (command.get_option(option)->count())
+      throw UsageError(fmt::format("{} is for one pixel: give --pixel R,C with it", option));
+  if (command.get_option("--jobs")->count() && a.jobs > 1)
+    throw UsageError("--jobs: an array runs in this process for now (-j 1)");
+  if (a.run.level != Level::shot)
+    throw UsageError("--level pin: an array runs at shot level; trace one of its pixels at pin "
+                     "level with --pixel R,C --level pin");
+  struct Forget {
+    ~Forget() { g_leftovers = nullptr; }
+  } forget;
+  OutputSet out;
+  g_leftovers = &out.leftovers();
+  out.directory("--out", a.out_dir);
+  std::vector<std::string> paths;
+  for (const std::string& name : array_output_names(s))
+    paths.push_back(out.add("--out", (fs::path(a.out_dir) / name).string()));
+  RunOptions opt;
+  opt.stop_flag = &g_signal;
+  opt.print_warnings = false;  // summed over the pixels in summary.json
+  const bool terminal = isatty(STDERR_FILENO) != 0;
+  const bool show_progress = !a.quiet && (a.progress || terminal);
+  const ProgressLine progress{terminal, false};
+  if (show_progress) opt.progress = progress;
+  g_phase = simulating;
+  const ArrayResult r = run_array(s, opt);
+  if (show_progress) progress.clear();
+  const SignalBlock hold;
+  if (r.interrupted) {
+    out.discard();
+    std::fputs(fmt::format("dtofsim: interrupted after {} of {} pixels; no outputs written\n",
+                           r.pixels.size() - 1, s.array.pixels())
+                   .c_str(),
+               stderr);
+    return 128 + static_cast<int>(g_signal);
+  }
+  std::vector<std::string> wrote;
+  for (const std::string& name : array_output_names(s)) {
+    const std::string path = (fs::path(a.out_dir) / name).string();
+    out.write(path, array_output(name, s, r, provenance));
+    wrote.push_back(path);
+  }
+  out.commit();
+  g_phase = written;
+  if (!a.quiet) {
+    std::fputs(array_summary_text(s, r).c_str(), stdout);
+    std::fputs(fmt::format("wrote {}\n", fmt::join(wrote, ", ")).c_str(), stdout);
+  }
+  return 0;
+}
+
+int run(const Args& a, const Provenance& provenance, const CLI::App& command) {
+  scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  if (!a.pixel.empty()) s = array_pixel(s, a.pixel);
+  else if (s.array.enabled) return run_array_frame(a, s, command, provenance);
   validate(s, a.run.level);
   const std::uint64_t shots = s.acquisition.shots * s.acquisition.measurements;
   if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
@@ -602,7 +678,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
   if (name == "elaborate") return elaborate(a);
-  if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()});
+  if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()}, command);
   if (name == "plot") return plot(a.plot_dir);
   if (name == "compare") return compare(a);
   return keys();

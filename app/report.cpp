@@ -62,6 +62,9 @@ nlohmann::json blind_window_json(const readout::BlindWindow& w) {
 
 const char* level_name(Level level) { return level == Level::pin ? "pin" : "shot"; }
 
+
+}  // namespace
+
 nlohmann::json provenance_json(const scene::Scene& s, const RunResult& r, const Provenance& p) {
   nlohmann::json written = nlohmann::json::object();
   for (const auto& [key, w] : s.written) written[key] = {{"text", w.text}, {"from", w.origin}};
@@ -75,8 +78,6 @@ nlohmann::json provenance_json(const scene::Scene& s, const RunResult& r, const 
           {"started_utc", p.started_utc},
           {"scene_as_written", written}};
 }
-
-}  // namespace
 
 std::string utc_now_iso8601() {
   const std::time_t now = std::time(nullptr);

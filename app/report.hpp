@@ -18,6 +18,10 @@ struct Provenance {
   std::string started_utc;  // ISO 8601, e.g. "2025-01-31T12:00:00Z"
 };
 std::string utc_now_iso8601();
+// summary.json's "provenance" (the run gives its level and batch).
+nlohmann::json provenance_json(const scene::Scene& scene, const RunResult& result,
+                               const Provenance& provenance);
+double peak_rss_mb();  // of this process or its largest worker so far
 
 nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result,
                             const Provenance& provenance);

@@ -9,7 +9,8 @@ add_library(dtof_physics STATIC
   physics/budget.cpp
   physics/solar.cpp
   physics/envelope.cpp
-  physics/random.cpp)
+  physics/random.cpp
+  physics/geometry.cpp)
 target_include_directories(dtof_physics PUBLIC ${PROJECT_SOURCE_DIR}/models)
 target_link_libraries(dtof_physics PUBLIC Boost::headers fmt::fmt)
 
@@ -39,7 +40,8 @@ add_library(dtof_scene STATIC
   scene/files.cpp
   scene/validate.cpp
   scene/budget.cpp
-  scene/sha256.cpp)
+  scene/sha256.cpp
+  scene/array.cpp)
 # The scene uses the pixel kernels' enums (pure C++ headers, models/ is on the
 # include path) and no pixel code: no link, so a scene-only program (the fuzz
 # target) needs no SystemC.

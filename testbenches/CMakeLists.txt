@@ -5,6 +5,7 @@
 # hierarchy printer of `dtofsim elaborate`. The application (app/) runs it.
 add_library(dtof_testbench STATIC
   pixel.cpp
+  array.cpp
   hierarchy.cpp
   pixel_tb.cpp
   readout_tb.cpp

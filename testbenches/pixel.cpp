@@ -52,6 +52,7 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
   sequencer.measurements = s.acquisition.measurements;
   sequencer.spads = spads;
   sequencer.run_key.seed = s.acquisition.seed;
+  sequencer.run_key.pixel = s.array_pixel.index;  // an array's pixel: its own streams
 }
 
 std::pair<double, std::string> PixelConfigs::settling() const {
@@ -124,6 +125,11 @@ void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
   for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
   or_tree.out(*tracer);
   if (coincidence) coincidence->out(*tracer);
+}
+
+void ShotLevelPixel::configure(const PixelConfigs& c) {
+  source.configure(c.source, c.mean_impinging, shot_slices(c));
+  for (auto& m : spad) m.configure(c.spad);
 }
 
 std::uint64_t ShotLevelPixel::events_examined() const {

@@ -64,6 +64,9 @@ class ShotLevelPixel : public sc_core::sc_module {
   // A tracer (a monitor, at the top level) on the blocks' outputs.
   void attach_tracer(const pixel::WaveConfig& w, pixel::ShotRecorder& rec);
   std::uint64_t events_examined() const;  // the SPAD kernels' work so far
+  // Retargets it to another pixel of the same architecture (an array's):
+  // the photon source's rates and echo, the SPADs' configuration.
+  void configure(const PixelConfigs& c);
 
   pixel::PhotonSourceModule source;
   sc_core::sc_vector<pixel::SpadModule> spad;

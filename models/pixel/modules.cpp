@@ -32,7 +32,10 @@ void Sequencer::fire() {
       ++committed_;
     }
     if (next_ >= end_ && cfg_.next_range) cfg_.next_range(next_, end_);
-    if (next_ >= end_ || (cfg_.should_stop && cfg_.should_stop())) return;
+    if (next_ >= end_ || (cfg_.should_stop && cfg_.should_stop())) {
+      next_trigger(restart_);
+      return;
+    }
     shot_.index = next_;
     shot_.measurement = next_ / cfg_.shots_per_measurement;
     shot_.key = cfg_.run_key;
@@ -48,14 +51,28 @@ void Sequencer::fire() {
                                 sc_core::SC_SEC));
 }
 
+void Sequencer::restart(const rng::StreamKey& run_key) {
+  cfg_.run_key = run_key;
+  next_ = committed_ = 0;
+  end_ = cfg_.next_range ? 0 : cfg_.shots_per_measurement * cfg_.measurements;
+  restart_.notify(sc_core::SC_ZERO_TIME);
+}
+
 PhotonSourceModule::PhotonSourceModule(sc_core::sc_module_name name, const phys::Envelope& envelope,
                                        PhotonSourceConfig per_spad, int spads,
                                        double mean_impinging_per_shot, double window_s,
                                        std::uint64_t slices)
-    : sc_module(name), out("out", static_cast<std::size_t>(spads)),
+    : sc_module(name), out("out", static_cast<std::size_t>(spads)), envelope_(&envelope),
       streams_(static_cast<std::size_t>(spads), PhotonStream(envelope, per_spad)),
       mean_impinging_(mean_impinging_per_shot), window_s_(window_s),
       slices_(std::max<std::uint64_t>(slices, 1)) {}
+
+void PhotonSourceModule::configure(PhotonSourceConfig per_spad, double mean_impinging_per_shot,
+                                   std::uint64_t slices) {
+  streams_.assign(streams_.size(), PhotonStream(*envelope_, per_spad));
+  mean_impinging_ = mean_impinging_per_shot;
+  slices_ = std::max<std::uint64_t>(slices, 1);
+}
 
 void PhotonSourceModule::put(const ShotInfo& shot) {
   put_all(counted, PhotonCount{impinging_photons(shot, mean_impinging_)});
@@ -212,6 +229,12 @@ void ShotTotals::add(const ShotTotals& o) {
 HistogrammerModule::HistogrammerModule(sc_core::sc_module_name name, HistogrammerConfig config)
     : sc_module(name), cfg_(config), stats_(cfg_.spads),
       total_(static_cast<std::size_t>(cfg_.codes), 0) {}
+
+void HistogrammerModule::reset() {
+  stats_ = ShotTotals(cfg_.spads);
+  std::fill(total_.begin(), total_.end(), 0);
+  measurement_.clear();
+}
 
 void HistogrammerModule::put(const ShotDone& in) {
   const ShotCounts& c = *in.counts;

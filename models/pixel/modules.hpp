@@ -156,6 +156,9 @@ class Sequencer : public sc_core::sc_module, public shot_if {
   Sequencer(sc_core::sc_module_name name, SequencerConfig config);
   const ShotInfo& current() const override { return shot_; }
   std::uint64_t shots_done() const { return committed_; }
+  // Retargets it (an array's next pixel): at the next sc_start the shots run
+  // again from 0 under this key.
+  void restart(const rng::StreamKey& run_key);
 
  private:
   void fire();
@@ -163,7 +166,7 @@ class Sequencer : public sc_core::sc_module, public shot_if {
   SequencerConfig cfg_;
   std::uint64_t next_ = 0, end_, committed_ = 0;
   ShotInfo shot_;
-  sc_core::sc_event laser_off_;
+  sc_core::sc_event laser_off_, restart_;
 };
 
 class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
@@ -179,8 +182,12 @@ class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
   // Asked between slices: true abandons the shot and stops the simulation (a
   // signal must not wait for a long shot). The shot is never committed.
   void abandon_when(std::function<bool()> abandon) { abandon_ = std::move(abandon); }
+  // Retargets it (an array's next pixel): the constructor's arguments that differ per pixel.
+  void configure(PhotonSourceConfig per_spad, double mean_impinging_per_shot,
+                 std::uint64_t slices);
 
  private:
+  const phys::Envelope* envelope_;
   std::vector<PhotonStream> streams_;
   double mean_impinging_, window_s_;
   std::uint64_t slices_;
@@ -194,6 +201,7 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
   SpadModule(sc_core::sc_module_name name, SpadConfig config, double window_s);
   void put(const SpadPhotons& in) override;
   std::uint64_t events_examined() const { return kernel_.events_examined(); }
+  void configure(SpadConfig config) { kernel_ = SpadKernel(std::move(config)); }  // a new pixel
 
  private:
   SpadKernel kernel_;
@@ -310,6 +318,7 @@ class HistogrammerModule : public sc_core::sc_module, public sink_if<ShotDone> {
 
   const ShotTotals& stats() const { return stats_; }
   const std::vector<std::uint64_t>& total() const { return total_; }
+  void reset();  // empty, as constructed (an array's next pixel)
   // The codes of the measurement being filled (empty with `measurements` unbound).
   const std::vector<std::uint64_t>& filling() const { return measurement_; }
 

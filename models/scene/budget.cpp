@@ -17,6 +17,7 @@ phys::BudgetParams budget_params(const Scene& s) {
   p.distance_m = s.target.distance_m;
   p.reflectivity = s.target.reflectivity;
   p.attenuation = s.target.attenuation;
+  p.illumination = s.array_pixel.illumination;
   p.area_m2 = s.pixel.area_m2;
   p.fill_factor = s.pixel.fill_factor;
   p.pdp = s.pixel.pdp;

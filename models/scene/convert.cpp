@@ -178,6 +178,20 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
       if (it == names.end()) bad("must be one of " + list + ", got " + shown(n));
       return v;
     }
+    case Kind::choice_list: {
+      if (!n.is_array())
+        bad(fmt::format("expected an array of names such as [\"{}\"], got {}",
+                        choices(k.spec).front(), described(n)));
+      Key element = k;
+      element.kind = Kind::choice;
+      for (const toml::node& e : *n.as_array()) {
+        const std::string name = convert(element, e, o, base).s;
+        if (std::find(v.names.begin(), v.names.end(), name) != v.names.end())
+          bad("lists " + phys::quoted(name) + " twice");
+        v.names.push_back(name);
+      }
+      return v;
+    }
     case Kind::path: {
       if (!n.is_string()) bad("expected a file path string, got " + described(n));
       if (n.as_string()->get().empty()) bad("empty file path");
@@ -200,6 +214,11 @@ std::string canonical(const Key& k, const Value& v) {
     }
     case Kind::integer: return std::to_string(v.i);
     case Kind::boolean: return v.i ? "true" : "false";
+    case Kind::choice_list: {
+      std::vector<std::string> items;
+      for (const std::string& x : v.names) items.push_back("\"" + x + "\"");
+      return "[" + fmt::format("{}", fmt::join(items, ", ")) + "]";
+    }
     case Kind::choice:
     case Kind::path: return v.s;
   }

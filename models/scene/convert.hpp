@@ -75,6 +75,8 @@ inline constexpr Named<StartState> kStartStates[] = {{"stationary", StartState::
                                                      {"synchronous", StartState::synchronous}};
 inline constexpr Named<Timestamp> kTimestamps[] = {{"first", Timestamp::first},
                                                    {"last", Timestamp::last}};
+inline constexpr Named<Illumination> kIlluminations[] = {{"flat", Illumination::flat},
+                                                         {"gaussian", Illumination::gaussian}};
 inline constexpr Named<Quantization> kQuantizations[] = {{"floor", Quantization::floor},
                                                          {"round", Quantization::round}};
 

@@ -3,6 +3,7 @@
 #include "scene/scene.hpp"
 
 #include <fmt/format.h>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <deque>
@@ -152,6 +153,17 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     put(given);
   }
 
+  // An array scene: the [array] table is there (even empty), in the file or a --set.
+  bool array_given = doc.contains(kArrayTable);
+  for (const auto& [name, e] : entries)
+    array_given |= name.rfind(std::string(kArrayTable) + ".", 0) == 0;
+  const auto array_only = [](const Key& k) {
+    return k.needs && k.needs == std::string_view(kArrayTable);
+  };
+  const auto needs_met = [&](const Key& k) {
+    return !k.needs || (array_only(k) ? array_given : entries.count(k.needs) > 0);
+  };
+
   for (const Key& a : schema()) {
     const auto ea = entries.find(a.name);
     if (ea == entries.end()) continue;
@@ -163,8 +175,10 @@ Scene load_scene_text(const std::string& text, const std::string& path,
       fail(blamed->second.origin, blamed->first,
            fmt::format("cannot be combined with {} ({})", other->name, a.group));
     }
-    if (a.needs && !entries.count(a.needs))
-      fail(ea->second.origin, a.name, std::string("only valid with ") + a.needs);
+    if (!needs_met(a))
+      fail(ea->second.origin, a.name,
+           array_only(a) ? "only valid in an array scene (one with an [array] table)"
+                         : std::string("only valid with ") + a.needs);
   }
 
   Scene scene;
@@ -172,13 +186,14 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   for (const Override& ov : overrides)
     scene.sets.push_back(ov.given.empty() ? ov.key + "=" + ov.value : ov.given);
   for (const std::string& section : schema_sections()) {
+    if (section == kArrayTable) continue;  // optional: absent, the scene is one pixel
     bool mentioned = doc.contains(section);
     for (const auto& [name, e] : entries) mentioned |= name.rfind(section + ".", 0) == 0;
     if (!mentioned) scene.defaulted_sections.push_back(section);
   }
 
   for (const Key& k : schema()) {
-    if (!k.def || entries.count(k.name) || (k.needs && !entries.count(k.needs))) continue;
+    if (!k.def || entries.count(k.name) || !needs_met(k)) continue;
     bool excluded = false;
     for (const auto& [name, e] : entries) excluded |= conflicts(k, *find_key(name));
     if (excluded) continue;
@@ -188,6 +203,7 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   scene.source = path;
   scene.sha256 = sha256_hex(text);
   for (const Key& k : schema()) {
+    if (array_only(k) && !array_given) continue;  // a lone pixel's scene is as it always was
     const auto it = entries.find(k.name);
     std::string& resolved = scene.resolved[k.name];
     if (it == entries.end()) continue;
@@ -199,6 +215,12 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   if (!entries.count("optics.filter_center")) {
     scene.optics.filter_center_m = scene.emitter.wavelength_m;
     scene.resolved["optics.filter_center"] = scene.resolved["emitter.wavelength"];
+  }
+
+  scene.array.enabled = array_given;
+  if (array_given && !entries.count("array.pitch")) {  // square pixels
+    scene.array.pitch_m = std::sqrt(scene.pixel.area_m2);
+    scene.resolved["array.pitch"] = phys::format_quantity(scene.array.pitch_m, phys::Dimension::length);
   }
 
   read_data_files(scene);

@@ -11,6 +11,7 @@
 #include "physics/bad_input.hpp"
 #include "physics/budget.hpp"
 #include "physics/envelope.hpp"
+#include "physics/geometry.hpp"
 #include "pixel/coincidence.hpp"
 #include "pixel/spad.hpp"
 #include "pixel/tdc.hpp"
@@ -20,6 +21,7 @@ namespace dtof::scene {
 // Each enum is defined once, by the lowest layer that uses it; the scene names
 // them here (their TOML names: scene/convert.hpp).
 using phys::BackgroundKind;
+using phys::Illumination;
 using phys::PulseShape;
 using phys::SpotShape;
 using pixel::Quantization;
@@ -57,6 +59,8 @@ struct Target {
   double reflectivity = 0.75;
   // > 0: emitted / returned photons (seed Fig. 5), replacing Eq. 9 for the echo.
   double attenuation = 0;
+  // An array's target plane (physics/geometry.hpp): distance_m is on the axis.
+  double tilt_x_rad = 0, tilt_y_rad = 0;
 };
 
 struct Background {
@@ -118,8 +122,35 @@ struct Acquisition {
   std::uint64_t seed = 1;
 };
 
+// A flash imager: rows x columns of this pixel behind one lens (docs/arrays.md).
+struct Array {
+  bool enabled = false;  // the scene has an [array] section
+  int rows = 0, columns = 0;
+  double pitch_m = 0;  // default: sqrt(pixel.area)
+  Illumination illumination = Illumination::flat;
+  double illumination_fwhm_rad = 0;  // gaussian
+  std::string mode = "imaging";
+  std::vector<std::string> outputs;  // of pixels, depth, intensity, cloud, histograms
+  bool writes(const std::string& output) const;
+  std::uint64_t pixels() const {
+    return static_cast<std::uint64_t>(rows) * static_cast<std::uint64_t>(columns);
+  }
+};
+
+// The pixel of an array a one-pixel scene stands for (pixel_scene); a scene
+// without [array] is pixel 0 with the spot's full illumination.
+struct ArrayPixel {
+  int row = 0, col = 0;
+  std::uint64_t index = 0;  // row * columns + col: the random streams' pixel
+  double illumination = 1;  // phys::illumination_factor of its line of sight
+  double range_m = 0;       // along its line of sight (= target.distance_m)
+  phys::Direction direction;
+};
+
 struct Scene {
   std::string source;  // path of the scene file
+  Array array;
+  ArrayPixel array_pixel;
   Emitter emitter;
   Optics optics;
   Target target;
@@ -188,6 +219,15 @@ Scene load_scene(const std::string& path, const std::vector<Override>& overrides
 // Scene::source; relative paths in the text resolve against its directory.
 Scene load_scene_text(const std::string& text, const std::string& name,
                       const std::vector<Override>& overrides = {});
+
+// The geometry of an array scene's sensor and target.
+phys::ArrayGeometry array_geometry(const Scene& scene);
+phys::Plane target_plane(const Scene& scene);
+// The one-pixel scene that pixel (row, col) of an array scene runs: its
+// range along its line of sight as target.distance, its illumination, its
+// index in the random streams' keys; no [array]. A pure function, so a pixel
+// gives the same results in the array and alone (run --pixel R,C).
+Scene pixel_scene(const Scene& array_scene, int row, int col);
 
 // The top-level sections of the schema in schema order ("emitter", ..., "acquisition").
 std::vector<std::string> schema_sections();

@@ -18,7 +18,8 @@ constexpr const char* kBackground =
 using D = phys::Dimension;
 constexpr Kind Bool = Kind::boolean;
 constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer,
-               Choice = Kind::choice, Path = Kind::path;
+               Choice = Kind::choice, ChoiceList = Kind::choice_list, Path = Kind::path;
+constexpr const char* kArray = kArrayTable;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
 
 const std::vector<Key>& schema() {
@@ -62,6 +63,10 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.target.reflectivity = v.x; }},
       {"target.attenuation", Qty, N, "[1, 1e30]", nullptr,
        [](Scene& s, V v) { s.target.attenuation = v.x; }},
+      {"target.tilt_x", Qty, D::angle, "(-90 deg, 90 deg)", "0 deg",
+       [](Scene& s, V v) { s.target.tilt_x_rad = v.x; }, nullptr, 0, kArray},
+      {"target.tilt_y", Qty, D::angle, "(-90 deg, 90 deg)", "0 deg",
+       [](Scene& s, V v) { s.target.tilt_y_rad = v.x; }, nullptr, 0, kArray},
       {"background.irradiance", Qty, D::irradiance, "[0 W/m^2, )", nullptr,
        [](Scene& s, V v) {
          s.background.kind = BackgroundKind::irradiance;
@@ -138,6 +143,24 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.readout.blind_bin_width_m = v.x; }},
       {"readout.window_sigmas", Qty, N, "(0, 100]", "4",
        [](Scene& s, V v) { s.readout.window_sigmas = v.x; }},
+      // No defaults for rows and columns (validate requires them); the pitch
+      // follows pixel.area (see load_scene).
+      {"array.rows", Int, N, "[1, 4096]", nullptr,
+       [](Scene& s, V v) { s.array.rows = static_cast<int>(v.i); }, nullptr, 0, kArray},
+      {"array.columns", Int, N, "[1, 4096]", nullptr,
+       [](Scene& s, V v) { s.array.columns = static_cast<int>(v.i); }, nullptr, 0, kArray},
+      {"array.pitch", Qty, D::length, "(0 m, 1 m]", nullptr,
+       [](Scene& s, V v) { s.array.pitch_m = v.x; }, nullptr, 0, kArray},
+      {"array.illumination", Choice, N, choice_spec(kIlluminations), "flat",
+       [](Scene& s, V v) { s.array.illumination = named(kIlluminations, v.s); }, nullptr, 0,
+       kArray},
+      {"array.illumination_fwhm", Qty, D::angle, "(0 deg, 180 deg)", nullptr,
+       [](Scene& s, V v) { s.array.illumination_fwhm_rad = v.x; }, nullptr, 0, kArray},
+      {"array.mode", Choice, N, "imaging", "imaging", [](Scene& s, V v) { s.array.mode = v.s; },
+       nullptr, 0, kArray},
+      {"array.outputs", ChoiceList, N, "pixels|depth|intensity|cloud|histograms",
+       R"(["pixels", "depth", "intensity", "cloud"])",
+       [](Scene& s, V v) { s.array.outputs = v.names; }, nullptr, 0, kArray},
       {"acquisition.shots", Int, N, "[1, 1e12]", "1000",
        [](Scene& s, V v) { s.acquisition.shots = static_cast<std::uint64_t>(v.i); }},
       {"acquisition.measurements", Int, N, "[1, )", "1",
@@ -254,10 +277,15 @@ std::vector<KeyDescription> describe_schema() {
       case Kind::integer: takes = std::string("integer ") + k.spec; break;
       case Kind::boolean: takes = "true | false"; break;
       case Kind::choice: takes = fmt::format("{}", fmt::join(choices(k.spec), " | ")); break;
+      case Kind::choice_list:
+        takes = fmt::format("array of {}", fmt::join(choices(k.spec), " | "));
+        break;
       case Kind::path: takes = "file path"; break;
     }
     if (k.group) takes += fmt::format(" ({})", k.group);
-    if (k.needs) takes += fmt::format(" (only with {})", k.needs);
+    if (k.needs)
+      takes += k.needs == std::string_view(kArrayTable) ? std::string(" (only with [array])")
+                                                        : fmt::format(" (only with {})", k.needs);
     out.push_back({k.name, takes, k.def ? k.def : "(none)"});
   }
   return out;

@@ -12,13 +12,14 @@
 
 namespace dtof::scene::detail {
 
-enum class Kind { quantity, quantity_list, integer, boolean, choice, path };
+enum class Kind { quantity, quantity_list, integer, boolean, choice, choice_list, path };
 
 struct Value {
   double x = 0;              // quantity, SI
   std::vector<double> list;  // quantity_list, SI
   std::int64_t i = 0;        // integer, boolean (0 or 1)
   std::string s;             // choice name, resolved path
+  std::vector<std::string> names;  // choice_list
 };
 using V = const Value&;
 using Setter = void (*)(Scene&, V);
@@ -33,8 +34,14 @@ struct Key {
   Setter set;
   const char* group = nullptr;
   int alt = 0;
-  const char* needs = nullptr;  // only valid (and defaulted) together with this key
+  // Only valid (and defaulted) together with this key, or with this table
+  // given at all ("array": the keys of an array scene, absent from a lone
+  // pixel's resolved scene).
+  const char* needs = nullptr;
 };
+
+// The optional table that makes a scene an array.
+inline constexpr const char* kArrayTable = "array";
 
 // The keys in schema order.
 const std::vector<Key>& schema();

@@ -78,6 +78,7 @@ void validate(const Scene& scene, const Entries& entries) {
     fail(entries.at("pixel.start_state").origin, "pixel.start_state",
          "the offset trick (seed Section 4.2) is defined for active quenching only");
   check_budget(scene, entries);
+  validate_array(scene, entries);
   // N coincident photons need N SPADs.
   if (scene.coincidence.photons > scene.pixel.spads) {
     const Entry& n = entries.at("coincidence.photons");

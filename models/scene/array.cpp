@@ -1,0 +1,75 @@
+// Array scenes: their checks, and the one-pixel scene each pixel runs.
+#include <fmt/format.h>
+#include <algorithm>
+#include <cmath>
+
+#include "physics/units.hpp"
+#include "scene/scene.hpp"
+#include "scene/validate.hpp"
+
+namespace dtof::scene {
+
+bool Array::writes(const std::string& output) const {
+  return std::find(outputs.begin(), outputs.end(), output) != outputs.end();
+}
+
+phys::ArrayGeometry array_geometry(const Scene& s) {
+  return {s.array.rows, s.array.columns, s.array.pitch_m, s.optics.focal_length_m};
+}
+
+phys::Plane target_plane(const Scene& s) {
+  return {s.target.distance_m, s.target.tilt_x_rad, s.target.tilt_y_rad};
+}
+
+Scene pixel_scene(const Scene& a, int row, int col) {
+  Scene s = a;
+  s.array = Array{};
+  ArrayPixel& p = s.array_pixel;
+  p.row = row, p.col = col;
+  p.index = static_cast<std::uint64_t>(row) * static_cast<std::uint64_t>(a.array.columns) +
+            static_cast<std::uint64_t>(col);
+  p.direction = phys::line_of_sight(array_geometry(a), row, col);
+  p.range_m = phys::range_to_plane(target_plane(a), p.direction);
+  p.illumination = phys::illumination_factor(
+      {a.array.illumination, a.emitter.divergence_rad, a.emitter.spot, a.array.illumination_fwhm_rad},
+      p.direction);
+  s.target.distance_m = p.range_m;
+  s.resolved["target.distance"] = phys::format_quantity(p.range_m, phys::Dimension::length);
+  return s;
+}
+
+namespace detail {
+
+void validate_array(const Scene& s, const Entries& entries) {
+  if (!s.array.enabled) return;
+  for (const char* key : {"array.rows", "array.columns"})
+    if (!entries.count(key))
+      fail({s.source}, key, "an [array] needs array.rows and array.columns");
+  const bool gaussian = s.array.illumination == Illumination::gaussian;
+  const auto fwhm = entries.find("array.illumination_fwhm");
+  if (gaussian && fwhm == entries.end())
+    fail(entries.at("array.illumination").origin, "array.illumination_fwhm",
+         "array.illumination = 'gaussian' needs array.illumination_fwhm (the profile's full "
+         "angle at half maximum)");
+  if (!gaussian && fwhm != entries.end())
+    fail(fwhm->second.origin, "array.illumination_fwhm",
+         "only valid with array.illumination = 'gaussian'");
+  // The range's denominator is linear in the pixel's offsets: the corners bound it.
+  const phys::ArrayGeometry g = array_geometry(s);
+  for (int row : {0, g.rows - 1})
+    for (int col : {0, g.columns - 1}) {
+      if (phys::range_to_plane(target_plane(s), phys::line_of_sight(g, row, col)) > 0) continue;
+      const char* key = std::fabs(s.target.tilt_x_rad) >= std::fabs(s.target.tilt_y_rad)
+                            ? "target.tilt_x"
+                            : "target.tilt_y";
+      const auto e = entries.find(key);
+      fail(e != entries.end() ? e->second.origin : Origin{s.source}, key,
+           fmt::format("the target plane (tilt_x = {}, tilt_y = {}) never meets the line of "
+                       "sight of pixel ({}, {}): it is tilted past it",
+                       s.resolved.at("target.tilt_x"), s.resolved.at("target.tilt_y"), row,
+                       col));
+    }
+}
+
+}  // namespace detail
+}  // namespace dtof::scene

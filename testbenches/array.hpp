@@ -1,0 +1,51 @@
+// A flash imager (issue 12): ONE pixel testbench, elaborated once, retargeted
+// from pixel to pixel (what differs per pixel: the photon source's rates and
+// echo, the SPADs' configuration, the streams' pixel index, fresh histogram
+// state). Each pixel runs scene::pixel_scene(array, row, col), so it gives
+// the same results as `run --pixel R,C` (a lone run of that scene).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "pixel_tb.hpp"
+#include "scene/scene.hpp"
+
+namespace dtof::tb {
+
+struct PixelResult {
+  scene::ArrayPixel pixel;  // row, col, index, range, illumination, line of sight
+  RunResult run;            // as run_pixel gives it for the pixel's scene (runtime aside)
+};
+
+// One SystemC kernel per process: construct at most one. A worker of a
+// parallel run would build one and call run() for each pixel of its blocks.
+class ArrayTestbench {
+ public:
+  // Shot level only; options: stop_flag and print_warnings are used, the rest
+  // (files, tracing, convergence, workers) belongs to single-pixel runs.
+  ArrayTestbench(const scene::Scene& array_scene, const RunOptions& options);
+  ~ArrayTestbench();
+  ArrayTestbench(const ArrayTestbench&) = delete;
+  ArrayTestbench& operator=(const ArrayTestbench&) = delete;
+  PixelResult run(std::uint64_t index);  // index = row * columns + col
+
+ private:
+  struct Bench;
+  std::unique_ptr<Bench> bench_;
+};
+
+// The seam for workers: the pixels [first, end) in index order.
+std::vector<PixelResult> run_pixels(ArrayTestbench& bench, std::uint64_t first, std::uint64_t end);
+
+struct ArrayResult {
+  std::vector<PixelResult> pixels;  // in index order; fewer when interrupted
+  bool interrupted = false;
+  double runtime_s = 0;
+};
+
+// The whole frame in this process (a progress callback as RunOptions::progress, in shots).
+ArrayResult run_array(const scene::Scene& array_scene, const RunOptions& options);
+
+}  // namespace dtof::tb
