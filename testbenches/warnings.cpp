@@ -50,10 +50,12 @@ void check_setup(const scene::Scene& s, const SetupFacts& f, Warnings& w) {
   }
   for (const std::string& section : s.defaulted_sections) {
     std::string defaults;
-    for (const scene::KeyDescription& k : scene::describe_schema())
-      if (k.name.rfind(section + ".", 0) == 0 && !s.resolved.at(k.name).empty())
+    for (const scene::KeyDescription& k : scene::describe_schema()) {
+      const auto it = s.resolved.find(k.name);  // an array scene's keys are absent otherwise
+      if (k.name.rfind(section + ".", 0) == 0 && it != s.resolved.end() && !it->second.empty())
         defaults += (defaults.empty() ? "" : ", ") + k.name + " = " +
-                    (k.default_value == "(none)" ? s.resolved.at(k.name) : k.default_value);
+                    (k.default_value == "(none)" ? it->second : k.default_value);
+    }
     w.add("section_defaulted",
           fmt::format("{} has no [{}] section; using its defaults: {} (an empty [{}] accepts "
                       "them without this warning)",

@@ -239,10 +239,11 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
   EXPECT_EQ(s.acquisition.measurements, d.acquisition.measurements);
   EXPECT_EQ(s.acquisition.seed, d.acquisition.seed);
 
-  // Every schema key is resolved, defaults included.
-  const auto keys = schema_keys();
-  EXPECT_EQ(s.resolved.size(), keys.size());
-  for (const std::string& k : keys) EXPECT_EQ(s.resolved.count(k), 1u) << k;
+  // Every schema key is resolved, defaults included, but an array scene's.
+  for (const std::string& k : schema_keys()) {
+    const bool array_only = k.rfind("array.", 0) == 0 || k.rfind("target.tilt_", 0) == 0;
+    EXPECT_EQ(s.resolved.count(k), array_only ? 0u : 1u) << k;
+  }
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");
   EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "2.5e-10 s");
   EXPECT_EQ(s.resolved.at("emitter.pulse.shape"), "gaussian");
