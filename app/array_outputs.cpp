@@ -32,17 +32,16 @@ std::string pixels_csv(const scene::Scene& s, const ArrayResult& a) {
       "row,col,index,range_m,illumination,signal_detections_per_pulse,detected_fraction,"
       "detected_fraction_stderr,counts";
   for (const std::string& n : names)
-    out += fmt::format(",{0}_distance_m,{0}_distance_stderr_m,{0}_precision_m,{0}_precision_stderr_m",
-                       n);
+    out += fmt::format(
+        ",{0}_distance_m,{0}_distance_stderr_m,{0}_precision_m,{0}_precision_stderr_m", n);
   out += "\n";
   for (const PixelResult& p : a.pixels) {
     const RunResult& r = p.run;
-    out += fmt::format("{},{},{},{:.9g},{:.9g},{:.9g},{},{},{}", p.pixel.row, p.pixel.col,
-                       p.pixel.index, p.pixel.range_m, p.pixel.illumination,
-                       r.budget.signal_detections_per_pulse,
-                       cell(r.detected_fraction.value, r.detected_fraction.has_value()),
-                       cell(r.detected_fraction.stderr, r.detected_fraction.has_stderr()),
-                       r.tdc_codes);
+    out += fmt::format(
+        "{},{},{},{:.9g},{:.9g},{:.9g},{},{},{}", p.pixel.row, p.pixel.col, p.pixel.index,
+        p.pixel.range_m, p.pixel.illumination, r.budget.signal_detections_per_pulse,
+        cell(r.detected_fraction.value, r.detected_fraction.has_value()),
+        cell(r.detected_fraction.stderr, r.detected_fraction.has_stderr()), r.tdc_codes);
     for (const std::string& n : names) {
       const readout::Assessment& x = estimator_of(p, n)->assessment;
       out += fmt::format(",{},{},{},{}", cell(x.mean_m.value, x.mean_m.has_value()),
@@ -73,11 +72,13 @@ std::string depth_png(const scene::Scene& s, const ArrayResult& a) {
   const double scale = level_scale(1.5 * max, 1e-3);  // room for ranges beyond the truth
   std::vector<std::uint16_t> img(a.pixels.size(), 0);
   for (std::size_t i = 0; i < a.pixels.size(); ++i)
-    if (const auto r = measured_range_m(s, a.pixels[i])) img[i] = std::max<std::uint16_t>(1, level(*r, scale));
+    if (const auto r = measured_range_m(s, a.pixels[i]))
+      img[i] = std::max<std::uint16_t>(1, level(*r, scale));
   return png_gray16(s.array.rows, s.array.columns, img,
-                    {{"Description", "dtofsim depth: measured range along each pixel's line of "
-                                     "sight (estimator " +
-                                         depth_estimator(s) + ")"},
+                    {{"Description",
+                      "dtofsim depth: measured range along each pixel's line of "
+                      "sight (estimator " +
+                          depth_estimator(s) + ")"},
                      {"unit", "m"},
                      {"scale", fmt::format("{:g}", scale)},
                      {"no_data", "0"}});
@@ -88,7 +89,8 @@ std::string intensity_png(const scene::Scene& s, const ArrayResult& a) {
   for (const PixelResult& p : a.pixels) max = std::max(max, static_cast<double>(p.run.tdc_codes));
   const double scale = level_scale(max, 1);
   std::vector<std::uint16_t> img;
-  for (const PixelResult& p : a.pixels) img.push_back(level(static_cast<double>(p.run.tdc_codes), scale));
+  for (const PixelResult& p : a.pixels)
+    img.push_back(level(static_cast<double>(p.run.tdc_codes), scale));
   return png_gray16(s.array.rows, s.array.columns, img,
                     {{"Description", "dtofsim intensity: TDC codes counted per pixel (all shots)"},
                      {"unit", "counts"},
@@ -102,7 +104,8 @@ std::string cloud_ply(const scene::Scene& s, const ArrayResult& a) {
     const auto r = measured_range_m(s, p);
     if (!r) continue;
     const phys::Direction& d = p.pixel.direction;
-    points += fmt::format("{:.9g} {:.9g} {:.9g} {}\n", *r * d.x, *r * d.y, *r * d.z, p.run.tdc_codes);
+    points +=
+        fmt::format("{:.9g} {:.9g} {:.9g} {}\n", *r * d.x, *r * d.y, *r * d.z, p.run.tdc_codes);
     ++n;
   }
   return fmt::format(
@@ -163,7 +166,8 @@ std::string histograms_h5(const scene::Scene& s, const ArrayResult& a) {
   const H5 space(H5Screate_simple(3, dims, nullptr));
   const H5 dcpl(H5Pcreate(H5P_DATASET_CREATE));
   H5Pset_obj_track_times(dcpl, 0);  // no time stamps: the same run gives the same bytes
-  const H5 set(H5Dcreate2(file, "histograms", H5T_STD_U32LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT));
+  const H5 set(
+      H5Dcreate2(file, "histograms", H5T_STD_U32LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT));
   if (H5Dwrite(set, H5T_NATIVE_UINT32, H5S_ALL, H5S_ALL, H5P_DEFAULT, cube.data()) < 0)
     throw std::runtime_error("HDF5: cannot write the histogram cube");
   string_attribute(set, "units", "counts per TDC code; axes row, column, code");
@@ -216,7 +220,8 @@ std::string png_gray16(int rows, int columns, const std::vector<std::uint16_t>& 
   }
   std::vector<png_bytep> row_ptrs;
   for (int r = 0; r < rows; ++r)
-    row_ptrs.push_back(bytes.data() + static_cast<std::size_t>(r) * static_cast<std::size_t>(columns) * 2);
+    row_ptrs.push_back(bytes.data() +
+                       static_cast<std::size_t>(r) * static_cast<std::size_t>(columns) * 2);
   std::vector<png_text> chunks(text.size());
   for (std::size_t i = 0; i < text.size(); ++i) {
     chunks[i].compression = PNG_TEXT_COMPRESSION_NONE;
@@ -305,8 +310,8 @@ nlohmann::json array_summary_json(const scene::Scene& s, const ArrayResult& a,
   const double n = static_cast<double>(detecting);
   nlohmann::json frame = {{"estimator", depth_estimator(s)},
                           {"detecting_pixels", detecting},
-                          {"detecting_fraction", static_cast<double>(detecting) /
-                                                     static_cast<double>(a.pixels.size())}};
+                          {"detecting_fraction",
+                           static_cast<double>(detecting) / static_cast<double>(a.pixels.size())}};
   const auto figure = [](double value, std::optional<double> stderr, const char* reason) {
     nlohmann::json f = {{"value", value}, {"stderr", nullptr}};
     if (stderr) f["stderr"] = *stderr;
@@ -316,12 +321,13 @@ nlohmann::json array_summary_json(const scene::Scene& s, const ArrayResult& a,
   if (detecting > 0) {
     const double mean = sum / n;
     const double var = detecting > 1 ? (sum2 - n * mean * mean) / (n - 1) : 0;
-    frame["mean_depth_error_m"] =
-        figure(mean, detecting > 1 ? std::optional(std::sqrt(std::max(var, 0.0) / n)) : std::nullopt,
-               "one detecting pixel");
+    frame["mean_depth_error_m"] = figure(
+        mean, detecting > 1 ? std::optional(std::sqrt(std::max(var, 0.0) / n)) : std::nullopt,
+        "one detecting pixel");
     frame["rms_depth_error_m"] = std::sqrt(sum2 / n);
   } else {
-    frame["mean_depth_error_m"] = {{"value", nullptr}, {"stderr", nullptr}, {"reason", "no pixel detected"}};
+    frame["mean_depth_error_m"] = {
+        {"value", nullptr}, {"stderr", nullptr}, {"reason", "no pixel detected"}};
     frame["rms_depth_error_m"] = nullptr;
   }
   j["frame"] = frame;

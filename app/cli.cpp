@@ -492,9 +492,10 @@ scene::Scene array_pixel(const scene::Scene& s, const std::string& text) {
   char end = 0;
   if (std::sscanf(text.c_str(), "%d,%d%c", &row, &col, &end) != 2 || row < 0 ||
       row >= s.array.rows || col < 0 || col >= s.array.columns)
-    throw UsageError(fmt::format("--pixel needs R,C with R from 0 to {} and C from 0 to {} (the "
-                                 "array's rows and columns), got {}",
-                                 s.array.rows - 1, s.array.columns - 1, phys::quoted(text)));
+    throw UsageError(
+        fmt::format("--pixel needs R,C with R from 0 to {} and C from 0 to {} (the "
+                    "array's rows and columns), got {}",
+                    s.array.rows - 1, s.array.columns - 1, phys::quoted(text)));
   return scene::pixel_scene(s, row, col);
 }
 
@@ -507,8 +508,9 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
   if (command.get_option("--jobs")->count() && a.jobs > 1)
     throw UsageError("--jobs: an array runs in this process for now (-j 1)");
   if (a.run.level != Level::shot)
-    throw UsageError("--level pin: an array runs at shot level; trace one of its pixels at pin "
-                     "level with --pixel R,C --level pin");
+    throw UsageError(
+        "--level pin: an array runs at shot level; trace one of its pixels at pin "
+        "level with --pixel R,C --level pin");
   struct Forget {
     ~Forget() { g_leftovers = nullptr; }
   } forget;

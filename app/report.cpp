@@ -62,7 +62,6 @@ nlohmann::json blind_window_json(const readout::BlindWindow& w) {
 
 const char* level_name(Level level) { return level == Level::pin ? "pin" : "shot"; }
 
-
 }  // namespace
 
 nlohmann::json provenance_json(const scene::Scene& s, const RunResult& r, const Provenance& p) {

@@ -26,10 +26,9 @@ struct ArrayTestbench::Bench {
       : array(s), opt(o), first(scene::pixel_scene(s, 0, 0)),
         cfg(first, scene::power_budget(first)), sequencer("sequencer", sequencer_config(cfg)),
         recorder("recorder", cfg.spads),
-        histogrammer("histogrammer",
-                     {cfg.spads, cfg.tdc.codes(), s.acquisition.shots,
-                      make_readout(first, opt).needs_times(), cfg.tdc.lsb_s,
-                      cfg.histogram_shift_s()}),
+        histogrammer("histogrammer", {cfg.spads, cfg.tdc.codes(), s.acquisition.shots,
+                                      make_readout(first, opt).needs_times(), cfg.tdc.lsb_s,
+                                      cfg.histogram_shift_s()}),
         pixel("pixel", cfg, sequencer, recorder) {
     sequencer.done(recorder);
     recorder.out(histogrammer);

@@ -46,7 +46,7 @@ dtof_test(test_scoreboard test_scoreboard.cpp LIBS dtof_sc_test dtof_testbench) 
 
 # Through the executable.
 dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM)
-dtof_test(test_budget test_budget.cpp RUNS_DTOFSIM)
+dtof_test(test_budget test_budget.cpp LIBS dtof_physics RUNS_DTOFSIM)  # and the array geometry, arrays through the CLI
 dtof_test(test_pixel_run test_pixel_run.cpp LIBS dtof_pixel RUNS_DTOFSIM)
 dtof_test(test_vcd test_vcd.cpp RUNS_DTOFSIM)
 dtof_test(test_levels test_levels.cpp RUNS_DTOFSIM)

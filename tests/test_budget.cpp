@@ -2,12 +2,17 @@
 // compared with `dtofsim budget --json`.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "cli.hpp"
+#include "physics/geometry.hpp"
 
 namespace {
 
@@ -121,6 +126,273 @@ TEST(Budget, SpectrumThatIsNotAFileIsRefused) {
   EXPECT_NE(r.err.find("/dev/zero: background.spectrum: file larger than 64 MiB: '/dev/zero'"),
             std::string::npos)
       << r.err;
+}
+
+// ------------------------------------------------------------------ arrays
+
+using dtof::phys::Direction;
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+TEST(Geometry, LineOfSightThroughTheLensCentre) {
+  const dtof::phys::ArrayGeometry g{16, 16, 60e-6, 6e-3};
+  // Pixel (0, 0): 7.5 pitches left and up of the axis, tan = 7.5 x 60 um / 6 mm = 0.075.
+  const Direction d = dtof::phys::line_of_sight(g, 0, 0);
+  const double n = std::sqrt(1 + 2 * 0.075 * 0.075);
+  EXPECT_NEAR(d.x, -0.075 / n, 1e-15);
+  EXPECT_NEAR(d.y, 0.075 / n, 1e-15);
+  EXPECT_NEAR(d.z, 1 / n, 1e-15);
+  // The centre of an odd array looks along the axis.
+  const Direction c = dtof::phys::line_of_sight({3, 5, 60e-6, 6e-3}, 1, 2);
+  EXPECT_EQ(c.x, 0.0);
+  EXPECT_EQ(c.y, 0.0);
+  EXPECT_EQ(c.z, 1.0);
+}
+
+TEST(Geometry, RangeToATiltedPlane) {
+  const dtof::phys::Plane plane{1.9, 20 * kDeg, -10 * kDeg};
+  const dtof::phys::ArrayGeometry g{16, 16, 60e-6, 6e-3};
+  // By hand: 1.9 m x 1.005609 / (1 + 0.075 tan 20 deg + 0.075 tan 10 deg) = 1.83625 m.
+  EXPECT_NEAR(dtof::phys::range_to_plane(plane, dtof::phys::line_of_sight(g, 0, 0)), 1.83625, 1e-5);
+  for (int row : {0, 5, 15})
+    for (int col : {0, 9, 15}) {
+      const Direction d = dtof::phys::line_of_sight(g, row, col);
+      const double r = dtof::phys::range_to_plane(plane, d);
+      // The point lies on the plane z = D + x tan(tilt_x) + y tan(tilt_y).
+      EXPECT_NEAR(r * d.z, 1.9 + r * d.x * std::tan(20 * kDeg) + r * d.y * std::tan(-10 * kDeg),
+                  1e-12);
+    }
+  // Tilted past the line of sight: never met.
+  EXPECT_EQ(dtof::phys::range_to_plane({1.9, 89 * kDeg, 0}, dtof::phys::line_of_sight(g, 0, 15)),
+            0.0);
+}
+
+TEST(Geometry, FlatSpotIsUniformInsideAndDarkOutside) {
+  using dtof::phys::illumination_factor;
+  const double half = std::tan(0.85 * kDeg);  // 1.7 deg full angle
+  const auto dir = [](double u, double v) {
+    const double n = std::sqrt(u * u + v * v + 1);
+    return Direction{u / n, v / n, 1 / n};
+  };
+  const dtof::phys::IlluminationParams circle{dtof::phys::Illumination::flat, 1.7 * kDeg,
+                                              dtof::phys::SpotShape::circular, 0};
+  dtof::phys::IlluminationParams square = circle;
+  square.spot = dtof::phys::SpotShape::square;
+  EXPECT_EQ(illumination_factor(circle, dir(0.999 * half, 0)), 1.0);
+  EXPECT_EQ(illumination_factor(circle, dir(1.001 * half, 0)), 0.0);
+  EXPECT_EQ(illumination_factor(circle, dir(0.9 * half, 0.9 * half)), 0.0);  // a corner
+  EXPECT_EQ(illumination_factor(square, dir(0.9 * half, 0.9 * half)), 1.0);
+  EXPECT_EQ(illumination_factor(square, dir(0.9 * half, 1.001 * half)), 0.0);
+}
+
+TEST(Geometry, GaussianProfileCarriesTheSpotsPower) {
+  const double half = std::tan(0.85 * kDeg), fwhm = 1.2 * kDeg;
+  const dtof::phys::IlluminationParams g{dtof::phys::Illumination::gaussian, 1.7 * kDeg,
+                                         dtof::phys::SpotShape::circular, fwhm};
+  const auto at = [&](double u, double v) {
+    const double n = std::sqrt(u * u + v * v + 1);
+    return dtof::phys::illumination_factor(g, {u / n, v / n, 1 / n});
+  };
+  // Half the peak at tan(fwhm / 2).
+  EXPECT_NEAR(at(std::tan(fwhm / 2), 0) / at(0, 0), 0.5, 1e-12);
+  // Its integral over the tangent plane is the flat spot's area pi half^2.
+  const double step = 2e-4;
+  double sum = 0;
+  for (double u = -0.05; u < 0.05; u += step)
+    for (double v = -0.05; v < 0.05; v += step) sum += at(u + step / 2, v + step / 2);
+  EXPECT_NEAR(sum * step * step / (3.14159265358979323846 * half * half), 1.0, 1e-6);
+}
+
+const std::string kArrayScene = DTOFSIM_SOURCE_DIR "/stimuli/array_plane.toml";
+
+// The table of pixels.csv: one map of column name to text per pixel.
+std::vector<std::map<std::string, std::string>> read_pixels(const std::string& dir) {
+  std::istringstream in(read_file(dir + "/pixels.csv"));
+  std::string line;
+  std::vector<std::string> names;
+  std::vector<std::map<std::string, std::string>> rows;
+  const auto split = [](const std::string& l) {
+    std::vector<std::string> out;
+    std::stringstream ss(l);
+    for (std::string cell; std::getline(ss, cell, ',');) out.push_back(cell);
+    if (!l.empty() && l.back() == ',') out.emplace_back();
+    return out;
+  };
+  if (std::getline(in, line)) names = split(line);
+  while (std::getline(in, line)) {
+    const auto cells = split(line);
+    std::map<std::string, std::string> row;
+    for (std::size_t i = 0; i < names.size() && i < cells.size(); ++i) row[names[i]] = cells[i];
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// The plane z = a + b x + c y fitted by least squares to each pixel's
+// measured point (range along its line of sight); the standard errors from
+// the median per-pixel stderr of the range (the pixels are alike).
+struct PlaneFit {
+  std::array<double, 3> p{}, se{};
+  std::size_t pixels = 0;
+};
+PlaneFit fit_plane(const std::vector<std::map<std::string, std::string>>& rows, double x_sign) {
+  const dtof::phys::ArrayGeometry g{16, 16, 60e-6, 6e-3};
+  double m[3][3] = {}, v[3] = {};
+  std::vector<double> stderrs;
+  PlaneFit f;
+  for (const auto& r : rows) {
+    const std::string& range = r.at("matched_filter_distance_m");
+    const std::string& se = r.at("matched_filter_distance_stderr_m");
+    if (range.empty() || se.empty()) continue;
+    Direction d = dtof::phys::line_of_sight(g, std::stoi(r.at("row")), std::stoi(r.at("col")));
+    d.x *= x_sign;
+    const double rr = std::stod(range);
+    const double a[3] = {1, rr * d.x, rr * d.y};
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) m[i][j] += a[i] * a[j];
+      v[i] += a[i] * rr * d.z;
+    }
+    stderrs.push_back(std::stod(se));
+    ++f.pixels;
+  }
+  // Solve m p = v and invert m (Cramer's rule on the 3 x 3 normal equations).
+  const auto det3 = [](const double q[3][3]) {
+    return q[0][0] * (q[1][1] * q[2][2] - q[1][2] * q[2][1]) -
+           q[0][1] * (q[1][0] * q[2][2] - q[1][2] * q[2][0]) +
+           q[0][2] * (q[1][0] * q[2][1] - q[1][1] * q[2][0]);
+  };
+  const double det = det3(m);
+  std::sort(stderrs.begin(), stderrs.end());
+  const double sigma = stderrs.empty() ? 0 : stderrs[stderrs.size() / 2];
+  for (int k = 0; k < 3; ++k) {
+    double q[3][3];
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) q[i][j] = j == k ? v[i] : m[i][j];
+    f.p[k] = det3(q) / det;
+    const int i1 = (k + 1) % 3, i2 = (k + 2) % 3;  // the cofactor of m[k][k]
+    f.se[k] = sigma * std::sqrt((m[i1][i1] * m[i2][i2] - m[i1][i2] * m[i2][i1]) / det);
+  }
+  return f;
+}
+
+// The Fig. 15 pixel made ideal for geometry: no coincidence and no
+// background (whose pile-up asymmetry biases a first-event histogram), a
+// 10 ps pulse (the first-of-Poisson bias of ~0.5 detections per shot is then
+// below 0.1 mm), no DNL; 8 measurements of 200 shots per pixel.
+const std::vector<std::string> kIdealPixel =
+    set_args({"coincidence.photons=1", "background.rate=\"0 Hz\"", "emitter.pulse_energy=\"1 nJ\"",
+              "emitter.pulse.fwhm=\"10 ps\"", "tdc.dnl_even_odd=0", "acquisition.shots=200",
+              "acquisition.measurements=8", "array.outputs=[\"pixels\"]"});
+
+// Within k = 4 standard errors (a false alarm about 1e-4 per parameter).
+constexpr double kSigmas = 4;
+
+TEST(Array, TiltedPlaneIsRecovered) {
+  const SceneRun run = run_scene(kArrayScene, "array_plane", kIdealPixel);
+  const PlaneFit f = fit_plane(read_pixels(run.dir), 1);
+  ASSERT_EQ(f.pixels, 256u);
+  const double truth[3] = {1.9, std::tan(20 * kDeg), std::tan(-10 * kDeg)};
+  for (int k = 0; k < 3; ++k) {
+    SCOPED_TRACE(k);
+    EXPECT_LT(f.se[k], k == 0 ? 1e-3 : 1e-2);  // the fit has the power to see an error
+    EXPECT_LT(std::fabs(f.p[k] - truth[k]), kSigmas * f.se[k]) << f.p[k] << " vs " << truth[k];
+  }
+  EXPECT_EQ(run.summary["frame"]["detecting_pixels"], 256);
+}
+
+// Negative twins: the same data, fitted with the image mirrored (x sign
+// flipped) or against a plane 1 deg off, fail the same test.
+TEST(Array, MirroredGeometryOrWrongTiltFailsThePlaneFit) {
+  const SceneRun run = run_scene(kArrayScene, "array_plane_twin", kIdealPixel);
+  const auto rows = read_pixels(run.dir);
+  const PlaneFit mirrored = fit_plane(rows, -1);
+  EXPECT_GT(std::fabs(mirrored.p[1] - std::tan(20 * kDeg)), kSigmas * mirrored.se[1]);
+  const PlaneFit f = fit_plane(rows, 1);
+  EXPECT_GT(std::fabs(f.p[1] - std::tan(21 * kDeg)), kSigmas * f.se[1]);
+}
+
+// `run --pixel R,C` is that pixel's part of the frame, bit for bit.
+TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
+  const std::vector<std::string> small =
+      set_args({"array.rows=3", "array.columns=4", "acquisition.shots=50",
+                "acquisition.measurements=2", "array.outputs=[\"pixels\", \"histograms\"]"});
+  const SceneRun frame = run_scene(kArrayScene, "array_small", small);
+  std::vector<std::string> one = small;
+  one.insert(one.end(), {"--pixel", "2,1", "-j", "1"});
+  const SceneRun alone = run_scene(kArrayScene, "array_pixel_2_1", one);
+  // The cube's [2, 1, :] through h5py (Debian python3-h5py), as code,count rows.
+  const char* py = std::getenv("DTOFSIM_PYTHON");
+  const CliResult h5 = run_process(
+      {py ? py : "/usr/bin/python3", "-c",
+       "import h5py,sys\nd=h5py.File(sys.argv[1])['histograms']\n"
+       "assert d.shape==(3,4,256) and d.attrs['tdc_lsb_s']==250e-12, (d.shape, dict(d.attrs))\n"
+       "print(''.join(f'{k},{c}\\n' for k,c in enumerate(d[2,1,:])),end='')",
+       frame.dir + "/histograms.h5"});
+  ASSERT_EQ(h5.exit_code, 0) << h5.err;
+  std::string alone_counts;
+  std::istringstream csv(read_file(alone.dir + "/histogram.csv"));
+  std::string line;
+  std::getline(csv, line);  // header
+  while (std::getline(csv, line))
+    alone_counts += line.substr(0, line.find(',', line.find(',') + 1)) + "\n";
+  EXPECT_EQ(h5.out, alone_counts);
+  EXPECT_GT(alone.summary["counts"]["tdc_codes"].get<int>(), 0);  // not a trivially empty histogram
+  // And its row of pixels.csv holds the lone run's figures.
+  const auto rows = read_pixels(frame.dir);
+  ASSERT_EQ(rows.size(), 12u);
+  EXPECT_EQ(rows[9].at("index"), "9");
+  EXPECT_EQ(std::stod(rows[9].at("detected_fraction")),
+            alone.summary["detected_fraction"]["value"].get<double>());
+}
+
+TEST(Array, WritesOnlyWhatTheSceneAsks) {
+  const SceneRun run =
+      run_scene(kArrayScene, "array_some",
+                set_args({"array.rows=2", "array.columns=2", "acquisition.shots=20",
+                          "array.outputs=[\"depth\", \"cloud\"]"}));
+  for (const char* f : {"depth.png", "cloud.ply", "summary.json"})
+    EXPECT_FALSE(read_file(run.dir + "/" + f).empty()) << f;
+  for (const char* f : {"pixels.csv", "intensity.png", "histograms.h5", "histogram.csv"})
+    EXPECT_TRUE(read_file(run.dir + "/" + f).empty()) << f;
+  EXPECT_EQ(read_file(run.dir + "/depth.png").substr(1, 3), "PNG");
+  EXPECT_EQ(read_file(run.dir + "/cloud.ply").substr(0, 4), "ply\n");
+}
+
+TEST(Array, BadArrayKeysAreNamed) {
+  const std::string table1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
+  const struct {
+    std::string scene;
+    std::vector<std::string> sets;
+    std::string message;
+  } cases[] = {
+      {table1,
+       {"target.tilt_x=\"5 deg\""},
+       "--set: target.tilt_x: only valid in an array scene (one with an [array] table)"},
+      {table1, {"array.rows=4"}, "array.columns: an [array] needs array.rows and array.columns"},
+      {kArrayScene,
+       {"array.illumination=\"gaussian\""},
+       "array.illumination_fwhm: array.illumination = 'gaussian' needs array.illumination_fwhm"},
+      {kArrayScene,
+       {"array.illumination_fwhm=\"2 deg\""},
+       "array.illumination_fwhm: only valid with array.illumination = 'gaussian'"},
+      {kArrayScene, {"target.tilt_x=\"89 deg\""}, "target.tilt_x: the target plane"},
+      {kArrayScene, {"array.outputs=[\"depth\", \"depth\"]"}, "lists 'depth' twice"},
+      {kArrayScene, {"array.outputs=[\"movie\"]"}, "must be one of 'pixels'"},
+  };
+  for (const auto& c : cases) {
+    std::vector<std::string> args = {"run", c.scene, "--out", temp_dir() + "/array_bad"};
+    for (const std::string& s : c.sets) args.insert(args.end(), {"--set", s});
+    const CliResult r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 2) << c.message;
+    EXPECT_NE(r.err.find(c.message), std::string::npos) << r.err;
+  }
+  const CliResult pixel =
+      run_cli({"run", kArrayScene, "--pixel", "16,0", "--out", temp_dir() + "/p"});
+  EXPECT_EQ(pixel.exit_code, 2);
+  EXPECT_NE(pixel.err.find("--pixel needs R,C with R from 0 to 15"), std::string::npos)
+      << pixel.err;
+  const CliResult lone = run_cli({"run", table1, "--pixel", "0,0", "--out", temp_dir() + "/p"});
+  EXPECT_NE(lone.err.find("--pixel needs an array scene"), std::string::npos) << lone.err;
 }
 
 }  // namespace

@@ -50,9 +50,9 @@ Budget compute_budget(const BudgetParams& s) {
   b.tof_s = 2.0 * s.distance_m / kSpeedOfLight;
   b.f_number = s.focal_length_m / s.aperture_diameter_m;
   // Eq. 9 with the pulse energy in place of the power, or a given attenuation.
-  b.signal_energy_per_pulse_j =
-      (s.attenuation > 0 ? s.pulse_energy_j / s.attenuation : signal_transfer(s) * s.pulse_energy_j) *
-      s.illumination;
+  b.signal_energy_per_pulse_j = (s.attenuation > 0 ? s.pulse_energy_j / s.attenuation
+                                                   : signal_transfer(s) * s.pulse_energy_j) *
+                                s.illumination;
   b.signal_photons_per_pulse = b.signal_energy_per_pulse_j / b.photon_energy_j;
   b.signal_detections_per_pulse = b.signal_photons_per_pulse * s.pdp;
   b.dark_count_rate_hz = s.dcr_hz * s.spads;

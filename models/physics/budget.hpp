@@ -18,7 +18,7 @@ struct BudgetParams {
   double focal_length_m = 0, aperture_diameter_m = 0, transmittance = 0;
   double filter_center_m = 0, filter_fwhm_m = 0;
   double distance_m = 0, reflectivity = 0;
-  double attenuation = 0;  // > 0: emitted / returned photons, replacing Eq. 9 for the echo
+  double attenuation = 0;   // > 0: emitted / returned photons, replacing Eq. 9 for the echo
   double illumination = 1;  // the echo's share of the spot's irradiance (an array's pixel)
   double area_m2 = 0, fill_factor = 0, pdp = 0, dcr_hz = 0;  // dcr per SPAD
   int spads = 1;

@@ -15,8 +15,7 @@ Direction line_of_sight(const ArrayGeometry& g, int row, int col) {
 
 double range_to_plane(const Plane& p, const Direction& d) {
   // Points t d with t d.z = distance + t d.x tan(tilt_x) + t d.y tan(tilt_y).
-  const double denominator =
-      d.z - d.x * std::tan(p.tilt_x_rad) - d.y * std::tan(p.tilt_y_rad);
+  const double denominator = d.z - d.x * std::tan(p.tilt_x_rad) - d.y * std::tan(p.tilt_y_rad);
   return denominator > 0 ? p.distance_m / denominator : 0.0;
 }
 

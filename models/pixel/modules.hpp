@@ -183,8 +183,7 @@ class PhotonSourceModule : public sc_core::sc_module, public sink_if<ShotInfo> {
   // signal must not wait for a long shot). The shot is never committed.
   void abandon_when(std::function<bool()> abandon) { abandon_ = std::move(abandon); }
   // Retargets it (an array's next pixel): the constructor's arguments that differ per pixel.
-  void configure(PhotonSourceConfig per_spad, double mean_impinging_per_shot,
-                 std::uint64_t slices);
+  void configure(PhotonSourceConfig per_spad, double mean_impinging_per_shot, std::uint64_t slices);
 
  private:
   const phys::Envelope* envelope_;

@@ -30,9 +30,9 @@ Scene pixel_scene(const Scene& a, int row, int col) {
             static_cast<std::uint64_t>(col);
   p.direction = phys::line_of_sight(array_geometry(a), row, col);
   p.range_m = phys::range_to_plane(target_plane(a), p.direction);
-  p.illumination = phys::illumination_factor(
-      {a.array.illumination, a.emitter.divergence_rad, a.emitter.spot, a.array.illumination_fwhm_rad},
-      p.direction);
+  p.illumination = phys::illumination_factor({a.array.illumination, a.emitter.divergence_rad,
+                                              a.emitter.spot, a.array.illumination_fwhm_rad},
+                                             p.direction);
   s.target.distance_m = p.range_m;
   s.resolved["target.distance"] = phys::format_quantity(p.range_m, phys::Dimension::length);
   return s;
@@ -43,8 +43,7 @@ namespace detail {
 void validate_array(const Scene& s, const Entries& entries) {
   if (!s.array.enabled) return;
   for (const char* key : {"array.rows", "array.columns"})
-    if (!entries.count(key))
-      fail({s.source}, key, "an [array] needs array.rows and array.columns");
+    if (!entries.count(key)) fail({s.source}, key, "an [array] needs array.rows and array.columns");
   const bool gaussian = s.array.illumination == Illumination::gaussian;
   const auto fwhm = entries.find("array.illumination_fwhm");
   if (gaussian && fwhm == entries.end())
@@ -66,8 +65,7 @@ void validate_array(const Scene& s, const Entries& entries) {
       fail(e != entries.end() ? e->second.origin : Origin{s.source}, key,
            fmt::format("the target plane (tilt_x = {}, tilt_y = {}) never meets the line of "
                        "sight of pixel ({}, {}): it is tilted past it",
-                       s.resolved.at("target.tilt_x"), s.resolved.at("target.tilt_y"), row,
-                       col));
+                       s.resolved.at("target.tilt_x"), s.resolved.at("target.tilt_y"), row, col));
     }
 }
 

@@ -220,7 +220,8 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   scene.array.enabled = array_given;
   if (array_given && !entries.count("array.pitch")) {  // square pixels
     scene.array.pitch_m = std::sqrt(scene.pixel.area_m2);
-    scene.resolved["array.pitch"] = phys::format_quantity(scene.array.pitch_m, phys::Dimension::length);
+    scene.resolved["array.pitch"] =
+        phys::format_quantity(scene.array.pitch_m, phys::Dimension::length);
   }
 
   read_data_files(scene);

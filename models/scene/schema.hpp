@@ -15,10 +15,10 @@ namespace dtof::scene::detail {
 enum class Kind { quantity, quantity_list, integer, boolean, choice, choice_list, path };
 
 struct Value {
-  double x = 0;              // quantity, SI
-  std::vector<double> list;  // quantity_list, SI
-  std::int64_t i = 0;        // integer, boolean (0 or 1)
-  std::string s;             // choice name, resolved path
+  double x = 0;                    // quantity, SI
+  std::vector<double> list;        // quantity_list, SI
+  std::int64_t i = 0;              // integer, boolean (0 or 1)
+  std::string s;                   // choice name, resolved path
   std::vector<std::string> names;  // choice_list
 };
 using V = const Value&;
