@@ -410,4 +410,32 @@ TEST(Docs, FieldNamesMatchARealRun) {
   }
 }
 
+// The same for an array run: pixels.csv and summary.json as documented.
+TEST(Docs, ArrayFieldNamesMatchARealRun) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/array_plane.toml";
+  const RunOut r = run(
+      scene, "docs_array",
+      {"--set", "array.rows=2", "--set", "array.columns=2", "--set", "array.outputs=[\"pixels\"]"});
+  ASSERT_EQ(r.cli.exit_code, 0) << r.cli.err;
+  std::set<std::string> keys, figure_fields;
+  flatten(r.summary, "", keys, figure_fields);
+  // The provenance is documented once, with the one-pixel keys.
+  for (auto it = keys.begin(); it != keys.end();)
+    it = it->rfind("provenance.", 0) == 0 ? keys.erase(it) : std::next(it);
+  keys.insert("provenance");
+  const std::string outputs = DTOFSIM_SOURCE_DIR "/docs/outputs.md";
+  std::set<std::string> documented_keys = documented(outputs, "array summary.json key");
+  // A frame without warnings writes an empty list: its fields are documented all the same.
+  for (const char* k : {"warnings[].code", "warnings[].pixels", "warnings[].first"})
+    documented_keys.erase(k);
+  expect_same(documented_keys, keys, "array summary.json key");
+  std::set<std::string> generic;
+  for (std::string c : columns(r.dir + "/pixels.csv")) {
+    for (const char* e : {"peak", "centroid", "matched_filter", "mean_timestamp"})
+      if (c.rfind(std::string(e) + "_", 0) == 0) c = "*" + c.substr(std::string(e).size());
+    generic.insert(c);
+  }
+  expect_same(documented(outputs, "pixels.csv column"), generic, "pixels.csv column");
+}
+
 }  // namespace
