@@ -29,7 +29,7 @@ std::string pixels_csv(const scene::Scene& s, const ArrayResult& a) {
   if (!a.pixels.empty())
     for (const EstimatorResult& e : a.pixels.front().run.readout) names.push_back(e.name);
   std::string out =
-      "row,col,index,range_m,illumination,signal_detections_per_pulse,detected_fraction,"
+      "row,col,index,range_m,illumination,signal_detections_per_pulse,dcr_hz,detected_fraction,"
       "detected_fraction_stderr,counts";
   for (const std::string& n : names)
     out += fmt::format(
@@ -38,8 +38,9 @@ std::string pixels_csv(const scene::Scene& s, const ArrayResult& a) {
   for (const PixelResult& p : a.pixels) {
     const RunResult& r = p.run;
     out += fmt::format(
-        "{},{},{},{:.9g},{:.9g},{:.9g},{},{},{}", p.pixel.row, p.pixel.col, p.pixel.index,
+        "{},{},{},{:.9g},{:.9g},{:.9g},{:.9g},{},{},{}", p.pixel.row, p.pixel.col, p.pixel.index,
         p.pixel.range_m, p.pixel.illumination, r.budget.signal_detections_per_pulse,
+        r.budget.dark_count_rate_hz / r.budget.spads,
         cell(r.detected_fraction.value, r.detected_fraction.has_value()),
         cell(r.detected_fraction.stderr, r.detected_fraction.has_stderr()), r.tdc_codes);
     for (const std::string& n : names) {
@@ -157,7 +158,7 @@ std::string histograms_h5(const scene::Scene& s, const ArrayResult& a) {
     }
   std::string text;
   for (const auto& [key, value] : s.resolved)
-    if (!value.empty()) text += key + " = " + value + "\n";
+    if (!value.empty()) text.append(key).append(" = ").append(value).append("\n");
   const H5 fapl(H5Pcreate(H5P_FILE_ACCESS));
   H5Pset_fapl_core(fapl, 1 << 20, 0);
   const H5 file(H5Fcreate("histograms.h5", H5F_ACC_TRUNC, H5P_DEFAULT, fapl));
@@ -219,6 +220,7 @@ std::string png_gray16(int rows, int columns, const std::vector<std::uint16_t>& 
     bytes[2 * i + 1] = static_cast<png_byte>(pixels[i] & 0xFF);
   }
   std::vector<png_bytep> row_ptrs;
+  row_ptrs.reserve(static_cast<std::size_t>(rows));
   for (int r = 0; r < rows; ++r)
     row_ptrs.push_back(bytes.data() +
                        static_cast<std::size_t>(r) * static_cast<std::size_t>(columns) * 2);

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 
 #include "cli.hpp"
@@ -315,7 +316,8 @@ TEST(Array, MirroredGeometryOrWrongTiltFailsThePlaneFit) {
 TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
   const std::vector<std::string> small =
       set_args({"array.rows=3", "array.columns=4", "acquisition.shots=50",
-                "acquisition.measurements=2", "array.outputs=[\"pixels\", \"histograms\"]"});
+                "acquisition.measurements=2", "array.dcr_spread=2", "array.hot_fraction=0.3",
+                "array.hot_dcr=\"3 MHz\"", "array.outputs=[\"pixels\", \"histograms\"]"});
   const SceneRun frame = run_scene(kArrayScene, "array_small", small);
   std::vector<std::string> one = small;
   one.insert(one.end(), {"--pixel", "2,1", "-j", "1"});
@@ -341,6 +343,12 @@ TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
   const auto rows = read_pixels(frame.dir);
   ASSERT_EQ(rows.size(), 12u);
   EXPECT_EQ(rows[9].at("index"), "9");
+  // Each pixel its own DCR (the SPADs retargeted with it), pixel 9 the lone run's.
+  std::set<std::string> dcrs;
+  for (const auto& r : rows) dcrs.insert(r.at("dcr_hz"));
+  EXPECT_GT(dcrs.size(), 3u);
+  const double dcr = std::stod(rows[9].at("dcr_hz"));
+  EXPECT_NEAR(dcr * 8, alone.summary["budget"]["dark_count_rate_hz"].get<double>(), 1e-6 * dcr);
   EXPECT_EQ(std::stod(rows[9].at("detected_fraction")),
             alone.summary["detected_fraction"]["value"].get<double>());
 }
@@ -378,6 +386,9 @@ TEST(Array, BadArrayKeysAreNamed) {
       {kArrayScene, {"target.tilt_x=\"89 deg\""}, "target.tilt_x: the target plane"},
       {kArrayScene, {"array.outputs=[\"depth\", \"depth\"]"}, "lists 'depth' twice"},
       {kArrayScene, {"array.outputs=[\"movie\"]"}, "must be one of 'pixels'"},
+      {kArrayScene,
+       {"array.hot_fraction=0.1"},
+       "array.hot_dcr: array.hot_fraction > 0 needs array.hot_dcr"},
   };
   for (const auto& c : cases) {
     std::vector<std::string> args = {"run", c.scene, "--out", temp_dir() + "/array_bad"};

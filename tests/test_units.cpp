@@ -3,6 +3,7 @@
 
 #include "cli.hpp"
 
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -539,6 +540,54 @@ TEST(LoadScene, ErrorsNameFileLineAndKey) {
     EXPECT_EQ(e.line, 0);
     EXPECT_EQ(e.key, "tdc.bits");
   }
+}
+
+// Per-pixel DCR of an array (array.dcr_spread, array.hot_*): 1024 pixels,
+// each its own draw. Hot pixels: Binomial(1024, 0.05); the others' ln(DCR /
+// median) ~ N(0, 0.5^2): mean and sample sd within 4 standard errors.
+struct DcrSample {
+  std::size_t hot = 0;
+  double mean = 0, sd = 0;
+  std::size_t n = 0;
+};
+DcrSample pixel_dcrs() {
+  const Scene a = load_scene_text(
+      "[array]\nrows = 32\ncolumns = 32\ndcr_spread = 0.5\nhot_fraction = 0.05\n"
+      "hot_dcr = \"1 MHz\"\n[pixel]\ndcr = \"6.8 kHz\"\n",
+      "dcr.toml");
+  DcrSample d;
+  double sum = 0, sum2 = 0;
+  for (int r = 0; r < 32; ++r)
+    for (int c = 0; c < 32; ++c) {
+      const double dcr = pixel_scene(a, r, c).pixel.dcr_hz;
+      EXPECT_EQ(dcr, pixel_scene(a, r, c).pixel.dcr_hz);  // a pure function of the pixel
+      if (dcr == 1e6) {
+        ++d.hot;
+        continue;
+      }
+      const double x = std::log(dcr / 6.8e3);
+      sum += x, sum2 += x * x, ++d.n;
+    }
+  const double n = static_cast<double>(d.n);
+  d.mean = sum / n;
+  d.sd = std::sqrt((sum2 - n * d.mean * d.mean) / (n - 1));
+  return d;
+}
+
+TEST(ArrayScene, PixelDcrIsLogNormalWithHotPixels) {
+  const DcrSample d = pixel_dcrs();
+  const double n = static_cast<double>(d.n);
+  EXPECT_LT(std::fabs(static_cast<double>(d.hot) - 1024 * 0.05), 4 * std::sqrt(1024 * 0.05 * 0.95));
+  EXPECT_LT(std::fabs(d.mean), 4 * 0.5 / std::sqrt(n));
+  EXPECT_LT(std::fabs(d.sd - 0.5), 4 * 0.5 / std::sqrt(2 * (n - 1)));
+}
+
+// Negative twin: the same pixels are not a spread of 0.6 nor a hot fraction of 10 %.
+TEST(ArrayScene, PixelDcrFailsAWrongSpreadOrHotFraction) {
+  const DcrSample d = pixel_dcrs();
+  const double n = static_cast<double>(d.n);
+  EXPECT_GT(std::fabs(static_cast<double>(d.hot) - 1024 * 0.1), 4 * std::sqrt(1024 * 0.1 * 0.9));
+  EXPECT_GT(std::fabs(d.sd - 0.6), 4 * 0.6 / std::sqrt(2 * (n - 1)));
 }
 
 }  // namespace

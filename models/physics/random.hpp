@@ -16,7 +16,8 @@ enum class Purpose : std::uint64_t {
   dark,
   spad_state,
   tdc_jitter,
-  photon_count
+  photon_count,
+  pixel_dcr  // an array pixel's dark count rate, drawn once per pixel
 };
 
 inline std::uint64_t splitmix64(std::uint64_t& x) {

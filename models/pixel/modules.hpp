@@ -200,7 +200,7 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
   SpadModule(sc_core::sc_module_name name, SpadConfig config, double window_s);
   void put(const SpadPhotons& in) override;
   std::uint64_t events_examined() const { return kernel_.events_examined(); }
-  void configure(SpadConfig config) { kernel_ = SpadKernel(std::move(config)); }  // a new pixel
+  void configure(const SpadConfig& config) { kernel_ = SpadKernel(config); }  // a new pixel
 
  private:
   SpadKernel kernel_;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "physics/random.hpp"
 #include "physics/units.hpp"
 #include "scene/scene.hpp"
 #include "scene/validate.hpp"
@@ -33,6 +34,14 @@ Scene pixel_scene(const Scene& a, int row, int col) {
   p.illumination = phys::illumination_factor({a.array.illumination, a.emitter.divergence_rad,
                                               a.emitter.spot, a.array.illumination_fwhm_rad},
                                              p.direction);
+  // The pixel's DCR, from its own stream: hot or log-normal around the median.
+  rng::Rng draw(rng::StreamKey{a.acquisition.seed, p.index, 0, 0, rng::Purpose::pixel_dcr}.hash());
+  const bool hot = draw.uniform() <= a.array.hot_fraction;
+  const double spread = std::exp(a.array.dcr_spread * draw.normal());
+  if (a.array.hot_fraction > 0 || a.array.dcr_spread > 0) {
+    s.pixel.dcr_hz = hot ? a.array.hot_dcr_hz : a.pixel.dcr_hz * spread;
+    s.resolved["pixel.dcr"] = phys::format_quantity(s.pixel.dcr_hz, phys::Dimension::frequency);
+  }
   s.target.distance_m = p.range_m;
   s.resolved["target.distance"] = phys::format_quantity(p.range_m, phys::Dimension::length);
   return s;
@@ -53,6 +62,12 @@ void validate_array(const Scene& s, const Entries& entries) {
   if (!gaussian && fwhm != entries.end())
     fail(fwhm->second.origin, "array.illumination_fwhm",
          "only valid with array.illumination = 'gaussian'");
+  const auto hot_dcr = entries.find("array.hot_dcr");
+  if (s.array.hot_fraction > 0 && hot_dcr == entries.end())
+    fail(entries.at("array.hot_fraction").origin, "array.hot_dcr",
+         "array.hot_fraction > 0 needs array.hot_dcr (the hot pixels' DCR per SPAD)");
+  if (s.array.hot_fraction == 0 && hot_dcr != entries.end())
+    fail(hot_dcr->second.origin, "array.hot_dcr", "only valid with array.hot_fraction > 0");
   // The range's denominator is linear in the pixel's offsets: the corners bound it.
   const phys::ArrayGeometry g = array_geometry(s);
   for (int row : {0, g.rows - 1})

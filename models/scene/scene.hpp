@@ -130,6 +130,9 @@ struct Array {
   Illumination illumination = Illumination::flat;
   double illumination_fwhm_rad = 0;  // gaussian
   std::string mode = "imaging";
+  // Per-pixel DCR: log-normal around pixel.dcr (the median; the spread is the
+  // sigma of ln DCR), and a fraction of hot pixels at hot_dcr_hz (per SPAD).
+  double dcr_spread = 0, hot_fraction = 0, hot_dcr_hz = 0;
   std::vector<std::string> outputs;  // of pixels, depth, intensity, cloud, histograms
   bool writes(const std::string& output) const;
   std::uint64_t pixels() const {
@@ -225,7 +228,8 @@ phys::ArrayGeometry array_geometry(const Scene& scene);
 phys::Plane target_plane(const Scene& scene);
 // The one-pixel scene that pixel (row, col) of an array scene runs: its
 // range along its line of sight as target.distance, its illumination, its
-// index in the random streams' keys; no [array]. A pure function, so a pixel
+// index in the random streams' keys, its DCR (array.dcr_spread, array.hot_*);
+// no [array]. A pure function, so a pixel
 // gives the same results in the array and alone (run --pixel R,C).
 Scene pixel_scene(const Scene& array_scene, int row, int col);
 
