@@ -89,7 +89,8 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
   expect_usage_error(
       {"run", kTable1, "--figur", "x"},
       "unknown option '--figur' for 'run' (valid: --help, --set, --out, --level, "
-      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --jobs, --progress, "
+      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --jobs, --pixel, "
+      "--progress, "
       "--quiet)",
       run_help);
   expect_usage_error({"run", kTable1, "--target-rel-error", "0.1", "--figure", "precison_m"},
@@ -142,7 +143,8 @@ TEST(Cli, OptionsWithoutEffectAreRefused) {
   expect_usage_error(
       {"run", kTable1, "--json"},
       "unknown option '--json' for 'run' (valid: --help, --set, --out, --level, "
-      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --jobs, --progress, "
+      "--vcd, --vcd-shots, --shot-log, --batch, --target-rel-error, --figure, --jobs, --pixel, "
+      "--progress, "
       "--quiet)",
       run_help);
   expect_usage_error({"run", kTable1, "--level", "pin", "--batch", "7"},
