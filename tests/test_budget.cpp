@@ -353,6 +353,33 @@ TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
             alone.summary["detected_fraction"]["value"].get<double>());
 }
 
+// Each pixel's echo is Eq. 9 at its range times its illumination: the
+// detections per pulse x (4 r^2 + d^2) / illumination are the same for all.
+TEST(Array, PerPixelBudgetFollowsRangeAndIllumination) {
+  const SceneRun run =
+      run_scene(kArrayScene, "array_budget",
+                set_args({"array.rows=5", "array.columns=7", "acquisition.shots=10",
+                          "array.illumination=\"gaussian\"", "array.illumination_fwhm=\"3 deg\"",
+                          "array.outputs=[\"pixels\"]"}));
+  const auto rows = read_pixels(run.dir);
+  ASSERT_EQ(rows.size(), 35u);
+  const double d = 5e-3;
+  const auto eq9 = [&](const std::map<std::string, std::string>& r) {
+    const double range = std::stod(r.at("range_m"));
+    return std::stod(r.at("signal_detections_per_pulse")) * (4 * range * range + d * d) /
+           std::stod(r.at("illumination"));
+  };
+  double lowest = 1, highest = 0;
+  for (const auto& r : rows) {
+    EXPECT_NEAR(eq9(r) / eq9(rows[17]), 1.0, 1e-8) << r.at("index");
+    lowest = std::min(lowest, std::stod(r.at("illumination")));
+    highest = std::max(highest, std::stod(r.at("illumination")));
+  }
+  EXPECT_EQ(rows[17].at("row") + rows[17].at("col"), "23");  // the centre is the brightest
+  EXPECT_EQ(std::stod(rows[17].at("illumination")), highest);
+  EXPECT_LT(lowest, 0.5 * highest);  // the profile falls across the field
+}
+
 TEST(Array, WritesOnlyWhatTheSceneAsks) {
   const SceneRun run =
       run_scene(kArrayScene, "array_some",
