@@ -467,6 +467,9 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
   if (!(a.run.convergence.rel_error > 0)) out.obsolete(dir + "convergence.csv");
   for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
     out.obsolete(dir + png);
+  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5",
+                        "depth_map.png", "intensity_map.png"})  // an array run's
+    out.obsolete(dir + f);
   out.commit();
   g_phase = written;
   if (!a.quiet) {
@@ -539,6 +542,14 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
                stderr);
     return 128 + static_cast<int>(g_signal);
   }
+  // Files of an earlier run in DIR that this frame does not rewrite would contradict it.
+  const auto asked = array_output_names(s);
+  for (const char* f :
+       {"histogram.csv", "measurements.csv", "convergence.csv", "histogram.png", "measurements.png",
+        "convergence.png", "pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5",
+        "depth_map.png", "intensity_map.png"})
+    if (std::find(asked.begin(), asked.end(), f) == asked.end())
+      out.obsolete((fs::path(a.out_dir) / f).string());
   std::vector<std::string> wrote;
   for (const std::string& name : array_output_names(s)) {
     const std::string path = (fs::path(a.out_dir) / name).string();
@@ -602,7 +613,10 @@ int spawn_wait(const std::vector<std::string>& args, bool quiet) {
 
 int plot(const std::string& dir) {
   std::string missing;
-  for (const char* f : {"summary.json", "histogram.csv", "measurements.csv"})
+  const bool array = fs::is_regular_file(fs::path(dir) / "pixels.csv");  // depth and intensity maps
+  for (const char* f :
+       array ? std::vector<const char*>{"summary.json"}
+             : std::vector<const char*>{"summary.json", "histogram.csv", "measurements.csv"})
     if (!fs::is_regular_file(fs::path(dir) / f))
       missing += std::string(missing.empty() ? "" : ", ") + f;
   if (!missing.empty()) {

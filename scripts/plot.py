@@ -557,11 +557,79 @@ def figures(d, plt, np):
     return out
 
 
+def array_figures(d, plt, np):
+    """An array run (docs/arrays.md): depth_map.png (measured, true, error) and
+    intensity_map.png from pixels.csv, each with its colour bar; pixels that
+    detected nothing are grey."""
+    with open(os.path.join(d, "summary.json")) as f:
+        summary = json.load(f)
+    rows, cols = summary["array"]["rows"], summary["array"]["columns"]
+    est = summary["frame"]["estimator"]
+    _, data, idx = read_csv(os.path.join(d, "pixels.csv"),
+                            ["row", "col", "range_m", "counts", est + "_distance_m"])
+    shape = (rows, cols)
+    measured, truth, counts = np.full(shape, np.nan), np.full(shape, np.nan), np.zeros(shape)
+    for r in data:
+        i, j = int(r[idx["row"]]), int(r[idx["col"]])
+        truth[i, j] = float(r[idx["range_m"]])
+        counts[i, j] = float(r[idx["counts"]])
+        if r[idx[est + "_distance_m"]]:
+            measured[i, j] = float(r[idx[est + "_distance_m"]])
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.7")
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4), layout="constrained")
+    # One scale for both, wide enough for most measured ranges (outliers saturate).
+    found = measured[np.isfinite(measured)]
+    lo, hi = np.nanmin(truth), np.nanmax(truth)
+    if found.size:
+        lo, hi = min(lo, np.percentile(found, 5)), max(hi, np.percentile(found, 95))
+    for ax, img, title in ((axes[0], measured, f"measured range ({est})"), (axes[1], truth, "true range")):
+        im = ax.imshow(np.ma.masked_invalid(img), cmap=cmap, vmin=lo, vmax=hi)
+        fig.colorbar(im, ax=ax, label="m")
+        ax.set_title(title)
+    err = measured - truth
+    span = np.percentile(np.abs(err[np.isfinite(err)]), 95) if np.isfinite(err).any() else 1.0
+    div = plt.get_cmap("RdBu_r").copy()
+    div.set_bad("0.7")
+    im = axes[2].imshow(np.ma.masked_invalid(err), cmap=div, vmin=-span, vmax=span)
+    fig.colorbar(im, ax=axes[2], label="m")
+    axes[2].set_title("measured - true (grey: none)")
+    for ax in axes:
+        ax.set_xlabel("column")
+        ax.set_ylabel("row")
+    fig2, ax = plt.subplots(figsize=(5.5, 4.4), layout="constrained")
+    im = ax.imshow(counts, cmap="magma")
+    fig2.colorbar(im, ax=ax, label="TDC codes (all shots)")
+    ax.set_title("intensity")
+    ax.set_xlabel("column")
+    ax.set_ylabel("row")
+    return [("depth_map.png", fig), ("intensity_map.png", fig2)]
+
+
 def main(argv):
     if len(argv) != 2 or argv[1] in ("-h", "--help"):
         sys.stderr.write("usage: plot.py DIR   (a `dtofsim run --out DIR` directory)\n")
         return 2
     d = argv[1]
+    if os.path.isfile(os.path.join(d, "pixels.csv")):  # an array run
+        try:
+            import matplotlib
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+            import numpy as np
+            written = []
+            for name, fig in array_figures(d, plt, np):
+                save(fig, os.path.join(d, name))
+                plt.close(fig)
+                written.append(name)
+        except ImportError as e:
+            sys.stderr.write(f"plot: {sys.executable} cannot import {e.name}: install python3-matplotlib\n")
+            return 2
+        except (InputError, OSError, json.JSONDecodeError, ValueError, KeyError) as e:
+            sys.stderr.write(f"plot: error: {d}: {e}\n")
+            return 2
+        print("wrote " + ", ".join(os.path.join(d, w) for w in written))
+        return 0
     missing = [f for f in ("summary.json", "histogram.csv", "measurements.csv")
                if not os.path.isfile(os.path.join(d, f))]
     if missing:

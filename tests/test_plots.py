@@ -262,6 +262,24 @@ with open(os.path.join(bad, "histogram.csv"), "w") as f:
 rc, err = plot_dir(bad)
 check(rc == 2 and "line 3" in err and "count" in err, f"a bad count: exit 2 naming line and column ({err.strip()})")
 
+# An array run: its depth and intensity maps, each with a colour bar; a
+# pixels.csv without the depth estimator's column is exit 2 naming it.
+arr = run("array", "array_plane.toml", *sets("array.rows=4", "array.columns=5", "acquisition.shots=50"))
+rc, err = plot_dir(arr)
+check(rc == 0 and all(os.path.isfile(os.path.join(arr, f)) for f in ("depth_map.png", "intensity_map.png")),
+      f"array: depth_map.png and intensity_map.png ({err.strip()})")
+figs = plot.array_figures(arr, plt, np)
+check(len(figs[0][1].axes) == 6 and len(figs[1][1].axes) == 2,
+      "array: three depth panels and the intensity, each with its colour bar")
+check(figs[0][1].axes[1].images[0].get_array().shape == (4, 5), "array: the maps are rows x columns")
+for _, f in figs:
+    plt.close(f)
+with open(os.path.join(arr, "pixels.csv"), "w") as f:
+    f.write("row,col,range_m,counts\n0,0,1.9,3\n")
+rc, err = plot_dir(arr)
+check(rc == 2 and "pixels.csv" in err and "matched_filter_distance_m" in err,
+      f"array: a pixels.csv without the estimator's column: exit 2 naming it ({err.strip()})")
+
 if not os.environ.get("DTOFSIM_KEEP_TEMP"):
     shutil.rmtree(TMP, ignore_errors=True)
 else:
