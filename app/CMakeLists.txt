@@ -5,6 +5,7 @@ add_library(dtof_app STATIC
   compare.cpp
   gtkw.cpp
   jobs.cpp
+  workers.cpp
   output_set.cpp
   report.cpp)
 target_include_directories(dtof_app PUBLIC ${PROJECT_SOURCE_DIR}/app)

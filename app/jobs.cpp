@@ -2,29 +2,20 @@
 
 #include <fmt/format.h>
 
-#include <fcntl.h>
-#include <poll.h>
 #include <sched.h>
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
-#include <cstdio>
-#include <cstring>
-#include <functional>
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <stdexcept>
 #include <string>
-#include <type_traits>
 #include <utility>
 #include <vector>
 
 #include "pixel.hpp"
+#include "workers.hpp"
 
 namespace dtof::tb {
 
@@ -34,207 +25,24 @@ using Clock = std::chrono::steady_clock;
 using pixel::ShotTotals;
 using readout::TimeSums;
 
-// ---------------------------------------------------------------- messages
-
-// Parent and workers are one program: values travel as their raw bytes.
-struct Writer {
-  std::string bytes;
-  template <class T>
-  void put(const T& v) {
-    static_assert(std::is_trivially_copyable_v<T>);
-    bytes.append(reinterpret_cast<const char*>(&v), sizeof v);
-  }
-  void put_text(const std::string& s) {
-    put<std::uint64_t>(s.size());
-    bytes += s;
-  }
-};
-
-class Reader {
- public:
-  explicit Reader(const std::string& b) : p_(b.data()), end_(b.data() + b.size()) {}
-  template <class T>
-  T get() {
-    T v;
-    take(&v, sizeof v);
-    return v;
-  }
-  std::string text() {
-    const auto n = get<std::uint64_t>();
-    need(n);
-    std::string s(p_, n);
-    p_ += n;
-    return s;
-  }
-  bool done() const { return p_ == end_; }
-
- private:
-  void need(std::uint64_t n) const {
-    if (static_cast<std::uint64_t>(end_ - p_) < n)
-      throw std::runtime_error("run -j: a worker sent a truncated message");
-  }
-  void take(void* to, std::size_t n) {
-    need(n);
-    std::memcpy(to, p_, n);
-    p_ += n;
-  }
-  const char* p_;
-  const char* end_;
-};
-
-void write_all(int fd, const char* data, std::size_t n) {
-  while (n > 0) {
-    const ssize_t w = ::write(fd, data, n);
-    if (w < 0 && errno == EINTR) continue;
-    if (w < 0)
-      throw std::runtime_error(fmt::format("run -j: pipe write: {}", std::strerror(errno)));
-    data += w;
-    n -= static_cast<std::size_t>(w);
-  }
-}
-
-// False at the end of the stream, also in the middle of a message (the writer
-// died: its exit status says why).
-bool read_all(int fd, char* data, std::size_t n) {
-  std::size_t got = 0;
-  while (got < n) {
-    const ssize_t r = ::read(fd, data + got, n - got);
-    if (r < 0 && errno == EINTR) continue;
-    if (r < 0) throw std::runtime_error(fmt::format("run -j: pipe read: {}", std::strerror(errno)));
-    if (r == 0) return false;
-    got += static_cast<std::size_t>(r);
-  }
-  return true;
-}
-
-// Worker -> parent: a unit's result, an error, the traced shots at the end.
-enum Tag : std::uint64_t { kResult, kError, kTraced };
-
-void send(int fd, Tag tag, const std::string& payload) {
-  const std::uint64_t header[2] = {tag, payload.size()};
-  write_all(fd, reinterpret_cast<const char*>(header), sizeof header);
-  write_all(fd, payload.data(), payload.size());
-}
-
-// False at the end of the stream, the message whole or not (the worker died).
-bool receive(int fd, Tag& tag, std::string& payload) {
-  std::uint64_t header[2];
-  if (!read_all(fd, reinterpret_cast<char*>(header), sizeof header)) return false;
-  tag = static_cast<Tag>(header[0]);
-  payload.resize(header[1]);
-  return read_all(fd, payload.data(), payload.size());
-}
-
-// ---------------------------------------------------------------- worker processes
-
+// Parent -> worker: the next unit of shots.
 struct Unit {
   std::uint64_t first = 0, end = 0;  // shots [first, end)
 };
 
-// Parent -> worker: the next unit; the end of the stream means no more.
-bool next_unit(int fd, Unit& u) { return read_all(fd, reinterpret_cast<char*>(&u), sizeof u); }
-
-struct Worker {
-  pid_t pid = -1;
-  int to = -1, from = -1;  // the parent's ends of its two pipes
-  bool busy = false;
-  Unit unit;
-  std::uint64_t size = 16;  // shots of its next unit
-  Clock::time_point since;
-};
-
-// Forks a worker that runs body(units in, messages out) and exits; an
-// exception goes to the parent as an error message. The worker dies with the
-// parent (a second signal, a crash) and sits in its own process group, so a
-// terminal's Ctrl-C reaches the parent only: the parent stops the workers.
-Worker spawn(const std::function<void(int, int)>& body, const std::vector<Worker>& others) {
-  int down[2], up[2];
-  if (::pipe(down) != 0 || ::pipe(up) != 0)
-    throw std::runtime_error(fmt::format("run -j: pipe: {}", std::strerror(errno)));
-  std::fflush(nullptr);  // nothing buffered is written twice
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error(fmt::format("run -j: fork: {}", std::strerror(errno)));
-  if (pid == 0) {
-    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-    if (::getppid() != parent) ::_exit(1);
-    ::setpgid(0, 0);
-    for (int sig : {SIGINT, SIGTERM, SIGPIPE}) ::signal(sig, SIG_DFL);
-    ::close(down[1]);
-    ::close(up[0]);
-    for (const Worker& w : others) {
-      ::close(w.to);
-      ::close(w.from);
-    }
-    const int null = ::open("/dev/null", O_WRONLY);  // stdout is the parent's
-    if (null >= 0) ::dup2(null, STDOUT_FILENO);
-    int rc = 0;
-    try {
-      body(down[0], up[1]);
-    } catch (const std::exception& e) {
-      rc = 1;
-      try {
-        send(up[1], kError, e.what());
-      } catch (...) {
-      }
-    } catch (...) {
-      rc = 1;
-    }
-    ::_exit(rc);  // nothing of the parent's (outputs, atexit) runs here
-  }
-  ::close(down[0]);
-  ::close(up[1]);
-  Worker w;
-  w.pid = pid;
-  w.to = down[1];
-  w.from = up[0];
-  return w;
+std::string unit_task(const Unit& u) {
+  Writer w;
+  w.put(u);
+  return w.bytes;
 }
 
-std::string exit_text(int status) {
-  if (WIFSIGNALED(status))
-    return fmt::format("was killed by signal {} ({})", WTERMSIG(status),
-                       strsignal(WTERMSIG(status)));
-  return fmt::format("exited with status {}", WEXITSTATUS(status));
+// The next unit; false when there are no more.
+bool next_unit(const Channel& c, Unit& u) {
+  std::string task;
+  if (!c.next(task)) return false;
+  u = Reader(task).get<Unit>();
+  return true;
 }
-
-int reap(pid_t pid) {
-  int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  return status;
-}
-
-// The workers of one run; whatever ends it, none is left running or unreaped.
-struct Pool {
-  std::vector<Worker> workers;
-  Pool() = default;
-  Pool(const Pool&) = delete;
-  Pool& operator=(const Pool&) = delete;
-  ~Pool() {
-    for (Worker& w : workers) stop(w);
-  }
-  static void stop(Worker& w) {
-    for (int* fd : {&w.to, &w.from})
-      if (*fd >= 0) ::close(std::exchange(*fd, -1));
-    if (w.pid < 0) return;
-    ::kill(w.pid, SIGKILL);
-    reap(std::exchange(w.pid, -1));
-  }
-};
-
-// A worker's pipe to a dead worker must fail with EPIPE, not kill the parent.
-struct IgnoreSigpipe {
-  struct sigaction old {};
-  IgnoreSigpipe() {
-    struct sigaction ign {};
-    ign.sa_handler = SIG_IGN;
-    ::sigaction(SIGPIPE, &ign, &old);
-  }
-  ~IgnoreSigpipe() { ::sigaction(SIGPIPE, &old, nullptr); }
-  IgnoreSigpipe(const IgnoreSigpipe&) = delete;
-  IgnoreSigpipe& operator=(const IgnoreSigpipe&) = delete;
-};
 
 // ---------------------------------------------------------------- the pixel's results
 
@@ -286,7 +94,7 @@ void put(Writer& w, const Segment& s) {
 
 // A worker: one elaboration, the shots of every unit it is given, each
 // unit's segments sent back when its last shot is done.
-void pixel_worker(const scene::Scene& s, RunOptions o, bool keep_times, int in, int out) {
+void pixel_worker(const scene::Scene& s, RunOptions o, bool keep_times, const Channel& c) {
   const std::uint64_t spm = s.acquisition.shots;
   const bool log = !o.shot_log_path.empty();
   o.shot_log_path.clear();
@@ -302,11 +110,11 @@ void pixel_worker(const scene::Scene& s, RunOptions o, bool keep_times, int in, 
   o.shot_ranges = [&](std::uint64_t& first, std::uint64_t& end) {
     if (open) {
       close_segment();
-      send(out, kResult, unit.bytes);
+      c.send(Tag::result, unit.bytes);
       unit.bytes.clear();
     }
     Unit u;
-    open = next_unit(in, u);
+    open = next_unit(c, u);
     if (open) first = u.first, end = u.end;
   };
   o.on_shot = [&](const pixel::ShotDone& d, std::uint64_t examined) {
@@ -327,13 +135,13 @@ void pixel_worker(const scene::Scene& s, RunOptions o, bool keep_times, int in, 
 
 // The VCD's worker: it runs the traced shots it is given (acknowledging each
 // unit) and sends the traced shots and the stride at the end.
-void trace_worker(const scene::Scene& s, RunOptions o, int in, int out) {
+void trace_worker(const scene::Scene& s, RunOptions o, const Channel& c) {
   o.shot_log_path.clear();
   bool open = false;
   o.shot_ranges = [&](std::uint64_t& first, std::uint64_t& end) {
-    if (open) send(out, kResult, "");
+    if (open) c.send(Tag::result, "");
     Unit u;
-    open = next_unit(in, u);
+    open = next_unit(c, u);
     if (open) first = u.first, end = u.end;
   };
   o.on_shot = [](const pixel::ShotDone&, std::uint64_t) {};
@@ -342,7 +150,7 @@ void trace_worker(const scene::Scene& s, RunOptions o, int in, int out) {
   w.put(r.wave_stride_s);
   w.put<std::uint64_t>(r.traced_shots.size());
   for (std::uint64_t shot : r.traced_shots) w.put(shot);
-  send(out, kTraced, w.bytes);
+  c.send(Tag::traced, w.bytes);
 }
 
 // The measurement the parent is filling: dense, as the histogrammer holds it.
@@ -421,22 +229,19 @@ constexpr std::uint64_t kMaxUnitShots = 65536;
 constexpr std::uint64_t kMaxUnitMeasurements = 1024;  // segments: about 0.5 kB each
 constexpr std::size_t kUnitsPerWorker = 4;            // in flight or waiting to be merged
 
-void resize(Worker& w) {
+// The parent's view of a worker: its unit and the size of its next one.
+struct Sizing {
+  Unit unit;
+  std::uint64_t size = 16;  // shots of its next unit
+};
+
+// The next unit takes about kUnitSeconds at the speed of the last one.
+void resize(Sizing& w, Clock::time_point since) {
   const std::uint64_t n = w.unit.end - w.unit.first;
-  const double took = std::chrono::duration<double>(Clock::now() - w.since).count();
+  const double took = std::chrono::duration<double>(Clock::now() - since).count();
   double next = took > 0 ? static_cast<double>(n) * kUnitSeconds / took : 2.0 * n;
   next = std::min(next, 2.0 * static_cast<double>(n));
   w.size = std::clamp<std::uint64_t>(static_cast<std::uint64_t>(next), 1, kMaxUnitShots);
-}
-
-// False: the worker is gone (its pipe is closed).
-bool assign(Worker& w, const Unit& u) {
-  const ssize_t n = ::write(w.to, &u, sizeof u);  // never blocks: one unit at a time
-  if (n != static_cast<ssize_t>(sizeof u)) return false;
-  w.unit = u;
-  w.busy = true;
-  w.since = Clock::now();
-  return true;
 }
 
 // The traced shots of `selection` in [from, to), as ranges.
@@ -477,76 +282,61 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
   w.stop_flag = nullptr;
   w.progress = nullptr;
   w.print_warnings = false;
-  const IgnoreSigpipe sigpipe;
-  Pool pool;
+  Pool pool([&](std::size_t i, const std::string& why) {
+    return fmt::format("run -j: worker {} of {} {}; no outputs written", i + 1, pool.size(), why);
+  });
   for (int i = 0; i < jobs; ++i)
-    pool.workers.push_back(
-        spawn([&](int in, int out) { pixel_worker(s, w, readout.needs_times(), in, out); },
-              pool.workers));
-  std::optional<std::size_t> tracer;  // its index in pool.workers
+    pool.spawn([&](const Channel& c) { pixel_worker(s, w, readout.needs_times(), c); });
+  std::vector<Sizing> sizing(static_cast<std::size_t>(jobs));
+  std::optional<std::size_t> tracer;  // its index in the pool
   if (!opt.vcd_path.empty()) {
     RunOptions t = w;
     t.vcd_path = opt.vcd_path;
-    pool.workers.push_back(
-        spawn([&](int in, int out) { trace_worker(s, t, in, out); }, pool.workers));
-    tracer = pool.workers.size() - 1;
+    tracer = pool.spawn([&](const Channel& c) { trace_worker(s, t, c); });
   }
 
   const auto interrupted = [&] { return opt.stop_flag && *opt.stop_flag; };
-  const auto failed = [&](std::size_t i, const std::string& why) {
-    return std::runtime_error(fmt::format("run -j: worker {} of {} {}; no outputs written", i + 1,
-                                          pool.workers.size(), why));
-  };
-  // Reads worker i's message: an ordinary worker's unit result goes to
-  // `ready`, the tracer's last one to r; a dead worker or an error throws.
+  const auto give = [&](std::size_t i, const Unit& u) { pool.give(i, unit_task(u)); };
+  // A message: an ordinary worker's unit result goes to `ready`, the
+  // tracer's acknowledgement is dropped, its traced shots go to r.
   std::map<std::uint64_t, std::string> ready;  // by first shot
-  const auto gone = [&](std::size_t i) {
-    Worker& wk = pool.workers[i];
-    const int status = reap(std::exchange(wk.pid, -1));
-    return failed(i, exit_text(status));
-  };
-  const auto give = [&](std::size_t i, const Unit& u) {
-    if (!assign(pool.workers[i], u)) throw gone(i);
-  };
-  const auto take = [&](std::size_t i, Tag expected) {
-    Worker& wk = pool.workers[i];
-    Tag tag{};
-    std::string payload;
-    if (!receive(wk.from, tag, payload)) throw gone(i);
-    if (tag == kError) throw failed(i, "failed: " + payload);
-    if (tag != expected || (tag == kResult && !wk.busy))
-      throw failed(i, "sent an unexpected message");
-    if (tag == kTraced) {
-      Reader rd(payload);
+  bool traced_back = false;
+  const auto take = [&](Pool::Message& m) {
+    const bool traced = m.tag == Tag::traced;
+    if (m.tag != Tag::result && !(traced && tracer && m.worker == *tracer))
+      throw std::runtime_error(fmt::format("run -j: worker {} of {} sent an unexpected message",
+                                           m.worker + 1, pool.size()));
+    if (traced) {
+      Reader rd(m.payload);
       r.wave_stride_s = rd.get<double>();
       r.traced_shots.resize(rd.get<std::uint64_t>());
       for (auto& shot : r.traced_shots) shot = rd.get<std::uint64_t>();
+      traced_back = true;
       return;
     }
-    wk.busy = false;
-    if (tracer && i == *tracer) return;
-    resize(wk);
-    ready.emplace(wk.unit.first, std::move(payload));
+    if (tracer && m.worker == *tracer) return;
+    Sizing& z = sizing[m.worker];
+    resize(z, pool.since(m.worker));
+    ready.emplace(z.unit.first, std::move(m.payload));
   };
 
   std::uint64_t next = 0, traced_to = 0;  // the next shot to hand out, to trace
   auto last_progress = start;
-  std::vector<pollfd> fds;
-  std::vector<std::size_t> of;  // fds[k] is worker of[k]'s
   while (merger.merged() < planned && !readout.converged() && !interrupted()) {
     std::size_t waiting = ready.size();
-    for (const Worker& wk : pool.workers) waiting += wk.busy;
+    for (std::size_t i = 0; i < pool.size(); ++i) waiting += pool.busy(i);
     for (std::size_t i = 0; i < static_cast<std::size_t>(jobs); ++i) {
-      Worker& wk = pool.workers[i];
-      if (wk.busy || next >= planned || waiting >= kUnitsPerWorker * jobs) continue;
+      if (pool.busy(i) || next >= planned || waiting >= kUnitsPerWorker * jobs) continue;
       const std::uint64_t left = planned - next;
-      const std::uint64_t n = std::min({wk.size, left, std::max<std::uint64_t>(1, left / jobs),
-                                        kMaxUnitMeasurements * s.acquisition.shots});
-      give(i, {next, next + n});
+      const std::uint64_t n =
+          std::min({sizing[i].size, left, std::max<std::uint64_t>(1, left / jobs),
+                    kMaxUnitMeasurements * s.acquisition.shots});
+      sizing[i].unit = {next, next + n};
+      give(i, sizing[i].unit);
       next += n;
       ++waiting;
     }
-    if (tracer && !pool.workers[*tracer].busy)
+    if (tracer && !pool.busy(*tracer))
       if (auto u = traced_range(opt.vcd_shots, traced_to, merger.merged())) {
         give(*tracer, *u);
         traced_to = u->end;
@@ -557,43 +347,30 @@ RunResult run_jobs(const scene::Scene& s, const RunOptions& opt, int jobs) {
       opt.progress(merger.merged(), planned,
                    std::chrono::duration<double>(last_progress - start).count());
     }
-    fds.clear();
-    of.clear();
-    for (std::size_t i = 0; i < pool.workers.size(); ++i)  // an idle one may die too
-      if (pool.workers[i].pid > 0) {
-        fds.push_back({pool.workers[i].from, POLLIN, 0});
-        of.push_back(i);
-      }
-    if (::poll(fds.data(), fds.size(), 100) < 0) {
-      if (errno == EINTR) continue;  // a signal: look at the flag
-      throw std::runtime_error(fmt::format("run -j: poll: {}", std::strerror(errno)));
-    }
-    for (std::size_t k = 0; k < fds.size(); ++k)
-      if (fds[k].revents) take(of[k], kResult);
+    for (Pool::Message& m : pool.wait(100)) take(m);
     while (!ready.empty() && ready.begin()->first == merger.merged() && !readout.converged()) {
       merger.unit(ready.begin()->second);
       ready.erase(ready.begin());
     }
   }
-  for (std::size_t i = 0; i < static_cast<std::size_t>(jobs); ++i) Pool::stop(pool.workers[i]);
+  for (std::size_t i = 0; i < static_cast<std::size_t>(jobs); ++i) pool.stop(i);
 
   // The rest of the traced shots up to the last merged one, then the VCD.
   if (tracer) {
-    Worker& t = pool.workers[*tracer];
+    const std::size_t t = *tracer;
     for (;;) {
-      if (t.busy) take(*tracer, kResult);
+      while (pool.busy(t))
+        for (Pool::Message& m : pool.wait(-1)) take(m);
       const auto u = traced_range(opt.vcd_shots, traced_to, merger.merged());
       if (!u) break;
-      give(*tracer, *u);
+      give(t, *u);
       traced_to = u->end;
     }
-    ::close(std::exchange(t.to, -1));  // no more: the worker writes the VCD and exits
-    take(*tracer, kTraced);
-    const int status = reap(std::exchange(t.pid, -1));
-    Pool::stop(t);
-    if (status != 0) throw failed(*tracer, exit_text(status));
+    pool.end_tasks(t);  // no more: the worker writes the VCD and exits
+    while (!traced_back)
+      for (Pool::Message& m : pool.wait(-1)) take(m);
+    pool.join(t);
   }
-
   r.shots_run = merger.merged();
   r.shots_planned = planned;
   r.interrupted = interrupted() && r.shots_run < planned;

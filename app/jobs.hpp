@@ -12,6 +12,7 @@
 // (estimators, convergence target, measurements.csv) runs in the parent on
 // the measurements in order. The VCD's shots run in one more worker, once
 // they are merged (so a convergence target cuts them where -j 1 does).
+// The processes and pipes are app/workers.hpp's.
 #pragma once
 
 #include "pixel_tb.hpp"
