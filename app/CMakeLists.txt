@@ -5,6 +5,7 @@ add_library(dtof_app STATIC
   compare.cpp
   gtkw.cpp
   jobs.cpp
+  sweep.cpp
   workers.cpp
   output_set.cpp
   report.cpp)

@@ -32,6 +32,7 @@
 #include "output_set.hpp"
 #include "physics/units.hpp"
 #include "report.hpp"
+#include "sweep.hpp"
 
 extern char** environ;
 
@@ -60,6 +61,8 @@ struct Args {
        elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots, jobs_text;
   std::string batch;
+  std::vector<std::string> sweeps, plots;  // sweep: --sweep, --plot
+  bool resume = false;
   int jobs = 1;
   RunOptions run;
 };
@@ -154,6 +157,51 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
   run->add_flag("--quiet", a.quiet, "no progress line and no summary (errors still go to stderr)")
       ->excludes(progress);
   run->footer(kExitCodes);
+
+  CLI::App* sweep_app = app->add_subcommand(
+      "sweep",
+      "a grid of runs: each point a whole run with its --sweep values as --set's; writes "
+      "DIR/sweep.csv (one row per point), sweep.json and DIR/points/NNNN/ (docs/sweeps.md)");
+  scene(sweep_app);
+  sweep_app
+      ->add_option("--sweep", a.sweeps,
+                   "a swept key: KEY=START:STOP:N[:log][ UNIT] (N values, endpoints included; "
+                   "e.g. target.distance=\"0.3:1.9:9 m\") or KEY=A,B,C (each value as --set "
+                   "takes it); several: the full grid, the first --sweep slowest")
+      ->type_name("SPEC")
+      ->required()
+      ->allow_extra_args(false);
+  sweep_app->add_option("--out", a.out_dir, "output directory")
+      ->type_name("DIR")
+      ->capture_default_str();
+  sweep_app->add_option("--level", a.level, "the level of every point, as for run")
+      ->type_name("shot|pin")
+      ->check(one_of({"shot", "pin"}, "level"))
+      ->capture_default_str();
+  sweep_app->add_option("--batch", a.batch, "as for run")->type_name("N");
+  sweep_app
+      ->add_option("-j,--jobs", a.jobs_text,
+                   fmt::format("points run at a time, each in its own process at -j 1 (default: "
+                               "every core, here {}); sweep.csv is the same for every N",
+                               available_cores()))
+      ->type_name("N");
+  sweep_app->add_flag("--resume", a.resume,
+                      "reuse the complete points of an interrupted run of the same sweep in DIR");
+  sweep_app
+      ->add_option("--plot", a.plots,
+                   "at the end, plot FIGURE (a readout figure, e.g. precision_m, or "
+                   "detected_fraction) against the first swept key into DIR/sweep_FIGURE.png; "
+                   "`dtofsim plot DIR` later draws distance_m, precision_m, detected_fraction")
+      ->type_name("FIGURE")
+      ->allow_extra_args(false);
+  CLI::Option* sweep_progress = sweep_app->add_flag(
+      "--progress", a.progress, "progress line on stderr even when it is not a terminal");
+  sweep_app->add_flag("--quiet", a.quiet, "no progress line and no summary")
+      ->excludes(sweep_progress);
+  sweep_app->footer(
+      "Exit codes: 0 success, 2 bad input (a --sweep, a point's scene, --resume of another\n"
+      "sweep), 1 internal error, 130 SIGINT / 143 SIGTERM (the completed points stay in\n"
+      "DIR/points: the same command with --resume runs the rest).");
 
   CLI::App* elaborate = app->add_subcommand(
       "elaborate",
@@ -523,17 +571,22 @@ int spawn_wait(const std::vector<std::string>& args, bool quiet) {
 }
 
 int plot(const std::string& dir) {
+  // A sweep's directory (sweep.json) or a run's.
+  const bool is_sweep = fs::is_regular_file(fs::path(dir) / "sweep.json");
   std::string missing;
-  for (const char* f : {"summary.json", "histogram.csv", "measurements.csv"})
+  for (const char* f :
+       is_sweep ? std::vector<const char*>{"sweep.csv"}
+                : std::vector<const char*>{"summary.json", "histogram.csv", "measurements.csv"})
     if (!fs::is_regular_file(fs::path(dir) / f))
       missing += std::string(missing.empty() ? "" : ", ") + f;
   if (!missing.empty()) {
-    std::fprintf(stderr,
-                 "dtofsim: error: %s lacks %s; write them with `dtofsim run SCENE --out %s`\n",
-                 dir.c_str(), missing.c_str(), dir.c_str());
+    std::fprintf(stderr, "dtofsim: error: %s lacks %s; write them with `dtofsim %s --out %s`\n",
+                 dir.c_str(), missing.c_str(),
+                 is_sweep ? "sweep SCENE --sweep SPEC (--resume)" : "run SCENE", dir.c_str());
     return 2;
   }
-  const std::string script = DTOFSIM_SOURCE_DIR "/scripts/plot.py";
+  const std::string script =
+      DTOFSIM_SOURCE_DIR + std::string(is_sweep ? "/scripts/plot_sweep.py" : "/scripts/plot.py");
   if (!fs::is_regular_file(script))
     throw std::runtime_error("the plot script " + script + " is missing");
   // The first python3 that imports matplotlib: $DTOFSIM_PYTHON if set, else the
@@ -559,6 +612,39 @@ int plot(const std::string& dir) {
                  "dtofsim: error: plot needs matplotlib, which python3 cannot import; install "
                  "the Debian package python3-matplotlib (apt-get install python3-matplotlib)\n");
   return 2;
+}
+
+// ---------------------------------------------------------------- sweep
+
+// Each point runs as `run` would, in a worker of the sweep (sweep.hpp).
+int sweep_command(const Args& a, const std::vector<std::string>& argv) {
+  SweepOptions o;
+  o.scene = a.scene;
+  o.out_dir = a.out_dir;
+  o.level = a.level;
+  o.sets = a.sets;
+  o.specs = a.sweeps;
+  o.plots = a.plots;
+  o.argv = argv;
+  o.jobs = a.jobs;
+  o.resume = a.resume;
+  o.progress = a.progress;
+  o.quiet = a.quiet;
+  o.run_point = [&a](const PointRun& p) {
+    Args b = a;
+    b.sets = p.sets;
+    b.overrides.clear();
+    for (const std::string& s : p.sets) b.overrides.push_back(scene::parse_override(s));
+    b.out_dir = p.out_dir;
+    b.jobs = 1;
+    b.quiet = true;
+    b.run.print_warnings = false;  // the sweep prints them, naming the point
+    return run(b, {p.argv, utc_now_iso8601()});
+  };
+  o.plot = plot;
+  o.started = [] { g_phase = simulating; };  // a first signal stops the sweep
+  o.stop_flag = &g_signal;
+  return sweep(o);
 }
 
 // ---------------------------------------------------------------- compare
@@ -604,6 +690,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   if (name == "elaborate") return elaborate(a);
   if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()});
   if (name == "plot") return plot(a.plot_dir);
+  if (name == "sweep") return sweep_command(a, {argv, argv + argc});
   if (name == "compare") return compare(a);
   return keys();
 }
