@@ -360,7 +360,7 @@ int sweep(const SweepOptions& o) {
       for (const auto& [k, v] : id.items())
         if (at(at(*old, "identity"), k) != v) differ.push_back(k);
       throw SweepError(fmt::format(
-          "--resume: {} holds a different sweep (its {} differ); resume with the same scene, "
+          "--resume: {} holds a different sweep (not the same {}); resume with the same scene, "
           "--set's, --level and --sweep's, or use another --out",
           dir, fmt::join(differ, ", ")));
     }
@@ -444,6 +444,8 @@ int sweep(const SweepOptions& o) {
   progress.clear();
   if (stopped()) {
     for (std::size_t w = 0; w < pool.size(); ++w) pool.stop(w);
+    std::error_code ignored;  // the unfinished points' directories, if empty
+    for (const auto& [w, i] : running) fs::remove(dir + "/points/" + point_name(i), ignored);
     std::fprintf(stderr,
                  "dtofsim: sweep interrupted: %zu of %zu points complete in %s/points; the same "
                  "command with --resume runs the rest\n",

@@ -1,15 +1,15 @@
-// `dtofsim run -j N`: every output is byte for byte the same for N = 1, 2, 3
-// (summary.json but for its runtime and provenance fields, convergence.csv
-// but for its runtime column, the VCD from $timescale on), at both levels,
-// with and without a convergence target; a different seed does differ (the
-// comparison can fail). Signals and a killed worker end a -j run as
-// documented (docs/robustness.md), with no worker left behind.
+// `dtofsim run -j N` (and `dtofsim sweep`, at the end): every output is byte for byte the same for
+// N = 1, 2, 3 (summary.json but for its runtime and provenance fields, convergence.csv but for its
+// runtime column, the VCD from $timescale on), at both levels, with and without a convergence
+// target; a different seed does differ (the comparison can fail). Signals and a killed worker end a
+// -j run as documented (docs/robustness.md), with no worker left behind.
 #include <gtest/gtest.h>
 
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -322,3 +322,215 @@ TEST(JobsSignals, ASecondSigintAbortsAtOnceAndLeavesNoWorker) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------- dtofsim sweep
+
+// `dtofsim sweep`: the grid (lin, log, lists, units, errors), sweep.csv the
+// same for -j 1 and -j 2 and after a resume of a killed or interrupted sweep
+// (the runtime column aside), a different sweep's directory refused.
+namespace sweep_tests {
+
+const std::vector<std::string> kTiny = {"--set", "acquisition.shots=200", "--set",
+                                        "acquisition.measurements=3"};
+
+CliResult sweep(const std::string& dir, const std::vector<std::string>& extra) {
+  std::vector<std::string> args = {"sweep", kFig15, "--out", dir, "--quiet"};
+  args.insert(args.end(), kTiny.begin(), kTiny.end());
+  args.insert(args.end(), extra.begin(), extra.end());
+  return run_cli(args);
+}
+
+// sweep.csv without its runtime column (the last).
+std::string csv_without_runtime(const std::string& dir) {
+  const std::string csv = read_file(dir + "/sweep.csv");
+  const std::string head = csv.substr(0, csv.find('\n'));
+  EXPECT_EQ(head.substr(head.rfind(',') + 1), "runtime_s");
+  return without_column(csv, static_cast<std::size_t>(std::count(head.begin(), head.end(), ',')));
+}
+
+nlohmann::json grid_values(const std::string& dir) {
+  const auto j = nlohmann::json::parse(read_file(dir + "/sweep.json"));
+  nlohmann::json v = nlohmann::json::array();
+  for (const auto& a : j["grid"]) v.push_back(a["values"]);
+  return v;
+}
+
+void expect_prefix(const std::string& line, const std::string& prefix) {
+  EXPECT_EQ(line.substr(0, prefix.size()), prefix);
+}
+
+const std::vector<std::string> kGrid = {"--sweep", "target.distance=0.3:1.9:3 m", "--sweep",
+                                        "coincidence.photons=1,2"};
+
+TEST(Sweep, RangesListsAndUnits) {
+  const std::string dir = temp_dir() + "/sweep_grid";
+  CliResult r = sweep(
+      dir, {"--sweep", "target.distance=0.3:1.9:3 m", "--sweep", "background.rate=1:100:3:log MHz",
+            "--sweep", "target.reflectivity=50 %,0.75", "-j", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(grid_values(dir).dump(), R"([["0.3 m","1.1 m","1.9 m"],["1 MHz","10 MHz","100 MHz"],)"
+                                     R"(["50 %","0.75"]])");
+  // 18 points, the first --sweep slowest; the SI columns as the scene resolved them.
+  std::istringstream rows(read_file(dir + "/sweep.csv"));
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(rows, l);) lines.push_back(l);
+  ASSERT_EQ(lines.size(), 19u);
+  expect_prefix(lines[0],
+                "point,target.distance,target.distance_si,background.rate,background.rate_si,"
+                "target.reflectivity,target.reflectivity_si,centroid");
+  expect_prefix(lines[1], "0,0.3 m,0.3,1 MHz,1000000,50 %,0.5,");
+  expect_prefix(lines[2], "1,0.3 m,0.3,1 MHz,1000000,0.75,0.75,");
+  expect_prefix(lines[3], "2,0.3 m,0.3,10 MHz,10000000,50 %,0.5,");
+  expect_prefix(lines[18], "17,1.9 m,1.9,100 MHz,100000000,0.75,0.75,");
+  // One point: START.
+  r = sweep(dir + "1", {"--sweep", "target.distance=0.7:0.7:1 m", "-j", "1"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(grid_values(dir + "1").dump(), R"([["0.7 m"]])");
+}
+
+TEST(Sweep, BadSpecsAndRefusedPointsExitWith2NamingThem) {
+  const std::string dir = temp_dir() + "/sweep_bad";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"target.distance=0.3:1.9:0 m", "N must be a whole number >= 1, got '0'"},
+      {"target.distance=0.3:1.9:x m", "N must be a whole number >= 1, got 'x'"},
+      {"background.rate=0:100:3:log MHz", "a log range needs START > 0 and STOP > 0"},
+      {"target.distance=0.3m:1:3", "START and STOP must be numbers"},
+      {"target.distance=1:2:3:cubic", "the spacing is lin or log, got 'cubic'"},
+      {"target.distance=1 m,,2 m", "an empty value in the list"},
+      {"target.distanse=1 m,2 m",
+       "sweep point 0 (target.distanse=1 m): --set: unknown key "
+       "'target.distanse' (did you mean 'target.distance'?)"},
+      {"target.distance=1 m,-2 m",
+       "sweep point 1 (target.distance=-2 m): --set: target.distance: must be > 0 m"},
+      {"coincidence.photons=1,2.5",
+       "sweep point 1 (coincidence.photons=2.5): --set: "
+       "coincidence.photons: expected an integer"},
+  };
+  for (const auto& [spec, message] : cases) {
+    const CliResult r = sweep(dir, {"--sweep", spec});
+    EXPECT_EQ(r.exit_code, 2) << spec;
+    EXPECT_NE(r.err.find(message), std::string::npos) << spec << ": " << r.err;
+    EXPECT_FALSE(fs::exists(dir)) << spec << ": nothing runs, nothing is written";
+  }
+  const CliResult twice =
+      sweep(dir, {"--sweep", "target.distance=1 m", "--sweep", "target.distance=2 m"});
+  EXPECT_EQ(twice.exit_code, 2);
+  EXPECT_NE(twice.err.find("'target.distance' is swept twice"), std::string::npos) << twice.err;
+  // The negative twin: a good spec runs.
+  EXPECT_EQ(sweep(dir, {"--sweep", "target.distance=1:2:2 m"}).exit_code, 0);
+}
+
+TEST(Sweep, CsvIsTheSameForOneAndTwoWorkers) {
+  const std::string one = temp_dir() + "/sweep_j1", two = temp_dir() + "/sweep_j2";
+  std::vector<std::string> a = kGrid, b = kGrid;
+  a.insert(a.end(), {"-j", "1"});
+  b.insert(b.end(), {"-j", "2"});
+  ASSERT_EQ(sweep(one, a).exit_code, 0);
+  ASSERT_EQ(sweep(two, b).exit_code, 0);
+  EXPECT_EQ(csv_without_runtime(one), csv_without_runtime(two));
+  EXPECT_EQ(read_file(one + "/points/0003/histogram.csv"),
+            read_file(two + "/points/0003/histogram.csv"));
+  // The negative twin: another seed gives another CSV.
+  const std::string other = temp_dir() + "/sweep_seed";
+  b.insert(b.end(), {"--set", "acquisition.seed=16"});
+  ASSERT_EQ(sweep(other, b).exit_code, 0);
+  EXPECT_NE(csv_without_runtime(one), csv_without_runtime(other));
+}
+
+// Starts a -j 2 sweep of 8 points into DIR, waits until a point is complete,
+// sends `sig` to the sweep, and waits for its end.
+CliResult interrupted_sweep(const std::string& dir, int sig) {
+  std::vector<std::string> args = {DTOFSIM_EXE,
+                                   "sweep",
+                                   kFig15,
+                                   "--out",
+                                   dir,
+                                   "-j",
+                                   "2",
+                                   "--sweep",
+                                   "target.distance=0.3:1.9:8 m",
+                                   "--set",
+                                   "acquisition.shots=4000",
+                                   "--set",
+                                   "acquisition.measurements=10"};
+  const Process p = start_process(args);
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (!fs::exists(dir + "/points/0000/summary.json") &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(5ms);
+  kill(p.pid, sig);
+  return finish_process(p);
+}
+
+void expect_resumes_to_the_same_csv(const std::string& dir, const std::string& tag) {
+  EXPECT_FALSE(fs::exists(dir + "/sweep.csv")) << "the sweep ended before the signal";
+  std::this_thread::sleep_for(100ms);  // the workers die with the parent
+  EXPECT_EQ(processes_naming(dir), 0) << "a worker is left";
+  const std::vector<std::string> args = {
+      "--sweep", "target.distance=0.3:1.9:8 m", "--set", "acquisition.shots=4000",
+      "--set",   "acquisition.measurements=10", "-j",    "2"};
+  std::vector<std::string> resume = {"sweep", kFig15, "--out", dir, "--resume"};
+  resume.insert(resume.end(), args.begin(), args.end());
+  const CliResult r = run_cli(resume);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find(" of 8 points reused from "), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("0 of 8 points reused"), std::string::npos) << r.err;
+  std::vector<std::string> whole = {"sweep", kFig15, "--out", dir + "_whole", "--quiet"};
+  whole.insert(whole.end(), args.begin(), args.end());
+  ASSERT_EQ(run_cli(whole).exit_code, 0);
+  EXPECT_EQ(csv_without_runtime(dir), csv_without_runtime(dir + "_whole")) << tag;
+}
+
+TEST(Sweep, ResumeAfterAKilledSweepGivesTheSameCsv) {
+  const std::string dir = temp_dir() + "/sweep_killed";
+  const CliResult r = interrupted_sweep(dir, SIGKILL);
+  EXPECT_EQ(r.exit_code, 128 + SIGKILL);
+  expect_resumes_to_the_same_csv(dir, "SIGKILL");
+}
+
+TEST(Sweep, SigintStopsTheWorkersAndSaysHowToResume) {
+  const std::string dir = temp_dir() + "/sweep_int";
+  const CliResult r = interrupted_sweep(dir, SIGINT);
+  EXPECT_EQ(r.exit_code, 130) << r.err;
+  EXPECT_NE(r.err.find("points complete in " + dir +
+                       "/points; the same command with --resume runs the rest"),
+            std::string::npos)
+      << r.err;
+  expect_resumes_to_the_same_csv(dir, "SIGINT");
+}
+
+TEST(Sweep, ResumeRefusesTheDirectoryOfADifferentSweep) {
+  const std::string dir = temp_dir() + "/sweep_other";
+  ASSERT_EQ(sweep(dir, kGrid).exit_code, 0);
+  const std::vector<std::vector<std::string>> others = {
+      {"--sweep", "target.distance=0.3:1.9:4 m", "--sweep", "coincidence.photons=1,2"},
+      {"--sweep", "target.distance=0.3:1.9:3 m", "--sweep", "coincidence.photons=1,3"},
+      {"--sweep", "target.distance=0.3:1.9:3 m"},
+  };
+  for (std::vector<std::string> o : others) {
+    o.push_back("--resume");
+    const CliResult r = sweep(dir, o);
+    EXPECT_EQ(r.exit_code, 2) << o[1];
+    EXPECT_NE(r.err.find(dir + " holds a different sweep (not the same grid)"), std::string::npos)
+        << r.err;
+  }
+  std::vector<std::string> seed = kGrid;
+  seed.insert(seed.end(), {"--set", "acquisition.seed=3", "--resume"});
+  const CliResult s = sweep(dir, seed);
+  EXPECT_EQ(s.exit_code, 2);
+  EXPECT_NE(s.err.find("holds a different sweep (not the same sets)"), std::string::npos) << s.err;
+  // The negative twin: the same sweep resumes, every point reused.
+  std::vector<std::string> same = kGrid;
+  same.insert(same.end(), {"--resume", "--progress"});
+  const CliResult r = sweep(dir, same);
+  EXPECT_EQ(r.exit_code, 2) << "--progress and --quiet exclude each other";
+  same.pop_back();
+  std::vector<std::string> args = {"sweep", kFig15, "--out", dir};
+  args.insert(args.end(), kTiny.begin(), kTiny.end());
+  args.insert(args.end(), same.begin(), same.end());
+  const CliResult again = run_cli(args);
+  EXPECT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_NE(again.err.find("6 of 6 points reused"), std::string::npos) << again.err;
+}
+
+}  // namespace sweep_tests
