@@ -92,10 +92,11 @@ std::string point_name(std::size_t i) { return fmt::format("{:04}", i); }
 // ---------------------------------------------------------------- the grid
 
 struct Point {
-  std::vector<std::string> sets;    // the user's --set's, then the point's
-  std::vector<std::string> values;  // per axis, as --set takes it
-  std::vector<std::string> si;      // per axis, as the scene resolved it
-  std::string label;                // "target.distance=0.3 m, coincidence.photons=2"
+  std::vector<std::string> sets;     // the user's --set's, then the point's
+  std::vector<std::string> values;   // per axis, as --set takes it
+  std::vector<std::string> si;       // per axis, as the scene resolved it
+  std::vector<std::string> si_unit;  // per axis: "m", "" for a number without a unit
+  std::string label;                 // "target.distance=0.3 m, coincidence.photons=2"
 };
 
 std::vector<Point> make_points(const SweepOptions& o, const std::vector<Axis>& axes, Level level,
@@ -117,7 +118,11 @@ std::vector<Point> make_points(const SweepOptions& o, const std::vector<Axis>& a
       for (const std::string& s : p.sets) overrides.push_back(scene::parse_override(s));
       const scene::Scene s = scene::load_scene(o.scene, overrides);
       validate(s, level);
-      for (const Axis& a : axes) p.si.push_back(si_number(s.resolved.at(a.key)));
+      for (const Axis& a : axes) {
+        const std::string& r = s.resolved.at(a.key);
+        p.si.push_back(si_number(r));
+        p.si_unit.push_back(r.find(' ') == std::string::npos ? "" : r.substr(r.find(' ') + 1));
+      }
       scene_sha256 = s.sha256;
     } catch (const BadInput& e) {
       throw SweepError(fmt::format("sweep point {} ({}): {}", points.size(), p.label, e.what()));
@@ -268,7 +273,7 @@ Axis parse_axis(const std::string& spec) {
     return SweepError(fmt::format("--sweep {}: {}", phys::quoted(spec), why));
   };
   const std::size_t eq = spec.find('=');
-  Axis a{trim(spec.substr(0, eq)), spec, {}};
+  Axis a{trim(spec.substr(0, eq)), spec, {}, false};
   if (eq == std::string::npos || a.key.empty())
     throw fail("needs KEY=START:STOP:N[:log][ UNIT] or KEY=A,B,C");
   const std::string rest = trim(spec.substr(eq + 1));
@@ -294,7 +299,7 @@ Axis parse_axis(const std::string& spec) {
   const bool digits = !f[2].empty() && f[2].find_first_not_of("0123456789") == std::string::npos;
   const long n = digits && f[2].size() < 7 ? std::stol(f[2]) : 0;
   if (n < 1) throw fail(fmt::format("N must be a whole number >= 1, got {}", phys::quoted(f[2])));
-  const bool log = f.size() == 4 && f[3] == "log";
+  const bool log = a.log = f.size() == 4 && f[3] == "log";
   if (f.size() == 4 && !log && f[3] != "lin")
     throw fail(fmt::format("the spacing is lin or log, got {}", phys::quoted(f[3])));
   if (log && !(*start > 0 && *stop > 0)) throw fail("a log range needs START > 0 and STOP > 0");
@@ -303,8 +308,8 @@ Axis parse_axis(const std::string& spec) {
     double x = log ? *start * std::pow(*stop / *start, t) : *start + (*stop - *start) * t;
     if (i == n - 1 && n > 1) x = *stop;  // the endpoint exactly
     // 12 digits: 0.3 + 0.2 gives "0.5", not 0.50000000000000011.
-    const std::string text = fmt::format("{:.12g}", x);
-    a.values.push_back(unit.empty() ? text : text + " " + unit);
+    a.values.push_back(unit.empty() ? fmt::format("{:.12g}", x)
+                                    : fmt::format("{:.12g} {}", x, unit));
   }
   return a;
 }
@@ -340,13 +345,17 @@ int sweep(const SweepOptions& o) {
         throw SweepError(fmt::format("--sweep {}: {} is swept twice", phys::quoted(spec),
                                      phys::quoted(axes[k].key)));
   }
-  std::vector<std::string> valid_plots = {"detected_fraction"};  // of the shots, or the readout's
+  // A figure, or ESTIMATOR.FIGURE (the estimators are known once the points ran).
+  std::vector<std::string> valid_plots = {"detected_fraction"};
   for (const readout::FigureInfo& f : readout::figures())
     if (f.name != "detected_fraction") valid_plots.emplace_back(f.name);
   for (const std::string& p : o.plots)
-    if (std::find(valid_plots.begin(), valid_plots.end(), p) == valid_plots.end())
-      throw SweepError(fmt::format("--plot: unknown figure {} (valid: {})", phys::quoted(p),
-                                   fmt::join(valid_plots, ", ")));
+    if (std::find(valid_plots.begin(), valid_plots.end(), p.substr(p.find('.') + 1)) ==
+        valid_plots.end())
+      throw SweepError(
+          fmt::format("--plot: unknown figure {} (valid: {}, each also as "
+                      "ESTIMATOR.FIGURE, e.g. peak.precision_m)",
+                      phys::quoted(p), fmt::join(valid_plots, ", ")));
   const Level level = o.level == "pin" ? Level::pin : Level::shot;
   std::string sha256;
   const std::vector<Point> points = make_points(o, axes, level, sha256);
@@ -378,8 +387,12 @@ int sweep(const SweepOptions& o) {
       json si = json::array();
       for (const Point& p : points)
         if (std::find(si.begin(), si.end(), p.si[k]) == si.end()) si.push_back(p.si[k]);
-      j["grid"].push_back(
-          {{"key", axes[k].key}, {"spec", axes[k].spec}, {"values", axes[k].values}, {"si", si}});
+      j["grid"].push_back({{"key", axes[k].key},
+                           {"spec", axes[k].spec},
+                           {"log", axes[k].log},
+                           {"values", axes[k].values},
+                           {"si", si},
+                           {"si_unit", points.front().si_unit[k]}});
     }
     OutputSet out;
     out.directory("--out", dir);
@@ -454,6 +467,7 @@ int sweep(const SweepOptions& o) {
   }
 
   std::vector<json> all;
+  all.reserve(summaries.size());
   for (auto& s : summaries) all.push_back(std::move(*s));
   {
     OutputSet out;
@@ -465,6 +479,7 @@ int sweep(const SweepOptions& o) {
   if (!o.quiet)
     std::printf("wrote %s/sweep.csv, %s/sweep.json and %zu points in %s/points/\n", dir.c_str(),
                 dir.c_str(), points.size(), dir.c_str());
+  std::fflush(stdout);  // before the plot script's lines
   if (!o.plots.empty()) return o.plot(dir);
   return 0;
 }

@@ -23,6 +23,7 @@ struct SweepError : BadInput {
 struct Axis {
   std::string key, spec;
   std::vector<std::string> values;
+  bool log = false;  // a log range
 };
 
 // KEY=START:STOP:N[:lin|:log][ UNIT] (N values, endpoints included) or

@@ -262,6 +262,56 @@ with open(os.path.join(bad, "histogram.csv"), "w") as f:
 rc, err = plot_dir(bad)
 check(rc == 2 and "line 3" in err and "count" in err, f"a bad count: exit 2 naming line and column ({err.strip()})")
 
+# scripts/plot_sweep.py on a distance x coincidence-N sweep, through `dtofsim plot`.
+import plot_sweep  # noqa: E402
+
+sw_dir = os.path.join(TMP, "sweep")
+r = subprocess.run([EXE, "sweep", os.path.join(SRC, "stimuli", "tontini2020_fig15.toml"), "--out", sw_dir,
+                    "--quiet", "--sweep", "target.distance=0.3:1.9:3 m", "--sweep", "coincidence.photons=1,2,3",
+                    *sets("acquisition.shots=300", "acquisition.measurements=4")],
+                   capture_output=True, text=True)
+check(r.returncode == 0, f"a tiny sweep runs ({r.stderr.strip()[-200:]})")
+r = subprocess.run([EXE, "plot", sw_dir], capture_output=True, text=True)
+pngs = sorted(f for f in os.listdir(sw_dir) if f.endswith(".png"))
+check(r.returncode == 0 and pngs == ["sweep_detected_fraction.png", "sweep_distance_m.png", "sweep_precision_m.png"],
+      f"dtofsim plot on a sweep writes the default figures ({pngs}, {r.stderr.strip()})")
+sw = plot_sweep.Sweep(sw_dir)
+estimators = sorted({c.split(".")[0] for c in sw.columns if c.endswith(".precision_m")})
+for figure, panels in (("precision_m", len(estimators)), ("detected_fraction", 1), ("peak.distance_m", 1)):
+    fig = plot_sweep.sweep_figure(sw, figure, plt)
+    fig.canvas.draw()
+    axes = data_axes(fig)
+    check(len(axes) == panels, f"{figure}: {panels} panel(s)")
+    for ax in axes:
+        check(ax.get_xlabel() == "target.distance [m]", f"{figure}: x is target.distance in m")
+        check(len(ax.containers) == 3, f"{figure} {ax.get_title()}: one line per coincidence.photons value")
+        xs = [list(c.lines[0].get_xdata()) for c in ax.containers]
+        check(all(x in ([0.3, 1.1, 1.9], []) for x in xs), f"{figure}: x at the swept SI values ({xs})")
+    names = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    check(any(n.startswith("coincidence.photons = 1") for n in names)
+          and any(n.startswith("coincidence.photons = 3") for n in names), f"{figure}: the legend names the lines")
+    check(all(not overlaps(lg.get_window_extent(), ax.get_window_extent())
+              for lg in fig.legends for ax in axes), f"{figure}: the legend outside the data axes")
+    plt.close(fig)
+# N = 3 cannot fire in 2.3 ns: its line has no values and says so; the others have error bars.
+fig = plot_sweep.sweep_figure(sw, "detected_fraction", plt)
+names = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+check("coincidence.photons = 3" in names and "coincidence.photons = 1" in names,
+      f"detected_fraction: the shots' fraction is 0 at N = 3, still a value ({names})")
+ax = data_axes(fig)[0]
+check(any(c.has_yerr and len(c.lines[0].get_xdata()) == 3 for c in ax.containers), "error bars from the stderr column")
+plt.close(fig)
+fig = plot_sweep.sweep_figure(sw, "precision_m", plt)
+names = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+check("coincidence.photons = 3 (no value)" in names, f"a line without values says so ({names})")
+plt.close(fig)
+# Bad input: exit 2 naming the file.
+os.remove(os.path.join(sw_dir, "sweep.csv"))
+r = subprocess.run([EXE, "plot", sw_dir], capture_output=True, text=True)
+check(r.returncode == 2 and "sweep.csv" in r.stderr, f"a sweep without sweep.csv: exit 2 naming it ({r.stderr.strip()})")
+rc = plot_sweep.main(["plot_sweep.py", sw_dir])
+check(rc == 2, "plot_sweep.py itself: exit 2 without sweep.csv")
+
 if not os.environ.get("DTOFSIM_KEEP_TEMP"):
     shutil.rmtree(TMP, ignore_errors=True)
 else:
