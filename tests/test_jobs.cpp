@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -531,6 +532,63 @@ TEST(Sweep, ResumeRefusesTheDirectoryOfADifferentSweep) {
   const CliResult again = run_cli(args);
   EXPECT_EQ(again.exit_code, 0) << again.err;
   EXPECT_NE(again.err.find("6 of 6 points reused"), std::string::npos) << again.err;
+}
+
+// The names in backticks of the first column of docs/outputs.md's table headed `kind`.
+std::set<std::string> documented(const std::string& kind) {
+  std::set<std::string> names;
+  std::istringstream in(read_file(DTOFSIM_SOURCE_DIR "/docs/outputs.md"));
+  bool inside = false;
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("| " + kind + " |", 0) == 0) {
+      inside = true;
+      std::getline(in, line);  // | --- |
+      continue;
+    }
+    if (line.empty() || line[0] != '|') inside = false;
+    const std::size_t a = line.find('`'), b = line.find('`', a + 1);
+    if (inside && a == 2 && b != std::string::npos) names.insert(line.substr(a + 1, b - a - 1));
+  }
+  return names;
+}
+
+TEST(Sweep, DocsListEveryColumnAndKey) {
+  const std::string dir = temp_dir() + "/sweep_docs";
+  ASSERT_EQ(sweep(dir, {"--sweep", "target.distance=1 m,2 m", "--sweep",
+                        "readout.estimator=peak,"
+                        "centroid"})
+                .exit_code,
+            0);
+  const std::set<std::string> keys = {"target.distance", "readout.estimator"};
+  std::set<std::string> columns, estimators;
+  std::istringstream head(
+      read_file(dir + "/sweep.csv").substr(0, read_file(dir + "/sweep.csv").find('\n')));
+  for (std::string c; std::getline(head, c, ',');) {
+    const std::string key =
+        c.size() > 3 && c.substr(c.size() - 3) == "_si" ? c.substr(0, c.size() - 3) : c;
+    if (keys.count(key)) {
+      columns.insert(key == c ? "KEY" : "KEY_si");
+    } else if (c.find('.') != std::string::npos) {
+      estimators.insert(c.substr(0, c.find('.')));
+      columns.insert(c.size() > 7 && c.substr(c.size() - 7) == "_stderr" ? "ESTIMATOR.FIGURE_stderr"
+                                                                         : "ESTIMATOR.FIGURE");
+    } else {
+      columns.insert(c);
+    }
+  }
+  EXPECT_EQ(documented("sweep.csv column"), columns);
+  EXPECT_EQ(estimators, (std::set<std::string>{"centroid", "peak"}))
+      << "the columns of every estimator of any point";
+  std::set<std::string> paths;
+  const auto j = nlohmann::json::parse(read_file(dir + "/sweep.json"));
+  for (const auto& [k, v] : j.items()) {
+    paths.insert(k);
+    if (k == "grid")
+      for (const auto& [g, _] : v[0].items()) paths.insert("grid[]." + g);
+    if (k == "identity")
+      for (const auto& [i, _] : v.items()) paths.insert("identity." + i);
+  }
+  EXPECT_EQ(documented("sweep.json key"), paths);
 }
 
 }  // namespace sweep_tests
