@@ -191,7 +191,8 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->add_option("--plot", a.plots,
                    "at the end, plot FIGURE (a readout figure, e.g. precision_m, or "
                    "detected_fraction) against the first swept key into DIR/sweep_FIGURE.png; "
-                   "`dtofsim plot DIR` later draws distance_m, precision_m, detected_fraction")
+                   "`dtofsim plot DIR` draws them again (without --plot: distance_m, "
+                   "precision_m, detected_fraction)")
       ->type_name("FIGURE")
       ->allow_extra_args(false);
   CLI::Option* sweep_progress = sweep_app->add_flag(
