@@ -120,6 +120,7 @@ def sweep_figure(sw, figure, plt):
         if not numeric:
             ax.set_xticks(range(len(labels)))
             ax.set_xticklabels(labels)
+            ax.set_xlim(-0.5, len(labels) - 0.5)
         unit = first.get("si_unit", "") if numeric else ""
         ax.set_xlabel(first["key"] + (f" [{unit}]" if unit else ""))
         ax.set_title(col, fontsize=10)
