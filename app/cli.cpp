@@ -435,13 +435,6 @@ void prepare_outputs(const Args& a, OutputSet& out, RunOptions& opt) {
   out.add("--out", in_out("summary.json"));  // last: the set's marker
 }
 
-std::string duration_text(double s) {
-  if (!std::isfinite(s)) return "?";
-  if (s < 60) return fmt::format("{:.0f}s", s);
-  if (s < 3600) return fmt::format("{:.0f}m{:02.0f}s", std::floor(s / 60), std::fmod(s, 60));
-  return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
-}
-
 // The progress line on stderr: rewritten in place on a terminal, one line per
 // report otherwise (a log file).
 struct ProgressLine {

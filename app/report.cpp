@@ -4,6 +4,7 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
@@ -77,6 +78,13 @@ nlohmann::json provenance_json(const scene::Scene& s, const RunResult& r, const 
 }
 
 }  // namespace
+
+std::string duration_text(double s) {
+  if (!std::isfinite(s)) return "?";
+  if (s < 60) return fmt::format("{:.0f}s", s);
+  if (s < 3600) return fmt::format("{:.0f}m{:02.0f}s", std::floor(s / 60), std::fmod(s, 60));
+  return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
+}
 
 std::string utc_now_iso8601() {
   const std::time_t now = std::time(nullptr);

@@ -18,6 +18,8 @@ struct Provenance {
   std::string started_utc;  // ISO 8601, e.g. "2025-01-31T12:00:00Z"
 };
 std::string utc_now_iso8601();
+// A duration for a progress line: "42s", "3m07s", "2h05m"; "?" if not finite.
+std::string duration_text(double seconds);
 
 nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result,
                             const Provenance& provenance);

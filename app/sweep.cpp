@@ -26,7 +26,6 @@
 #include "readout/assessment.hpp"
 #include "report.hpp"
 #include "scene/scene.hpp"
-#include "scene/sha256.hpp"
 #include "workers.hpp"
 
 namespace dtof::tb {
@@ -51,7 +50,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
   return out;
 }
 
-// A whole number (strtod's syntax), else nullopt.
+// A finite number (strtod's syntax, the whole text), else nullopt.
 std::optional<double> number(const std::string& s) {
   const std::string t = trim(s);
   char* end = nullptr;
@@ -213,13 +212,6 @@ std::string csv(const std::vector<Axis>& axes, const std::vector<Point>& points,
 }
 
 // ---------------------------------------------------------------- progress
-
-std::string duration_text(double s) {
-  if (!std::isfinite(s)) return "?";
-  if (s < 60) return fmt::format("{:.0f}s", s);
-  if (s < 3600) return fmt::format("{:.0f}m{:02.0f}s", std::floor(s / 60), std::fmod(s, 60));
-  return fmt::format("{:.0f}h{:02.0f}m", std::floor(s / 3600), std::fmod(s / 60, 60));
-}
 
 // The progress line on stderr: rewritten in place on a terminal, one line per
 // report otherwise. The ETA counts the points run here, not the reused ones.
