@@ -411,8 +411,10 @@ int sweep(const SweepOptions& o) {
 
   std::map<std::size_t, std::size_t> running;  // worker -> point
   Pool pool([&](std::size_t w, const std::string& why) {
-    return fmt::format("sweep: the worker of point {} ({}) {}", running[w],
-                       points[running[w]].label, why);
+    return fmt::format(
+        "sweep: the worker of point {} ({}) {}; the completed points stay in {}/points, "
+        "--resume runs the rest",
+        running[w], points[running[w]].label, why, dir);
   });
   std::size_t next = 0, done = progress.reused;
   if (o.started) o.started();

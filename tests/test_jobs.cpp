@@ -500,6 +500,27 @@ TEST(Sweep, SigintStopsTheWorkersAndSaysHowToResume) {
   expect_resumes_to_the_same_csv(dir, "SIGINT");
 }
 
+TEST(Sweep, AKilledWorkerFailsTheSweepNamingItsPoint) {
+  const std::string dir = temp_dir() + "/sweep_worker";
+  const Process p = start_process({DTOFSIM_EXE, "sweep", kFig15, "--out", dir, "-j", "1", "--sweep",
+                                   "target.distance=0.3:1.9:4 m"});
+  std::vector<int> workers;
+  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
+       workers.empty() && std::chrono::steady_clock::now() < deadline;
+       std::this_thread::sleep_for(5ms))
+    workers = children_of(p.pid);
+  ASSERT_FALSE(workers.empty());
+  kill(workers.front(), SIGKILL);
+  const CliResult r = finish_process(p);
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("sweep: the worker of point 0 (target.distance=0.3 m) was killed by "
+                       "signal 9"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/sweep.csv"));
+  EXPECT_EQ(processes_naming(dir), 0) << "a worker is left";
+}
+
 TEST(Sweep, ResumeRefusesTheDirectoryOfADifferentSweep) {
   const std::string dir = temp_dir() + "/sweep_other";
   ASSERT_EQ(sweep(dir, kGrid).exit_code, 0);
