@@ -451,7 +451,7 @@ CliResult interrupted_sweep(const std::string& dir, int sig) {
                                    "--sweep",
                                    "target.distance=0.3:1.9:8 m",
                                    "--set",
-                                   "acquisition.shots=4000",
+                                   "acquisition.shots=2000",
                                    "--set",
                                    "acquisition.measurements=10"};
   const Process p = start_process(args);
@@ -468,7 +468,7 @@ void expect_resumes_to_the_same_csv(const std::string& dir, const std::string& t
   std::this_thread::sleep_for(100ms);  // the workers die with the parent
   EXPECT_EQ(processes_naming(dir), 0) << "a worker is left";
   const std::vector<std::string> args = {
-      "--sweep", "target.distance=0.3:1.9:8 m", "--set", "acquisition.shots=4000",
+      "--sweep", "target.distance=0.3:1.9:8 m", "--set", "acquisition.shots=2000",
       "--set",   "acquisition.measurements=10", "-j",    "2"};
   std::vector<std::string> resume = {"sweep", kFig15, "--out", dir, "--resume"};
   resume.insert(resume.end(), args.begin(), args.end());
