@@ -22,6 +22,8 @@ std::string utc_now_iso8601();
 nlohmann::json provenance_json(const scene::Scene& scene, const RunResult& result,
                                const Provenance& provenance);
 double peak_rss_mb();  // of this process or its largest worker so far
+// A duration for a progress line: "42s", "3m07s", "2h05m"; "?" if not finite.
+std::string duration_text(double seconds);
 
 nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result,
                             const Provenance& provenance);
