@@ -702,7 +702,7 @@ int plot(const std::string& dir) {
 // ---------------------------------------------------------------- sweep
 
 // Each point runs as `run` would, in a worker of the sweep (sweep.hpp).
-int sweep_command(const Args& a, const std::vector<std::string>& argv) {
+int sweep_command(const Args& a, const std::vector<std::string>& argv, const CLI::App& command) {
   SweepOptions o;
   o.scene = a.scene;
   o.out_dir = a.out_dir;
@@ -715,7 +715,7 @@ int sweep_command(const Args& a, const std::vector<std::string>& argv) {
   o.resume = a.resume;
   o.progress = a.progress;
   o.quiet = a.quiet;
-  o.run_point = [&a](const PointRun& p) {
+  o.run_point = [&a, &command](const PointRun& p) {
     Args b = a;
     b.sets = p.sets;
     b.overrides.clear();
@@ -724,7 +724,7 @@ int sweep_command(const Args& a, const std::vector<std::string>& argv) {
     b.jobs = 1;
     b.quiet = true;
     b.run.print_warnings = false;  // the sweep prints them, naming the point
-    return run(b, {p.argv, utc_now_iso8601()});
+    return run(b, {p.argv, utc_now_iso8601()}, command);
   };
   o.plot = plot;
   o.started = [] { g_phase = simulating; };  // a first signal stops the sweep
@@ -775,7 +775,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   if (name == "elaborate") return elaborate(a);
   if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()}, command);
   if (name == "plot") return plot(a.plot_dir);
-  if (name == "sweep") return sweep_command(a, {argv, argv + argc});
+  if (name == "sweep") return sweep_command(a, {argv, argv + argc}, command);
   if (name == "compare") return compare(a);
   return keys();
 }

@@ -116,6 +116,11 @@ std::vector<Point> make_points(const SweepOptions& o, const std::vector<Axis>& a
       std::vector<scene::Override> overrides;
       for (const std::string& s : p.sets) overrides.push_back(scene::parse_override(s));
       const scene::Scene s = scene::load_scene(o.scene, overrides);
+      if (s.array.enabled)
+        throw SweepError(fmt::format(
+            "{} has an [array]: a sweep's point is one pixel's run (sweeps of frames are "
+            "not built yet)",
+            o.scene));
       validate(s, level);
       for (const Axis& a : axes) {
         const std::string& r = s.resolved.at(a.key);
