@@ -4,6 +4,7 @@ if(DTOFSIM_DRIVERS_O0)
   add_compile_options(-O0)  # after the preset's -O1: the last -O wins
 endif()
 add_library(dtof_app STATIC
+  array_jobs.cpp
   array_outputs.cpp
   cli.cpp
   compare.cpp

@@ -25,6 +25,7 @@
 #include <systemc>
 #include <vector>
 
+#include "array_jobs.hpp"
 #include "array_outputs.hpp"
 #include "compare.hpp"
 #include "gtkw.hpp"
@@ -148,9 +149,9 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       ->needs(target)
       ->capture_default_str();
   run->add_option("-j,--jobs", a.jobs_text,
-                  fmt::format("worker processes, each simulating ranges of shots (default: every "
-                              "core this process may use, here {}); every output is the same "
-                              "for every N",
+                  fmt::format("worker processes, each simulating ranges of shots (of an array: "
+                              "blocks of pixels; default: every core this process may use, here "
+                              "{}); every output is the same for every N",
                               available_cores()))
       ->type_name("N");
   run->add_option("--pixel", a.pixel,
@@ -544,14 +545,12 @@ scene::Scene array_pixel(const scene::Scene& s, const std::string& text) {
   return scene::pixel_scene(s, row, col);
 }
 
-// An array scene without --pixel: every pixel in this process, then its outputs.
+// An array scene without --pixel: every pixel, over -j workers, then its outputs.
 int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& command,
                     const Provenance& provenance) {
   for (const char* option : {"--vcd", "--shot-log", "--target-rel-error", "--batch"})
     if (command.get_option(option)->count())
       throw UsageError(fmt::format("{} is for one pixel: give --pixel R,C with it", option));
-  if (command.get_option("--jobs")->count() && a.jobs > 1)
-    throw UsageError("--jobs: an array runs in this process for now (-j 1)");
   if (a.run.level != Level::shot)
     throw UsageError(
         "--level pin: an array runs at shot level; trace one of its pixels at pin "
@@ -571,15 +570,18 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
   const bool terminal = isatty(STDERR_FILENO) != 0;
   const bool show_progress = !a.quiet && (a.progress || terminal);
   const ProgressLine progress{terminal, false};
-  if (show_progress) opt.progress = progress;
+  if (show_progress) {
+    opt.progress = progress;
+    opt.progress_interval_s = terminal ? 0.25 : 1.0;  // a log gets fewer lines
+  }
   g_phase = simulating;
-  const ArrayResult r = run_array(s, opt);
+  const ArrayResult r = run_array(s, opt, a.jobs);
   if (show_progress) progress.clear();
   const SignalBlock hold;
   if (r.interrupted) {
     out.discard();
     std::fputs(fmt::format("dtofsim: interrupted after {} of {} pixels; no outputs written\n",
-                           r.pixels.size() - 1, s.array.pixels())
+                           r.pixels.size(), s.array.pixels())
                    .c_str(),
                stderr);
     return 128 + static_cast<int>(g_signal);

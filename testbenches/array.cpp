@@ -105,25 +105,4 @@ std::vector<PixelResult> run_pixels(ArrayTestbench& bench, std::uint64_t first, 
   return out;
 }
 
-ArrayResult run_array(const scene::Scene& s, const RunOptions& opt) {
-  const auto start = std::chrono::steady_clock::now();
-  ArrayTestbench bench(s, opt);
-  ArrayResult a;
-  const std::uint64_t pixels = s.array.pixels();
-  const std::uint64_t per_pixel = s.acquisition.shots * s.acquisition.measurements;
-  const auto elapsed = [&] {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  };
-  for (std::uint64_t i = 0; i < pixels; ++i) {
-    a.pixels.push_back(bench.run(i));
-    if (a.pixels.back().run.interrupted) {
-      a.interrupted = true;
-      break;
-    }
-    if (opt.progress) opt.progress((i + 1) * per_pixel, pixels * per_pixel, elapsed());
-  }
-  a.runtime_s = elapsed();
-  return a;
-}
-
 }  // namespace dtof::tb

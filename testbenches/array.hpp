@@ -20,7 +20,7 @@ struct PixelResult {
 };
 
 // One SystemC kernel per process: construct at most one. A worker of a
-// parallel run would build one and call run() for each pixel of its blocks.
+// parallel frame (app/array_jobs.hpp) builds one and runs its blocks on it.
 class ArrayTestbench {
  public:
   // Shot level only; options: stop_flag and print_warnings are used, the rest
@@ -40,12 +40,9 @@ class ArrayTestbench {
 std::vector<PixelResult> run_pixels(ArrayTestbench& bench, std::uint64_t first, std::uint64_t end);
 
 struct ArrayResult {
-  std::vector<PixelResult> pixels;  // in index order; fewer when interrupted
+  std::vector<PixelResult> pixels;  // in index order; the completed ones when interrupted
   bool interrupted = false;
   double runtime_s = 0;
 };
-
-// The whole frame in this process (a progress callback as RunOptions::progress, in shots).
-ArrayResult run_array(const scene::Scene& array_scene, const RunOptions& options);
 
 }  // namespace dtof::tb
