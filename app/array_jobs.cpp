@@ -132,12 +132,14 @@ struct Block {
 
 // A few pixels: at 1000 shots a pixel of the Fig. 15 scene takes about 1.5 ms,
 // so a block of 4 is ~100 pipe round trips long and the last one runs alone
-// for ~6 ms; a small frame gets single pixels, so that every worker has at
-// least 8 blocks to balance.
-std::uint64_t block_pixels(std::uint64_t pixels, int jobs) {
-  constexpr std::uint64_t kMaxBlockPixels = 4;
-  return std::clamp<std::uint64_t>(pixels / (8 * static_cast<std::uint64_t>(jobs)), 1,
-                                   kMaxBlockPixels);
+// for ~6 ms. Heavier pixels (more shots) go one by one, so that the progress
+// line moves and the tail stays short; a small frame gets single pixels, so
+// that every worker has at least 8 blocks to balance.
+std::uint64_t block_pixels(std::uint64_t pixels, std::uint64_t shots_per_pixel, int jobs) {
+  constexpr std::uint64_t kMaxBlockPixels = 4, kMaxBlockShots = 4096;
+  return std::clamp<std::uint64_t>(
+      std::min(pixels / (8 * static_cast<std::uint64_t>(jobs)), kMaxBlockShots / shots_per_pixel),
+      1, kMaxBlockPixels);
 }
 
 std::string block_bytes(ArrayTestbench& bench, const Block& b) {
@@ -212,7 +214,7 @@ ArrayResult run_array(const scene::Scene& s, const RunOptions& opt, int jobs) {
   const auto start = Clock::now();
   const std::uint64_t pixels = s.array.pixels();
   const std::uint64_t per_pixel = s.acquisition.shots * s.acquisition.measurements;
-  const std::uint64_t size = block_pixels(pixels, jobs);
+  const std::uint64_t size = block_pixels(pixels, per_pixel, jobs);
   const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   const auto stopped = [&] { return opt.stop_flag && *opt.stop_flag; };
   Frame frame(pixels);

@@ -11,9 +11,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <set>
 #include <sstream>
 #include <string>
@@ -215,14 +217,19 @@ int processes_naming(const std::string& marker) {
   return n;
 }
 
-// Starts a long -j 2 run into ROOT/out, waits for its progress line and its
-// two workers, calls act(pid, workers), and waits for the end.
+// Starts a long -j 2 run into ROOT/out (of `scene` with `extra`, or the
+// Table 1 pixel's), waits for its progress line and its two workers, calls
+// act(pid, workers), and waits for the end.
 CliResult interrupt(const std::string& root,
-                    const std::function<void(int, const std::vector<int>&)>& act) {
-  const Process p =
-      start_process({DTOFSIM_EXE, "run", kTable1, "-j", "2", "--progress", "--out", root + "/out",
-                     "--shot-log", root + "/out/s.csv", "--set", "acquisition.shots=1000", "--set",
-                     "acquisition.measurements=1e6"});
+                    const std::function<void(int, const std::vector<int>&)>& act,
+                    const std::string& scene = kTable1, std::vector<std::string> extra = {}) {
+  if (extra.empty())
+    extra = {"--shot-log", root + "/out/s.csv",           "--set", "acquisition.shots=1000",
+             "--set",      "acquisition.measurements=1e6"};
+  std::vector<std::string> argv = {DTOFSIM_EXE, "run",        scene,   "-j",
+                                   "2",         "--progress", "--out", root + "/out"};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  const Process p = start_process(argv);
   const auto deadline = std::chrono::steady_clock::now() + 60s;
   while (read_file(p.err_path).find("shots/s") == std::string::npos &&
          std::chrono::steady_clock::now() < deadline)
@@ -320,6 +327,101 @@ TEST(JobsSignals, ASecondSigintAbortsAtOnceAndLeavesNoWorker) {
     fs::remove_all(root);
   }
   EXPECT_EQ(aborted, 1) << "no attempt saw the second signal abort";
+}
+
+// ---------------------------------------------------------------- arrays
+
+const std::string kArray = DTOFSIM_SOURCE_DIR "/stimuli/array_plane.toml";
+
+// Every output of an 8 x 6 frame (pixels of their own DCR, some hot), by file
+// name; summary.json without its cost and provenance.
+std::map<std::string, std::string> frame_outputs(const std::string& tag,
+                                                 const std::vector<std::string>& extra) {
+  const std::string dir = temp_dir() + "/" + tag;
+  std::vector<std::string> args = set_args(
+      {"array.rows=8", "array.columns=6", "acquisition.shots=100", "acquisition.measurements=2",
+       "array.dcr_spread=1", "array.hot_fraction=0.1", "array.hot_dcr=\"1 MHz\"",
+       "array.outputs=[\"pixels\", \"depth\", \"intensity\", \"cloud\", \"histograms\"]"});
+  args.insert(args.begin(), {"run", kArray, "--quiet", "--out", dir});
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CliResult r = run_cli(args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  std::map<std::string, std::string> out;
+  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5"})
+    out[f] = read_file(dir + "/" + f);
+  nlohmann::json s = nlohmann::json::parse(read_file(dir + "/summary.json"));
+  for (const char* cost : {"runtime_s", "peak_rss_mb", "provenance"}) s.erase(cost);
+  out["summary.json"] = s.dump(1);
+  return out;
+}
+
+// -j 1 runs blocks of 4 pixels in the process, -j 2 blocks of 3 and -j 3
+// blocks of 2 in workers: every file the same.
+TEST(ArrayJobs, OutputsAreIdenticalForOneTwoAndThreeWorkers) {
+  const auto one = frame_outputs("frame_j1", {"-j", "1"});
+  const auto rows = std::count(one.at("pixels.csv").begin(), one.at("pixels.csv").end(), '\n');
+  EXPECT_EQ(rows, 49) << "a header and 48 pixels";
+  for (const auto& [file, bytes] : one) EXPECT_GT(bytes.size(), 100u) << file;
+  for (const char* j : {"2", "3"}) {
+    const auto other = frame_outputs(std::string("frame_j") + j, {"-j", j});
+    for (const auto& [file, bytes] : one)
+      EXPECT_TRUE(bytes == other.at(file)) << file << " differs with -j " << j;
+  }
+}
+
+// The negative twin: the comparison sees a frame with another seed.
+TEST(ArrayJobs, ADifferentSeedGivesDifferentOutputs) {
+  const auto a = frame_outputs("frame_seed12", {"-j", "2"});
+  const auto b = frame_outputs("frame_seed13", {"-j", "2", "--set", "acquisition.seed=13"});
+  for (const char* file : {"pixels.csv", "histograms.h5", "summary.json", "intensity.png"})
+    EXPECT_FALSE(a.at(file) == b.at(file)) << file;
+}
+
+// A 64 x 64 frame of 100 measurements per pixel: minutes, stopped at its first progress line.
+const std::vector<std::string> kLongFrame =
+    set_args({"array.rows=64", "array.columns=64", "acquisition.shots=1000",
+              "acquisition.measurements=100"});
+
+TEST(ArrayJobsSignals, SigintAndSigtermWriteNothingAndLeaveNoWorker) {
+  for (const int sig : {SIGINT, SIGTERM}) {
+    const std::string root = temp_dir() + "/frame_sig" + std::to_string(sig);
+    std::vector<int> workers;
+    const CliResult r = interrupt(
+        root,
+        [&](int pid, const std::vector<int>& w) {
+          workers = w;
+          kill(pid, sig);
+        },
+        kArray, kLongFrame);
+    EXPECT_EQ(workers.size(), 2u);
+    EXPECT_EQ(r.exit_code, 128 + sig) << r.err;
+    EXPECT_NE(r.err.find("of 4096 pixels; no outputs written"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(root + "/out"));
+    EXPECT_EQ(processes_naming(root), 0) << "a worker is left";
+    for (int w : workers) EXPECT_NE(kill(w, 0), 0) << "worker " << w << " is left (or a zombie)";
+    // The progress line counts pixel-shots of the whole frame, whole pixels done.
+    std::uint64_t done = 0, planned = 0;
+    ASSERT_EQ(std::sscanf(r.err.c_str(), "dtofsim: %lu / %lu shots", &done, &planned), 2) << r.err;
+    EXPECT_EQ(planned, 4096u * 100000u);
+    EXPECT_EQ(done % 100000, 0u);
+  }
+}
+
+TEST(ArrayJobsSignals, AKilledWorkerFailsTheRunNamingItsPixels) {
+  const std::string root = temp_dir() + "/frame_kill";
+  const CliResult r = interrupt(
+      root,
+      [](int, const std::vector<int>& w) {
+        ASSERT_FALSE(w.empty());
+        kill(w.front(), SIGKILL);
+      },
+      kArray, kLongFrame);
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("run -j: worker 1 of 2 (pixels "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("was killed by signal 9"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("no outputs written"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(root + "/out"));
+  EXPECT_EQ(processes_naming(root), 0) << "a worker is left";
 }
 
 }  // namespace
