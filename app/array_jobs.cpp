@@ -81,7 +81,7 @@ struct Put {
   template <class T>
   void operator()(const T& v) {
     if constexpr (std::is_trivially_copyable_v<T>) w.put(v);
-    else members(*this, const_cast<T&>(v));  // NOLINT: members() only reads through Put
+    else members(*this, const_cast<T&>(v));  // members() only reads through Put
   }
   void operator()(const std::string& s) { w.put_text(s); }
   void operator()(const Warnings& x) { (*this)(x.list()); }
