@@ -178,7 +178,8 @@ struct Frame {
         continue;
       }
       const std::uint64_t i = p.pixel.index;
-      if (i >= pixels.size() || have[i]) throw std::runtime_error("run -j: a pixel sent twice");
+      if (i >= pixels.size() || have[i])
+        throw std::runtime_error("run -j: a pixel sent twice or outside the frame");
       pixels[i] = std::move(p);
       have[i] = true;
       ++done;

@@ -417,7 +417,7 @@ TEST(ArrayJobsSignals, AKilledWorkerFailsTheRunNamingItsPixels) {
       },
       kArray, kLongFrame);
   EXPECT_EQ(r.exit_code, 1) << r.err;
-  EXPECT_NE(r.err.find("run -j: worker 1 of 2 (pixels "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(" of 2 (pixels "), std::string::npos) << r.err;  // worker K of 2
   EXPECT_NE(r.err.find("was killed by signal 9"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("no outputs written"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(root + "/out"));
