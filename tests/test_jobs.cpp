@@ -632,7 +632,7 @@ TEST(Sweep, ResumeRefusesTheDirectoryOfADifferentSweep) {
       {"--sweep", "target.distance=0.3:1.9:3 m"},
   };
   for (std::vector<std::string> o : others) {
-    o.push_back("--resume");
+    o.emplace_back("--resume");
     const CliResult r = sweep(dir, o);
     EXPECT_EQ(r.exit_code, 2) << o[1];
     EXPECT_NE(r.err.find(dir + " holds a different sweep (not the same grid)"), std::string::npos)
