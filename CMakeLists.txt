@@ -33,6 +33,14 @@ find_package(CLI11 2 CONFIG REQUIRED)  # Debian libcli11-dev: header-only, CLI11
 # FindHDF5 needs the C language enabled).
 find_package(PNG REQUIRED)
 pkg_check_modules(HDF5 REQUIRED IMPORTED_TARGET hdf5)
+# `mpirun -np N dtofsim sweep`: OpenMPI's C API (Debian libopenmpi-dev); on when found.
+enable_language(C)  # FindMPI looks for the C API with the C compiler
+find_package(MPI COMPONENTS C QUIET)
+option(DTOFSIM_MPI "Sweeps across MPI ranks (needs an MPI C library, e.g. libopenmpi-dev)" ${MPI_C_FOUND})
+if(DTOFSIM_MPI AND NOT MPI_C_FOUND)
+  message(FATAL_ERROR "DTOFSIM_MPI is ON but no MPI C library was found (Debian: libopenmpi-dev)")
+endif()
+message(STATUS "DTOFSIM_MPI: ${DTOFSIM_MPI} (sweeps across MPI ranks)")
 
 # The version summary.json records: `git describe` of the source tree when it is
 # configured, else (no git, or a tarball without .git) the project version.

@@ -9,6 +9,7 @@ add_library(dtof_app STATIC
   compare.cpp
   gtkw.cpp
   jobs.cpp
+  mpi.cpp
   sweep.cpp
   workers.cpp
   output_set.cpp
@@ -18,6 +19,11 @@ target_link_libraries(dtof_app PUBLIC dtof_testbench nlohmann_json::nlohmann_jso
   PRIVATE CLI11::CLI11 PNG::PNG PkgConfig::HDF5)
 target_compile_definitions(dtof_app PRIVATE DTOFSIM_VERSION="${DTOFSIM_VERSION}"
   DTOFSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")  # dtofsim plot runs scripts/plot.py
+
+if(DTOFSIM_MPI)  # sweeps across MPI ranks (app/mpi.hpp)
+  target_link_libraries(dtof_app PRIVATE MPI::MPI_C)
+  target_compile_definitions(dtof_app PRIVATE DTOFSIM_MPI=1)
+endif()
 
 add_executable(dtofsim main.cpp)
 target_link_libraries(dtofsim PRIVATE dtof_app)

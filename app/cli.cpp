@@ -30,6 +30,7 @@
 #include "gtkw.hpp"
 #include "hierarchy.hpp"
 #include "jobs.hpp"
+#include "mpi.hpp"
 #include "output_set.hpp"
 #include "physics/units.hpp"
 #include "report.hpp"
@@ -729,7 +730,7 @@ int sweep_command(const Args& a, const std::vector<std::string>& argv, const CLI
   o.plot = plot;
   o.started = [] { g_phase = simulating; };  // a first signal stops the sweep
   o.stop_flag = &g_signal;
-  return sweep(o);
+  return mpi::world_size() > 0 ? mpi::sweep(o) : sweep(o);
 }
 
 // ---------------------------------------------------------------- compare
@@ -773,6 +774,11 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
   if (name == "elaborate") return elaborate(a);
+  if (name == "run" && mpi::world_size() > 1)
+    throw UsageError(
+        fmt::format("run under mpirun with {} ranks: only sweep shares its work "
+                    "across ranks (docs/sweeps.md); run it without mpirun",
+                    mpi::world_size()));
   if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()}, command);
   if (name == "plot") return plot(a.plot_dir);
   if (name == "sweep") return sweep_command(a, {argv, argv + argc}, command);

@@ -245,8 +245,10 @@ struct Progress {
   }
 };
 
-// A point's worker: its run, at -j 1; a scene or path it refuses comes back
-// as bad input, anything else as the worker's failure.
+}  // namespace
+
+// A point's run, at -j 1; a scene or path it refuses comes back as bad input,
+// anything else as the worker's failure.
 void point_worker(const SweepOptions& o, const PointRun& run, const Channel& c) {
   std::string task;
   if (!c.next(task)) return;
@@ -260,8 +262,6 @@ void point_worker(const SweepOptions& o, const PointRun& run, const Channel& c) 
   if (rc != 0) throw std::runtime_error(fmt::format("its run ended with exit code {}", rc));
   c.send(Tag::result, "");
 }
-
-}  // namespace
 
 // ---------------------------------------------------------------- parsing
 
@@ -422,35 +422,91 @@ int sweep(const SweepOptions& o) {
         running[w], points[running[w]].label, why, dir);
   });
   std::size_t next = 0, done = progress.reused;
+  const auto point_run = [&](std::size_t i) {
+    const std::string pdir = dir + "/points/" + point_name(i);
+    PointRun run{points[i].sets, pdir, {"dtofsim", "run", o.scene}};
+    for (const std::string& s : points[i].sets) run.argv.insert(run.argv.end(), {"--set", s});
+    run.argv.insert(run.argv.end(), {"--level", o.level, "--out", pdir, "-j", "1"});
+    return run;
+  };
+  const auto finished = [&](std::size_t i, std::optional<json> summary) {
+    summaries[i] = std::move(summary);
+    ++done;
+    progress.clear();
+    for (const json& w : at(*summaries[i], "warnings"))
+      std::fprintf(stderr, "dtofsim: warning: point %zu (%s): %s\n", i, points[i].label.c_str(),
+                   at(w, "message").get<std::string>().c_str());
+    progress(done, true);
+  };
+  // The remote ranks: the points they run and the ranks still asking.
+  std::size_t remote_running = 0;
+  int remote_asking = o.remote ? o.remote->ranks() : 0;
   if (o.started) o.started();
   const auto stopped = [&] { return o.stop_flag && *o.stop_flag; };
-  while ((next < todo.size() || !running.empty()) && !stopped()) {
+  while ((next < todo.size() || !running.empty() || remote_running > 0 || remote_asking > 0) &&
+         !stopped()) {
     while (next < todo.size() && running.size() < static_cast<std::size_t>(o.jobs)) {
       const std::size_t i = todo[next++];
-      const std::string pdir = dir + "/points/" + point_name(i);
-      PointRun run{points[i].sets, pdir, {"dtofsim", "run", o.scene}};
-      for (const std::string& s : points[i].sets) run.argv.insert(run.argv.end(), {"--set", s});
-      run.argv.insert(run.argv.end(), {"--level", o.level, "--out", pdir, "-j", "1"});
+      const PointRun run = point_run(i);
       const std::size_t w = pool.spawn([&](const Channel& c) { point_worker(o, run, c); });
       running[w] = i;
       pool.give(w, "");
     }
     progress(done);
-    for (const Pool::Message& m : pool.wait(100)) {
+    for (const Pool::Message& m : pool.wait(o.remote ? 10 : 100)) {
       const std::size_t i = running[m.worker];
       if (m.tag == Tag::bad_input)
         throw SweepError(fmt::format("sweep point {} ({}): {}", i, points[i].label, m.payload));
       pool.join(m.worker);
       running.erase(m.worker);
-      summaries[i] = read_json(dir + "/points/" + point_name(i) + "/summary.json");
-      if (!summaries[i])
+      std::optional<json> summary = read_json(dir + "/points/" + point_name(i) + "/summary.json");
+      if (!summary)
         throw std::runtime_error(fmt::format("sweep: point {} wrote no summary.json", i));
-      ++done;
-      progress.clear();
-      for (const json& w : at(*summaries[i], "warnings"))
-        std::fprintf(stderr, "dtofsim: warning: point %zu (%s): %s\n", i, points[i].label.c_str(),
-                     at(w, "message").get<std::string>().c_str());
-      progress(done, true);
+      finished(i, std::move(summary));
+    }
+    if (!o.remote) continue;
+    for (RemotePoints::Event& e : o.remote->poll()) {
+      const auto lost =
+          fmt::format("; the completed points stay in {}/points, --resume runs the rest", dir);
+      switch (e.kind) {
+        case RemotePoints::Event::ready:
+          if (next < todo.size()) {
+            const std::size_t i = todo[next++];
+            o.remote->give(e.rank, i, points[i].label, point_run(i));
+            ++remote_running;
+          } else {
+            o.remote->refuse(e.rank);
+          }
+          break;
+        case RemotePoints::Event::result: {
+          const std::size_t i = e.point;
+          const std::string pdir = dir + "/points/" + point_name(i);
+          OutputSet out;  // as the point's run would have written them, summary.json last
+          out.directory("--out", pdir);
+          std::stable_partition(e.files.begin(), e.files.end(), [](const RemotePoints::File& f) {
+            return f.name != "summary.json";
+          });
+          for (const RemotePoints::File& f : e.files) {
+            out.add("--out", pdir + "/" + f.name);
+            out.write(pdir + "/" + f.name, f.bytes);
+          }
+          out.commit();
+          std::optional<json> summary = done_point(pdir, points[i], id);
+          if (!summary)
+            throw std::runtime_error(fmt::format(
+                "sweep: rank {} ran point {} ({}) with another scene, level or --set's than the "
+                "sweep (is its node's scene file the same?){}",
+                e.rank, i, points[i].label, lost));
+          --remote_running;
+          finished(i, std::move(summary));
+          break;
+        }
+        case RemotePoints::Event::bad_input:
+          throw SweepError(fmt::format("rank {}: {}", e.rank, e.why));
+        case RemotePoints::Event::failed:
+          throw std::runtime_error(fmt::format("sweep: rank {}: {}{}", e.rank, e.why, lost));
+        case RemotePoints::Event::gone: --remote_asking; break;
+      }
     }
   }
   progress.clear();

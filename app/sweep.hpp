@@ -41,6 +41,31 @@ struct PointRun {
   std::vector<std::string> argv;
 };
 
+struct Channel;
+
+// Points run by other processes (the MPI ranks of app/mpi.hpp): they ask for
+// points, the sweep answers with the next one or none, and they send back the
+// point's output files, which the sweep writes as its own workers' would be.
+class RemotePoints {
+ public:
+  struct File {
+    std::string name, bytes;
+  };
+  struct Event {
+    enum Kind { ready, result, failed, bad_input, gone } kind;  // gone: the rank asks no more
+    int rank = 0;
+    std::size_t point = 0;    // result
+    std::vector<File> files;  // result
+    std::string why;          // failed, bad_input: the rank's text, naming the point
+  };
+  virtual ~RemotePoints() = default;
+  virtual int ranks() const = 0;
+  // The events so far, without waiting.
+  virtual std::vector<Event> poll() = 0;
+  virtual void give(int rank, std::size_t point, const std::string& label, const PointRun& run) = 0;
+  virtual void refuse(int rank) = 0;  // no more points
+};
+
 struct SweepOptions {
   std::string scene, out_dir, level;
   std::vector<std::string> sets, specs, plots, argv;
@@ -50,7 +75,12 @@ struct SweepOptions {
   std::function<int(const std::string&)> plot;    // `dtofsim plot DIR`
   std::function<void()> started;                  // the points are about to run
   volatile std::sig_atomic_t* stop_flag = nullptr;
+  RemotePoints* remote = nullptr;  // none: a local sweep
 };
+
+// A point's forked worker: waits for its task, runs the point at -j 1, and
+// sends a result, or the scene's refusal as bad input.
+void point_worker(const SweepOptions& o, const PointRun& run, const Channel& c);
 
 // The figures `dtofsim plot` draws without --plot.
 const std::vector<std::string>& default_plots();

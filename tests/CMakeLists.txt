@@ -58,6 +58,9 @@ dtof_test(test_elaborate test_elaborate.cpp RUNS_DTOFSIM)  # dtofsim elaborate: 
 dtof_test(test_cli test_cli.cpp RUNS_DTOFSIM)  # the command line: help, errors, output paths, progress
 dtof_test(test_signals test_signals.cpp RUNS_DTOFSIM)  # interrupted `dtofsim run`
 dtof_test(test_jobs test_jobs.cpp RUNS_DTOFSIM)  # run -j N: identical outputs, signals, failures
+if(DTOFSIM_MPI)
+  target_compile_definitions(test_jobs PRIVATE DTOFSIM_MPI=1)  # the mpirun sweeps run
+endif()
 dtof_test(test_output_paths test_output_paths.cpp RUNS_DTOFSIM)  # issue 9: only regular files replaced, all-or-none
 dtof_test(test_readout_run test_readout_run.cpp RUNS_DTOFSIM)  # issue 4 acceptance: readout of whole runs, plot
 dtof_test(test_stress stress/test_stress.cpp RUNS_DTOFSIM)  # extreme scenes against analytic limits (docs/stress.md)

@@ -612,4 +612,108 @@ TEST(Sweep, DocsListEveryColumnAndKey) {
   EXPECT_EQ(documented("sweep.json key"), paths);
 }
 
+// ---------------------------------------------------------------- across MPI ranks
+
+// `mpirun -np N dtofsim sweep` (app/mpi.hpp), skipped without MPI or mpirun.
+// As root (CI) mpirun needs --allow-run-as-root; --oversubscribe lets it start
+// more ranks than the machine has cores.
+std::vector<std::string> mpirun(int ranks, const std::string& dir) {
+  return {"mpirun",
+          "--allow-run-as-root",
+          "--oversubscribe",
+          "-np",
+          std::to_string(ranks),
+          DTOFSIM_EXE,
+          "sweep",
+          kFig15,
+          "--out",
+          dir,
+          "--quiet"};
+}
+
+bool have_mpi() {
+#if DTOFSIM_MPI
+  return run_process({"sh", "-c", "command -v mpirun"}).exit_code == 0;
+#else
+  return false;
+#endif
+}
+
+// A point's summary.json without what differs between runs of the same point.
+std::string point_summary(const std::string& dir, int point) {
+  auto s = nlohmann::json::parse(
+      read_file(dir + "/points/000" + std::to_string(point) + "/summary.json"));
+  for (const char* cost : {"runtime_s", "peak_rss_mb", "provenance"}) s.erase(cost);
+  return s.dump(1);
+}
+
+TEST(Sweep, MpiRanksGiveTheSameCsvAndPointsAsALocalSweep) {
+  if (!have_mpi()) GTEST_SKIP() << "built without MPI (DTOFSIM_MPI=OFF) or no mpirun";
+  const std::string local = temp_dir() + "/sweep_local", np1 = temp_dir() + "/sweep_np1",
+                    np2 = temp_dir() + "/sweep_np2";
+  std::vector<std::string> grid = kTiny;
+  grid.insert(grid.end(), kGrid.begin(), kGrid.end());
+  grid.insert(grid.end(), {"-j", "1"});
+  ASSERT_EQ(sweep(local, kGrid).exit_code, 0);
+  for (const std::string& dir : {np1, np2}) {
+    std::vector<std::string> args = mpirun(dir == np1 ? 1 : 2, dir);
+    args.insert(args.end(), grid.begin(), grid.end());
+    const CliResult r = run_process(args);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(csv_without_runtime(dir), csv_without_runtime(local)) << dir;
+    for (int i = 0; i < 6; ++i) {
+      EXPECT_EQ(point_summary(dir, i), point_summary(local, i)) << dir << " point " << i;
+      EXPECT_EQ(read_file(dir + "/points/000" + std::to_string(i) + "/histogram.csv"),
+                read_file(local + "/points/000" + std::to_string(i) + "/histogram.csv"));
+    }
+  }
+  // The negative twin: two points' summaries differ.
+  EXPECT_NE(point_summary(np2, 0), point_summary(np2, 1));
+}
+
+// The /proc/PID/environ entry NAME=..., "" if absent.
+std::string environment_of(int pid, const std::string& name) {
+  std::istringstream in(read_file("/proc/" + std::to_string(pid) + "/environ"));
+  for (std::string e; std::getline(in, e, '\0');)
+    if (e.rfind(name + "=", 0) == 0) return e.substr(name.size() + 1);
+  return "";
+}
+
+// Rank 1's processes under mpirun: the rank, then its point workers.
+std::vector<int> rank1_and_workers(int mpirun_pid) {
+  std::vector<int> out;
+  for (int rank : children_of(mpirun_pid))
+    if (environment_of(rank, "OMPI_COMM_WORLD_RANK") == "1") {
+      out.push_back(rank);
+      for (int w : children_of(rank)) out.push_back(w);
+    }
+  return out;
+}
+
+TEST(Sweep, AKilledWorkerOfRankOneFailsTheMpiSweepNamingRankAndPoint) {
+  if (!have_mpi()) GTEST_SKIP() << "built without MPI (DTOFSIM_MPI=OFF) or no mpirun";
+  const std::string dir = temp_dir() + "/sweep_mpi_worker";
+  std::vector<std::string> args = mpirun(2, dir);
+  args.insert(args.end(), {"-j", "1", "--sweep", "target.distance=0.3:1.9:4 m"});
+  const Process p = start_process(args);
+  std::vector<int> rank1;
+  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
+       rank1.size() < 2 && std::chrono::steady_clock::now() < deadline;
+       std::this_thread::sleep_for(5ms))
+    rank1 = rank1_and_workers(p.pid);
+  ASSERT_GE(rank1.size(), 2u) << "rank 1 ran no point";
+  kill(rank1[1], SIGKILL);
+  const CliResult r = finish_process(p);
+  EXPECT_NE(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("dtofsim: error: sweep: rank 1: the worker of point "), std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find(") was killed by signal 9; the completed points stay in " + dir +
+                       "/points, --resume runs the rest"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/sweep.csv"));
+  std::this_thread::sleep_for(100ms);
+  EXPECT_EQ(processes_naming(dir), 0) << "a rank or worker is left";
+}
+
 }  // namespace sweep_tests
