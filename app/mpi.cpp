@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -9,6 +10,7 @@
 #include <map>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "workers.hpp"
@@ -150,12 +152,17 @@ std::vector<RemotePoints::File> files_of(const std::string& dir) {
   return files;
 }
 
-// Tells rank 0, which prints it and ends every rank (MPI_Abort): this rank waits for that.
-[[noreturn]] void fail(Kind kind, const std::string& why) {
+// Tells rank 0, which prints it and ends every rank (MPI_Abort): this rank
+// waits for that, or a signal; returns the exit code.
+int fail(const SweepOptions& o, Kind kind, const std::string& why) {
   Writer w;
   w.put_text(why);
   send(0, kind, w.bytes);
-  for (;;) receive(true, 0);
+  while (!(o.stop_flag && *o.stop_flag)) {
+    receive(false, 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return 128 + static_cast<int>(*o.stop_flag);
 }
 
 // A rank >= 1: asks for a point per free local worker, runs it into a
@@ -184,6 +191,7 @@ int serve(const SweepOptions& o, int rank) {
   std::size_t asked = 0;
   bool more = true;
   const auto jobs = static_cast<std::size_t>(o.jobs);
+  if (o.started) o.started();  // a signal stops the loop below
   try {
     while (more || asked > 0 || !running.empty()) {
       if (o.stop_flag && *o.stop_flag) return 128 + static_cast<int>(*o.stop_flag);
@@ -205,7 +213,8 @@ int serve(const SweepOptions& o, int rank) {
       for (const Pool::Message& m : pool.wait(10)) {
         const Running p = running[m.worker];
         if (m.tag == Tag::bad_input)
-          fail(bad_input, fmt::format("sweep point {} ({}): {}", p.point, p.label, m.payload));
+          return fail(o, bad_input,
+                      fmt::format("sweep point {} ({}): {}", p.point, p.label, m.payload));
         pool.join(m.worker);
         running.erase(m.worker);
         Writer w;
@@ -221,7 +230,7 @@ int serve(const SweepOptions& o, int rank) {
       }
     }
   } catch (const std::exception& e) {
-    fail(failed, e.what());
+    return fail(o, failed, e.what());
   }
   send(0, gone, "");
   return 0;

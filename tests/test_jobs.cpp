@@ -707,8 +707,8 @@ TEST(Sweep, AKilledWorkerOfRankOneFailsTheMpiSweepNamingRankAndPoint) {
   EXPECT_NE(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("dtofsim: error: sweep: rank 1: the worker of point "), std::string::npos)
       << r.err;
-  EXPECT_NE(r.err.find(") was killed by signal 9; the completed points stay in " + dir +
-                       "/points, --resume runs the rest"),
+  EXPECT_NE(r.err.find(") was killed by signal 9"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("; the completed points stay in " + dir + "/points, --resume runs the rest"),
             std::string::npos)
       << r.err;
   EXPECT_FALSE(fs::exists(dir + "/sweep.csv"));
