@@ -669,6 +669,16 @@ TEST(Sweep, MpiRanksGiveTheSameCsvAndPointsAsALocalSweep) {
   }
   // The negative twin: two points' summaries differ.
   EXPECT_NE(point_summary(np2, 0), point_summary(np2, 1));
+  // Resume across ranks: two points lost, run again, the same CSV.
+  fs::remove_all(np1 + "/points/0002");
+  fs::remove(np1 + "/points/0005/summary.json");
+  std::vector<std::string> args = mpirun(2, np1);
+  args.insert(args.end(), grid.begin(), grid.end());
+  args.push_back("--resume");
+  const CliResult r = run_process(args);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(csv_without_runtime(np1), csv_without_runtime(local));
+  EXPECT_EQ(point_summary(np1, 5), point_summary(local, 5));
 }
 
 // The /proc/PID/environ entry NAME=..., "" if absent.
