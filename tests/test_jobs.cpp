@@ -681,6 +681,24 @@ TEST(Sweep, MpiRanksGiveTheSameCsvAndPointsAsALocalSweep) {
   EXPECT_EQ(point_summary(np1, 5), point_summary(local, 5));
 }
 
+TEST(Sweep, RunUnderMpirunWithSeveralRanksIsRefused) {
+  // As mpirun sets it for each rank; no MPI is needed to refuse.
+  const std::string dir = temp_dir() + "/run_ranks";
+  const auto run = [&](const std::string& ranks) {
+    return run_process({"env", "OMPI_COMM_WORLD_SIZE=" + ranks, DTOFSIM_EXE, "run", kFig15, "--out",
+                        dir, "--quiet", "--set", "acquisition.shots=200", "--set",
+                        "acquisition.measurements=3"});
+  };
+  const CliResult r = run("2");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("run under mpirun with 2 ranks: only sweep shares its work"),
+            std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(dir));
+  // The negative twin: one rank runs.
+  EXPECT_EQ(run("1").exit_code, 0);
+}
+
 // The /proc/PID/environ entry NAME=..., "" if absent.
 std::string environment_of(int pid, const std::string& name) {
   std::istringstream in(read_file("/proc/" + std::to_string(pid) + "/environ"));
