@@ -674,7 +674,7 @@ TEST(Sweep, MpiRanksGiveTheSameCsvAndPointsAsALocalSweep) {
   fs::remove(np1 + "/points/0005/summary.json");
   std::vector<std::string> args = mpirun(2, np1);
   args.insert(args.end(), grid.begin(), grid.end());
-  args.push_back("--resume");
+  args.emplace_back("--resume");
   const CliResult r = run_process(args);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(csv_without_runtime(np1), csv_without_runtime(local));
