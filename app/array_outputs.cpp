@@ -1,5 +1,7 @@
 #include "array_outputs.hpp"
 
+#include "altimeter.hpp"
+
 #include <fmt/format.h>
 #include <hdf5.h>
 #include <png.h>
@@ -248,6 +250,7 @@ std::optional<double> measured_range_m(const scene::Scene& s, const PixelResult&
 }
 
 std::vector<std::string> array_output_names(const scene::Scene& s) {
+  if (s.array.mode == "altimeter") return {"histogram.csv", "summary.json"};  // one channel
   std::vector<std::string> out;
   const std::pair<const char*, const char*> files[] = {{"pixels", "pixels.csv"},
                                                        {"depth", "depth.png"},
@@ -262,6 +265,7 @@ std::vector<std::string> array_output_names(const scene::Scene& s) {
 
 std::string array_output(const std::string& name, const scene::Scene& s, const ArrayResult& a,
                          const Provenance& p) {
+  if (a.channel) return altimeter_output(name, *a.channel, p);
   if (name == "pixels.csv") return pixels_csv(s, a);
   if (name == "depth.png") return depth_png(s, a);
   if (name == "intensity.png") return intensity_png(s, a);
@@ -279,7 +283,7 @@ nlohmann::json array_summary_json(const scene::Scene& s, const ArrayResult& a,
     const RunResult& r = p.run;
     shots += r.shots, events += r.events, detections += r.spad_detections;
     triggers += r.triggers, codes += r.tdc_codes;
-    if (const auto m = measured_range_m(s, p)) {
+    if (const auto m = measured_range_m(s, p); m && p.pixel.target) {  // else no truth
       ++detecting;
       const double e = *m - p.pixel.range_m;
       sum += e, sum2 += e * e;
@@ -337,7 +341,17 @@ nlohmann::json array_summary_json(const scene::Scene& s, const ArrayResult& a,
   return j;
 }
 
+std::string altimeter_output(const std::string& name, const ChannelResult& c, const Provenance& p) {
+  if (name == "histogram.csv") return histogram_csv(c.run);
+  nlohmann::json j = summary_json(c.scene, c.run, p);
+  j["altimeter"] = {{"pixels", c.pixels}, {"true_distance_m", c.scene.target.distance_m}};
+  return j.dump(2) + "\n";
+}
+
 std::string array_summary_text(const scene::Scene& s, const ArrayResult& a) {
+  if (a.channel)
+    return fmt::format("altimeter: {} pixels in one channel\n", a.channel->pixels) +
+           summary_text(a.channel->scene, a.channel->run);
   const nlohmann::json j = array_summary_json(s, a, {});
   const auto& f = j["frame"];
   std::string err = f["mean_depth_error_m"]["value"].is_null()

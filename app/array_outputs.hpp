@@ -23,6 +23,11 @@ std::string depth_estimator(const scene::Scene& scene);
 // A pixel's measured range by that estimator; nullopt where it detected nothing.
 std::optional<double> measured_range_m(const scene::Scene& scene, const PixelResult& pixel);
 
+// array.mode = altimeter: histogram.csv and summary.json of the channel, as a
+// single run writes them, with "altimeter" (its pixels, its true distance).
+std::string altimeter_output(const std::string& name, const ChannelResult& channel,
+                             const Provenance& provenance);
+
 nlohmann::json array_summary_json(const scene::Scene& scene, const ArrayResult& result,
                                   const Provenance& provenance);
 std::string array_summary_text(const scene::Scene& scene, const ArrayResult& result);

@@ -25,6 +25,7 @@
 #include <systemc>
 #include <vector>
 
+#include "altimeter.hpp"
 #include "array_outputs.hpp"
 #include "compare.hpp"
 #include "gtkw.hpp"
@@ -573,7 +574,7 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
   const ProgressLine progress{terminal, false};
   if (show_progress) opt.progress = progress;
   g_phase = simulating;
-  const ArrayResult r = run_array(s, opt);
+  const ArrayResult r = s.array.mode == "altimeter" ? run_altimeter(s, opt) : run_array(s, opt);
   if (show_progress) progress.clear();
   const SignalBlock hold;
   if (r.interrupted) {

@@ -41,11 +41,14 @@ add_library(dtof_scene STATIC
   scene/validate.cpp
   scene/budget.cpp
   scene/sha256.cpp
-  scene/array.cpp)
+  scene/array.cpp
+  scene/maps.cpp)
 # The scene uses the pixel kernels' enums (pure C++ headers, models/ is on the
 # include path) and no pixel code: no link, so a scene-only program (the fuzz
 # target) needs no SystemC.
 target_link_libraries(dtof_scene PUBLIC dtof_physics)
+# Depth and reflectivity maps may be 16-bit PNGs (Debian libpng-dev).
+target_link_libraries(dtof_scene PRIVATE PNG::PNG)
 if(DTOFSIM_TOML_HEADER_ONLY)
   target_compile_definitions(dtof_scene PRIVATE TOML_HEADER_ONLY=1)
 else()

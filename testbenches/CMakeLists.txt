@@ -6,6 +6,7 @@
 add_library(dtof_testbench STATIC
   pixel.cpp
   array.cpp
+  altimeter.cpp
   hierarchy.cpp
   pixel_tb.cpp
   readout_tb.cpp

@@ -15,8 +15,12 @@ namespace {
 // The readout of the pixel being run; retargeted with it.
 class PixelFeed : public sink_if<MeasurementDone> {
  public:
-  void put(const MeasurementDone& m) override { readout->add(m, (m.index + 1) * m.shots, 0.0); }
+  void put(const MeasurementDone& m) override {
+    readout->add(m, (m.index + 1) * m.shots, 0.0);
+    if (also) also(m);
+  }
   ReadoutRunner* readout = nullptr;
+  std::function<void(const MeasurementDone&)> also;
 };
 
 }  // namespace
@@ -80,6 +84,7 @@ PixelResult ArrayTestbench::run(std::uint64_t index) {
   b.pixel.configure(cfg);
   b.histogrammer.reset();
   b.feed.readout = &readout;
+  b.feed.also = on_measurement;
   b.armed = true;
   b.sequencer.restart(cfg.sequencer.run_key);
   sc_core::sc_start();

@@ -6,11 +6,16 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
 #include "pixel_tb.hpp"
 #include "scene/scene.hpp"
+
+namespace dtof::pixel {
+struct MeasurementDone;
+}
 
 namespace dtof::tb {
 
@@ -30,6 +35,8 @@ class ArrayTestbench {
   ArrayTestbench(const ArrayTestbench&) = delete;
   ArrayTestbench& operator=(const ArrayTestbench&) = delete;
   PixelResult run(std::uint64_t index);  // index = row * columns + col
+  // Set: every measurement of every pixel also goes there (the altimeter's sum).
+  std::function<void(const pixel::MeasurementDone&)> on_measurement;
 
  private:
   struct Bench;
@@ -39,10 +46,14 @@ class ArrayTestbench {
 // The seam for workers: the pixels [first, end) in index order.
 std::vector<PixelResult> run_pixels(ArrayTestbench& bench, std::uint64_t first, std::uint64_t end);
 
+struct ChannelResult;
+
 struct ArrayResult {
   std::vector<PixelResult> pixels;  // in index order; fewer when interrupted
   bool interrupted = false;
   double runtime_s = 0;
+  // array.mode = altimeter: the pixels summed into one channel (altimeter.hpp).
+  std::shared_ptr<const ChannelResult> channel;
 };
 
 // The whole frame in this process (a progress callback as RunOptions::progress, in shots).

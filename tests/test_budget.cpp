@@ -7,8 +7,12 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <numeric>
 #include <set>
 #include <sstream>
 
@@ -431,6 +435,273 @@ TEST(Array, BadArrayKeysAreNamed) {
       << pixel.err;
   const CliResult lone = run_cli({"run", table1, "--pixel", "0,0", "--out", temp_dir() + "/p"});
   EXPECT_NE(lone.err.find("--pixel needs an array scene"), std::string::npos) << lone.err;
+}
+
+// ---- depth and reflectivity maps (stimuli/array_depthmap.toml)
+
+const std::string kDepthMapScene = DTOFSIM_SOURCE_DIR "/stimuli/array_depthmap.toml";
+const dtof::phys::ArrayGeometry kMapGeometry{8, 8, 60e-6, 6e-3};
+
+// The scene's maps: depth (z, m) a step at column 5, no target at (0, 7);
+// reflectivity 0.1 (row 0) to 0.8 (row 7).
+double map_depth(int row, int col) { return row == 0 && col == 7 ? 0 : col < 5 ? 1.5 : 2.5; }
+double map_reflectivity(int row, int /*col*/) { return 0.1 * (row + 1); }
+
+// The ideal pixel of the plane fit (kIdealPixel), at the scene's 0.5 nJ.
+std::vector<std::string> ideal_map_pixel(std::initializer_list<std::string> more) {
+  std::vector<std::string> a =
+      set_args({"coincidence.photons=1", "background.rate=\"0 Hz\"", "emitter.pulse.fwhm=\"10 ps\"",
+                "tdc.dnl_even_odd=0", "array.outputs=[\"pixels\", \"depth\"]"});
+  for (const std::string& m : more) a.insert(a.end(), {"--set", m});
+  return a;
+}
+
+int row_of(const std::map<std::string, std::string>& r) { return std::stoi(r.at("row")); }
+int col_of(const std::map<std::string, std::string>& r) { return std::stoi(r.at("col")); }
+
+// Pixels whose measured range misses the range at depth(row, col) along
+// their line of sight by more than k standard errors (pixels without target
+// skipped); sigma per depth level: the median per-pixel stderr there (the
+// pixels at one depth are alike, and a median of ~30 is steadier than one
+// pixel's stderr from 8 measurements).
+int depth_misses(const std::vector<std::map<std::string, std::string>>& rows,
+                 const std::function<double(int, int)>& depth, int* compared) {
+  std::map<double, std::vector<double>> stderrs;
+  for (const auto& r : rows)
+    if (!r.at("matched_filter_distance_stderr_m").empty())
+      stderrs[map_depth(row_of(r), col_of(r))].push_back(
+          std::stod(r.at("matched_filter_distance_stderr_m")));
+  for (auto& [z, v] : stderrs) std::sort(v.begin(), v.end());
+  int misses = 0;
+  *compared = 0;
+  for (const auto& r : rows) {
+    const double z_true = map_depth(row_of(r), col_of(r));
+    const std::string& m = r.at("matched_filter_distance_m");
+    if (z_true == 0 || m.empty()) continue;
+    const auto& v = stderrs.at(z_true);
+    const double sigma = v[v.size() / 2];
+    const double expected = dtof::phys::range_at_depth(
+        depth(row_of(r), col_of(r)), dtof::phys::line_of_sight(kMapGeometry, row_of(r), col_of(r)));
+    ++*compared;
+    misses += std::fabs(std::stod(m) - expected) > kSigmas * sigma;
+  }
+  return misses;
+}
+
+// With one reflectivity (the map dropped), every pixel with a target
+// recovers the map's depth within 4 standard errors (per pixel a false alarm
+// of 6e-5, 4e-3 over the 63), and the pixel without target has no echo.
+TEST(ArrayMaps, DepthMapIsRecoveredAndItsShiftedOrTransposedTwinIsNot) {
+  const SceneRun run =
+      run_scene(kDepthMapScene, "array_depthmap", ideal_map_pixel({"target.reflectivity=0.75"}));
+  const auto rows = read_pixels(run.dir);
+  ASSERT_EQ(rows.size(), 64u);
+  for (const auto& r : rows) {  // the truth the frame ran: range at the map's depth
+    const double z = map_depth(row_of(r), col_of(r));
+    const Direction d = dtof::phys::line_of_sight(kMapGeometry, row_of(r), col_of(r));
+    EXPECT_NEAR(std::stod(r.at("range_m")), z / d.z, 1e-8 * z) << r.at("index");  // 9 digits
+    EXPECT_EQ(std::stod(r.at("signal_detections_per_pulse")) > 0, z > 0) << r.at("index");
+  }
+  int compared = 0;
+  EXPECT_EQ(depth_misses(rows, map_depth, &compared), 0);
+  EXPECT_EQ(compared, 63);
+  EXPECT_EQ(run.summary["frame"]["detecting_pixels"], 63);  // (0, 7) has no truth to compare
+  // Negative twins: the map shifted one column right, or transposed.
+  const int shifted = depth_misses(
+      rows, [](int row, int col) { return map_depth(row, std::max(col - 1, 0)); }, &compared);
+  EXPECT_GE(shifted, 7);  // column 5 at 1.5 m instead of 2.5 m
+  const int transposed = depth_misses(
+      rows, [](int row, int col) { return map_depth(col, row); }, &compared);
+  EXPECT_GE(transposed, 20);
+  // The sigma (2.6 mm at 1.5 m, 4 mm at 2.5 m) is fine enough to see 3 cm.
+  const int offset = depth_misses(
+      rows, [](int row, int col) { return map_depth(row, col) + 0.03; }, &compared);
+  EXPECT_GT(offset, 50);
+}
+
+// Pixels whose counts (TDC codes, a first-event TDC: shots with a stop)
+// miss 1 - exp(-(n + dark)) by more than k binomial standard errors, with n
+// the detections per pulse scaled to reflectivity(row, col).
+int count_misses(const std::vector<std::map<std::string, std::string>>& rows, double shots,
+                 const std::function<double(int, int)>& reflectivity) {
+  const double dark = 8 * 6.8e3 * 256 * 250e-12;  // per window of the 8 SPADs
+  int misses = 0;
+  for (const auto& r : rows) {
+    const int row = row_of(r), col = col_of(r);
+    if (map_depth(row, col) == 0) continue;
+    const double n = std::stod(r.at("signal_detections_per_pulse")) * reflectivity(row, col) /
+                     map_reflectivity(row, col);
+    const double p = -std::expm1(-(n + dark));
+    const double measured = std::stod(r.at("counts")) / shots;
+    misses += std::fabs(measured - p) > kSigmas * std::sqrt(p * (1 - p) / shots);
+  }
+  return misses;
+}
+
+// The reflectivity map is each pixel's target.reflectivity: its echo is
+// Eq. 9 with it (detections x (4 r^2 + d^2) / reflectivity the same for all),
+// and the intensity follows it: the counts within 4 binomial standard errors
+// of the expected fraction; against the transposed map they are not.
+TEST(ArrayMaps, IntensityFollowsTheReflectivityMap) {
+  const SceneRun run = run_scene(kDepthMapScene, "array_reflectivity", ideal_map_pixel({}));
+  const auto rows = read_pixels(run.dir);
+  ASSERT_EQ(rows.size(), 64u);
+  const auto eq9 = [](const std::map<std::string, std::string>& r) {
+    const double range = std::stod(r.at("range_m"));
+    return std::stod(r.at("signal_detections_per_pulse")) * (4 * range * range + 25e-6) /
+           map_reflectivity(row_of(r), col_of(r));
+  };
+  for (const auto& r : rows) {
+    if (map_depth(row_of(r), col_of(r)) > 0) {
+      EXPECT_NEAR(eq9(r) / eq9(rows[0]), 1.0, 3e-8) << r.at("index");  // of 9-digit cells
+    }
+  }
+  const double shots = 1600;
+  EXPECT_EQ(count_misses(rows, shots, map_reflectivity), 0);
+  EXPECT_GE(count_misses(rows, shots, [](int row, int col) { return map_reflectivity(col, row); }),
+            20);
+  // The counts are ordered like the reflectivity down every column.
+  for (int col = 0; col < 8; ++col)
+    EXPECT_LT(std::stod(rows[static_cast<std::size_t>(8 + col)].at("counts")),
+              std::stod(rows[static_cast<std::size_t>(56 + col)].at("counts")));
+}
+
+// A 16-bit PNG depth map: the frame's own depth.png (levels of 1 mm) read
+// back as a map with target.depth_map_scale = "1 mm".
+TEST(ArrayMaps, PngDepthMapIsReadWithItsScale) {
+  const SceneRun first = run_scene(kDepthMapScene, "array_png_src", ideal_map_pixel({}));
+  const auto before = read_pixels(first.dir);
+  const SceneRun again =
+      run_scene(kDepthMapScene, "array_png_map",
+                ideal_map_pixel({"target.depth_map=\"" + first.dir + "/depth.png\"",
+                                 "target.depth_map_scale=\"1 mm\"", "acquisition.shots=10"}));
+  const auto after = read_pixels(again.dir);
+  ASSERT_EQ(after.size(), 64u);
+  for (std::size_t i = 0; i < 64; ++i) {
+    const Direction d = dtof::phys::line_of_sight(kMapGeometry, row_of(after[i]), col_of(after[i]));
+    const double z = std::stod(after[i].at("range_m")) * d.z;
+    const std::string& m = before[i].at("matched_filter_distance_m");
+    if (m.empty()) EXPECT_EQ(z, 0.0) << i;
+    else EXPECT_NEAR(z, std::stod(m), 0.5e-3 + 1e-12) << i;  // depth.png rounds to 1 mm
+  }
+}
+
+TEST(ArrayMaps, BadMapsAreNamed) {
+  const std::string dir = temp_dir() + "/bad_maps";
+  std::filesystem::create_directories(dir);
+  const auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir + "/" + name) << text;
+    return dir + "/" + name;
+  };
+  std::string eight_rows;
+  for (int r = 0; r < 8; ++r) eight_rows += "1,1,1,1,1,1,1,1\n";
+  const std::string nan =
+      write("nan.csv", "1,1,1,1,1,1,1,1\n1,1,nan,1,1,1,1,1\n" + eight_rows.substr(32));
+  const struct {
+    std::vector<std::string> sets;
+    std::string message;
+  } cases[] = {
+      {{"target.depth_map=\"" + write("small.csv", "1,2,3\n4,5,6\n") + "\""},
+       "small.csv: target.depth_map: the map is 2 x 3 (rows x columns), the array 8 x 8"},
+      {{"target.depth_map=\"" + write("ragged.csv", "1,2,3\n4,5\n") + "\""},
+       "ragged.csv:2: target.depth_map: row 1 has 2 values, the rows before it 3"},
+      {{"target.depth_map=\"" + nan + "\""}, "nan.csv:2: target.depth_map: row 1, column 2: NaN"},
+      {{"target.reflectivity_map=\"" +
+        write("neg.csv", "# c\n" + eight_rows + "-0.5,1,1,1,1,1,1,1\n") + "\""},
+       "target.reflectivity_map: the map is 9 x 8"},
+      {{"target.reflectivity_map=\"" +
+        write("big.csv", std::string(eight_rows).replace(2, 1, "2")) + "\""},
+       "big.csv:1: target.reflectivity_map: row 0, column 1: 2 is out of range; a value must be in "
+       "[0, 1]"},
+      {{"target.depth_map=\"" + write("neg8.csv", std::string(eight_rows).replace(16, 1, "-3")) +
+        "\""},
+       "neg8.csv:2: target.depth_map: row 1, column 0: -3 is negative"},
+      {{"target.depth_map=\"" + write("word.csv", "1,x\n") + "\""},
+       "word.csv:1: target.depth_map: row 0, column 1: not a number: 'x'"},
+      {{"target.depth_map_scale=\"2 mm\""}, "target.depth_map_scale: only for a PNG depth map"},
+      {{"target.depth_map=\"" + dir + "/none.csv\""}, "target.depth_map: file not found"},
+  };
+  for (const auto& c : cases) {
+    std::vector<std::string> args = {"run", kDepthMapScene, "--out", dir + "/out"};
+    for (const std::string& s : c.sets) args.insert(args.end(), {"--set", s});
+    const CliResult r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 2) << c.message;
+    EXPECT_NE(r.err.find(c.message), std::string::npos) << r.err;
+  }
+  // In one file a map and the keys it replaces exclude each other (a --set
+  // of one drops the other, as for every alternative).
+  const std::string header =
+      "[array]\nrows = 8\ncolumns = 8\n[target]\ndepth_map = \"" + nan + "\"\n";
+  for (const auto& [extra, message] :
+       {std::pair<std::string, std::string>{
+            "tilt_x = \"5 deg\"\n", "target.tilt_x: cannot be combined with target.depth_map"},
+        {"reflectivity = 0.5\nreflectivity_map = \"" + nan + "\"\n",
+         "target.reflectivity_map: cannot be combined with target.reflectivity"}}) {
+    const CliResult r = run_cli({"run", write("both.toml", header + extra), "--out", dir + "/out"});
+    EXPECT_EQ(r.exit_code, 2) << message;
+    EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
+  }
+  // A map in a lone pixel's scene is refused.
+  const CliResult lone =
+      run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml", "--set",
+               "target.depth_map=\"" + nan + "\"", "--out", dir + "/o"});
+  EXPECT_NE(lone.err.find("target.depth_map: only valid in an array scene"), std::string::npos)
+      << lone.err;
+}
+
+// ---- the altimeter mode (stimuli/array_altimeter.toml)
+
+const std::string kAltimeterScene = DTOFSIM_SOURCE_DIR "/stimuli/array_altimeter.toml";
+
+// histogram.csv's counts column, code by code.
+std::vector<std::uint64_t> histogram_counts(const std::string& dir) {
+  std::istringstream in(read_file(dir + "/histogram.csv"));
+  std::string line;
+  std::getline(in, line);  // header
+  std::vector<std::uint64_t> out;
+  while (std::getline(in, line)) {
+    const auto a = line.find(','), b = line.find(',', a + 1);
+    out.push_back(std::stoull(line.substr(a + 1, b - a - 1)));
+  }
+  return out;
+}
+
+// The channel's histogram is the sum of its pixels' (each as `run --pixel
+// R,C` gives it), its truth their mean range, its budget their sum; without
+// one of the pixels the sum differs.
+TEST(Altimeter, ChannelIsTheSumOfItsPixels) {
+  const std::vector<std::string> small =
+      set_args({"array.rows=2", "array.columns=2", "target.distance=\"300 m\"", "tdc.bits=12",
+                "emitter.pulse_energy=\"2.5 uJ\"", "acquisition.shots=100",
+                "acquisition.measurements=3"});  // the scene's 1.8 detections per pixel-shot
+  const SceneRun channel = run_scene(kAltimeterScene, "altimeter", small);
+  EXPECT_EQ(channel.summary["altimeter"]["pixels"], 4);
+  const std::vector<std::uint64_t> sum = histogram_counts(channel.dir);
+  ASSERT_EQ(sum.size(), 4096u);
+  std::vector<std::uint64_t> pixels(sum.size(), 0), three(sum.size(), 0);
+  double range = 0, detections = 0;
+  for (const char* p : {"0,0", "0,1", "1,0", "1,1"}) {
+    std::vector<std::string> one = small;
+    one.insert(one.end(), {"--pixel", p, "-j", "1"});
+    const SceneRun alone = run_scene(kAltimeterScene, std::string("altimeter_") + p, one);
+    const auto h = histogram_counts(alone.dir);
+    ASSERT_EQ(h.size(), sum.size());
+    for (std::size_t k = 0; k < h.size(); ++k) {
+      pixels[k] += h[k];
+      if (std::string(p) != "1,1") three[k] += h[k];
+    }
+    range += alone.summary["budget"]["tof_s"].get<double>() * 299792458.0 / 2 / 4;
+    detections += alone.summary["budget"]["signal_detections_per_pulse"].get<double>();
+  }
+  EXPECT_EQ(sum, pixels);
+  EXPECT_NE(sum, three);
+  EXPECT_GT(std::accumulate(sum.begin(), sum.end(), std::uint64_t{0}), 50u);  // not empty
+  EXPECT_NEAR(channel.summary["altimeter"]["true_distance_m"].get<double>(), range, 1e-9 * range);
+  EXPECT_NEAR(channel.summary["budget"]["signal_detections_per_pulse"].get<double>(), detections,
+              1e-9 * detections);
+  // The channel is read out: its distance within 1 m of the truth at 300 m.
+  EXPECT_NEAR(channel.summary["readout"]["matched_filter"]["distance_m"]["value"].get<double>(),
+              range, 1.0);
 }
 
 }  // namespace

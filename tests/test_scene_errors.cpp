@@ -309,7 +309,8 @@ const std::vector<Case> kCases = {
     {"long_key_no_suggestion", kLongKey.c_str(), {},
      "scene.toml:2: unknown key 'target.ddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddd...' "
      "(1000007 bytes in all) (valid: target.distance, target.reflectivity, target.attenuation, "
-     "target.tilt_x, target.tilt_y)"},
+     "target.tilt_x, target.tilt_y, target.depth_map, target.depth_map_scale, "
+     "target.reflectivity_map)"},
     {"control_and_bidi_escaped", "[pixel]\nquenching = \"\\u001b[31m\\u202eevil\\u0085\"\n", {},
      "scene.toml:2: pixel.quenching: must be one of 'active', 'passive', got '\\x1b[31m\\u202eevil\\u0085'"},
     {"set_control_escaped", "", {"--set", "target.distance=\x1b]0;x\x07 m"},

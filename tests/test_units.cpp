@@ -242,7 +242,8 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
 
   // Every schema key is resolved, defaults included, but an array scene's.
   for (const std::string& k : schema_keys()) {
-    const bool array_only = k.rfind("array.", 0) == 0 || k.rfind("target.tilt_", 0) == 0;
+    const bool array_only = k.rfind("array.", 0) == 0 || k.rfind("target.tilt_", 0) == 0 ||
+                            k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map";
     EXPECT_EQ(s.resolved.count(k), array_only ? 0u : 1u) << k;
   }
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");

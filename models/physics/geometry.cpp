@@ -19,6 +19,8 @@ double range_to_plane(const Plane& p, const Direction& d) {
   return denominator > 0 ? p.distance_m / denominator : 0.0;
 }
 
+double range_at_depth(double depth_m, const Direction& d) { return depth_m / d.z; }
+
 double illumination_factor(const IlluminationParams& p, const Direction& d) {
   const double u = d.x / d.z, v = d.y / d.z;  // tangents of the angles from the axis
   const double half = std::tan(p.divergence_rad / 2.0);

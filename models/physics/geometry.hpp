@@ -34,6 +34,10 @@ struct Plane {
 // 0 if it never does (the plane tilted past the line).
 double range_to_plane(const Plane& p, const Direction& d);
 
+// Distance from the lens centre along d to the point at depth z (along the
+// optical axis), as a depth map gives it.
+double range_at_depth(double depth_m, const Direction& d);
+
 enum class Illumination { flat, gaussian };
 
 struct IlluminationParams {

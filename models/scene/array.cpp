@@ -30,7 +30,21 @@ Scene pixel_scene(const Scene& a, int row, int col) {
   p.index = static_cast<std::uint64_t>(row) * static_cast<std::uint64_t>(a.array.columns) +
             static_cast<std::uint64_t>(col);
   p.direction = phys::line_of_sight(array_geometry(a), row, col);
-  p.range_m = phys::range_to_plane(target_plane(a), p.direction);
+  // A depth map replaces the plane; where it has no target there is no echo,
+  // nor background reflected by a target (reflectivity 0, as the budget has it).
+  const std::vector<double>& depth = a.target.depth_map_m;
+  p.target = depth.empty() || depth[p.index] > 0;
+  p.range_m = depth.empty() ? phys::range_to_plane(target_plane(a), p.direction)
+              : p.target    ? phys::range_at_depth(depth[p.index], p.direction)
+                            : 0.0;
+  if (!a.target.reflectivity_map.empty())
+    s.target.reflectivity = a.target.reflectivity_map[p.index];
+  if (!p.target) s.target.reflectivity = 0;
+  s.target.depth_map_m.clear();  // the pixel's scene is the pixel's target only
+  s.target.reflectivity_map.clear();
+  if (!a.target.reflectivity_map.empty() || !p.target)
+    s.resolved["target.reflectivity"] =
+        phys::format_quantity(s.target.reflectivity, phys::Dimension::dimensionless);
   p.illumination = phys::illumination_factor({a.array.illumination, a.emitter.divergence_rad,
                                               a.emitter.spot, a.array.illumination_fwhm_rad},
                                              p.direction);
@@ -42,8 +56,10 @@ Scene pixel_scene(const Scene& a, int row, int col) {
     s.pixel.dcr_hz = hot ? a.array.hot_dcr_hz : a.pixel.dcr_hz * spread;
     s.resolved["pixel.dcr"] = phys::format_quantity(s.pixel.dcr_hz, phys::Dimension::frequency);
   }
-  s.target.distance_m = p.range_m;
-  s.resolved["target.distance"] = phys::format_quantity(p.range_m, phys::Dimension::length);
+  if (p.target) {  // else target.distance stays the scene's (harmless: no echo)
+    s.target.distance_m = p.range_m;
+    s.resolved["target.distance"] = phys::format_quantity(p.range_m, phys::Dimension::length);
+  }
   return s;
 }
 
@@ -68,6 +84,15 @@ void validate_array(const Scene& s, const Entries& entries) {
          "array.hot_fraction > 0 needs array.hot_dcr (the hot pixels' DCR per SPAD)");
   if (s.array.hot_fraction == 0 && hot_dcr != entries.end())
     fail(hot_dcr->second.origin, "array.hot_dcr", "only valid with array.hot_fraction > 0");
+  if (s.array.mode == "altimeter") {
+    if (const auto o = entries.find("array.outputs"); !o->second.origin.is_default)
+      fail(o->second.origin, "array.outputs",
+           "the altimeter writes its channel's histogram.csv and summary.json only");
+    if (s.readout.pileup_correction)
+      fail(entries.at("readout.pileup_correction").origin, "readout.pileup_correction",
+           "the altimeter's channel sums many first-event TDCs: a shot may hold many codes, "
+           "which the pile-up correction (one stop per shot) does not model");
+  }
   // The range's denominator is linear in the pixel's offsets: the corners bound it.
   const phys::ArrayGeometry g = array_geometry(s);
   for (int row : {0, g.rows - 1})

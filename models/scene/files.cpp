@@ -233,6 +233,7 @@ void read_data_files(Scene& scene) {
   if (scene.background.kind == BackgroundKind::solar)
     scene.background.spectrum =
         read_spectrum(scene.background.spectrum_file, scene.background.solar);
+  read_maps(scene);
 }
 
 }  // namespace dtof::scene::detail

@@ -31,6 +31,9 @@ using CsvRow = std::function<std::string(int line, const std::vector<double>& va
 void read_csv(const std::string& file, const char* key, std::size_t columns, const char* what,
               int header_lines, const CsvRow& row);
 
+// An array's depth and reflectivity maps (scene/maps.cpp), into scene.target.
+void read_maps(Scene& scene);
+
 // Reads every data file the scene names into it (Pulse samples, Tdc tables,
 // Background spectrum) and checks what each file alone must satisfy.
 void read_data_files(Scene& scene);

@@ -203,7 +203,9 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   scene.source = path;
   scene.sha256 = sha256_hex(text);
   for (const Key& k : schema()) {
-    if (array_only(k) && !array_given) continue;  // a lone pixel's scene is as it always was
+    const Key* needed = k.needs ? find_key(k.needs) : nullptr;  // array-only through it?
+    if ((array_only(k) || (needed && array_only(*needed))) && !array_given)
+      continue;  // a lone pixel's scene is as it always was
     const auto it = entries.find(k.name);
     std::string& resolved = scene.resolved[k.name];
     if (it == entries.end()) continue;

@@ -61,6 +61,12 @@ struct Target {
   double attenuation = 0;
   // An array's target plane (physics/geometry.hpp): distance_m is on the axis.
   double tilt_x_rad = 0, tilt_y_rad = 0;
+  // An array's maps (scene/maps.cpp, docs/arrays.md): rows x columns values,
+  // row-major, row 0 at the top. Depth along the optical axis (z), 0 where
+  // there is no target; reflectivity per pixel, in place of `reflectivity`.
+  std::string depth_map_file, reflectivity_map_file;
+  double depth_map_scale_m = 1e-3;  // a PNG depth map's metres per level
+  std::vector<double> depth_map_m, reflectivity_map;
 };
 
 struct Background {
@@ -146,7 +152,8 @@ struct ArrayPixel {
   int row = 0, col = 0;
   std::uint64_t index = 0;  // row * columns + col: the random streams' pixel
   double illumination = 1;  // phys::illumination_factor of its line of sight
-  double range_m = 0;       // along its line of sight (= target.distance_m)
+  double range_m = 0;       // along its line of sight (= target.distance_m); 0: no target
+  bool target = true;       // false: the depth map has no target here (no echo)
   phys::Direction direction;
 };
 

@@ -12,6 +12,8 @@ namespace dtof::scene::detail {
 constexpr const char* kPulse = "a pulse is either a shape with a fwhm or a file";
 constexpr const char* kTdcLinearity =
     "give at most one of tdc.dnl_even_odd, tdc.dnl_file and tdc.inl_file";
+constexpr const char* kTargetShape = "the target is a tilted plane or a depth map";
+constexpr const char* kReflectivity = "give target.reflectivity or target.reflectivity_map";
 constexpr const char* kBackground =
     "give at most one of background.irradiance, background.rate and background.solar";
 
@@ -60,13 +62,20 @@ const std::vector<Key>& schema() {
       {"target.distance", Qty, D::length, "(0 m, 1e6 m]", "1.9 m",
        [](Scene& s, V v) { s.target.distance_m = v.x; }},
       {"target.reflectivity", Qty, N, "[0, 1]", "75 %",
-       [](Scene& s, V v) { s.target.reflectivity = v.x; }},
+       [](Scene& s, V v) { s.target.reflectivity = v.x; }, kReflectivity, 0},
       {"target.attenuation", Qty, N, "[1, 1e30]", nullptr,
        [](Scene& s, V v) { s.target.attenuation = v.x; }},
       {"target.tilt_x", Qty, D::angle, "(-90 deg, 90 deg)", "0 deg",
-       [](Scene& s, V v) { s.target.tilt_x_rad = v.x; }, nullptr, 0, kArray},
+       [](Scene& s, V v) { s.target.tilt_x_rad = v.x; }, kTargetShape, 0, kArray},
       {"target.tilt_y", Qty, D::angle, "(-90 deg, 90 deg)", "0 deg",
-       [](Scene& s, V v) { s.target.tilt_y_rad = v.x; }, nullptr, 0, kArray},
+       [](Scene& s, V v) { s.target.tilt_y_rad = v.x; }, kTargetShape, 0, kArray},
+      {"target.depth_map", Path, N, "", nullptr,
+       [](Scene& s, V v) { s.target.depth_map_file = v.s; }, kTargetShape, 1, kArray},
+      {"target.depth_map_scale", Qty, D::length, "(0 m, 1 km]", "1 mm",
+       [](Scene& s, V v) { s.target.depth_map_scale_m = v.x; }, kTargetShape, 1,
+       "target.depth_map"},
+      {"target.reflectivity_map", Path, N, "", nullptr,
+       [](Scene& s, V v) { s.target.reflectivity_map_file = v.s; }, kReflectivity, 1, kArray},
       {"background.irradiance", Qty, D::irradiance, "[0 W/m^2, )", nullptr,
        [](Scene& s, V v) {
          s.background.kind = BackgroundKind::irradiance;
@@ -156,8 +165,8 @@ const std::vector<Key>& schema() {
        kArray},
       {"array.illumination_fwhm", Qty, D::angle, "(0 deg, 180 deg)", nullptr,
        [](Scene& s, V v) { s.array.illumination_fwhm_rad = v.x; }, nullptr, 0, kArray},
-      {"array.mode", Choice, N, "imaging", "imaging", [](Scene& s, V v) { s.array.mode = v.s; },
-       nullptr, 0, kArray},
+      {"array.mode", Choice, N, "imaging|altimeter", "imaging",
+       [](Scene& s, V v) { s.array.mode = v.s; }, nullptr, 0, kArray},
       {"array.dcr_spread", Qty, N, "[0, 5]", "0", [](Scene& s, V v) { s.array.dcr_spread = v.x; },
        nullptr, 0, kArray},
       {"array.hot_fraction", Qty, N, "[0, 1]", "0",
