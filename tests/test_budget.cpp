@@ -642,9 +642,9 @@ TEST(ArrayMaps, BadMapsAreNamed) {
     EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
   }
   // A map in a lone pixel's scene is refused.
+  const std::string table1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
   const CliResult lone =
-      run_cli({"run", DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml", "--set",
-               "target.depth_map=\"" + nan + "\"", "--out", dir + "/o"});
+      run_cli({"run", table1, "--set", "target.depth_map=\"" + nan + "\"", "--out", dir + "/o"});
   EXPECT_NE(lone.err.find("target.depth_map: only valid in an array scene"), std::string::npos)
       << lone.err;
 }
