@@ -25,6 +25,7 @@
 #include <systemc>
 #include <vector>
 
+#include "altimeter.hpp"
 #include "array_jobs.hpp"
 #include "array_outputs.hpp"
 #include "compare.hpp"
@@ -552,6 +553,8 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
   for (const char* option : {"--vcd", "--shot-log", "--target-rel-error", "--batch"})
     if (command.get_option(option)->count())
       throw UsageError(fmt::format("{} is for one pixel: give --pixel R,C with it", option));
+  if (s.array.mode == "altimeter" && command.get_option("--jobs")->count() && a.jobs > 1)
+    throw UsageError("--jobs: the altimeter mode runs its pixels in this process for now (-j 1)");
   if (a.run.level != Level::shot)
     throw UsageError(
         "--level pin: an array runs at shot level; trace one of its pixels at pin "
@@ -576,7 +579,8 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
     opt.progress_interval_s = terminal ? 0.25 : 1.0;  // a log gets fewer lines
   }
   g_phase = simulating;
-  const ArrayResult r = run_array(s, opt, a.jobs);
+  const ArrayResult r =
+      s.array.mode == "altimeter" ? run_altimeter(s, opt) : run_array(s, opt, a.jobs);
   if (show_progress) progress.clear();
   const SignalBlock hold;
   if (r.interrupted) {
