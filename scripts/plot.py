@@ -635,6 +635,19 @@ def main(argv):
     if missing:
         sys.stderr.write(f"plot: {d} lacks {', '.join(missing)} (write it with `dtofsim run SCENE --out {d}`)\n")
         return 2
+
+    def run_figures(plt, np):
+        run = Run(d)
+        for name, build in figures(d, plt, np):
+            yield name, build(run, plt, np)
+
+    return write_figures(d, "run", run_figures)
+
+
+def write_figures(d, what, figures):
+    """Saves into d every (file name, figure) that figures(plt, np) yields and
+    says which; 2 (with the message) on bad input or without matplotlib.
+    `what` names the directory's kind in messages ("run", "sweep")."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -644,11 +657,9 @@ def main(argv):
         sys.stderr.write(f"plot: {sys.executable} cannot import {e.name}: install the Debian package "
                          "python3-matplotlib (apt-get install python3-matplotlib)\n")
         return 2
+    written = []
     try:
-        run = Run(d)
-        written = []
-        for name, build in figures(d, plt, np):
-            fig = build(run, plt, np)
+        for name, fig in figures(plt, np):
             save(fig, os.path.join(d, name))
             plt.close(fig)
             written.append(name)
@@ -656,11 +667,10 @@ def main(argv):
         sys.stderr.write(f"plot: error: {e}\n")
         return 2
     except (ValueError, TypeError, KeyError, IndexError) as e:  # a field of unexpected type
-        sys.stderr.write(f"plot: error: {d}: unexpected content in the run's files: {e!r}\n")
+        sys.stderr.write(f"plot: error: {d}: unexpected content in the {what}'s files: {e!r}\n")
         return 2
     print("wrote " + ", ".join(os.path.join(d, w) for w in written))
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv))

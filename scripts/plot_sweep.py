@@ -30,7 +30,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot import InputError, save  # noqa: E402  (scripts/plot.py)
+from plot import InputError, write_figures  # noqa: E402  (scripts/plot.py)
 
 DEFAULT = ["distance_m", "precision_m", "detected_fraction"]
 UNITS = {"_m": "m", "_s": "s", "_hz": "Hz"}
@@ -146,32 +146,13 @@ def main(argv):
         sys.stderr.write(f"plot: {d} lacks {', '.join(missing)} (write it with `dtofsim sweep SCENE --sweep SPEC "
                          f"--out {d}`)\n")
         return 2
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as e:
-        sys.stderr.write(f"plot: {sys.executable} cannot import {e.name}: install the Debian package "
-                         "python3-matplotlib (apt-get install python3-matplotlib)\n")
-        return 2
-    try:
+
+    def sweep_figures(plt, np):
         sw = Sweep(d)
-        figures = argv[2:] or sw.spec.get("plots") or DEFAULT
-        written = []
-        for figure in figures:
-            fig = sweep_figure(sw, figure, plt)
-            name = f"sweep_{figure}.png"
-            save(fig, os.path.join(d, name))
-            plt.close(fig)
-            written.append(name)
-    except (InputError, json.JSONDecodeError) as e:
-        sys.stderr.write(f"plot: error: {e}\n")
-        return 2
-    except (ValueError, TypeError, KeyError, IndexError) as e:  # a field of unexpected type
-        sys.stderr.write(f"plot: error: {d}: unexpected content in the sweep's files: {e!r}\n")
-        return 2
-    print("wrote " + ", ".join(os.path.join(d, w) for w in written))
-    return 0
+        for figure in argv[2:] or sw.spec.get("plots") or DEFAULT:
+            yield f"sweep_{figure}.png", sweep_figure(sw, figure, plt)
+
+    return write_figures(d, "sweep", sweep_figures)
 
 
 if __name__ == "__main__":

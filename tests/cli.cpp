@@ -12,6 +12,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <regex>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
@@ -128,4 +130,22 @@ SceneRun run_scene(const std::string& scene, const std::string& tag,
     return {dir, nlohmann::json::object()};
   }
   return {dir, nlohmann::json::parse(text)};
+}
+
+std::set<std::string> documented(const std::string& doc, const std::string& kind) {
+  std::set<std::string> names;
+  std::istringstream in(read_file(doc));
+  const std::regex name("^\\| `([^`]+)`");
+  bool inside = false;
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("| " + kind + " |", 0) == 0) {
+      inside = true;
+      std::getline(in, line);  // | --- |
+      continue;
+    }
+    if (line.empty() || line[0] != '|') inside = false;
+    std::smatch m;
+    if (inside && std::regex_search(line, m, name)) names.insert(m[1]);
+  }
+  return names;
 }

@@ -4,6 +4,7 @@
 
 #include <initializer_list>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -53,3 +54,8 @@ std::vector<std::string> set_args(std::initializer_list<std::string> overrides);
 
 // The whole file, or "" if it cannot be read.
 std::string read_file(const std::string& path);
+
+// The marked tables of a docs/*.md file: a table whose first header cell is
+// KIND ("summary.json key", "sweep.csv column", ...) lists in its first
+// column, in backticks, names of that kind. Returns those names.
+std::set<std::string> documented(const std::string& doc, const std::string& kind);

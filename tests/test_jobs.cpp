@@ -657,24 +657,6 @@ TEST(Sweep, ResumeRefusesTheDirectoryOfADifferentSweep) {
   EXPECT_NE(again.err.find("6 of 6 points reused"), std::string::npos) << again.err;
 }
 
-// The names in backticks of the first column of docs/outputs.md's table headed `kind`.
-std::set<std::string> documented(const std::string& kind) {
-  std::set<std::string> names;
-  std::istringstream in(read_file(DTOFSIM_SOURCE_DIR "/docs/outputs.md"));
-  bool inside = false;
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind("| " + kind + " |", 0) == 0) {
-      inside = true;
-      std::getline(in, line);  // | --- |
-      continue;
-    }
-    if (line.empty() || line[0] != '|') inside = false;
-    const std::size_t a = line.find('`'), b = line.find('`', a + 1);
-    if (inside && a == 2 && b != std::string::npos) names.insert(line.substr(a + 1, b - a - 1));
-  }
-  return names;
-}
-
 TEST(Sweep, DocsListEveryColumnAndKey) {
   const std::string dir = temp_dir() + "/sweep_docs";
   ASSERT_EQ(sweep(dir, {"--sweep", "target.distance=1 m,2 m", "--sweep",
@@ -699,7 +681,7 @@ TEST(Sweep, DocsListEveryColumnAndKey) {
       columns.insert(c);
     }
   }
-  EXPECT_EQ(documented("sweep.csv column"), columns);
+  EXPECT_EQ(documented(DTOFSIM_SOURCE_DIR "/docs/outputs.md", "sweep.csv column"), columns);
   EXPECT_EQ(estimators, (std::set<std::string>{"centroid", "peak"}))
       << "the columns of every estimator of any point";
   std::set<std::string> paths;
@@ -711,7 +693,7 @@ TEST(Sweep, DocsListEveryColumnAndKey) {
     if (k == "identity")
       for (const auto& [i, _] : v.items()) paths.insert("identity." + i);
   }
-  EXPECT_EQ(documented("sweep.json key"), paths);
+  EXPECT_EQ(documented(DTOFSIM_SOURCE_DIR "/docs/outputs.md", "sweep.json key"), paths);
 }
 
 // ---------------------------------------------------------------- across MPI ranks

@@ -303,28 +303,6 @@ TEST(Outputs, WroteLineListsEveryFile) {
 
 // ---------------------------------------------------------------- docs ----
 
-// The marked tables of docs/*.md: a table whose first header cell is KIND
-// ("summary.json key", "figure field", "histogram.csv column", ...) lists in
-// its first column, in backticks, names of that kind.
-std::set<std::string> documented(const std::string& doc, const std::string& kind) {
-  std::set<std::string> names;
-  std::istringstream in(read_file(doc));
-  bool inside = false;
-  for (std::string line; std::getline(in, line);) {
-    if (line.rfind("| " + kind + " |", 0) == 0) {
-      inside = true;
-      std::getline(in, line);  // | --- |
-      continue;
-    }
-    if (line.empty() || line[0] != '|') inside = false;
-    if (!inside) continue;
-    const std::regex name("^\\| `([^`]+)`");
-    std::smatch m;
-    if (std::regex_search(line, m, name)) names.insert(m[1]);
-  }
-  return names;
-}
-
 std::vector<std::string> docs() {
   std::vector<std::string> out;
   for (const char* d :
