@@ -1,6 +1,6 @@
 # The dtofsim program: command line, signals, output files (all or none),
 # reports, comparison of runs, the .gtkw layout. It runs the testbench.
-if(DTOFSIM_DRIVERS_O0)
+if(DTOFSIM_APP_O0)
   add_compile_options(-O0)  # after the preset's -O1: the last -O wins
 endif()
 add_library(dtof_app STATIC

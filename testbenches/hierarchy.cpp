@@ -4,9 +4,9 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <cctype>
 #include <cstdlib>
 #include <memory>
-#include <regex>
 #include <string>
 #include <systemc>
 #include <typeinfo>
@@ -20,15 +20,26 @@ using namespace dtof::pixel;
 
 namespace {
 
+// Erases every `what` in s, and the digits after it if `with_number`.
+void erase_all(std::string& s, const std::string& what, bool with_number = false) {
+  for (auto at = s.find(what); at != std::string::npos; at = s.find(what, at)) {
+    auto end = at + what.size();
+    while (with_number && end < s.size() && std::isdigit(static_cast<unsigned char>(s[end]))) ++end;
+    s.erase(at, end - at);
+  }
+}
+
 // A C++ type as written, without the namespaces and SystemC's writer policy.
 std::string type_text(const char* mangled) {
   int status = 0;
   std::unique_ptr<char, void (*)(void*)> d(abi::__cxa_demangle(mangled, nullptr, nullptr, &status),
                                            std::free);
   std::string s = status == 0 ? d.get() : mangled;
-  static const std::regex noise(
-      R"(\(anonymous namespace\)::|dtof::(pixel|tb)::|sc_core::|, \(sc_core::sc_writer_policy\)\d+|, \(sc_writer_policy\)\d+)");
-  return std::regex_replace(s, noise, "");
+  erase_all(s, ", (sc_core::sc_writer_policy)", true);
+  erase_all(s, ", (sc_writer_policy)", true);
+  for (const char* noise : {"(anonymous namespace)::", "dtof::pixel::", "dtof::tb::", "sc_core::"})
+    erase_all(s, noise);
+  return s;
 }
 
 // What an interface belongs to: the object's name, or its class if it is not one.

@@ -14,9 +14,9 @@ function(dtof_test name)
     target_link_libraries(${name} PRIVATE dtof_cli_test)
     target_compile_definitions(${name} PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
     add_dependencies(${name} dtofsim)
-    if(DTOFSIM_DRIVERS_O0)  # it drives the program and reads files: no heavy code of its own
-      target_compile_options(${name} PRIVATE -O0)
-    endif()
+    # It drives the program and reads files: no heavy code of its own, so -O0
+    # in every build (half the compile time of -O3); the program keeps its flags.
+    target_compile_options(${name} PRIVATE -O0)
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
@@ -26,6 +26,7 @@ add_library(dtof_cli_test STATIC cli.cpp)
 target_include_directories(dtof_cli_test PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dtof_cli_test PUBLIC GTest::gtest nlohmann_json::nlohmann_json)
 target_compile_definitions(dtof_cli_test PRIVATE DTOFSIM_EXE="$<TARGET_FILE:dtofsim>")
+target_compile_options(dtof_cli_test PRIVATE -O0)  # spawns programs, reads files
 
 # The in-process SystemC test base (tests/sc_test.hpp): stimulus, recorder, and
 # each simulation in a forked child (SystemC elaborates once per process).

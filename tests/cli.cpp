@@ -8,14 +8,15 @@
 #include <sys/wait.h>
 #include <unistd.h>
 #include <cerrno>
+#include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 
 extern char** environ;
 
@@ -117,6 +118,14 @@ std::string read_file(const std::string& path) {
   return ss.str();
 }
 
+bool wait_for_text(const std::string& path, const std::string& text) {
+  for (const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+       std::chrono::steady_clock::now() < deadline;
+       std::this_thread::sleep_for(std::chrono::milliseconds(20)))
+    if (read_file(path).find(text) != std::string::npos) return true;
+  return false;
+}
+
 SceneRun run_scene(const std::string& scene, const std::string& tag,
                    const std::vector<std::string>& extra) {
   const std::string dir = temp_dir() + "/" + tag;
@@ -135,7 +144,6 @@ SceneRun run_scene(const std::string& scene, const std::string& tag,
 std::set<std::string> documented(const std::string& doc, const std::string& kind) {
   std::set<std::string> names;
   std::istringstream in(read_file(doc));
-  const std::regex name("^\\| `([^`]+)`");
   bool inside = false;
   for (std::string line; std::getline(in, line);) {
     if (line.rfind("| " + kind + " |", 0) == 0) {
@@ -144,8 +152,9 @@ std::set<std::string> documented(const std::string& doc, const std::string& kind
       continue;
     }
     if (line.empty() || line[0] != '|') inside = false;
-    std::smatch m;
-    if (inside && std::regex_search(line, m, name)) names.insert(m[1]);
+    const auto close = line.find('`', 3);
+    if (inside && line.rfind("| `", 0) == 0 && close != std::string::npos)
+      names.insert(line.substr(3, close - 3));
   }
   return names;
 }

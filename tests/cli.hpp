@@ -8,6 +8,15 @@
 #include <string>
 #include <vector>
 
+// Long runs of code the rest of the suite covers under AddressSanitizer skip
+// themselves there (docs/robustness.md lists them); the Release suite runs them.
+#if defined(__SANITIZE_ADDRESS__)
+#define SKIP_UNDER_ASAN(why) \
+  GTEST_SKIP() << why << " under AddressSanitizer; the Release suite runs this test"
+#else
+#define SKIP_UNDER_ASAN(why) static_cast<void>(0)
+#endif
+
 struct CliResult {
   int exit_code;  // 128 + signal number if the process was killed
   std::string out, err;
@@ -54,6 +63,10 @@ std::vector<std::string> set_args(std::initializer_list<std::string> overrides);
 
 // The whole file, or "" if it cannot be read.
 std::string read_file(const std::string& path);
+
+// Waits until the file at `path` (a process's err_path, say) holds `text`, for
+// at most 60 s; false if it never did.
+bool wait_for_text(const std::string& path, const std::string& text);
 
 // The marked tables of a docs/*.md file: a table whose first header cell is
 // KIND ("summary.json key", "sweep.csv column", ...) lists in its first

@@ -2,6 +2,7 @@
 // options without effect, output paths checked before the run, progress and
 // --quiet, integral numbers for integer keys.
 #include <gtest/gtest.h>
+#include <signal.h>
 
 #include <filesystem>
 #include <string>
@@ -201,17 +202,21 @@ TEST(Cli, OutputPathsAreCheckedBeforeTheRun) {
 
 TEST(Cli, ProgressAndQuiet) {
   // --progress writes plain lines when stderr is no terminal; a run shorter
-  // than one refresh interval may print none, so this one lasts a few seconds.
-  const CliResult p =
-      run_cli({"run", kTable1, "--out", temp_dir() + "/progress", "--set", "acquisition.shots=1000",
-               "--set", "acquisition.measurements=1000", "--progress"});
-  ASSERT_EQ(p.exit_code, 0) << p.err;
+  // than one refresh interval may print none, so this one runs until the
+  // first line and is then interrupted (it still reads out what it has).
+  const Process run = start_process({DTOFSIM_EXE, "run", kTable1, "--out", temp_dir() + "/progress",
+                                     "--set", "acquisition.shots=1000", "--set",
+                                     "acquisition.measurements=1000", "--progress"});
+  ASSERT_TRUE(wait_for_text(run.err_path, "shots/s")) << read_file(run.err_path);
+  ::kill(run.pid, SIGINT);
+  const CliResult p = finish_process(run);
+  ASSERT_EQ(p.exit_code, 130) << p.err;
   const auto first = p.err.find("dtofsim: ");
   ASSERT_NE(first, std::string::npos) << "no progress line: " << p.err;
   EXPECT_NE(p.err.find(" / 1000000 shots ("), std::string::npos) << p.err;
   EXPECT_NE(p.err.find(" shots/s, ETA "), std::string::npos) << p.err;
   EXPECT_EQ(p.err.find('\r'), std::string::npos) << "no terminal: plain lines";
-  EXPECT_NE(p.out.find("readout over 1000 measurements"), std::string::npos);
+  EXPECT_NE(p.out.find("readout over "), std::string::npos) << p.out;
 
   const CliResult q = run_cli(short_run({"--out", temp_dir() + "/quiet", "--quiet"}));
   EXPECT_EQ(q.exit_code, 0) << q.err;

@@ -230,10 +230,7 @@ CliResult interrupt(const std::string& root,
                                    "2",         "--progress", "--out", root + "/out"};
   argv.insert(argv.end(), extra.begin(), extra.end());
   const Process p = start_process(argv);
-  const auto deadline = std::chrono::steady_clock::now() + 60s;
-  while (read_file(p.err_path).find("shots/s") == std::string::npos &&
-         std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(20ms);
+  wait_for_text(p.err_path, "shots/s");
   act(p.pid, children_of(p.pid));
   return finish_process(p);
 }

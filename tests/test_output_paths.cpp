@@ -208,10 +208,11 @@ TEST(OutputPaths, UnwritablePlacesAreBadInput) {
                        "': Read-only file system\n");
 }
 
-std::vector<std::string> run_args(const std::string& dir, int seed, const std::string& log) {
+std::vector<std::string> run_args(const std::string& dir, int seed, const std::string& log,
+                                  int measurements = 30) {
   return {"run",        kTable1,
           "--set",      "acquisition.shots=2000",
-          "--set",      "acquisition.measurements=30",
+          "--set",      "acquisition.measurements=" + std::to_string(measurements),
           "--set",      "acquisition.seed=" + std::to_string(seed),
           "--out",      dir,
           "--shot-log", log,
@@ -237,7 +238,9 @@ TEST(AllOrNone, AFailedWriteLeavesTheEarlierSetWhole) {
 }
 
 // A destination replaced by a FIFO while the run simulates is refused at
-// rename time by the same rule: nothing is renamed, the FIFO survives.
+// rename time by the same rule: nothing is renamed, the FIFO survives. The run
+// is interrupted once the FIFO is there: it commits what it has, as a whole
+// run would.
 TEST(AllOrNone, ADestinationThatAppearsDuringTheRunIsRefused) {
   const std::string dir = temp_dir() + "/aon_race";
   ASSERT_EQ(run_cli(run_args(dir, 1, dir + "/shots.csv")).exit_code, 0);
@@ -246,13 +249,10 @@ TEST(AllOrNone, ADestinationThatAppearsDuringTheRunIsRefused) {
   const Process p = start_process({DTOFSIM_EXE, "run", kTable1, "--set", "acquisition.shots=1000",
                                    "--set", "acquisition.measurements=1000", "--set",
                                    "acquisition.seed=2", "--out", dir, "--progress"});
-  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
-       read_file(p.err_path).find("shots/s") == std::string::npos;) {
-    ASSERT_LT(std::chrono::steady_clock::now(), deadline) << read_file(p.err_path);
-    std::this_thread::sleep_for(20ms);
-  }
+  ASSERT_TRUE(wait_for_text(p.err_path, "shots/s")) << read_file(p.err_path);
   fs::remove(dir + "/histogram.csv");
   ASSERT_EQ(::mkfifo((dir + "/histogram.csv").c_str(), 0600), 0);
+  ::kill(p.pid, SIGINT);  // no need to simulate the rest: an interrupted run commits the same way
   const CliResult r = finish_process(p);
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_NE(
@@ -273,8 +273,8 @@ TEST(AllOrNone, ADestinationThatAppearsDuringTheRunIsRefused) {
 // both succeed and the log is exactly one run's.
 TEST(AllOrNone, ConcurrentRunsDoNotShareTemporaries) {
   const std::string root = temp_dir() + "/aon_concurrent";
-  ASSERT_EQ(run_cli(run_args(root + "/a", 1, root + "/a/shots.csv")).exit_code, 0);
-  ASSERT_EQ(run_cli(run_args(root + "/b", 2, root + "/b/shots.csv")).exit_code, 0);
+  ASSERT_EQ(run_cli(run_args(root + "/a", 1, root + "/a/shots.csv", 10)).exit_code, 0);
+  ASSERT_EQ(run_cli(run_args(root + "/b", 2, root + "/b/shots.csv", 10)).exit_code, 0);
   const std::string log_a = read_file(root + "/a/shots.csv"),
                     log_b = read_file(root + "/b/shots.csv");
   ASSERT_NE(log_a, log_b);
@@ -285,7 +285,7 @@ TEST(AllOrNone, ConcurrentRunsDoNotShareTemporaries) {
     for (int seed : {1, 2}) {
       std::vector<std::string> argv{DTOFSIM_EXE};
       for (const std::string& a :
-           run_args(shared + "/out" + std::to_string(seed), seed, shared + "/shots.csv"))
+           run_args(shared + "/out" + std::to_string(seed), seed, shared + "/shots.csv", 10))
         argv.push_back(a);
       argv.insert(argv.end(), {"--vcd", shared + "/pixel.vcd"});
       runs.push_back(start_process(argv));

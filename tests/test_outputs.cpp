@@ -4,8 +4,8 @@
 // field names against a real summary.json. Through the executable.
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
-#include <regex>
 #include <set>
 #include <sstream>
 #include <string>
@@ -17,6 +17,15 @@
 namespace {
 
 using nlohmann::json;
+
+// s has shape's length, a digit where shape has '#' and shape's character elsewhere.
+bool shaped_like(const std::string& s, const std::string& shape) {
+  if (s.size() != shape.size()) return false;
+  for (std::size_t i = 0; i < s.size(); ++i)
+    if (shape[i] == '#' ? !std::isdigit(static_cast<unsigned char>(s[i])) : s[i] != shape[i])
+      return false;
+  return true;
+}
 
 const std::string kTable1 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_table1.toml";
 const std::string kFig15 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml";
@@ -219,13 +228,14 @@ TEST(Outputs, SummaryRecordsProvenance) {
   EXPECT_EQ(p.at("sets"), json({"acquisition.shots=50", "acquisition.measurements=2",
                                 "target.distance=1.5 m", "tdc.bits = 9"}));
   EXPECT_EQ(p.at("level"), "pin");
-  EXPECT_TRUE(std::regex_match(p.at("started_utc").get<std::string>(),
-                               std::regex(R"(\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ)")));
+  EXPECT_TRUE(shaped_like(p.at("started_utc"), "####-##-##T##:##:##Z")) << p.at("started_utc");
   // The scene as written, next to the resolved one.
   const json& w = p.at("scene_as_written");
   EXPECT_EQ(w.at("tdc.jitter_fwhm").at("text"), "1500 ps");
-  EXPECT_TRUE(std::regex_match(w.at("tdc.jitter_fwhm").at("from").get<std::string>(),
-                               std::regex(".*tontini2020_table1\\.toml:[0-9]+")));
+  const std::string from = w.at("tdc.jitter_fwhm").at("from");
+  const std::string line = from.substr(from.rfind(':') + 1);
+  EXPECT_EQ(from.substr(0, from.size() - line.size()), std::string(kTable1) + ":") << from;
+  EXPECT_TRUE(!line.empty() && shaped_like(line, std::string(line.size(), '#'))) << from;
   EXPECT_EQ(r.summary["scene"]["tdc.jitter_fwhm"], "1.5e-09 s");
   EXPECT_EQ(w.at("target.distance"), json({{"text", "1.5 m"}, {"from", "--set"}}));
   EXPECT_EQ(w.at("tdc.bits"), json({{"text", "9"}, {"from", "--set"}}));

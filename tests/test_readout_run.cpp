@@ -115,6 +115,7 @@ double mean_inverse_binomial(int shots, double p) {
 // The negative twin: the same runs fail the same check for a TDC jitter of
 // 1.2 ns FWHM instead of 1.5 ns (the dominant term).
 TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
+  SKIP_UNDER_ASAN("1.4e6 shots take 18 s");
   struct Case {
     const char* distance;
     int shots;  // about 50 detections per measurement
@@ -171,6 +172,7 @@ TEST(ReadoutRun, PrecisionWithoutBackgroundIsSingleShotSpreadOverRootN) {
 // consistent, not unbiased, with a bias falling with the shots per measurement,
 // hence 5000 of them.
 TEST(ReadoutRun, CoatesRemovesTheEarlyBiasOfStrongPileUp) {
+  SKIP_UNDER_ASAN("1e6 shots of strong pile-up take 16 s");
   const auto scene =
       set_args({"target.distance=0.5 m", "emitter.pulse_energy=20 pJ", "emitter.pulse.fwhm=1 ns",
                 "tdc.jitter_fwhm=0 s", "background.irradiance=0 W/m^2", "pixel.dcr=0 Hz",
@@ -293,10 +295,7 @@ std::vector<std::vector<std::string>> read_csv(const std::string& path) {
 // measurements of the scene's 1000 shots (about 40 s of CPU in Release), the centroid 13000.
 // The budget is 20000 measurements, so the run must stop on the target.
 TEST(ReadoutRun, TargetRelErrorStopsAtOnePercentOnTable1Precision) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "8e6 shots take about 10 times as long under AddressSanitizer; the Release "
-                  "suite runs this test";
-#endif
+  SKIP_UNDER_ASAN("8e6 shots take about 10 times as long");
   const int budget = 20000;
   const SceneRun r = run("converge", [&] {
     auto a =

@@ -850,10 +850,7 @@ double wall_s(const std::function<void()>& f) {
 // Table 1 through a 1 us x 2^18 = 0.26 s window: 4.9e7 SPAD detections in one
 // shot, streamed in slices; every estimator. Used to keep 57 B per detection (2.9 GB).
 TEST(StressBounds, FiftyMillionDetectionsInOneShotAreNotStored) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP()
-      << "5e7 detections take 46 s under AddressSanitizer; the Release suite runs this test";
-#endif
+  SKIP_UNDER_ASAN("5e7 detections take 46 s");
   Outcome o;
   const double t = wall_s([&] {
     o = run("huge_shot", sets({"tdc.lsb=1 us", "tdc.bits=18", "emitter.repetition_period=20 s",
@@ -871,13 +868,14 @@ TEST(StressBounds, FiftyMillionDetectionsInOneShotAreNotStored) {
 // Memory independent of the shots for every estimator (mean_timestamp used to
 // keep 8 B per stop: +15 MB per 1e6 shots).
 TEST(StressBounds, EveryEstimatorsMemoryIsIndependentOfShots) {
+  SKIP_UNDER_ASAN("3e6 shots take 10 s, and ASan's own memory hides the bound");
   const auto scene = sets({"pixel.spads=1", "background.rate=0 Hz", "pixel.dcr=0 Hz",
                            "acquisition.measurements=1", "readout.estimator=all"});
   const Outcome small = run("est_small", scene + sets({"acquisition.shots=10000"}));
   const Outcome big = run("est_big", scene + sets({"acquisition.shots=3000000"}));
   check_run(small);
   check_run(big);
-  if (!small.ok() || !big.ok() || kAsan) return;
+  if (!small.ok() || !big.ok()) return;
   const double grow = num(big.s["peak_rss_mb"]) - num(small.s["peak_rss_mb"]);
   EXPECT_LT(grow, 4.0) << "peak_rss_mb " << num(small.s["peak_rss_mb"]) << " at 1e4 shots, "
                        << num(big.s["peak_rss_mb"]) << " at 3e6 shots";
@@ -887,12 +885,13 @@ TEST(StressBounds, EveryEstimatorsMemoryIsIndependentOfShots) {
 // measurements.csv as they come and the assessment keeps running sums (the
 // blind count's distances wait in a scratch file). Used to grow 280 B per measurement.
 TEST(StressBounds, EveryEstimatorsMemoryIsIndependentOfMeasurements) {
+  SKIP_UNDER_ASAN("1e5 measurements take 16 s, and ASan's own memory hides the bound");
   const auto scene = sets({"pixel.spads=1", "acquisition.shots=10", "readout.estimator=all"});
   const Outcome small = run("meas_small", scene + sets({"acquisition.measurements=1000"}));
   const Outcome big = run("meas_big", scene + sets({"acquisition.measurements=100000"}));
   check_run(small);
   check_run(big);
-  if (!small.ok() || !big.ok() || kAsan) return;
+  if (!small.ok() || !big.ok()) return;
   EXPECT_EQ(big.s["measurements"].get<std::uint64_t>(), 100000u);
   const double grow = num(big.s["peak_rss_mb"]) - num(small.s["peak_rss_mb"]);
   EXPECT_LT(grow, 4.0) << "peak_rss_mb " << num(small.s["peak_rss_mb"]) << " at 1e3 measurements, "
@@ -976,9 +975,7 @@ TEST(StressBounds, TracingAHugeShotIsRefused) {
 }
 
 TEST(StressShots, TenMillionShotsInOneRun) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "1e7 shots take 28 s under AddressSanitizer; the Release suite runs this test";
-#endif
+  SKIP_UNDER_ASAN("1e7 shots take 28 s");
   const auto scene = sets({"pixel.spads=1", "background.rate=0 Hz", "pixel.dcr=0 Hz",
                            "acquisition.measurements=1", "readout.estimator=centroid"});
   const Outcome small = run("shots1e5", scene + sets({"acquisition.shots=100000"}));
