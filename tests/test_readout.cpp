@@ -625,6 +625,26 @@ TEST(Assessment, BlindLocksOntoTheLargerModeOfABimodalPopulation) {
   EXPECT_FALSE(f.agree());
 }
 
+// The blind count keeps up to 8192 distances in memory and the rest in its
+// scratch file: below, at and across that size, in one result() after
+// another, it is the count over all of them (blind_correct_count).
+TEST(Assessment, BlindCountIsTheSameFromMemoryAndFromItsScratchFile) {
+  const AssessmentConfig c{0.01, 2.0};
+  Rng rng(44);
+  Assessor assessor(c);
+  std::vector<double> all;
+  for (const std::size_t n : {100, 8191, 8192, 8193, 20000}) {
+    while (all.size() < n) {  // a Gaussian and a flat background, so that the count is not all
+      all.push_back(rng.uniform() < 0.7 ? 2.0 + 0.01 * rng.normal() : 1.9 + 0.2 * rng.uniform());
+      assessor.add(all.back());
+    }
+    const std::uint64_t count = assessor.result().correct_fraction_blind.count;
+    EXPECT_EQ(count, blind_correct_count(all, c)) << n << " distances";
+    EXPECT_GT(count, 0u);  // the comparison sees distances counted and not counted
+    EXPECT_LT(count, n);
+  }
+}
+
 TEST(Assessment, EdgeCasesGiveNoNaN) {
   const AssessmentConfig c{0.01, 1.0};
   const auto finite = [](const Assessment& a) {

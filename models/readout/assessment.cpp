@@ -91,16 +91,20 @@ int scratch_file() {
 
 }  // namespace
 
-// Every detected distance, on disk, for the blind count's second pass.
+// Every detected distance, for the blind count's second pass: in memory up
+// to kBuffer of them (an array's pixel, a short run: no file), the rest on disk.
 struct Assessor::Blind {
-  explicit Blind(const AssessmentConfig& c) : bins(c), fd(scratch_file()) {}
-  ~Blind() { ::close(fd); }
+  explicit Blind(const AssessmentConfig& c) : bins(c) {}
+  ~Blind() {
+    if (fd >= 0) ::close(fd);
+  }
   void add(double x) {
     bins.add(x);
     buffer.push_back(x);
     if (buffer.size() == kBuffer) flush();
   }
   void flush() {
+    if (fd < 0) fd = scratch_file();
     const auto* p = reinterpret_cast<const char*>(buffer.data());
     for (std::size_t left = buffer.size() * sizeof(double); left > 0;) {
       const ssize_t n = ::write(fd, p, left);
@@ -113,13 +117,12 @@ struct Assessor::Blind {
     stored += buffer.size();
     buffer.clear();
   }
-  std::uint64_t count_correct() {
+  std::uint64_t count_correct() const {
     if (bins.empty()) return 0;
-    flush();
     const double c = bins.centroid(), h = bins.half_width();
     const auto correct = [&](double x) { return std::fabs(x - c) <= h; };
-    std::uint64_t count = 0;
-    std::vector<double> chunk(kBuffer);
+    auto count = static_cast<std::uint64_t>(std::count_if(buffer.begin(), buffer.end(), correct));
+    std::vector<double> chunk(stored > 0 ? kBuffer : 0);
     for (std::uint64_t done = 0; done < stored;) {
       const std::size_t want =
           static_cast<std::size_t>(std::min<std::uint64_t>(kBuffer, stored - done));
@@ -137,9 +140,9 @@ struct Assessor::Blind {
   }
   static constexpr std::size_t kBuffer = 8192;
   BlindBins bins;
-  int fd;
-  std::vector<double> buffer;
-  std::uint64_t stored = 0;  // in the file
+  int fd = -1;                 // opened at the first full buffer
+  std::vector<double> buffer;  // the latest distances, not in the file
+  std::uint64_t stored = 0;    // in the file
 };
 
 double distance_m(double tof_s, double calibration_offset_m) {

@@ -87,9 +87,10 @@ const FigureInfo& figure_info(std::string_view name);
 
 // The assessment of measurements given one at a time. Memory does not grow
 // with them, except for the blind method's histogram (one entry per occupied
-// bin of the blind bin width) and a scratch file in $TMPDIR holding every
-// detected distance (8 B each): the blind count needs all of them, read back in
-// one pass per result().
+// bin of the blind bin width) and every detected distance (8 B each): the
+// blind count needs all of them, read back in one pass per result(). The
+// first 8192 stay in memory (an array's pixel opens no file), the rest go to
+// a scratch file in $TMPDIR.
 class Assessor {
  public:
   explicit Assessor(const AssessmentConfig& config);  // validates
