@@ -4,8 +4,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <map>
+#include <memory>
 #include <optional>
 #include <stdexcept>
+#include <thread>
 #include <type_traits>
 
 #include "physics/bad_input.hpp"
@@ -164,6 +168,84 @@ void array_worker(const scene::Scene& s, const RunOptions& o, const Channel& c) 
   }
 }
 
+// Blocks of the frame run by this process: in it (one job, the lead's -j 1:
+// a block runs in wait()), or in `jobs` forked workers, each elaborated once.
+// A failure is "{prefix}worker K of N (pixels A to B) WHY{suffix}".
+class FrameTasks : public LocalTasks {
+ public:
+  FrameTasks(const scene::Scene& s, const RunOptions& o, int jobs, bool in_process,
+             std::string prefix, std::string suffix)
+      : s_(s), jobs_(static_cast<std::size_t>(jobs)), prefix_(std::move(prefix)),
+        suffix_(std::move(suffix)), pool_([this](std::size_t i, const std::string& why) {
+          const std::string pixels =
+              pool_.busy(i) ? fmt::format(" (pixels {} to {})", given_[i].first, given_[i].end - 1)
+                            : "";
+          return fmt::format("{}worker {} of {}{} {}{}", prefix_, i + 1, pool_.size(), pixels, why,
+                             suffix_);
+        }) {
+    if (in_process) {
+      bench_ = std::make_unique<ArrayTestbench>(s, o);
+      return;
+    }
+    // The workers print nothing and stop when killed: the parent watches the flag.
+    w_ = o;
+    w_.stop_flag = nullptr;
+    w_.progress = nullptr;
+    w_.print_warnings = false;
+  }
+  FrameTasks(const FrameTasks&) = delete;
+  FrameTasks& operator=(const FrameTasks&) = delete;
+  ~FrameTasks() override = default;  // the pool kills and reaps what is left
+
+  std::size_t capacity() const override { return bench_ ? 1 : jobs_; }
+  std::size_t running() const override { return tasks_.size(); }
+  void start(const std::string& task) override {
+    if (bench_) {
+      tasks_[0] = task;
+      return;
+    }
+    std::size_t i = 0;
+    while (i < pool_.size() && pool_.busy(i)) ++i;
+    if (i == pool_.size()) pool_.spawn([this](const Channel& c) { array_worker(s_, w_, c); });
+    given_.resize(pool_.size());
+    given_[i] = Reader(task).get<Block>();
+    pool_.give(i, task);
+    tasks_[i] = task;
+  }
+  std::vector<Done> wait(int timeout_ms) override {
+    std::vector<Done> done;
+    if (bench_) {
+      if (tasks_.empty()) std::this_thread::sleep_for(std::chrono::milliseconds(timeout_ms));
+      else done.push_back({tasks_[0], block_bytes(*bench_, Reader(tasks_[0]).get<Block>())});
+      tasks_.clear();
+      return done;
+    }
+    for (Pool::Message& m : pool_.wait(timeout_ms)) {
+      if (m.tag == Tag::bad_input) throw BadInput(m.payload);
+      if (m.tag != Tag::result)
+        throw std::runtime_error(fmt::format("{}worker {} of {} sent an unexpected message{}",
+                                             prefix_, m.worker + 1, pool_.size(), suffix_));
+      done.push_back({tasks_.at(m.worker), std::move(m.payload)});
+      tasks_.erase(m.worker);
+    }
+    return done;
+  }
+  // Ends the workers: reaped, so that their peak memory counts in peak_rss_mb.
+  void join() {
+    for (std::size_t i = 0; i < pool_.size(); ++i) pool_.join(i);
+  }
+
+ private:
+  const scene::Scene& s_;
+  std::size_t jobs_;
+  std::string prefix_, suffix_;
+  RunOptions w_;
+  std::unique_ptr<ArrayTestbench> bench_;
+  std::map<std::size_t, std::string> tasks_;  // worker -> its block's task
+  std::vector<Block> given_;                  // each worker's last block
+  Pool pool_;
+};
+
 // The frame being assembled: each pixel in its slot, whoever ran it.
 struct Frame {
   std::vector<PixelResult> pixels;
@@ -211,11 +293,12 @@ std::vector<PixelResult> pixels_from_bytes(const std::string& bytes) {
   return out;
 }
 
-ArrayResult run_array(const scene::Scene& s, const RunOptions& opt, int jobs) {
+ArrayResult run_array(const scene::Scene& s, const RunOptions& opt, int jobs, RemoteTasks* remote) {
   const auto start = Clock::now();
   const std::uint64_t pixels = s.array.pixels();
   const std::uint64_t per_pixel = s.acquisition.shots * s.acquisition.measurements;
-  const std::uint64_t size = block_pixels(pixels, per_pixel, jobs);
+  const int ranks = remote ? remote->ranks() : 0;
+  const std::uint64_t size = block_pixels(pixels, per_pixel, jobs * (1 + ranks));
   const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   const auto stopped = [&] { return opt.stop_flag && *opt.stop_flag; };
   Frame frame(pixels);
@@ -225,62 +308,63 @@ ArrayResult run_array(const scene::Scene& s, const RunOptions& opt, int jobs) {
     reported = elapsed();
     opt.progress(frame.done * per_pixel, pixels * per_pixel, reported);
   };
-  const auto next_block = [&](std::uint64_t& next) {
+  std::uint64_t next = 0;  // the first pixel not handed out
+  const auto next_task = [&] {
     const Block b{next, std::min(pixels, next + size)};
     next = b.end;
-    return b;
+    return block_task(b);
   };
 
-  std::uint64_t next = 0;  // the first pixel not handed out
-  if (jobs == 1) {
-    ArrayTestbench bench(s, opt);
-    while (next < pixels && !frame.interrupted) {
-      frame.take(block_bytes(bench, next_block(next)));
-      progress();
-    }
-  } else {
-    // The workers print nothing and stop when killed: the parent watches the flag.
-    RunOptions w = opt;
-    w.stop_flag = nullptr;
-    w.progress = nullptr;
-    w.print_warnings = false;
-    std::vector<Block> given;  // each worker's block
-    Pool pool([&](std::size_t i, const std::string& why) {
-      const std::string block =
-          pool.busy(i) ? fmt::format(" (pixels {} to {})", given[i].first, given[i].end - 1) : "";
-      return fmt::format("run -j: worker {} of {}{} {}; no outputs written", i + 1, pool.size(),
-                         block, why);
-    });
-    const std::uint64_t blocks = (pixels + size - 1) / size;
-    for (std::uint64_t i = 0; i < std::min<std::uint64_t>(jobs, blocks); ++i)
-      pool.spawn([&](const Channel& c) { array_worker(s, w, c); });
-    given.resize(pool.size());
-    while (frame.done < pixels && !stopped()) {
-      for (std::size_t i = 0; i < pool.size(); ++i)
-        if (!pool.busy(i) && next < pixels) {
-          given[i] = next_block(next);
-          pool.give(i, block_task(given[i]));
-        }
-      for (const Pool::Message& m : pool.wait(100)) {
-        if (m.tag == Tag::bad_input) throw BadInput(m.payload);
-        if (m.tag != Tag::result)
-          throw std::runtime_error(fmt::format("run -j: worker {} of {} sent an unexpected message",
-                                               m.worker + 1, pool.size()));
-        frame.take(m.payload);
+  const std::uint64_t blocks = (pixels + size - 1) / size;
+  FrameTasks local(s, opt, static_cast<int>(std::min<std::uint64_t>(jobs, blocks)), jobs == 1,
+                   "run -j: ", "; no outputs written");
+  int asking = ranks;  // the other ranks, until they say they are gone
+  std::map<std::uint64_t, std::pair<int, Block>> on_ranks;  // first pixel -> the rank running it
+  while ((frame.done < pixels || asking > 0) && !stopped() && !frame.interrupted) {
+    while (next < pixels && local.running() < local.capacity()) local.start(next_task());
+    for (const LocalTasks::Done& d : local.wait(remote ? 10 : 100)) frame.take(d.result);
+    for (const RemoteTasks::Event& e : remote ? remote->poll() : std::vector<RemoteTasks::Event>{})
+      switch (e.kind) {
+        case RemoteTasks::Event::ready:
+          if (next < pixels) {
+            const std::string task = next_task();
+            const Block b = Reader(task).get<Block>();
+            on_ranks[b.first] = {e.rank, b};
+            remote->give(e.rank, task);
+          } else {
+            remote->refuse(e.rank);
+          }
+          break;
+        case RemoteTasks::Event::result:
+          on_ranks.erase(Reader(e.task).get<Block>().first);
+          frame.take(e.bytes);
+          break;
+        case RemoteTasks::Event::bad_input:
+          throw BadInput(fmt::format("rank {}: {}", e.rank, e.bytes));
+        case RemoteTasks::Event::failed:
+          throw std::runtime_error(
+              fmt::format("run: rank {}: {}; no outputs written", e.rank, e.bytes));
+        case RemoteTasks::Event::gone: --asking; break;
       }
-      progress();
-    }
-    frame.interrupted = frame.done < pixels;
-    for (std::size_t i = 0; i < pool.size(); ++i) {
-      if (frame.interrupted) pool.stop(i);
-      else pool.join(i);  // reaped: its peak memory counts in peak_rss_mb
-    }
+    progress();
   }
+  frame.interrupted = frame.done < pixels;
+  if (!frame.interrupted) local.join();
+  // mpirun stops every rank (SIGTERM) when one is lost: name what the others were running.
+  for (const auto& [first, given] : on_ranks)
+    std::fputs(fmt::format("dtofsim: rank {} was running pixels {} to {}\n", given.first, first,
+                           given.second.end - 1)
+                   .c_str(),
+               stderr);
   ArrayResult a;
   a.interrupted = frame.interrupted;
   a.pixels = frame.completed();
   a.runtime_s = elapsed();
   return a;
+}
+
+std::unique_ptr<LocalTasks> block_tasks(const scene::Scene& s, const RunOptions& o, int jobs) {
+  return std::make_unique<FrameTasks>(s, o, jobs, false, "", "");
 }
 
 }  // namespace dtof::tb

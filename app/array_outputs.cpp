@@ -249,16 +249,25 @@ std::optional<double> measured_range_m(const scene::Scene& s, const PixelResult&
   return e->assessment.mean_m.value;
 }
 
+// array.outputs' names and their files.
+const std::pair<const char*, const char*> kOutputFiles[] = {{"pixels", "pixels.csv"},
+                                                            {"depth", "depth.png"},
+                                                            {"intensity", "intensity.png"},
+                                                            {"cloud", "cloud.ply"},
+                                                            {"histograms", "histograms.h5"}};
+
 std::vector<std::string> array_output_names(const scene::Scene& s) {
   if (s.array.mode == "altimeter") return {"histogram.csv", "summary.json"};  // one channel
   std::vector<std::string> out;
-  const std::pair<const char*, const char*> files[] = {{"pixels", "pixels.csv"},
-                                                       {"depth", "depth.png"},
-                                                       {"intensity", "intensity.png"},
-                                                       {"cloud", "cloud.ply"},
-                                                       {"histograms", "histograms.h5"}};
-  for (const auto& [output, file] : files)
+  for (const auto& [output, file] : kOutputFiles)
     if (s.array.writes(output)) out.emplace_back(file);
+  out.emplace_back("summary.json");
+  return out;
+}
+
+std::vector<std::string> array_output_names() {
+  std::vector<std::string> out = {"histogram.csv"};  // the altimeter's
+  for (const auto& [output, file] : kOutputFiles) out.emplace_back(file);
   out.emplace_back("summary.json");
   return out;
 }

@@ -13,6 +13,8 @@ namespace dtof::tb {
 
 // The file names the scene asks for, summary.json last.
 std::vector<std::string> array_output_names(const scene::Scene& scene);
+// Every file an array run may write, whatever its scene asks.
+std::vector<std::string> array_output_names();
 // The content of one of them.
 std::string array_output(const std::string& name, const scene::Scene& scene,
                          const ArrayResult& result, const Provenance& provenance);

@@ -67,6 +67,7 @@ struct Args {
   std::string batch, pixel;                // --pixel R,C of an array scene
   std::vector<std::string> sweeps, plots;  // sweep: --sweep, --plot
   bool resume = false;
+  bool mpi = false;  // run under mpirun (or srun): an array frame shares its blocks
   int jobs = 1;
   RunOptions run;
 };
@@ -462,6 +463,20 @@ struct ProgressLine {
   }
 };
 
+// Files of an earlier run in DIR that this one does not rewrite would
+// contradict it: every output of a pixel's or an array's run, and their plots,
+// but `written`.
+void remove_other_outputs(OutputSet& out, const std::string& dir,
+                          const std::vector<std::string>& written) {
+  std::vector<std::string> all = {"histogram.csv",   "measurements.csv", "convergence.csv",
+                                  "summary.json",    "histogram.png",    "measurements.png",
+                                  "convergence.png", "depth_map.png",    "intensity_map.png"};
+  for (const std::string& f : array_output_names()) all.push_back(f);
+  for (const std::string& f : all)
+    if (std::find(written.begin(), written.end(), f) == written.end())
+      out.obsolete((fs::path(dir) / f).string());
+}
+
 int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, RunOptions opt,
                        const Provenance& provenance) {
   opt.stop_flag = &g_signal;
@@ -507,14 +522,9 @@ int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, Run
   wrote.push_back(dir + "measurements.csv");  // by run_pixel, as is convergence.csv
   if (a.run.convergence.rel_error > 0) wrote.push_back(dir + "convergence.csv");
   write(dir + "summary.json", summary_json(s, r, provenance).dump(2) + "\n");
-  // Outputs of an earlier run in DIR that this one does not rewrite would
-  // contradict its summary.
-  if (!(a.run.convergence.rel_error > 0)) out.obsolete(dir + "convergence.csv");
-  for (const char* png : {"histogram.png", "measurements.png", "convergence.png"})
-    out.obsolete(dir + png);
-  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5",
-                        "depth_map.png", "intensity_map.png"})  // an array run's
-    out.obsolete(dir + f);
+  std::vector<std::string> names = {"histogram.csv", "measurements.csv", "summary.json"};
+  if (a.run.convergence.rel_error > 0) names.emplace_back("convergence.csv");
+  remove_other_outputs(out, a.out_dir, names);
   out.commit();
   g_phase = written;
   if (!a.quiet) {
@@ -547,27 +557,36 @@ scene::Scene array_pixel(const scene::Scene& s, const std::string& text) {
   return scene::pixel_scene(s, row, col);
 }
 
-// An array scene without --pixel: every pixel, over -j workers, then its outputs.
-int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& command,
-                    const Provenance& provenance) {
+// What a frame refuses, before any rank starts on it.
+void check_frame(const Args& a, const scene::Scene& s, const CLI::App& command) {
   for (const char* option : {"--vcd", "--shot-log", "--target-rel-error", "--batch"})
     if (command.get_option(option)->count())
       throw UsageError(fmt::format("{} is for one pixel: give --pixel R,C with it", option));
   if (s.array.mode == "altimeter" && command.get_option("--jobs")->count() && a.jobs > 1)
     throw UsageError("--jobs: the altimeter mode runs its pixels in this process for now (-j 1)");
+  if (s.array.mode == "altimeter" && mpi::world_size() > 1)
+    throw UsageError(fmt::format(
+        "run under MPI with {} ranks: the altimeter mode sums its pixels in one process for "
+        "now; run it without mpirun (docs/arrays.md)",
+        mpi::world_size()));
   if (a.run.level != Level::shot)
     throw UsageError(
         "--level pin: an array runs at shot level; trace one of its pixels at pin "
         "level with --pixel R,C --level pin");
+}
+
+// An array scene without --pixel: every pixel, over -j workers (and the other
+// MPI ranks, if any), then its outputs.
+int run_array_frame(const Args& a, const scene::Scene& s, const Provenance& provenance,
+                    RemoteTasks* ranks) {
   struct Forget {
     ~Forget() { g_leftovers = nullptr; }
   } forget;
   OutputSet out;
   g_leftovers = &out.leftovers();
   out.directory("--out", a.out_dir);
-  std::vector<std::string> paths;
-  for (const std::string& name : array_output_names(s))
-    paths.push_back(out.add("--out", (fs::path(a.out_dir) / name).string()));
+  const std::vector<std::string> names = array_output_names(s);
+  for (const std::string& name : names) out.add("--out", (fs::path(a.out_dir) / name).string());
   RunOptions opt;
   opt.stop_flag = &g_signal;
   opt.print_warnings = false;  // summed over the pixels in summary.json
@@ -580,7 +599,7 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
   }
   g_phase = simulating;
   const ArrayResult r =
-      s.array.mode == "altimeter" ? run_altimeter(s, opt) : run_array(s, opt, a.jobs);
+      s.array.mode == "altimeter" ? run_altimeter(s, opt) : run_array(s, opt, a.jobs, ranks);
   if (show_progress) progress.clear();
   const SignalBlock hold;
   if (r.interrupted) {
@@ -591,16 +610,9 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
                stderr);
     return 128 + static_cast<int>(g_signal);
   }
-  // Files of an earlier run in DIR that this frame does not rewrite would contradict it.
-  const auto asked = array_output_names(s);
-  for (const char* f :
-       {"histogram.csv", "measurements.csv", "convergence.csv", "histogram.png", "measurements.png",
-        "convergence.png", "pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5",
-        "depth_map.png", "intensity_map.png"})
-    if (std::find(asked.begin(), asked.end(), f) == asked.end())
-      out.obsolete((fs::path(a.out_dir) / f).string());
+  remove_other_outputs(out, a.out_dir, names);
   std::vector<std::string> wrote;
-  for (const std::string& name : array_output_names(s)) {
+  for (const std::string& name : names) {
     const std::string path = (fs::path(a.out_dir) / name).string();
     out.write(path, array_output(name, s, r, provenance));
     wrote.push_back(path);
@@ -614,10 +626,33 @@ int run_array_frame(const Args& a, const scene::Scene& s, const CLI::App& comman
   return 0;
 }
 
+// Under mpirun: rank 0 runs the frame and writes it, the others run blocks.
+int run_frame_on_ranks(const Args& a, const scene::Scene& s, const Provenance& provenance) {
+  return mpi::run([&](RemoteTasks* ranks) { return run_array_frame(a, s, provenance, ranks); },
+                  [&](int) {
+                    g_phase = simulating;  // a signal stops the rank
+                    RunOptions opt;
+                    opt.print_warnings = false;
+                    return block_tasks(s, opt, a.jobs);
+                  },
+                  &g_signal);
+}
+
 int run(const Args& a, const Provenance& provenance, const CLI::App& command) {
   scene::Scene s = scene::load_scene(a.scene, a.overrides);
-  if (!a.pixel.empty()) s = array_pixel(s, a.pixel);
-  else if (s.array.enabled) return run_array_frame(a, s, command, provenance);
+  if (a.mpi && mpi::world_size() > 1 && (!s.array.enabled || !a.pixel.empty()))
+    throw UsageError(
+        fmt::format("run under MPI with {} ranks: only an array scene's frame (without --pixel) "
+                    "and sweep share their work across ranks (docs/arrays.md, docs/sweeps.md); "
+                    "run one pixel without mpirun",
+                    mpi::world_size()));
+  if (!a.pixel.empty()) {
+    s = array_pixel(s, a.pixel);
+  } else if (s.array.enabled) {
+    check_frame(a, s, command);
+    return a.mpi ? run_frame_on_ranks(a, s, provenance)
+                 : run_array_frame(a, s, provenance, nullptr);
+  }
   validate(s, a.run.level);
   const std::uint64_t shots = s.acquisition.shots * s.acquisition.measurements;
   if (!a.run.vcd_path.empty() && a.run.vcd_shots.listed && a.run.vcd_shots.last() >= shots)
@@ -780,11 +815,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
   if (name == "elaborate") return elaborate(a);
-  if (name == "run" && mpi::world_size() > 1)
-    throw UsageError(
-        fmt::format("run under mpirun with {} ranks: only sweep shares its work "
-                    "across ranks (docs/sweeps.md); run it without mpirun",
-                    mpi::world_size()));
+  a.mpi = name == "run" && mpi::world_size() > 0;
   if (name == "run") return run(a, {{argv, argv + argc}, utc_now_iso8601()}, command);
   if (name == "plot") return plot(a.plot_dir);
   if (name == "sweep") return sweep_command(a, {argv, argv + argc}, command);

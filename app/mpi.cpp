@@ -5,15 +5,11 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <map>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
-#include "workers.hpp"
+#include "physics/bad_input.hpp"
 
 #if DTOFSIM_MPI
 #define OMPI_SKIP_MPICXX 1  // the C API only: the C++ bindings need libmpi_cxx
@@ -27,27 +23,42 @@
 namespace dtof::tb::mpi {
 
 int world_size() {
-  const char* n = std::getenv("OMPI_COMM_WORLD_SIZE");
-  return n ? std::atoi(n) : 0;
+  if (const char* n = std::getenv("OMPI_COMM_WORLD_SIZE")) return std::atoi(n);
+  // srun --mpi=pmix starts the ranks itself: Slurm's PMIx server sets PMIX_RANK.
+  if (std::getenv("PMIX_RANK"))
+    if (const char* n = std::getenv("SLURM_STEP_NUM_TASKS")) return std::atoi(n);
+  return 0;
+}
+
+int sweep(SweepOptions o) {
+  return run(
+      [&](RemoteTasks* ranks) {
+        o.remote = ranks;
+        return tb::sweep(o);
+      },
+      [&](int rank) {
+        if (o.started) o.started();  // a signal stops the rank
+        return point_tasks(o, rank);
+      },
+      o.stop_flag);
 }
 
 #if !DTOFSIM_MPI
 
-int sweep(SweepOptions options) {
+int run(const std::function<int(RemoteTasks*)>& lead,
+        const std::function<std::unique_ptr<LocalTasks>(int)>&, volatile std::sig_atomic_t*) {
   if (world_size() > 1)
-    throw SweepError(
-        fmt::format("mpirun started {} ranks, but this dtofsim was built without MPI "
+    throw BadInput(
+        fmt::format("{} MPI ranks were started, but this dtofsim was built without MPI "
                     "(DTOFSIM_MPI=OFF, or no OpenMPI when it was configured): each rank would "
-                    "run the whole sweep; run it without mpirun, or rebuild with libopenmpi-dev",
+                    "do all the work; run it without mpirun, or rebuild with libopenmpi-dev",
                     world_size()));
-  return tb::sweep(options);
+  return lead(nullptr);
 }
 
 #else
 
 namespace {
-
-namespace fs = std::filesystem;
 
 // What a message is: a rank asks, rank 0 answers.
 enum Kind : int { ready = 1, result, failed, bad_input, gone, task, none };
@@ -79,43 +90,27 @@ std::optional<Message> receive(bool wait, int from = MPI_ANY_SOURCE) {
   return m;
 }
 
-void put_texts(Writer& w, const std::vector<std::string>& texts) {
-  w.put<std::uint64_t>(texts.size());
-  for (const std::string& t : texts) w.put_text(t);
-}
-
-std::vector<std::string> texts(Reader& r) {
-  std::vector<std::string> out(r.get<std::uint64_t>());
-  for (std::string& t : out) t = r.text();
-  return out;
-}
-
-// Rank 0's side: the other ranks, as the sweep sees them.
-class Ranks : public RemotePoints {
+// Rank 0's side: the other ranks, as the lead sees them.
+class Ranks : public RemoteTasks {
  public:
   explicit Ranks(int size) : size_(size) {}
   int ranks() const override { return size_ - 1; }
   std::vector<Event> poll() override {
     std::vector<Event> events;
     while (std::optional<Message> m = receive(false)) {
-      Event e{static_cast<Event::Kind>(0), m->source, 0, {}, {}};
+      Event e{Event::gone, m->source, {}, {}};
       Reader r(m->bytes);
       switch (m->kind) {
         case ready: e.kind = Event::ready; break;
         case result:
           e.kind = Event::result;
-          e.point = r.get<std::uint64_t>();
-          for (auto n = r.get<std::uint64_t>(); n-- > 0;) {
-            RemotePoints::File f;
-            f.name = r.text();
-            f.bytes = r.text();
-            e.files.push_back(std::move(f));
-          }
+          e.task = r.text();
+          e.bytes = r.text();
           break;
         case failed:
         case bad_input:
           e.kind = m->kind == failed ? Event::failed : Event::bad_input;
-          e.why = r.text();
+          e.bytes = r.text();
           break;
         default: e.kind = Event::gone;
       }
@@ -123,114 +118,51 @@ class Ranks : public RemotePoints {
     }
     return events;
   }
-  void give(int rank, std::size_t point, const std::string& label, const PointRun& run) override {
-    Writer w;
-    w.put<std::uint64_t>(point);
-    w.put_text(label);
-    w.put_text(run.out_dir);
-    put_texts(w, run.sets);
-    put_texts(w, run.argv);
-    send(rank, task, w.bytes);
-  }
+  void give(int rank, const std::string& t) override { send(rank, task, t); }
   void refuse(int rank) override { send(rank, none, ""); }
 
  private:
   int size_;
 };
 
-// The files of a point's run (its directory holds files only).
-std::vector<RemotePoints::File> files_of(const std::string& dir) {
-  std::vector<RemotePoints::File> files;
-  for (const fs::directory_entry& e : fs::directory_iterator(dir)) {
-    if (!e.is_regular_file())
-      throw std::runtime_error(fmt::format("{} is not a regular file", e.path().string()));
-    std::ifstream in(e.path(), std::ios::binary);
-    std::ostringstream bytes;
-    bytes << in.rdbuf();
-    files.push_back({e.path().filename().string(), bytes.str()});
-  }
-  return files;
-}
-
 // Tells rank 0, which prints it and ends every rank (MPI_Abort): this rank
 // waits for that, or a signal; returns the exit code.
-int fail(const SweepOptions& o, Kind kind, const std::string& why) {
+int fail(volatile std::sig_atomic_t* stop, Kind kind, const std::string& why) {
   Writer w;
   w.put_text(why);
   send(0, kind, w.bytes);
-  while (!(o.stop_flag && *o.stop_flag)) {
+  while (!(stop && *stop)) {
     receive(false, 0);
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
-  return 128 + static_cast<int>(*o.stop_flag);
+  return 128 + static_cast<int>(*stop);
 }
 
-// A rank >= 1: asks for a point per free local worker, runs it into a
-// temporary directory of this node, and sends its files to rank 0.
-int serve(const SweepOptions& o, int rank) {
-  std::string tmp =
-      (fs::temp_directory_path() / fmt::format("dtofsim-rank{}-XXXXXX", rank)).string();
-  if (!::mkdtemp(tmp.data()))
-    throw std::runtime_error(fmt::format("rank {}: cannot create a directory in {}", rank,
-                                         fs::temp_directory_path().string()));
-  struct Removed {
-    std::string dir;
-    ~Removed() {
-      std::error_code ignored;
-      fs::remove_all(dir, ignored);
-    }
-  } removed{tmp};
-  struct Running {
-    std::size_t point;
-    std::string label, dir;
-  };
-  std::map<std::size_t, Running> running;  // worker -> its point
-  Pool pool([&](std::size_t w, const std::string& why) {
-    return fmt::format("the worker of point {} ({}) {}", running[w].point, running[w].label, why);
-  });
+// A rank >= 1: asks for a task per free local worker, runs it, and sends
+// the task and its result to rank 0, until rank 0 has no more.
+int serve(LocalTasks& local, volatile std::sig_atomic_t* stop) {
   std::size_t asked = 0;
   bool more = true;
-  const auto jobs = static_cast<std::size_t>(o.jobs);
-  if (o.started) o.started();  // a signal stops the loop below
   try {
-    while (more || asked > 0 || !running.empty()) {
-      if (o.stop_flag && *o.stop_flag) return 128 + static_cast<int>(*o.stop_flag);
-      for (; more && asked + running.size() < jobs; ++asked) send(0, ready, "");
+    while (more || asked > 0 || local.running() > 0) {
+      if (stop && *stop) return 128 + static_cast<int>(*stop);
+      for (; more && asked + local.running() < local.capacity(); ++asked) send(0, ready, "");
       while (std::optional<Message> m = receive(false, 0)) {
         --asked;
-        if (m->kind == none) {
-          more = false;
-          continue;
-        }
-        Reader r(m->bytes);
-        const auto point = r.get<std::uint64_t>();
-        std::string label = r.text(), out = r.text();
-        PointRun run{texts(r), tmp + "/" + fs::path(out).filename().string(), texts(r)};
-        const std::size_t w = pool.spawn([&](const Channel& c) { point_worker(o, run, c); });
-        running[w] = {point, std::move(label), run.out_dir};
-        pool.give(w, "");
+        if (m->kind == none) more = false;
+        else local.start(m->bytes);
       }
-      for (const Pool::Message& m : pool.wait(10)) {
-        const Running p = running[m.worker];
-        if (m.tag == Tag::bad_input)
-          return fail(o, bad_input,
-                      fmt::format("sweep point {} ({}): {}", p.point, p.label, m.payload));
-        pool.join(m.worker);
-        running.erase(m.worker);
+      for (const LocalTasks::Done& d : local.wait(10)) {
         Writer w;
-        w.put<std::uint64_t>(p.point);
-        const std::vector<RemotePoints::File> files = files_of(p.dir);
-        w.put<std::uint64_t>(files.size());
-        for (const RemotePoints::File& f : files) {
-          w.put_text(f.name);
-          w.put_text(f.bytes);
-        }
+        w.put_text(d.task);
+        w.put_text(d.result);
         send(0, result, w.bytes);
-        fs::remove_all(p.dir);
       }
     }
+  } catch (const BadInput& e) {
+    return fail(stop, bad_input, e.what());
   } catch (const std::exception& e) {
-    return fail(o, failed, e.what());
+    return fail(stop, failed, e.what());
   }
   send(0, gone, "");
   return 0;
@@ -238,7 +170,9 @@ int serve(const SweepOptions& o, int rank) {
 
 }  // namespace
 
-int sweep(SweepOptions o) {
+int run(const std::function<int(RemoteTasks*)>& lead,
+        const std::function<std::unique_ptr<LocalTasks>(int)>& local,
+        volatile std::sig_atomic_t* stop_flag) {
   MPI_Init(nullptr, nullptr);
   int rank = 0, size = 1;
   MPI_Comm_rank(MPI_COMM_WORLD, &rank);
@@ -247,10 +181,10 @@ int sweep(SweepOptions o) {
   try {
     if (rank == 0) {
       Ranks ranks(size);
-      o.remote = &ranks;
-      rc = tb::sweep(o);
+      rc = lead(&ranks);
     } else {
-      rc = serve(o, rank);
+      const std::unique_ptr<LocalTasks> tasks = local(rank);
+      rc = serve(*tasks, stop_flag);
     }
   } catch (const BadInput& e) {
     std::fprintf(stderr, "dtofsim: error: %s\n", e.what());

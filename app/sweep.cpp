@@ -245,8 +245,6 @@ struct Progress {
   }
 };
 
-}  // namespace
-
 // A point's run, at -j 1; a scene or path it refuses comes back as bad input,
 // anything else as the worker's failure.
 void point_worker(const SweepOptions& o, const PointRun& run, const Channel& c) {
@@ -261,6 +259,136 @@ void point_worker(const SweepOptions& o, const PointRun& run, const Channel& c) 
   }
   if (rc != 0) throw std::runtime_error(fmt::format("its run ended with exit code {}", rc));
   c.send(Tag::result, "");
+}
+
+// ---------------------------------------------------------------- points on other ranks
+
+void put_texts(Writer& w, const std::vector<std::string>& texts) {
+  w.put<std::uint64_t>(texts.size());
+  for (const std::string& t : texts) w.put_text(t);
+}
+
+std::vector<std::string> texts(Reader& r) {
+  std::vector<std::string> out(r.get<std::uint64_t>());
+  for (std::string& t : out) t = r.text();
+  return out;
+}
+
+// A point as another rank's task.
+struct PointTask {
+  std::uint64_t point = 0;
+  std::string label;
+  PointRun run;
+};
+
+std::string task_bytes(const PointTask& t) {
+  Writer w;
+  w.put(t.point);
+  w.put_text(t.label);
+  w.put_text(t.run.out_dir);
+  put_texts(w, t.run.sets);
+  put_texts(w, t.run.argv);
+  return w.bytes;
+}
+
+PointTask task_from_bytes(const std::string& bytes) {
+  Reader r(bytes);
+  PointTask t;
+  t.point = r.get<std::uint64_t>();
+  t.label = r.text();
+  t.run.out_dir = r.text();
+  t.run.sets = texts(r);
+  t.run.argv = texts(r);
+  return t;
+}
+
+// A point's result from another rank: the files of its run's directory
+// (which holds files only), name and bytes.
+using Files = std::vector<std::pair<std::string, std::string>>;
+
+std::string files_bytes(const std::string& dir) {
+  Writer w;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir)) {
+    if (!e.is_regular_file())
+      throw std::runtime_error(fmt::format("{} is not a regular file", e.path().string()));
+    std::ifstream in(e.path(), std::ios::binary);
+    std::ostringstream bytes;
+    bytes << in.rdbuf();
+    w.put_text(e.path().filename().string());
+    w.put_text(bytes.str());
+  }
+  return w.bytes;
+}
+
+Files files_from_bytes(const std::string& bytes) {
+  Reader r(bytes);
+  Files files;
+  while (!r.done()) {
+    std::string name = r.text();
+    files.emplace_back(std::move(name), r.text());
+  }
+  return files;
+}
+
+// A rank's points: each in a worker of its own, into this node's temporary directory.
+class PointTasks : public LocalTasks {
+ public:
+  PointTasks(const SweepOptions& o, int rank)
+      : o_(o),
+        tmp_((fs::temp_directory_path() / fmt::format("dtofsim-rank{}-XXXXXX", rank)).string()),
+        pool_([this](std::size_t w, const std::string& why) {
+          const PointTask& t = running_[w];
+          return fmt::format("the worker of point {} ({}) {}", t.point, t.label, why);
+        }) {
+    if (!::mkdtemp(tmp_.data()))
+      throw std::runtime_error(fmt::format("rank {}: cannot create a directory in {}", rank,
+                                           fs::temp_directory_path().string()));
+  }
+  PointTasks(const PointTasks&) = delete;
+  PointTasks& operator=(const PointTasks&) = delete;
+  ~PointTasks() override {
+    for (std::size_t w = 0; w < pool_.size(); ++w) pool_.stop(w);
+    std::error_code ignored;
+    fs::remove_all(tmp_, ignored);
+  }
+  std::size_t capacity() const override { return static_cast<std::size_t>(o_.jobs); }
+  std::size_t running() const override { return running_.size(); }
+  void start(const std::string& task) override {
+    PointTask t = task_from_bytes(task);
+    t.run.out_dir = tmp_ + "/" + fs::path(t.run.out_dir).filename().string();
+    const PointRun run = t.run;
+    const std::size_t w = pool_.spawn([&](const Channel& c) { point_worker(o_, run, c); });
+    running_[w] = std::move(t);
+    tasks_[w] = task;
+    pool_.give(w, "");
+  }
+  std::vector<Done> wait(int timeout_ms) override {
+    std::vector<Done> done;
+    for (const Pool::Message& m : pool_.wait(timeout_ms)) {
+      const PointTask t = running_.at(m.worker);
+      if (m.tag == Tag::bad_input)
+        throw SweepError(fmt::format("sweep point {} ({}): {}", t.point, t.label, m.payload));
+      pool_.join(m.worker);
+      done.push_back({tasks_.at(m.worker), files_bytes(t.run.out_dir)});
+      running_.erase(m.worker);
+      tasks_.erase(m.worker);
+      fs::remove_all(t.run.out_dir);
+    }
+    return done;
+  }
+
+ private:
+  const SweepOptions& o_;
+  std::string tmp_;
+  std::map<std::size_t, PointTask> running_;  // worker -> its point
+  std::map<std::size_t, std::string> tasks_;  // worker -> its task as given
+  Pool pool_;
+};
+
+}  // namespace
+
+std::unique_ptr<LocalTasks> point_tasks(const SweepOptions& o, int rank) {
+  return std::make_unique<PointTasks>(o, rank);
 }
 
 // ---------------------------------------------------------------- parsing
@@ -465,30 +593,30 @@ int sweep(const SweepOptions& o) {
       finished(i, std::move(summary));
     }
     if (!o.remote) continue;
-    for (RemotePoints::Event& e : o.remote->poll()) {
+    for (RemoteTasks::Event& e : o.remote->poll()) {
       const auto lost =
           fmt::format("; the completed points stay in {}/points, --resume runs the rest", dir);
       switch (e.kind) {
-        case RemotePoints::Event::ready:
+        case RemoteTasks::Event::ready:
           if (next < todo.size()) {
             const std::size_t i = todo[next++];
-            o.remote->give(e.rank, i, points[i].label, point_run(i));
+            o.remote->give(e.rank, task_bytes({i, points[i].label, point_run(i)}));
             ++remote_running;
           } else {
             o.remote->refuse(e.rank);
           }
           break;
-        case RemotePoints::Event::result: {
-          const std::size_t i = e.point;
+        case RemoteTasks::Event::result: {
+          const std::size_t i = task_from_bytes(e.task).point;
           const std::string pdir = dir + "/points/" + point_name(i);
           OutputSet out;  // as the point's run would have written them, summary.json last
           out.directory("--out", pdir);
-          std::stable_partition(e.files.begin(), e.files.end(), [](const RemotePoints::File& f) {
-            return f.name != "summary.json";
-          });
-          for (const RemotePoints::File& f : e.files) {
-            out.add("--out", pdir + "/" + f.name);
-            out.write(pdir + "/" + f.name, f.bytes);
+          Files files = files_from_bytes(e.bytes);
+          std::stable_partition(files.begin(), files.end(),
+                                [](const auto& f) { return f.first != "summary.json"; });
+          for (const auto& [name, bytes] : files) {
+            out.add("--out", pdir + "/" + name);
+            out.write(pdir + "/" + name, bytes);
           }
           out.commit();
           std::optional<json> summary = done_point(pdir, points[i], id);
@@ -501,11 +629,11 @@ int sweep(const SweepOptions& o) {
           finished(i, std::move(summary));
           break;
         }
-        case RemotePoints::Event::bad_input:
-          throw SweepError(fmt::format("rank {}: {}", e.rank, e.why));
-        case RemotePoints::Event::failed:
-          throw std::runtime_error(fmt::format("sweep: rank {}: {}{}", e.rank, e.why, lost));
-        case RemotePoints::Event::gone: --remote_asking; break;
+        case RemoteTasks::Event::bad_input:
+          throw SweepError(fmt::format("rank {}: {}", e.rank, e.bytes));
+        case RemoteTasks::Event::failed:
+          throw std::runtime_error(fmt::format("sweep: rank {}: {}{}", e.rank, e.bytes, lost));
+        case RemoteTasks::Event::gone: --remote_asking; break;
       }
     }
   }

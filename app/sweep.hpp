@@ -7,6 +7,7 @@
 
 #include <csignal>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -41,30 +42,8 @@ struct PointRun {
   std::vector<std::string> argv;
 };
 
-struct Channel;
-
-// Points run by other processes (the MPI ranks of app/mpi.hpp): they ask for
-// points, the sweep answers with the next one or none, and they send back the
-// point's output files, which the sweep writes as its own workers' would be.
-class RemotePoints {
- public:
-  struct File {
-    std::string name, bytes;
-  };
-  struct Event {
-    enum Kind { ready, result, failed, bad_input, gone } kind;  // gone: the rank asks no more
-    int rank = 0;
-    std::size_t point = 0;    // result
-    std::vector<File> files;  // result
-    std::string why;          // failed, bad_input: the rank's text, naming the point
-  };
-  virtual ~RemotePoints() = default;
-  virtual int ranks() const = 0;
-  // The events so far, without waiting.
-  virtual std::vector<Event> poll() = 0;
-  virtual void give(int rank, std::size_t point, const std::string& label, const PointRun& run) = 0;
-  virtual void refuse(int rank) = 0;  // no more points
-};
+class RemoteTasks;
+class LocalTasks;
 
 struct SweepOptions {
   std::string scene, out_dir, level;
@@ -75,12 +54,13 @@ struct SweepOptions {
   std::function<int(const std::string&)> plot;    // `dtofsim plot DIR`
   std::function<void()> started;                  // the points are about to run
   volatile std::sig_atomic_t* stop_flag = nullptr;
-  RemotePoints* remote = nullptr;  // none: a local sweep
+  RemoteTasks* remote = nullptr;  // the other MPI ranks; none: a local sweep
 };
 
-// A point's forked worker: waits for its task, runs the point at -j 1, and
-// sends a result, or the scene's refusal as bad input.
-void point_worker(const SweepOptions& o, const PointRun& run, const Channel& c);
+// An MPI rank's side of the sweep (app/mpi.hpp): it runs the points the lead
+// gives it, each in its own -j 1 worker, into a temporary directory of this
+// node (removed with the returned object), and returns their files' bytes.
+std::unique_ptr<LocalTasks> point_tasks(const SweepOptions& options, int rank);
 
 // The figures `dtofsim plot` draws without --plot.
 const std::vector<std::string>& default_plots();

@@ -134,4 +134,40 @@ class Pool {
   struct sigaction old_sigpipe_ {};  // restored when the pool is gone
 };
 
+// Tasks run by other processes (the MPI ranks of app/mpi.hpp), as the lead
+// (rank 0) sees them: a rank asks for a task per free local worker, the lead
+// answers with one or none, and the rank sends back each task's result with
+// the task. What the bytes mean is the caller's (a sweep's point, a frame's
+// block of pixels).
+class RemoteTasks {
+ public:
+  struct Event {
+    enum Kind { ready, result, failed, bad_input, gone } kind;  // gone: the rank asks no more
+    int rank = 0;
+    std::string task, bytes;  // result: the task and its result; failed, bad_input: the text
+  };
+  virtual ~RemoteTasks() = default;
+  virtual int ranks() const = 0;
+  // The events so far, without waiting.
+  virtual std::vector<Event> poll() = 0;
+  virtual void give(int rank, const std::string& task) = 0;
+  virtual void refuse(int rank) = 0;  // no more tasks
+};
+
+// Tasks run in this process's workers: how a rank >= 1 runs what the lead
+// gives it (and a frame's lead its own share).
+class LocalTasks {
+ public:
+  struct Done {
+    std::string task, result;
+  };
+  virtual ~LocalTasks() = default;
+  virtual std::size_t capacity() const = 0;  // tasks at a time
+  virtual std::size_t running() const = 0;
+  virtual void start(const std::string& task) = 0;
+  // The tasks done within timeout_ms. A failed worker throws std::runtime_error
+  // naming its task, a task's scene refused throws BadInput.
+  virtual std::vector<Done> wait(int timeout_ms) = 0;
+};
+
 }  // namespace dtof::tb
