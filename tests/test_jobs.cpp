@@ -701,18 +701,15 @@ TEST(Sweep, DocsListEveryColumnAndKey) {
 // `mpirun -np N dtofsim sweep` (app/mpi.hpp), skipped without MPI or mpirun.
 // As root (CI) mpirun needs --allow-run-as-root; --oversubscribe lets it start
 // more ranks than the machine has cores.
+std::vector<std::string> mpirun(int ranks) {
+  return {"mpirun", "--allow-run-as-root", "--oversubscribe",
+          "-np",    std::to_string(ranks), DTOFSIM_EXE};
+}
+
 std::vector<std::string> mpirun(int ranks, const std::string& dir) {
-  return {"mpirun",
-          "--allow-run-as-root",
-          "--oversubscribe",
-          "-np",
-          std::to_string(ranks),
-          DTOFSIM_EXE,
-          "sweep",
-          kFig15,
-          "--out",
-          dir,
-          "--quiet"};
+  std::vector<std::string> args = mpirun(ranks);
+  args.insert(args.end(), {"sweep", kFig15, "--out", dir, "--quiet"});
+  return args;
 }
 
 bool have_mpi() {
@@ -765,22 +762,93 @@ TEST(Sweep, MpiRanksGiveTheSameCsvAndPointsAsALocalSweep) {
   EXPECT_EQ(point_summary(np1, 5), point_summary(local, 5));
 }
 
-TEST(Sweep, RunUnderMpirunWithSeveralRanksIsRefused) {
-  // As mpirun sets it for each rank; no MPI is needed to refuse.
+// A one-pixel run, --pixel, and the altimeter under several ranks are refused
+// before MPI starts: the environment as mpirun, or Slurm's srun --mpi=pmix,
+// sets it for each rank (no MPI is needed to refuse).
+TEST(Sweep, RunOfOnePixelOrTheAltimeterUnderSeveralRanksIsRefused) {
   const std::string dir = temp_dir() + "/run_ranks";
-  const auto run = [&](const std::string& ranks) {
-    return run_process({"env", "OMPI_COMM_WORLD_SIZE=" + ranks, DTOFSIM_EXE, "run", kFig15, "--out",
-                        dir, "--quiet", "--set", "acquisition.shots=200", "--set",
-                        "acquisition.measurements=3"});
+  const std::vector<std::string> mpirun2 = {"OMPI_COMM_WORLD_SIZE=2"};
+  const std::vector<std::string> srun2 = {"PMIX_RANK=0", "SLURM_STEP_NUM_TASKS=2"};
+  const auto run = [&](const std::vector<std::string>& env, const std::string& scene,
+                       const std::vector<std::string>& extra) {
+    std::vector<std::string> args = {"env", "-u", "OMPI_COMM_WORLD_SIZE"};
+    args.insert(args.end(), env.begin(), env.end());
+    args.insert(args.end(), {DTOFSIM_EXE, "run", scene, "--out", dir, "--quiet", "--set",
+                             "acquisition.shots=20", "--set", "acquisition.measurements=2"});
+    args.insert(args.end(), extra.begin(), extra.end());
+    return run_process(args);
   };
-  const CliResult r = run("2");
-  EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("run under mpirun with 2 ranks: only sweep shares its work"),
-            std::string::npos)
-      << r.err;
-  EXPECT_FALSE(fs::exists(dir));
-  // The negative twin: one rank runs.
-  EXPECT_EQ(run("1").exit_code, 0);
+  const std::string alt = DTOFSIM_SOURCE_DIR "/stimuli/array_altimeter.toml";
+  for (const auto& env : {mpirun2, srun2}) {
+    const std::string launcher = env.front();
+    CliResult r = run(env, kFig15, {});
+    EXPECT_EQ(r.exit_code, 2) << launcher;
+    EXPECT_NE(r.err.find("run under MPI with 2 ranks: only an array scene's frame (without "
+                         "--pixel) and sweep share their work across ranks"),
+              std::string::npos)
+        << launcher << r.err;
+    r = run(env, kArray, {"--pixel", "1,2"});
+    EXPECT_EQ(r.exit_code, 2) << launcher << r.err;
+    EXPECT_NE(r.err.find("run under MPI with 2 ranks: only"), std::string::npos) << r.err;
+    r = run(env, alt, {"--set", "array.rows=2", "--set", "array.columns=2"});
+    EXPECT_EQ(r.exit_code, 2) << launcher << r.err;
+    EXPECT_NE(r.err.find("run under MPI with 2 ranks: the altimeter mode sums its pixels in one "
+                         "process"),
+              std::string::npos)
+        << launcher << r.err;
+    EXPECT_FALSE(fs::exists(dir));
+  }
+  // The negative twins: one rank runs; PMIX_RANK without Slurm's task count is no launcher.
+  EXPECT_EQ(run({"OMPI_COMM_WORLD_SIZE=1"}, kFig15, {}).exit_code, 0);
+  EXPECT_EQ(run({"PMIX_RANK=0"}, kFig15, {}).exit_code, 0);
+}
+
+// ---------------------------------------------------------------- array frames across ranks
+
+// The files of a 4 x 4 frame (pixels of their own DCR, some hot) run by
+// `prefix` (mpirun ... or nothing) with `extra`, summary.json without its cost
+// and provenance.
+std::map<std::string, std::string> small_frame(const std::vector<std::string>& prefix,
+                                               const std::string& tag,
+                                               const std::vector<std::string>& extra) {
+  const std::string dir = temp_dir() + "/" + tag;
+  std::vector<std::string> args = prefix;
+  if (args.empty()) args.emplace_back(DTOFSIM_EXE);
+  args.insert(args.end(), {"run", kArray, "--quiet", "--out", dir});
+  for (const char* set :
+       {"array.rows=4", "array.columns=4", "acquisition.shots=100", "acquisition.measurements=2",
+        "array.dcr_spread=1", "array.hot_fraction=0.2", "array.hot_dcr=\"1 MHz\"",
+        "array.outputs=[\"pixels\", \"depth\", \"intensity\", \"cloud\", \"histograms\"]"})
+    args.insert(args.end(), {"--set", set});
+  args.insert(args.end(), extra.begin(), extra.end());
+  const CliResult r = run_process(args);
+  EXPECT_EQ(r.exit_code, 0) << tag << r.err;
+  std::map<std::string, std::string> out;
+  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5"})
+    out[f] = read_file(dir + "/" + f);
+  nlohmann::json sj = nlohmann::json::parse(read_file(dir + "/summary.json"));
+  for (const char* cost : {"runtime_s", "peak_rss_mb", "provenance"}) sj.erase(cost);
+  out["summary.json"] = sj.dump(1);
+  return out;
+}
+
+TEST(ArrayMpi, RanksGiveTheSameFrameAsLocalWorkers) {
+  if (!have_mpi()) GTEST_SKIP() << "built without MPI (DTOFSIM_MPI=OFF) or no mpirun";
+  const auto local = small_frame({}, "mpi_frame_j1", {"-j", "1"});
+  EXPECT_EQ(std::count(local.at("pixels.csv").begin(), local.at("pixels.csv").end(), '\n'), 17)
+      << "a header and 16 pixels";
+  const std::vector<std::pair<std::string, std::map<std::string, std::string>>> others = {
+      {"-j 2", small_frame({}, "mpi_frame_j2", {"-j", "2"})},
+      {"-np 1", small_frame(mpirun(1), "mpi_frame_np1", {"-j", "1"})},
+      {"-np 2", small_frame(mpirun(2), "mpi_frame_np2", {"-j", "1"})},
+      {"-np 2 -j 2", small_frame(mpirun(2), "mpi_frame_np2j2", {"-j", "2"})}};
+  for (const auto& [how, files] : others)
+    for (const auto& [file, bytes] : local)
+      EXPECT_TRUE(bytes == files.at(file)) << file << " differs with " << how;
+  // The negative twin: another seed across the ranks differs.
+  const auto seed13 = small_frame(mpirun(2), "mpi_frame_seed13", {"--set", "acquisition.seed=13"});
+  for (const char* file : {"pixels.csv", "histograms.h5", "summary.json", "intensity.png"})
+    EXPECT_FALSE(local.at(file) == seed13.at(file)) << file;
 }
 
 // The /proc/PID/environ entry NAME=..., "" if absent.
@@ -824,6 +892,50 @@ TEST(Sweep, AKilledWorkerOfRankOneFailsTheMpiSweepNamingRankAndPoint) {
             std::string::npos)
       << r.err;
   EXPECT_FALSE(fs::exists(dir + "/sweep.csv"));
+  std::this_thread::sleep_for(100ms);
+  EXPECT_EQ(processes_naming(dir), 0) << "a rank or worker is left";
+}
+
+// A 64 x 64 frame of 100 measurements per pixel on 2 ranks (-j 1 each): rank
+// 1's first block is killed with its worker, or with the rank itself.
+CliResult kill_in_frame(const std::string& dir, bool whole_rank) {
+  std::vector<std::string> args = mpirun(2);
+  args.insert(args.end(), {"run", kArray, "-j", "1", "--out", dir});
+  args.insert(args.end(), kLongFrame.begin(), kLongFrame.end());
+  const Process p = start_process(args);
+  std::vector<int> rank1;
+  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
+       rank1.size() < 2 && std::chrono::steady_clock::now() < deadline;
+       std::this_thread::sleep_for(5ms))
+    rank1 = rank1_and_workers(p.pid);
+  EXPECT_GE(rank1.size(), 2u) << "rank 1 has no worker";
+  if (rank1.size() >= 2) kill(rank1[whole_rank ? 0 : 1], SIGKILL);
+  return finish_process(p);
+}
+
+TEST(ArrayMpi, AKilledWorkerOfRankOneFailsTheFrameNamingItsPixels) {
+  if (!have_mpi()) GTEST_SKIP() << "built without MPI (DTOFSIM_MPI=OFF) or no mpirun";
+  const std::string dir = temp_dir() + "/frame_mpi_worker";
+  const CliResult r = kill_in_frame(dir, false);
+  EXPECT_NE(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("dtofsim: error: run: rank 1: worker 1 of 1 (pixels "), std::string::npos)
+      << r.err;
+  EXPECT_NE(r.err.find(") was killed by signal 9 (Killed); no outputs written"), std::string::npos)
+      << r.err;
+  EXPECT_FALSE(fs::exists(dir));
+  std::this_thread::sleep_for(100ms);
+  EXPECT_EQ(processes_naming(dir), 0) << "a rank or worker is left";
+}
+
+// mpirun ends every rank (SIGTERM) when one dies: rank 0 names the lost rank's blocks.
+TEST(ArrayMpi, AKilledRankStopsTheFrameNamingItsPixels) {
+  if (!have_mpi()) GTEST_SKIP() << "built without MPI (DTOFSIM_MPI=OFF) or no mpirun";
+  const std::string dir = temp_dir() + "/frame_mpi_rank";
+  const CliResult r = kill_in_frame(dir, true);
+  EXPECT_NE(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("dtofsim: rank 1 was running pixels "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(" of 4096 pixels; no outputs written"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir));
   std::this_thread::sleep_for(100ms);
   EXPECT_EQ(processes_naming(dir), 0) << "a rank or worker is left";
 }
