@@ -615,8 +615,9 @@ int sweep(const SweepOptions& o) {
           std::stable_partition(files.begin(), files.end(),
                                 [](const auto& f) { return f.first != "summary.json"; });
           for (const auto& [name, bytes] : files) {
-            out.add("--out", pdir + "/" + name);
-            out.write(pdir + "/" + name, bytes);
+            const std::string path = (fs::path(pdir) / name).string();
+            out.add("--out", path);
+            out.write(path, bytes);
           }
           out.commit();
           std::optional<json> summary = done_point(pdir, points[i], id);
