@@ -198,6 +198,7 @@ class FrameTasks : public LocalTasks {
   ~FrameTasks() override = default;  // the pool kills and reaps what is left
 
   std::size_t capacity() const override { return bench_ ? 1 : jobs_; }
+  std::size_t ahead() const override { return capacity(); }  // a block is a few ms
   std::size_t running() const override { return tasks_.size(); }
   void start(const std::string& task) override {
     if (bench_) {
@@ -316,13 +317,14 @@ ArrayResult run_array(const scene::Scene& s, const RunOptions& opt, int jobs, Re
   };
 
   const std::uint64_t blocks = (pixels + size - 1) / size;
-  FrameTasks local(s, opt, static_cast<int>(std::min<std::uint64_t>(jobs, blocks)), jobs == 1,
-                   "run -j: ", "; no outputs written");
+  // With other ranks the blocks run in workers, so that this process answers them at once.
+  FrameTasks local(s, opt, static_cast<int>(std::min<std::uint64_t>(jobs, blocks)),
+                   jobs == 1 && ranks == 0, "run -j: ", "; no outputs written");
   int asking = ranks;  // the other ranks, until they say they are gone
   std::map<std::uint64_t, std::pair<int, Block>> on_ranks;  // first pixel -> the rank running it
   while ((frame.done < pixels || asking > 0) && !stopped() && !frame.interrupted) {
     while (next < pixels && local.running() < local.capacity()) local.start(next_task());
-    for (const LocalTasks::Done& d : local.wait(remote ? 10 : 100)) frame.take(d.result);
+    for (const LocalTasks::Done& d : local.wait(ranks > 0 ? 1 : 100)) frame.take(d.result);
     for (const RemoteTasks::Event& e : remote ? remote->poll() : std::vector<RemoteTasks::Event>{})
       switch (e.kind) {
         case RemoteTasks::Event::ready:

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
 #include <string>
 #include <thread>
 #include <vector>
@@ -17,6 +18,7 @@
 #include <mpi.h>
 
 #include <climits>
+#include <list>
 #include <optional>
 #endif
 
@@ -90,6 +92,45 @@ std::optional<Message> receive(bool wait, int from = MPI_ANY_SOURCE) {
   return m;
 }
 
+// Results on their way to rank 0: a blocking MPI_Send of a large message
+// waits (spinning) until rank 0 receives it, while this rank's workers could
+// start their next tasks.
+class Outbox {
+ public:
+  Outbox() = default;
+  Outbox(const Outbox&) = delete;
+  Outbox& operator=(const Outbox&) = delete;
+  ~Outbox() { flush(); }
+  void post(Kind kind, std::string bytes) {
+    if (bytes.size() > static_cast<std::size_t>(INT_MAX))
+      throw std::runtime_error(
+          fmt::format("a message of {} bytes is too long for MPI", bytes.size()));
+    sent_.push_back({std::move(bytes), MPI_REQUEST_NULL});
+    Sent& m = sent_.back();
+    MPI_Isend(m.bytes.data(), static_cast<int>(m.bytes.size()), MPI_CHAR, 0, kind, MPI_COMM_WORLD,
+              &m.request);
+  }
+  // Drops the messages that have left.
+  void progress() {
+    sent_.remove_if([](Sent& m) {
+      int done = 0;
+      MPI_Test(&m.request, &done, MPI_STATUS_IGNORE);
+      return done != 0;
+    });
+  }
+  void flush() {
+    for (Sent& m : sent_) MPI_Wait(&m.request, MPI_STATUS_IGNORE);
+    sent_.clear();
+  }
+
+ private:
+  struct Sent {
+    std::string bytes;
+    MPI_Request request;
+  };
+  std::list<Sent> sent_;  // stable addresses while in flight
+};
+
 // Rank 0's side: the other ranks, as the lead sees them.
 class Ranks : public RemoteTasks {
  public:
@@ -138,27 +179,39 @@ int fail(volatile std::sig_atomic_t* stop, Kind kind, const std::string& why) {
   return 128 + static_cast<int>(*stop);
 }
 
-// A rank >= 1: asks for a task per free local worker, runs it, and sends
-// the task and its result to rank 0, until rank 0 has no more.
+// A rank >= 1: asks for a task per free local worker (and local.ahead()
+// more), runs it, and sends the task and its result to rank 0, until rank 0
+// has no more.
 int serve(LocalTasks& local, volatile std::sig_atomic_t* stop) {
   std::size_t asked = 0;
+  std::deque<std::string> queued;  // given, waiting for a free worker
   bool more = true;
+  Outbox out;
   try {
-    while (more || asked > 0 || local.running() > 0) {
+    while (more || asked > 0 || !queued.empty() || local.running() > 0) {
       if (stop && *stop) return 128 + static_cast<int>(*stop);
-      for (; more && asked + local.running() < local.capacity(); ++asked) send(0, ready, "");
+      for (; more && asked + queued.size() + local.running() < local.capacity() + local.ahead();
+           ++asked)
+        send(0, ready, "");
       while (std::optional<Message> m = receive(false, 0)) {
         --asked;
         if (m->kind == none) more = false;
-        else local.start(m->bytes);
+        else queued.push_back(std::move(m->bytes));
       }
-      for (const LocalTasks::Done& d : local.wait(10)) {
+      for (; !queued.empty() && local.running() < local.capacity(); queued.pop_front())
+        local.start(queued.front());
+      const std::vector<LocalTasks::Done> done = local.wait(2);  // rank 0 answers in ms
+      for (; !queued.empty() && local.running() < local.capacity(); queued.pop_front())
+        local.start(queued.front());
+      for (const LocalTasks::Done& d : done) {
         Writer w;
         w.put_text(d.task);
         w.put_text(d.result);
-        send(0, result, w.bytes);
+        out.post(result, std::move(w.bytes));
       }
+      out.progress();
     }
+    out.flush();
   } catch (const BadInput& e) {
     return fail(stop, bad_input, e.what());
   } catch (const std::exception& e) {

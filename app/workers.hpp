@@ -163,6 +163,9 @@ class LocalTasks {
   };
   virtual ~LocalTasks() = default;
   virtual std::size_t capacity() const = 0;  // tasks at a time
+  // Tasks to hold beyond capacity, so that a worker that frees up starts its
+  // next one without waiting for the lead's answer (short tasks).
+  virtual std::size_t ahead() const { return 0; }
   virtual std::size_t running() const = 0;
   virtual void start(const std::string& task) = 0;
   // The tasks done within timeout_ms. A failed worker throws std::runtime_error
