@@ -14,7 +14,8 @@ add_library(dtof_app STATIC
   sweep.cpp
   workers.cpp
   output_set.cpp
-  report.cpp)
+  report.cpp
+  spads.cpp)
 target_include_directories(dtof_app PUBLIC ${PROJECT_SOURCE_DIR}/app)
 target_link_libraries(dtof_app PUBLIC dtof_testbench nlohmann_json::nlohmann_json
   PRIVATE CLI11::CLI11 PNG::PNG PkgConfig::HDF5)

@@ -36,6 +36,7 @@
 #include "output_set.hpp"
 #include "physics/units.hpp"
 #include "report.hpp"
+#include "spads.hpp"
 #include "sweep.hpp"
 
 extern char** environ;
@@ -65,6 +66,7 @@ struct Args {
        elaborate_shot_log = false;  // elaborate: with the tracer, the shot log
   std::string out_dir = "out", level = "shot", target_rel_error, vcd_shots, jobs_text;
   std::string batch, pixel;                // --pixel R,C of an array scene
+  std::uint64_t spad_shots = 10000;        // spads: --shots
   std::vector<std::string> sweeps, plots;  // sweep: --sweep, --plot
   bool resume = false;
   int jobs = 1;
@@ -211,6 +213,19 @@ std::unique_ptr<CLI::App> make_app(Args& a) {
       "Exit codes: 0 success, 2 bad input (a --sweep, a point's scene, --resume of another\n"
       "sweep), 1 internal error, 130 SIGINT / 143 SIGTERM (the completed points stay in\n"
       "DIR/points: the same command with --resume runs the rest).");
+
+  CLI::App* spads = app->add_subcommand(
+      "spads",
+      "the pixel's SPADs alone: their active fraction against time in the window and their "
+      "first detection, beside a free-running SPAD; writes DIR/activity.csv and "
+      "first_detection.csv (docs/validation.md)");
+  scene(spads);
+  spads->add_option("--out", a.out_dir, "output directory (created if missing)")
+      ->capture_default_str();
+  spads->add_option("--shots", a.spad_shots, "shots of every SPAD")
+      ->check(CLI::Range(std::uint64_t{1}, std::uint64_t{100000000}))
+      ->capture_default_str();
+  spads->add_flag("--quiet", a.quiet, "print nothing but errors");
 
   CLI::App* elaborate = app->add_subcommand(
       "elaborate",
@@ -416,6 +431,35 @@ int elaborate(const Args& a) {
   if (a.elaborate_shot_log) opt.shot_log_path = "/dev/null";
   opt.stop_flag = &g_signal;  // as run: the stop watch of a long pin-level shot
   elaborate_pixel(s, opt, [] { std::fputs(hierarchy_text().c_str(), stdout); });
+  return 0;
+}
+
+// ---------------------------------------------------------------- spads
+
+int spads(const Args& a) {
+  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  validate(s, Level::shot);
+  struct Forget {
+    ~Forget() { g_leftovers = nullptr; }
+  } forget;
+  OutputSet out;
+  g_leftovers = &out.leftovers();  // a signal before the commit leaves nothing
+  out.directory("--out", a.out_dir);
+  const std::string activity = (fs::path(a.out_dir) / "activity.csv").string(),
+                    first = (fs::path(a.out_dir) / "first_detection.csv").string();
+  out.add("--out", activity);
+  out.add("--out", first);
+  const SpadStudy r = study_spads(s, a.spad_shots);
+  const SignalBlock hold;
+  out.write(activity, activity_csv(r));
+  out.write(first, first_detection_csv(r));
+  out.commit();
+  g_phase = written;
+  if (!a.quiet)
+    std::fputs(fmt::format("{}wrote {}, {}\n",
+                           spad_study_text(r, s.resolved.at("pixel.start_state")), activity, first)
+                   .c_str(),
+               stdout);
   return 0;
 }
 
@@ -780,6 +824,7 @@ int dispatch(CLI::App& app, Args& a, int argc, char** argv) {
   const std::string name = command.get_name();
   if (name == "budget") return budget(a);
   if (name == "elaborate") return elaborate(a);
+  if (name == "spads") return spads(a);
   if (name == "run" && mpi::world_size() > 1)
     throw UsageError(
         fmt::format("run under mpirun with {} ranks: only sweep shares its work "

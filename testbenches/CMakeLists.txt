@@ -11,6 +11,7 @@ add_library(dtof_testbench STATIC
   pixel_tb.cpp
   readout_tb.cpp
   scoreboard.cpp
+  spad_study.cpp
   warnings.cpp)
 target_include_directories(dtof_testbench PUBLIC ${PROJECT_SOURCE_DIR}/testbenches)
 target_link_libraries(dtof_testbench PUBLIC dtof_scene dtof_pixel dtof_readout)

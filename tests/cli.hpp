@@ -64,6 +64,9 @@ std::vector<std::string> set_args(std::initializer_list<std::string> overrides);
 // The whole file, or "" if it cannot be read.
 std::string read_file(const std::string& path);
 
+// The cells of each line of a CSV file (split at every comma; no quoting).
+std::vector<std::vector<std::string>> read_csv(const std::string& path);
+
 // Waits until the file at `path` (a process's err_path, say) holds `text`, for
 // at most 60 s; false if it never did.
 bool wait_for_text(const std::string& path, const std::string& text);

@@ -277,18 +277,6 @@ TEST(ReadoutRun, BlindCorrectFractionCountsBackgroundPileUpOnTable1) {
   }
 }
 
-std::vector<std::vector<std::string>> read_csv(const std::string& path) {
-  std::istringstream in(read_file(path));
-  std::vector<std::vector<std::string>> rows;
-  for (std::string line; std::getline(in, line);) {
-    std::vector<std::string> cells;
-    std::stringstream ss(line);
-    for (std::string cell; std::getline(ss, cell, ',');) cells.push_back(cell);
-    rows.push_back(cells);
-  }
-  return rows;
-}
-
 // --target-rel-error 0.01 on the Table 1 precision. One estimator keeps the
 // log short; the peak, whose distances have the lightest tails on this scene
 // (kurtosis about 3.4 against 6 for the centroid), needs about 8000

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "pixel/spad.hpp"
@@ -92,6 +93,40 @@ TEST(Spad, StepGivesTheRechargeOfTheOutputLine) {
   s = no_dead_time.step(3e-9);  // falls at once
   EXPECT_TRUE(s.fired);
   EXPECT_EQ(s.recharge, 3e-9);
+}
+
+// The dead stretches of a window tile the line's high time once each: a
+// detection's, an extension's (passive: from the old recharge), and the state
+// at the window start.
+TEST(Spad, DeadStretchesCoverTheDeadTimeOnce) {
+  using Stretches = std::vector<std::pair<double, double>>;
+  const double tau = 10e-9;
+  const std::vector<double> events{1e-9, 5e-9, 12e-9, 30e-9};
+  const auto stretches = [&](Quenching q, double* first) {
+    SpadKernel spad(SpadConfig{tau, q, 0, 0});
+    spad.start_window({});
+    Stretches out;
+    *first = dtof::pixel::for_each_dead_time(spad, events,
+                                             [&](double a, double b) { out.emplace_back(a, b); });
+    return out;
+  };
+  double first = 0;
+  EXPECT_EQ(stretches(Quenching::active, &first),
+            (Stretches{{1e-9, 1e-9 + tau}, {12e-9, 12e-9 + tau}, {30e-9, 30e-9 + tau}}));
+  EXPECT_EQ(first, 1e-9);
+  EXPECT_EQ(stretches(Quenching::passive, &first), (Stretches{{1e-9, 1e-9 + tau},
+                                                              {1e-9 + tau, 5e-9 + tau},
+                                                              {5e-9 + tau, 12e-9 + tau},
+                                                              {30e-9, 30e-9 + tau}}));
+  // Dead at the window start (the stationary state of a busy SPAD): from 0.
+  SpadKernel busy(SpadConfig{tau, Quenching::active, 0, 1e12});
+  busy.start_window({});
+  ASSERT_GT(busy.dead_until(), 0);
+  Stretches out;
+  first = dtof::pixel::for_each_dead_time(busy, std::vector<double>{},
+                                          [&](double a, double b) { out.emplace_back(a, b); });
+  EXPECT_EQ(out, (Stretches{{0.0, busy.dead_until()}}));
+  EXPECT_EQ(first, dtof::pixel::kNever);
 }
 
 TEST(Spad, ShotLevelEqualsPushingEveryEvent) {

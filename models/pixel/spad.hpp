@@ -2,6 +2,7 @@
 // quenching, dark counts, and an exact stationary state at the window start.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -87,6 +88,25 @@ class SpadKernel {
   bool paralysed_ = false;  // passive: stopped, it cannot recover in this window
   bool cannot_recover(double t, double window_s) const;
 };
+
+// One SPAD over one window, event by event as the pin level sees it: after
+// start_window, every event (photon or dark count) in time order through
+// push(). Calls dead(a, b) for each stretch [a, b) it is dead, in order and
+// without overlap (the state at the window start, each detection, each
+// extension of a passive SPAD's dead time), and returns its first detection
+// (kNever: none). Stretches may end past the window.
+template <class Events, class Dead>
+double for_each_dead_time(SpadKernel& spad, const Events& events, Dead dead) {
+  if (spad.dead_until() > 0) dead(0.0, spad.dead_until());
+  double first = kNever;
+  for (double t : events) {
+    const double before = spad.dead_until();
+    if (spad.push(t) && first == kNever) first = t;
+    // Fired: dead from t; extended while dead (passive): from the old recharge.
+    if (spad.dead_until() > before) dead(std::max(t, before), spad.dead_until());
+  }
+  return first;
+}
 
 // Stationary (forward-recurrence) distribution of the first detection after an
 // arbitrary instant, for Poisson input of rate lambda and dead time tau:
