@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -235,6 +236,18 @@ TEST(SpadStudy, BadShotsAreRefused) {
   const SpadStudyFiles f = study("bad", "10 MHz", "stationary", 9, 0);
   EXPECT_EQ(f.cli.exit_code, 2);
   EXPECT_NE(f.cli.err.find("--shots"), std::string::npos) << f.cli.err;
+}
+
+TEST(SpadStudy, DocsListEveryColumn) {
+  const std::string dir = temp_dir() + "/spads_docs";
+  ASSERT_EQ(run_cli({"spads", kScene, "--out", dir, "--shots", "10", "--quiet"}).exit_code, 0);
+  for (const char* file : {"activity.csv", "first_detection.csv"}) {
+    const auto rows = read_csv(dir + "/" + file);
+    ASSERT_FALSE(rows.empty()) << file;
+    EXPECT_EQ(documented(DTOFSIM_SOURCE_DIR "/docs/outputs.md", std::string(file) + " column"),
+              std::set<std::string>(rows[0].begin(), rows[0].end()))
+        << file;
+  }
 }
 
 }  // namespace
