@@ -709,16 +709,21 @@ int plot(const std::string& dir) {
   const bool is_sweep = fs::is_regular_file(fs::path(dir) / "sweep.json");
   std::string missing;
   const bool array = fs::is_regular_file(fs::path(dir) / "pixels.csv");  // depth and intensity maps
+  const bool spads = fs::is_regular_file(fs::path(dir) / "activity.csv");  // `dtofsim spads`
   for (const char* f :
        is_sweep ? std::vector<const char*>{"sweep.csv"}
        : array  ? std::vector<const char*>{"summary.json"}
+       : spads  ? std::vector<const char*>{"first_detection.csv"}
                 : std::vector<const char*>{"summary.json", "histogram.csv", "measurements.csv"})
     if (!fs::is_regular_file(fs::path(dir) / f))
       missing += std::string(missing.empty() ? "" : ", ") + f;
   if (!missing.empty()) {
     std::fprintf(stderr, "dtofsim: error: %s lacks %s; write them with `dtofsim %s --out %s`\n",
                  dir.c_str(), missing.c_str(),
-                 is_sweep ? "sweep SCENE --sweep SPEC (--resume)" : "run SCENE", dir.c_str());
+                 is_sweep ? "sweep SCENE --sweep SPEC (--resume)"
+                 : spads  ? "spads SCENE"
+                          : "run SCENE",
+                 dir.c_str());
     return 2;
   }
   const std::string script =

@@ -19,10 +19,10 @@ double z_of(const Estimate& a, const Estimate& b) {
 }  // namespace
 
 std::string activity_csv(const SpadStudy& r) {
-  std::string out = "lower_s,upper_s,active_fraction,stderr\n";
+  std::string out = "lower_s,upper_s,active_fraction,stderr,steady_active_fraction\n";
   for (std::size_t k = 0; k < r.active.size(); ++k)
-    out += fmt::format("{:.12g},{:.12g},{:.9g},{:.3g}\n", lower_s(r, k), lower_s(r, k + 1),
-                       r.active[k].value, r.active[k].stderr);
+    out += fmt::format("{:.12g},{:.12g},{:.9g},{:.3g},{:.9g}\n", lower_s(r, k), lower_s(r, k + 1),
+                       r.active[k].value, r.active[k].stderr, r.steady_active);
   return out;
 }
 

@@ -7,7 +7,8 @@
 
 namespace dtof::tb {
 
-// activity.csv: per bin, the SPADs' mean active fraction and its stderr.
+// activity.csv: per bin, the SPADs' mean active fraction and its stderr,
+// and the steady state (the same on every row).
 std::string activity_csv(const SpadStudy& study);
 // first_detection.csv: per bin, the fraction of SPAD windows that first
 // detect in it, the free-running reference, and the exact stationary value.

@@ -606,6 +606,46 @@ def array_figures(d, plt, np):
     return [("depth_map.png", fig), ("intensity_map.png", fig2)]
 
 
+def spads_figures(d, plt, np):
+    """A `dtofsim spads` directory: activity.png (the active fraction against
+    time, seed Fig. 6) and first_detection.png (the first detection's density
+    from the start state, the free-running SPAD and the exact stationary law,
+    seed Fig. 8), each with its +-1 standard error band."""
+    _, act, ia = read_csv(os.path.join(d, "activity.csv"),
+                          ["lower_s", "upper_s", "active_fraction", "stderr",
+                           "steady_active_fraction"])
+    t = np.array([0.5 * (float(r[ia["lower_s"]]) + float(r[ia["upper_s"]])) for r in act]) * 1e9
+    a = np.array([float(r[ia["active_fraction"]]) for r in act])
+    se = np.array([float(r[ia["stderr"]]) for r in act])
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    ax.fill_between(t, a - se, a + se, color="C0", alpha=0.3, lw=0)
+    ax.plot(t, a, color="C0", lw=1, label="active fraction")
+    steady = float(act[0][ia["steady_active_fraction"]]) if act else 0.0
+    ax.axhline(steady, color="k", ls="--", lw=1, label=f"steady state {steady:.3g}")
+    ax.set_xlabel("time from the window start (ns)")
+    ax.set_ylabel("fraction of SPADs active")
+    ax.set_ylim(0, 1.02)
+    ax.legend()
+    cols = ["lower_s", "upper_s", "fraction", "stderr", "free_running_fraction",
+            "free_running_stderr", "stationary_fraction"]
+    _, fd, i = read_csv(os.path.join(d, "first_detection.csv"), cols)
+    lo = np.array([float(r[i["lower_s"]]) for r in fd])
+    hi = np.array([float(r[i["upper_s"]]) for r in fd])
+    tf, w = 0.5 * (lo + hi) * 1e9, (hi - lo) * 1e9
+    col = {c: np.array([float(r[i[c]]) for r in fd]) / w for c in cols[2:]}  # per ns
+    fig2, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    for key, err, label, color in (("fraction", "stderr", "this start state", "C0"),
+                                   ("free_running_fraction", "free_running_stderr",
+                                    "free-running SPAD", "C1")):
+        ax.fill_between(tf, col[key] - col[err], col[key] + col[err], color=color, alpha=0.3, lw=0)
+        ax.plot(tf, col[key], color=color, lw=1, label=label)
+    ax.plot(tf, col["stationary_fraction"], "k--", lw=1, label="exact stationary")
+    ax.set_xlabel("first detection after the window start (ns)")
+    ax.set_ylabel("probability per ns")
+    ax.legend()
+    return [("activity.png", fig), ("first_detection.png", fig2)]
+
+
 def main(argv):
     if len(argv) != 2 or argv[1] in ("-h", "--help"):
         sys.stderr.write("usage: plot.py DIR   (a `dtofsim run --out DIR` directory)\n")
@@ -630,6 +670,8 @@ def main(argv):
             return 2
         print("wrote " + ", ".join(os.path.join(d, w) for w in written))
         return 0
+    if os.path.isfile(os.path.join(d, "activity.csv")):  # a `dtofsim spads` directory
+        return write_figures(d, "spads", lambda plt, np: spads_figures(d, plt, np))
     missing = [f for f in ("summary.json", "histogram.csv", "measurements.csv")
                if not os.path.isfile(os.path.join(d, f))]
     if missing:
