@@ -31,8 +31,8 @@ std::string pixels_csv(const scene::Scene& s, const ArrayResult& a) {
   if (!a.pixels.empty())
     for (const EstimatorResult& e : a.pixels.front().run.readout) names.push_back(e.name);
   std::string out =
-      "row,col,index,range_m,illumination,signal_detections_per_pulse,dcr_hz,detected_fraction,"
-      "detected_fraction_stderr,counts";
+      "row,col,index,range_m,reflectivity,illumination,signal_detections_per_pulse,dcr_hz,"
+      "tdc_skew_s,detected_fraction,detected_fraction_stderr,counts";
   for (const std::string& n : names)
     out += fmt::format(
         ",{0}_distance_m,{0}_distance_stderr_m,{0}_precision_m,{0}_precision_stderr_m", n);
@@ -40,10 +40,10 @@ std::string pixels_csv(const scene::Scene& s, const ArrayResult& a) {
   for (const PixelResult& p : a.pixels) {
     const RunResult& r = p.run;
     out += fmt::format(
-        "{},{},{},{:.9g},{:.9g},{:.9g},{:.9g},{},{},{}", p.pixel.row, p.pixel.col, p.pixel.index,
-        p.pixel.range_m, p.pixel.illumination, r.budget.signal_detections_per_pulse,
-        r.budget.dark_count_rate_hz / r.budget.spads,
-        cell(r.detected_fraction.value, r.detected_fraction.has_value()),
+        "{},{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{},{},{}", p.pixel.row, p.pixel.col,
+        p.pixel.index, p.pixel.range_m, p.pixel.reflectivity, p.pixel.illumination,
+        r.budget.signal_detections_per_pulse, r.budget.dark_count_rate_hz / r.budget.spads,
+        p.pixel.tdc_skew_s, cell(r.detected_fraction.value, r.detected_fraction.has_value()),
         cell(r.detected_fraction.stderr, r.detected_fraction.has_stderr()), r.tdc_codes);
     for (const std::string& n : names) {
       const readout::Assessment& x = estimator_of(p, n)->assessment;

@@ -47,7 +47,11 @@ void add_pixel(RunResult& c, const RunResult& p) {
 ArrayResult run_altimeter(const scene::Scene& s, const RunOptions& opt) {
   const auto start = std::chrono::steady_clock::now();
   ArrayTestbench bench(s, opt);
-  const std::uint64_t pixels = s.array.pixels(), measurements = s.acquisition.measurements;
+  // Only the region's pixels run (array.region; default the whole array).
+  const scene::Array::Region& region = s.array.region;
+  const auto width = static_cast<std::uint64_t>(region.columns);
+  const std::uint64_t pixels = static_cast<std::uint64_t>(region.rows) * width;
+  const std::uint64_t measurements = s.acquisition.measurements;
   const std::uint64_t per_pixel = s.acquisition.shots * measurements;
   std::vector<std::vector<std::uint64_t>> counts(measurements);
   std::vector<readout::TimeSums> times(measurements);
@@ -62,8 +66,11 @@ ArrayResult run_altimeter(const scene::Scene& s, const RunOptions& opt) {
   ArrayResult a;
   double range_sum = 0;
   std::uint64_t targets = 0;
+  const auto columns = static_cast<std::uint64_t>(s.array.columns);
   for (std::uint64_t i = 0; i < pixels; ++i) {
-    a.pixels.push_back(bench.run(i));
+    const std::uint64_t row = static_cast<std::uint64_t>(region.row0) + i / width;
+    const std::uint64_t col = static_cast<std::uint64_t>(region.col0) + i % width;
+    a.pixels.push_back(bench.run(row * columns + col));
     const PixelResult& p = a.pixels.back();
     if (p.run.interrupted) {
       a.interrupted = true;
@@ -74,11 +81,11 @@ ArrayResult run_altimeter(const scene::Scene& s, const RunOptions& opt) {
       opt.progress((i + 1) * per_pixel, pixels * per_pixel,
                    std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
-  // The channel: the centre pixel's scene at the pixels' mean range (its
-  // truth), its budget the sum of theirs.
+  // The channel: the region's centre pixel's scene at the pixels' mean range
+  // (its truth), its budget the sum of theirs.
   auto c = std::make_shared<ChannelResult>();
   c->pixels = pixels;
-  c->scene = scene::pixel_scene(s, s.array.rows / 2, s.array.columns / 2);
+  c->scene = scene::pixel_scene(s, region.row0 + region.rows / 2, region.col0 + region.columns / 2);
   scene::Scene& cs = c->scene;
   if (targets > 0) {
     cs.target.distance_m = range_sum / static_cast<double>(targets);

@@ -15,7 +15,8 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
                                      s.tdc.bits,
                                      s.tdc.jitter_fwhm_s / phys::kFwhmPerSigma,
                                      {},
-                                     s.tdc.quantization} {
+                                     s.tdc.quantization,
+                                     s.array_pixel.tdc_skew_s} {
   spads = s.pixel.spads;
   window_s = tdc.range_s();
   if (!s.tdc.dnl_lsb.empty()) tdc.edges_lsb = edges_from_dnl(s.tdc.dnl_lsb);
@@ -134,6 +135,7 @@ void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
 void ShotLevelPixel::configure(const PixelConfigs& c) {
   source.configure(c.source, c.mean_impinging, shot_slices(c));
   for (auto& m : spad) m.configure(c.spad);
+  tdc.configure(c.tdc);  // its skew
 }
 
 std::uint64_t ShotLevelPixel::events_examined() const {

@@ -65,7 +65,7 @@ class ShotLevelPixel : public sc_core::sc_module {
   void attach_tracer(const pixel::WaveConfig& w, pixel::ShotRecorder& rec);
   std::uint64_t events_examined() const;  // the SPAD kernels' work so far
   // Retargets it to another pixel of the same architecture (an array's):
-  // the photon source's rates and echo, the SPADs' configuration.
+  // the photon source's rates and echo, the SPADs' configuration, the TDC's skew.
   void configure(const PixelConfigs& c);
 
   pixel::PhotonSourceModule source;

@@ -1,7 +1,11 @@
 // Geometry of a flash imager (seed Eq. 6-8): each pixel's line of sight
-// through the lens centre (pinhole), its range to a tilted target plane, and
-// the emitter's illumination in that direction. Pure C++, SI units, radians.
+// through the lens centre (pinhole), its range to a tilted target plane or
+// to the nearest of a set of boxes and spheres, and the emitter's
+// illumination in that direction. Pure C++, SI units, radians.
 #pragma once
+
+#include <cstddef>
+#include <vector>
 
 #include "physics/budget.hpp"
 
@@ -37,6 +41,38 @@ double range_to_plane(const Plane& p, const Direction& d);
 // Distance from the lens centre along d to the point at depth z (along the
 // optical axis), as a depth map gives it.
 double range_at_depth(double depth_m, const Direction& d);
+
+// A point in the sensor's frame: the lens centre at the origin, axes as Direction's.
+struct Point {
+  double x = 0, y = 0, z = 0;
+};
+
+// An axis-aligned box (size: its full edges along x, y, z) and a sphere.
+struct Box {
+  Point center, size;
+};
+struct Sphere {
+  Point center;
+  double radius_m = 0;
+};
+
+// Distance from the lens centre along d to where the ray enters the box (the
+// slab test) or the sphere; 0 if it misses, the object lies behind, or the
+// lens centre is inside it (the scene refuses that).
+double range_to_box(const Box& b, const Direction& d);
+double range_to_sphere(const Sphere& s, const Direction& d);
+bool contains_origin(const Box& b);
+bool contains_origin(const Sphere& s);
+
+// The nearest object a line of sight meets: boxes first, then spheres.
+struct Hit {
+  enum class Object { none, box, sphere };
+  Object object = Object::none;
+  std::size_t index = 0;  // in its vector
+  double range_m = 0;     // 0: none
+};
+Hit nearest_hit(const std::vector<Box>& boxes, const std::vector<Sphere>& spheres,
+                const Direction& d);
 
 enum class Illumination { flat, gaussian };
 

@@ -17,7 +17,8 @@ enum class Purpose : std::uint64_t {
   spad_state,
   tdc_jitter,
   photon_count,
-  pixel_dcr  // an array pixel's dark count rate, drawn once per pixel
+  pixel_dcr,      // an array pixel's dark count rate, drawn once per pixel
+  pixel_tdc_skew  // an array pixel's TDC offset, drawn once per pixel
 };
 
 inline std::uint64_t splitmix64(std::uint64_t& x) {

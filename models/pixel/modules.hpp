@@ -13,6 +13,7 @@
 #include <csignal>
 #include <functional>
 #include <systemc>
+#include <utility>
 #include <vector>
 
 #include "physics/envelope.hpp"
@@ -247,6 +248,7 @@ class TdcModule : public sc_core::sc_module,
   observer_port<TdcOutput> out{"out"};
   observer_port<TriggerCount> counted{"counted"};  // without a coincidence block
   TdcModule(sc_core::sc_module_name name, TdcConfig config);
+  void configure(TdcConfig config) { kernel_ = TdcKernel(std::move(config)); }  // between runs
   void put(const OrOutput& in) override;
   void put(const CoincidenceOutput& in) override;
 

@@ -11,6 +11,7 @@ TdcKernel::TdcKernel(TdcConfig config) : cfg_(std::move(config)) {
   if (!(cfg_.lsb_s > 0)) throw std::invalid_argument("tdc: lsb_s must be > 0");
   if (cfg_.bits < 1 || cfg_.bits > 24) throw std::invalid_argument("tdc: bits must be in 1..24");
   if (!(cfg_.jitter_sigma_s >= 0)) throw std::invalid_argument("tdc: jitter_sigma_s must be >= 0");
+  if (!std::isfinite(cfg_.offset_s)) throw std::invalid_argument("tdc: offset_s must be finite");
   const auto& e = cfg_.edges_lsb;
   if (!e.empty()) {
     if (static_cast<std::int64_t>(e.size()) != cfg_.codes() + 1)
@@ -73,6 +74,7 @@ TdcSample TdcKernel::convert(double stop_s, const rng::StreamKey& shot_key) cons
     rng::Rng rng(k.hash());
     s.measured_s += cfg_.jitter_sigma_s * rng.normal();
   }
+  if (cfg_.offset_s != 0) s.measured_s += cfg_.offset_s;  // (+0 would turn -0 into +0)
   const std::int64_t code = quantise(s.measured_s / cfg_.lsb_s);
   if (code < 0) {
     s.kind = TdcSample::Kind::underflow;

@@ -1,8 +1,8 @@
 // TDC kernel: started by the laser fire, stopped by the first trigger (a
 // first-event TDC: every trigger of the shot is offered, the first stops); Gaussian
-// jitter on the stop time, then quantisation to 2^bits codes. Non-linearity is a
-// table of code edges: code k covers [edge_k, edge_k+1) LSB, from an even/odd
-// systematic, a per-code DNL table or a per-code INL table.
+// jitter (and a fixed offset) on the stop time, then quantisation to 2^bits codes. Non-linearity is
+// a table of code edges: code k covers [edge_k, edge_k+1) LSB, from an even/odd systematic, a
+// per-code DNL table or a per-code INL table.
 #pragma once
 
 #include <cstdint>
@@ -23,6 +23,9 @@ struct TdcConfig {
   double jitter_sigma_s = 0;
   std::vector<double> edges_lsb;  // codes + 1 lower edges, ending at codes; empty: ideal
   Quantization quantization = Quantization::floor;
+  // A fixed offset of every measured time (an array pixel's skew): the stop
+  // is measured this much late; nothing downstream removes it.
+  double offset_s = 0;
   // Where code k starts, in LSB: the edges (or k), half an LSB earlier when rounding.
   double code_offset_lsb() const { return quantization == Quantization::round ? -0.5 : 0.0; }
   std::int64_t codes() const { return std::int64_t{1} << bits; }

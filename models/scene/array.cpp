@@ -30,19 +30,37 @@ Scene pixel_scene(const Scene& a, int row, int col) {
   p.index = static_cast<std::uint64_t>(row) * static_cast<std::uint64_t>(a.array.columns) +
             static_cast<std::uint64_t>(col);
   p.direction = phys::line_of_sight(array_geometry(a), row, col);
-  // A depth map replaces the plane; where it has no target there is no echo,
-  // nor background reflected by a target (reflectivity 0, as the budget has it).
+  // Behind the objects: the plane, or a depth map in its place (0: nothing
+  // there), or nothing (target.plane = false).
   const std::vector<double>& depth = a.target.depth_map_m;
-  p.target = depth.empty() || depth[p.index] > 0;
-  p.range_m = depth.empty() ? phys::range_to_plane(target_plane(a), p.direction)
-              : p.target    ? phys::range_at_depth(depth[p.index], p.direction)
-                            : 0.0;
-  if (!a.target.reflectivity_map.empty())
-    s.target.reflectivity = a.target.reflectivity_map[p.index];
-  if (!p.target) s.target.reflectivity = 0;
+  p.range_m = !depth.empty()   ? phys::range_at_depth(depth[p.index], p.direction)
+              : a.target.plane ? phys::range_to_plane(target_plane(a), p.direction)
+                               : 0.0;
+  p.reflectivity = a.target.reflectivity_map.empty() ? a.target.reflectivity
+                                                     : a.target.reflectivity_map[p.index];
+  // The nearest object in front of it hides it.
+  std::vector<phys::Box> boxes;
+  std::vector<phys::Sphere> spheres;
+  for (const Target::Box& b : a.target.boxes) boxes.push_back(b.shape);
+  for (const Target::Sphere& x : a.target.spheres) spheres.push_back(x.shape);
+  const phys::Hit hit = phys::nearest_hit(boxes, spheres, p.direction);
+  if (hit.object != phys::Hit::Object::none && (p.range_m == 0 || hit.range_m < p.range_m)) {
+    p.range_m = hit.range_m;
+    p.reflectivity = hit.object == phys::Hit::Object::box
+                         ? a.target.boxes[hit.index].reflectivity
+                         : a.target.spheres[hit.index].reflectivity;
+  }
+  // Where there is no target there is no echo, nor background reflected by
+  // one (reflectivity 0, as the budget has it).
+  p.target = p.range_m > 0;
+  if (!p.target) p.reflectivity = 0;
+  const bool own_reflectivity = s.target.reflectivity != p.reflectivity;
+  s.target.reflectivity = p.reflectivity;
   s.target.depth_map_m.clear();  // the pixel's scene is the pixel's target only
   s.target.reflectivity_map.clear();
-  if (!a.target.reflectivity_map.empty() || !p.target)
+  s.target.boxes.clear();
+  s.target.spheres.clear();
+  if (!a.target.reflectivity_map.empty() || own_reflectivity)
     s.resolved["target.reflectivity"] =
         phys::format_quantity(s.target.reflectivity, phys::Dimension::dimensionless);
   p.illumination = phys::illumination_factor({a.array.illumination, a.emitter.divergence_rad,
@@ -56,6 +74,13 @@ Scene pixel_scene(const Scene& a, int row, int col) {
     s.pixel.dcr_hz = hot ? a.array.hot_dcr_hz : a.pixel.dcr_hz * spread;
     s.resolved["pixel.dcr"] = phys::format_quantity(s.pixel.dcr_hz, phys::Dimension::frequency);
   }
+  // Its TDC's offset: its map entry plus a Gaussian from its own stream.
+  if (!a.array.tdc_skew_map_s.empty()) p.tdc_skew_s = a.array.tdc_skew_map_s[p.index];
+  if (a.array.tdc_skew_s > 0) {
+    rng::Rng skew(
+        rng::StreamKey{a.acquisition.seed, p.index, 0, 0, rng::Purpose::pixel_tdc_skew}.hash());
+    p.tdc_skew_s += a.array.tdc_skew_s * skew.normal();
+  }
   if (p.target) {  // else target.distance stays the scene's (harmless: no echo)
     s.target.distance_m = p.range_m;
     s.resolved["target.distance"] = phys::format_quantity(p.range_m, phys::Dimension::length);
@@ -64,6 +89,55 @@ Scene pixel_scene(const Scene& a, int row, int col) {
 }
 
 namespace detail {
+
+namespace {
+
+// Each box and sphere: three coordinates, and the lens centre outside it.
+void validate_objects(const Scene& s, const Entries& entries) {
+  for (const auto& [name, e] : entries) {
+    const bool point = name.rfind("target.", 0) == 0 &&
+                       (name.size() > 7 && (name.compare(name.size() - 7, 7, ".center") == 0 ||
+                                            name.compare(name.size() - 5, 5, ".size") == 0));
+    if (point && e.node->as_array()->size() != 3)
+      fail(e.origin, name,
+           fmt::format("expected 3 values (x, y, z), got {}", e.node->as_array()->size()));
+  }
+  const auto inside = [&](const std::string& object) {
+    const std::string key = object + ".center";
+    fail(entries.at(key).origin, key,
+         fmt::format("the lens centre (0, 0, 0) is inside {}: an object must lie in front of "
+                     "the sensor",
+                     object));
+  };
+  for (std::size_t i = 0; i < s.target.boxes.size(); ++i)
+    if (phys::contains_origin(s.target.boxes[i].shape)) inside(fmt::format("target.box[{}]", i));
+  for (std::size_t i = 0; i < s.target.spheres.size(); ++i)
+    if (phys::contains_origin(s.target.spheres[i].shape))
+      inside(fmt::format("target.sphere[{}]", i));
+}
+
+// The altimeter's region: [row0, col0, rows, columns] inside the array.
+void validate_region(const Scene& s, const Entries& entries) {
+  const auto e = entries.find("array.region");
+  if (e == entries.end()) return;
+  const auto bad = [&](const std::string& why) { fail(e->second.origin, "array.region", why); };
+  if (s.array.mode != "altimeter")
+    bad("only with array.mode = 'altimeter' (the pixels summed into its channel)");
+  const Array::Region& r = s.array.region;
+  if (e->second.node->as_array()->size() != 4)
+    bad(fmt::format("expected 4 integers [row0, col0, rows, columns], got {}",
+                    e->second.node->as_array()->size()));
+  if (r.rows < 1 || r.columns < 1)
+    bad(fmt::format("the region's rows and columns must be >= 1, got {} x {}", r.rows, r.columns));
+  if (r.row0 + r.rows > s.array.rows || r.col0 + r.columns > s.array.columns)
+    bad(
+        fmt::format("rows {} to {}, columns {} to {} lie outside the {} x {} array (rows 0 to "
+                    "{}, columns 0 to {})",
+                    r.row0, r.row0 + r.rows - 1, r.col0, r.col0 + r.columns - 1, s.array.rows,
+                    s.array.columns, s.array.rows - 1, s.array.columns - 1));
+}
+
+}  // namespace
 
 void validate_array(const Scene& s, const Entries& entries) {
   if (!s.array.enabled) return;
@@ -93,6 +167,9 @@ void validate_array(const Scene& s, const Entries& entries) {
            "the altimeter's channel sums many first-event TDCs: a shot may hold many codes, "
            "which the pile-up correction (one stop per shot) does not model");
   }
+  validate_objects(s, entries);
+  validate_region(s, entries);
+  if (!s.target.plane || !s.target.depth_map_m.empty()) return;  // no plane
   // The range's denominator is linear in the pixel's offsets: the corners bound it.
   const phys::ArrayGeometry g = array_geometry(s);
   for (int row : {0, g.rows - 1})

@@ -164,6 +164,13 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
       v.i = f ? static_cast<std::int64_t>(x) : n.as_integer()->get();
       return v;
     }
+    case Kind::integer_list: {
+      if (!n.is_array()) bad("expected an array of integers such as [0, 2], got " + described(n));
+      Key element = k;
+      element.kind = Kind::integer;
+      for (const toml::node& e : *n.as_array()) v.ints.push_back(convert(element, e, o, base).i);
+      return v;
+    }
     case Kind::boolean: {
       if (!n.is_boolean()) bad("expected true or false, got " + described(n));
       v.i = n.as_boolean()->get();
@@ -213,6 +220,7 @@ std::string canonical(const Key& k, const Value& v) {
       return "[" + fmt::format("{}", fmt::join(items, ", ")) + "]";
     }
     case Kind::integer: return std::to_string(v.i);
+    case Kind::integer_list: return fmt::format("[{}]", fmt::join(v.ints, ", "));
     case Kind::boolean: return v.i ? "true" : "false";
     case Kind::choice_list: {
       std::vector<std::string> items;

@@ -129,14 +129,16 @@ Map csv_map(const std::string& file, const char* key, const std::string& text) {
 }
 
 // The map of `key` (file `file`), checked against the array's shape and the
-// values' range [0, max]; `png_scale`: the value of one PNG level.
+// values' range [min, max]; `png_scale`: the value of one PNG level (0: CSV only).
 std::vector<double> read_map(const Scene& s, const std::string& file, const char* key,
-                             double png_scale, double max, const char* unit) {
+                             double png_scale, double min, double max, const char* unit) {
   std::string bytes;
   if (auto why = unreadable(file); !why.empty()) throw SceneError(file, 0, key, why);
   if (auto why = read_bounded(file, bytes); !why.empty()) throw SceneError(file, 0, key, why);
   const bool png =
       bytes.size() >= 8 && png_sig_cmp(reinterpret_cast<png_const_bytep>(bytes.data()), 0, 8) == 0;
+  if (png && png_scale == 0)
+    throw SceneError(file, 0, key, "a PNG holds unsigned levels: give this map as a CSV");
   if (!png && s.written.count("target.depth_map_scale") && key == std::string("target.depth_map"))
     throw key_error(s, "target.depth_map_scale",
                     "only for a PNG depth map; " + quoted_path(file) + " is a CSV (metres)");
@@ -148,13 +150,14 @@ std::vector<double> read_map(const Scene& s, const std::string& file, const char
                                  m.rows, m.columns, s.array.rows, s.array.columns));
   for (std::size_t i = 0; i < m.values.size(); ++i) {
     const double x = m.values[i];
-    if (x >= 0 && x <= max) continue;
+    if (x >= min && x <= max) continue;
     const int row = static_cast<int>(i / static_cast<std::size_t>(m.columns));
     const int col = static_cast<int>(i % static_cast<std::size_t>(m.columns));
-    throw SceneError(file, png ? 0 : m.lines[static_cast<std::size_t>(row)], key,
-                     fmt::format("row {}, column {}: {} is {}; a value must be in [0, {:g}]{}", row,
-                                 col, std::isnan(x) ? std::string("NaN") : fmt::format("{:g}", x),
-                                 x < 0 ? "negative" : "out of range", max, unit));
+    throw SceneError(
+        file, png ? 0 : m.lines[static_cast<std::size_t>(row)], key,
+        fmt::format("row {}, column {}: {} is {}; a value must be in [{:g}, {:g}]{}", row, col,
+                    std::isnan(x) ? std::string("NaN") : fmt::format("{:g}", x),
+                    x < 0 && min == 0 ? "negative" : "out of range", min, max, unit));
   }
   return m.values;
 }
@@ -164,11 +167,14 @@ std::vector<double> read_map(const Scene& s, const std::string& file, const char
 void read_maps(Scene& s) {
   Target& t = s.target;
   if (!t.depth_map_file.empty())
-    t.depth_map_m = read_map(s, t.depth_map_file, "target.depth_map", t.depth_map_scale_m, 1e6,
+    t.depth_map_m = read_map(s, t.depth_map_file, "target.depth_map", t.depth_map_scale_m, 0, 1e6,
                              " m (0: no target)");
   if (!t.reflectivity_map_file.empty())
     t.reflectivity_map =
-        read_map(s, t.reflectivity_map_file, "target.reflectivity_map", 1.0 / 65535.0, 1, "");
+        read_map(s, t.reflectivity_map_file, "target.reflectivity_map", 1.0 / 65535.0, 0, 1, "");
+  if (!s.array.tdc_skew_map_file.empty())
+    s.array.tdc_skew_map_s =
+        read_map(s, s.array.tdc_skew_map_file, "array.tdc_skew_map", 0, -1e-6, 1e-6, " s");
 }
 
 }  // namespace dtof::scene::detail

@@ -3,6 +3,7 @@
 #include "scene/scene.hpp"
 
 #include <fmt/format.h>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -49,6 +50,49 @@ int line_of(const toml::key& k, const toml::node& n) {
   return static_cast<int>(line);
 }
 
+void collect(const toml::table& t, const std::string& prefix, const Origin& where, Entries& out);
+
+// The tables of an array of tables `name` ("target.box") as name[0], name[1], ...
+void collect_elements(const toml::node& node, const std::string& name, const Origin& o,
+                      Entries& out) {
+  const toml::array* a = node.as_array();
+  if (!a || (!a->empty() && !a->is_array_of_tables()))
+    fail(o, name,
+         fmt::format("expected an array of tables ([[{}]]), got {}", name, described(node)));
+  for (std::size_t i = 0; i < a->size(); ++i) {
+    const toml::node& e = *a->get(i);
+    const std::string element = fmt::format("{}[{}]", name, i);
+    Origin eo = o;
+    if (!o.from_set && e.source().begin.line) eo.line = static_cast<int>(e.source().begin.line);
+    if (e.as_table()->empty()) fail(eo, element, "an empty table; " + element_needs(name));
+    collect(*e.as_table(), element, eo, out);
+  }
+}
+
+// Every element of an array of tables has all its keys, and the indices run
+// from 0 (a --set of target.box[3].center cannot make a fourth box alone).
+void check_elements(const Entries& entries) {
+  for (const std::string& t : tables()) {
+    if (t.size() < 2 || t.compare(t.size() - 2, 2, "[]") != 0) continue;
+    const std::string array = t.substr(0, t.size() - 2);
+    std::size_t n = 0;
+    for (const auto& [name, e] : entries)
+      if (name.rfind(array + "[", 0) == 0) n = std::max(n, element_index(name) + 1);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::string element = fmt::format("{}[{}].", array, i);
+      auto given = entries.lower_bound(element);
+      if (given == entries.end() || given->first.rfind(element, 0) != 0)
+        given = entries.lower_bound(fmt::format("{}[{}].", array, i + 1));  // a later one's origin
+      for (const Key& k : schema()) {
+        if (std::string_view(k.name).rfind(t + ".", 0) != 0) continue;
+        const std::string name = element + (k.name + t.size() + 1);
+        if (!entries.count(name))
+          fail(given->second.origin, name, "missing; " + element_needs(array));
+      }
+    }
+  }
+}
+
 // Flattens a table into dotted keys, rejecting keys and tables not in the schema.
 void collect(const toml::table& t, const std::string& prefix, const Origin& where, Entries& out) {
   for (auto&& [k, node] : t) {
@@ -61,6 +105,8 @@ void collect(const toml::table& t, const std::string& prefix, const Origin& wher
     } else if (is_table(name)) {
       if (!node.is_table()) fail(o, name, "expected a table, got " + described(node));
       collect(*node.as_table(), name, o, out);
+    } else if (is_table_array(name)) {
+      collect_elements(node, name, o, out);
     } else {
       fail(o, "", unknown(name, node.is_table()));
     }
@@ -147,6 +193,10 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     } else if (is_table(ov.key)) {
       if (!n.is_table()) fail(o, ov.key, "expected a table, got " + described(n));
       collect(*n.as_table(), ov.key, o, given);
+    } else if (is_table_array(ov.key)) {  // the whole array: the file's elements go
+      collect_elements(n, ov.key, o, given);
+      for (auto it = entries.begin(); it != entries.end();)
+        it = it->first.rfind(ov.key + "[", 0) == 0 ? entries.erase(it) : ++it;
     } else {
       fail(o, "", unknown(ov.key, false));
     }
@@ -180,6 +230,10 @@ Scene load_scene_text(const std::string& text, const std::string& path,
            array_only(a) ? "only valid in an array scene (one with an [array] table)"
                          : std::string("only valid with ") + a.needs);
   }
+  for (const auto& [name, e] : entries)  // the elements of arrays of tables
+    if (const Key& k = *find_key(name); is_element_key(k) && !needs_met(k))
+      fail(e.origin, name, "only valid in an array scene (one with an [array] table)");
+  check_elements(entries);
 
   Scene scene;
   for (const auto& [name, e] : entries) scene.written[name] = as_written(e);
@@ -203,6 +257,7 @@ Scene load_scene_text(const std::string& text, const std::string& path,
   scene.source = path;
   scene.sha256 = sha256_hex(text);
   for (const Key& k : schema()) {
+    if (is_element_key(k)) continue;                            // below, element by element
     const Key* needed = k.needs ? find_key(k.needs) : nullptr;  // array-only through it?
     if ((array_only(k) || (needed && array_only(*needed))) && !array_given)
       continue;  // a lone pixel's scene is as it always was
@@ -214,6 +269,16 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     k.set(scene, v);
     resolved = canonical(k, v);
   }
+  for (const auto& [name, e] : entries) {
+    const Key& k = *find_key(name);
+    if (!is_element_key(k)) continue;
+    Key named = k;  // its messages name the element: target.box[2].size
+    named.name = name.c_str();
+    Value v = convert(named, *e.node, e.origin, e.origin.from_set ? fs::path() : scene_dir);
+    v.element = element_index(name);
+    k.set(scene, v);
+    scene.resolved[name] = canonical(k, v);
+  }
   if (!entries.count("optics.filter_center")) {
     scene.optics.filter_center_m = scene.emitter.wavelength_m;
     scene.resolved["optics.filter_center"] = scene.resolved["emitter.wavelength"];
@@ -224,6 +289,11 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     scene.array.pitch_m = std::sqrt(scene.pixel.area_m2);
     scene.resolved["array.pitch"] =
         phys::format_quantity(scene.array.pitch_m, phys::Dimension::length);
+  }
+  if (array_given && !entries.count("array.region")) {  // the whole array
+    scene.array.region = {0, 0, scene.array.rows, scene.array.columns};
+    scene.resolved["array.region"] =
+        fmt::format("[0, 0, {}, {}]", scene.array.rows, scene.array.columns);
   }
 
   read_data_files(scene);

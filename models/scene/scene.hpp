@@ -67,6 +67,19 @@ struct Target {
   std::string depth_map_file, reflectivity_map_file;
   double depth_map_scale_m = 1e-3;  // a PNG depth map's metres per level
   std::vector<double> depth_map_m, reflectivity_map;
+  // An array's objects in front of the plane or depth map (or alone when
+  // plane is false): [[target.box]] and [[target.sphere]], opaque, Lambertian.
+  bool plane = true;
+  struct Box {
+    phys::Box shape;
+    double reflectivity = 0;
+  };
+  struct Sphere {
+    phys::Sphere shape;
+    double reflectivity = 0;
+  };
+  std::vector<Box> boxes;
+  std::vector<Sphere> spheres;
 };
 
 struct Background {
@@ -139,6 +152,15 @@ struct Array {
   // Per-pixel DCR: log-normal around pixel.dcr (the median; the spread is the
   // sigma of ln DCR), and a fraction of hot pixels at hot_dcr_hz (per SPAD).
   double dcr_spread = 0, hot_fraction = 0, hot_dcr_hz = 0;
+  // Per-pixel TDC offset (skew): a map (seconds, row-major) plus a Gaussian
+  // of this sigma; uncalibrated, it shifts each pixel's range by skew c / 2.
+  double tdc_skew_s = 0;
+  std::string tdc_skew_map_file;
+  std::vector<double> tdc_skew_map_s;
+  // The altimeter's pixels: rows x columns from (row0, col0); default the array.
+  struct Region {
+    int row0 = 0, col0 = 0, rows = 0, columns = 0;
+  } region;
   std::vector<std::string> outputs;  // of pixels, depth, intensity, cloud, histograms
   bool writes(const std::string& output) const;
   std::uint64_t pixels() const {
@@ -153,7 +175,9 @@ struct ArrayPixel {
   std::uint64_t index = 0;  // row * columns + col: the random streams' pixel
   double illumination = 1;  // phys::illumination_factor of its line of sight
   double range_m = 0;       // along its line of sight (= target.distance_m); 0: no target
-  bool target = true;       // false: the depth map has no target here (no echo)
+  bool target = true;       // false: no plane, map depth nor object here (no echo)
+  double reflectivity = 0;  // of what it sees (the plane, its map entry, an object)
+  double tdc_skew_s = 0;    // its TDC's offset (array.tdc_skew, array.tdc_skew_map)
   phys::Direction direction;
 };
 

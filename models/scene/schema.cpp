@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <algorithm>
+#include <charconv>
 
 #include "scene/convert.hpp"
 
@@ -20,9 +21,22 @@ constexpr const char* kBackground =
 using D = phys::Dimension;
 constexpr Kind Bool = Kind::boolean;
 constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer,
-               Choice = Kind::choice, ChoiceList = Kind::choice_list, Path = Kind::path;
+               IntList = Kind::integer_list, Choice = Kind::choice, ChoiceList = Kind::choice_list,
+               Path = Kind::path;
 constexpr const char* kArray = kArrayTable;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
+
+// The element of an array of tables a key's value goes to (made as needed).
+template <class T>
+T& element(std::vector<T>& v, V value) {
+  if (v.size() <= value.element) v.resize(value.element + 1);
+  return v[value.element];
+}
+// x, y, z of a list (validate_array checks it has three).
+phys::Point point(V v) {
+  const auto at = [&](std::size_t i) { return i < v.list.size() ? v.list[i] : 0.0; };
+  return {at(0), at(1), at(2)};
+}
 
 const std::vector<Key>& schema() {
   static const std::vector<Key> keys = {
@@ -76,6 +90,26 @@ const std::vector<Key>& schema() {
        "target.depth_map"},
       {"target.reflectivity_map", Path, N, "", nullptr,
        [](Scene& s, V v) { s.target.reflectivity_map_file = v.s; }, kReflectivity, 1, kArray},
+      {"target.plane", Bool, N, "", "true", [](Scene& s, V v) { s.target.plane = v.i != 0; },
+       kTargetShape, 0, kArray},
+      // Arrays of tables ([[target.box]]): every key of an element is required.
+      {"target.box[].center", QtyList, D::length, "[-1e6 m, 1e6 m]", nullptr,
+       [](Scene& s, V v) { element(s.target.boxes, v).shape.center = point(v); }, nullptr, 0,
+       kArray},
+      {"target.box[].size", QtyList, D::length, "(0 m, 1e6 m]", nullptr,
+       [](Scene& s, V v) { element(s.target.boxes, v).shape.size = point(v); }, nullptr, 0,
+       kArray},
+      {"target.box[].reflectivity", Qty, N, "[0, 1]", nullptr,
+       [](Scene& s, V v) { element(s.target.boxes, v).reflectivity = v.x; }, nullptr, 0, kArray},
+      {"target.sphere[].center", QtyList, D::length, "[-1e6 m, 1e6 m]", nullptr,
+       [](Scene& s, V v) { element(s.target.spheres, v).shape.center = point(v); }, nullptr, 0,
+       kArray},
+      {"target.sphere[].radius", Qty, D::length, "(0 m, 1e6 m]", nullptr,
+       [](Scene& s, V v) { element(s.target.spheres, v).shape.radius_m = v.x; }, nullptr, 0,
+       kArray},
+      {"target.sphere[].reflectivity", Qty, N, "[0, 1]", nullptr,
+       [](Scene& s, V v) { element(s.target.spheres, v).reflectivity = v.x; }, nullptr, 0,
+       kArray},
       {"background.irradiance", Qty, D::irradiance, "[0 W/m^2, )", nullptr,
        [](Scene& s, V v) {
          s.background.kind = BackgroundKind::irradiance;
@@ -173,6 +207,17 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.array.hot_fraction = v.x; }, nullptr, 0, kArray},
       {"array.hot_dcr", Qty, D::frequency, "[0 Hz, )", nullptr,
        [](Scene& s, V v) { s.array.hot_dcr_hz = v.x; }, nullptr, 0, kArray},
+      {"array.tdc_skew", Qty, D::time, "[0 s, 1 us]", "0 s",
+       [](Scene& s, V v) { s.array.tdc_skew_s = v.x; }, nullptr, 0, kArray},
+      {"array.tdc_skew_map", Path, N, "", nullptr,
+       [](Scene& s, V v) { s.array.tdc_skew_map_file = v.s; }, nullptr, 0, kArray},
+      // No default: the whole array (see load_scene).
+      {"array.region", IntList, N, "[0, 4096]", nullptr,
+       [](Scene& s, V v) {
+         const auto at = [&](std::size_t i) { return i < v.ints.size() ? int(v.ints[i]) : 0; };
+         s.array.region = {at(0), at(1), at(2), at(3)};
+       },
+       nullptr, 0, kArray},
       {"array.outputs", ChoiceList, N, "pixels|depth|intensity|cloud|histograms",
        R"(["pixels", "depth", "intensity", "cloud"])",
        [](Scene& s, V v) { s.array.outputs = v.names; }, nullptr, 0, kArray},
@@ -186,9 +231,36 @@ const std::vector<Key>& schema() {
   return keys;
 }
 
+std::string schema_name(std::string_view name) {
+  const auto open = name.find('[');
+  const auto close = name.find(']', open);
+  if (open == std::string_view::npos || close == std::string_view::npos) return std::string(name);
+  return std::string(name.substr(0, open + 1)) + std::string(name.substr(close));
+}
+
+std::size_t element_index(std::string_view name) {
+  const auto open = name.find('[');
+  std::size_t i = 0;
+  if (open != std::string_view::npos)
+    std::from_chars(name.data() + open + 1, name.data() + name.size(), i);
+  return i;
+}
+
+bool is_element_key(const Key& k) {
+  return std::string_view(k.name).find("[]") != std::string_view::npos;
+}
+
 const Key* find_key(std::string_view name) {
+  // Only "[digits]" is an index: "target.box[x]" and "target.box[]" are no keys.
+  const auto open = name.find('['), close = name.find(']');
+  if (open != std::string_view::npos &&
+      (close == std::string_view::npos || close <= open + 1 ||
+       name.substr(open + 1, close - open - 1).find_first_not_of("0123456789") !=
+           std::string_view::npos))
+    return nullptr;
+  const std::string n = schema_name(name);
   for (const Key& k : schema())
-    if (name == k.name) return &k;
+    if (n == k.name) return &k;
   return nullptr;
 }
 
@@ -207,7 +279,23 @@ const std::vector<std::string>& tables() {
 }
 
 bool is_table(const std::string& name) {
-  return std::find(tables().begin(), tables().end(), name) != tables().end();
+  const std::string n = schema_name(name);
+  return std::find(tables().begin(), tables().end(), n) != tables().end();
+}
+
+bool is_table_array(const std::string& name) {
+  return name.find('[') == std::string::npos && is_table(name + "[]");
+}
+
+std::string element_needs(const std::string& table_array) {
+  std::vector<std::string> leaves;
+  for (const Key& k : schema())
+    if (std::string_view(k.name).rfind(table_array + "[].", 0) == 0)
+      leaves.emplace_back(std::string(k.name).substr(table_array.size() + 3));
+  std::string list = leaves.empty() ? "" : leaves.front();
+  for (std::size_t i = 1; i < leaves.size(); ++i)
+    list += (i + 1 == leaves.size() ? " and " : ", ") + leaves[i];
+  return fmt::format("every {} needs {}", table_array, list);
 }
 
 namespace {
@@ -252,7 +340,7 @@ std::string nearest(const std::string& name, const std::vector<std::string>& can
 std::string unknown(const std::string& name, bool as_table) {
   std::vector<std::string> keys;
   for (const Key& k : schema()) keys.emplace_back(k.name);
-  const std::string guess = nearest(name, as_table ? tables() : keys);
+  const std::string guess = nearest(schema_name(name), as_table ? tables() : keys);
   std::string msg = fmt::format("unknown {} {}", as_table ? "table" : "key", phys::quoted(name));
   if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
   // No close match: list the keys of its table, or the top-level tables.
@@ -290,6 +378,7 @@ std::vector<KeyDescription> describe_schema() {
         takes = fmt::format("array of {} {}", phys::dimension_name(k.dim), k.spec);
         break;
       case Kind::integer: takes = std::string("integer ") + k.spec; break;
+      case Kind::integer_list: takes = std::string("array of integer ") + k.spec; break;
       case Kind::boolean: takes = "true | false"; break;
       case Kind::choice: takes = fmt::format("{}", fmt::join(choices(k.spec), " | ")); break;
       case Kind::choice_list:
