@@ -172,6 +172,74 @@ TEST(Geometry, RangeToATiltedPlane) {
             0.0);
 }
 
+// A unit direction of tangents (u, v) from the axis.
+Direction toward(double u, double v) {
+  const double n = std::sqrt(u * u + v * v + 1);
+  return {u / n, v / n, 1 / n};
+}
+
+// The slab test, by hand: the unit cube at z = 2 is entered through its
+// front face (z = 1.5) or, off to the side, through its side face.
+TEST(Geometry, RayEntersABoxThroughTheNearestFace) {
+  using dtof::phys::range_to_box;
+  const dtof::phys::Box cube{{0, 0, 2}, {1, 1, 1}};
+  EXPECT_EQ(range_to_box(cube, {0, 0, 1}), 1.5);
+  EXPECT_NEAR(range_to_box(cube, toward(0.2, -0.3)), 1.5 * std::sqrt(1 + 0.04 + 0.09), 1e-15);
+  // x in [0.5, 1.5]: a ray of tan 0.3 meets x = 0.5 at z = 5/3, inside z in [1.5, 2.5].
+  const dtof::phys::Box side{{1, 0, 2}, {1, 1, 1}};
+  EXPECT_NEAR(range_to_box(side, toward(0.3, 0)), 5.0 / 3.0 * std::sqrt(1.09), 1e-15);
+  // Misses: passing beside it (tan 0.4 leaves x <= 0.5 before z = 1.5), a
+  // ray parallel to a slab it is outside of, a box behind the lens.
+  EXPECT_EQ(range_to_box(cube, toward(0.4, 0)), 0.0);
+  EXPECT_EQ(range_to_box(side, {0, 0, 1}), 0.0);
+  EXPECT_EQ(range_to_box({{0, 0, -2}, {1, 1, 1}}, {0, 0, 1}), 0.0);
+  // The lens inside it: no range (the scene refuses such a box).
+  const dtof::phys::Box around{{0, 0, 0.2}, {1, 1, 1}};
+  EXPECT_TRUE(dtof::phys::contains_origin(around));
+  EXPECT_FALSE(dtof::phys::contains_origin(cube));
+  EXPECT_EQ(range_to_box(around, {0, 0, 1}), 0.0);
+}
+
+TEST(Geometry, RayMeetsASphereAtItsNearSide) {
+  using dtof::phys::range_to_sphere;
+  const dtof::phys::Sphere ball{{0, 0, 5}, 1};
+  EXPECT_EQ(range_to_sphere(ball, {0, 0, 1}), 4.0);
+  // sin(angle) = 0.1: the ray passes 0.5 m from the centre, 5 cos - sqrt(1 - 0.25) along it.
+  const Direction d{0.1, 0, std::sqrt(0.99)};
+  EXPECT_NEAR(range_to_sphere(ball, d), 5 * std::sqrt(0.99) - std::sqrt(0.75), 1e-14);
+  EXPECT_EQ(range_to_sphere(ball, {0.21, 0, std::sqrt(1 - 0.21 * 0.21)}), 0.0);  // 1.05 m off
+  EXPECT_EQ(range_to_sphere({{0, 0, -5}, 1}, {0, 0, 1}), 0.0);                   // behind
+  EXPECT_EQ(range_to_sphere({{0, 0, 0.5}, 1}, {0, 0, 1}), 0.0);                  // around the lens
+  // At 6 km a 1 m sphere is still met to the nanometre: the ray passes
+  // p = 6000 sin(angle) from its centre, and meets it at 6000 cos - sqrt(1 - p^2).
+  const double n = std::sqrt(1 + 1e-10), p = 6000 * 1e-5 / n;
+  EXPECT_NEAR(range_to_sphere({{0, 0, 6000}, 1}, toward(1e-5, 0)), 6000 / n - std::sqrt(1 - p * p),
+              1e-9);
+}
+
+// The nearest of several objects wins; a line of sight past all meets none.
+TEST(Geometry, NearestHitIsTheClosestObject) {
+  using Object = dtof::phys::Hit::Object;
+  const std::vector<dtof::phys::Box> boxes = {{{0, 0, 3}, {1, 1, 1}}, {{0, 0, 2}, {1, 1, 1}}};
+  const std::vector<dtof::phys::Sphere> spheres = {{{0, 0, 5}, 1}, {{0.5, 0, 1.5}, 0.2}};
+  dtof::phys::Hit h = dtof::phys::nearest_hit(boxes, spheres, {0, 0, 1});
+  EXPECT_EQ(h.object, Object::box);
+  EXPECT_EQ(h.index, 1u);
+  EXPECT_EQ(h.range_m, 1.5);
+  h = dtof::phys::nearest_hit({}, spheres, {0, 0, 1});
+  EXPECT_EQ(h.object, Object::sphere);
+  EXPECT_EQ(h.index, 0u);
+  EXPECT_EQ(h.range_m, 4.0);
+  // Toward the small sphere at (0.5, 0, 1.5): it is nearer than the boxes' faces.
+  h = dtof::phys::nearest_hit(boxes, spheres, toward(0.5 / 1.5, 0));
+  EXPECT_EQ(h.object, Object::sphere);
+  EXPECT_EQ(h.index, 1u);
+  EXPECT_NEAR(h.range_m, std::sqrt(0.25 + 2.25) - 0.2, 1e-14);
+  h = dtof::phys::nearest_hit(boxes, spheres, toward(0, 0.9));
+  EXPECT_EQ(h.object, Object::none);
+  EXPECT_EQ(h.range_m, 0.0);
+}
+
 TEST(Geometry, FlatSpotIsUniformInsideAndDarkOutside) {
   using dtof::phys::illumination_factor;
   const double half = std::tan(0.85 * kDeg);  // 1.7 deg full angle
@@ -209,6 +277,8 @@ TEST(Geometry, GaussianProfileCarriesTheSpotsPower) {
 }
 
 const std::string kArrayScene = DTOFSIM_SOURCE_DIR "/stimuli/array_plane.toml";
+const std::string kObjectsScene = DTOFSIM_SOURCE_DIR "/stimuli/array_objects.toml";
+const std::string kAltimeterScene = DTOFSIM_SOURCE_DIR "/stimuli/array_altimeter.toml";
 
 // The table of pixels.csv: one map of column name to text per pixel.
 std::vector<std::map<std::string, std::string>> read_pixels(const std::string& dir) {
@@ -420,6 +490,38 @@ TEST(Array, BadArrayKeysAreNamed) {
       {kArrayScene,
        {"array.hot_fraction=0.1"},
        "array.hot_dcr: array.hot_fraction > 0 needs array.hot_dcr"},
+      {kArrayScene,
+       {"array.region=[0, 0, 2, 2]"},
+       "--set: array.region: only with array.mode = 'altimeter'"},
+      {kAltimeterScene,
+       {"array.region=[6, 0, 4, 2]"},
+       "--set: array.region: rows 6 to 9, columns 0 to 1 lie outside the 8 x 8 array"},
+      {kAltimeterScene, {"array.region=[0, 0, 4]"}, "array.region: expected 4 integers"},
+      {kAltimeterScene, {"array.region=[0, 0, 0, 2]"}, "array.region: the region's rows"},
+      {kArrayScene,
+       {"array.tdc_skew_map=\"" DTOFSIM_SOURCE_DIR "/stimuli/maps/step_depth.csv\""},
+       "step_depth.csv: array.tdc_skew_map: the map is 8 x 8 (rows x columns), the array 16 x 16"},
+      {kObjectsScene,
+       {"target.box[0].size=[\"1 m\", \"1 m\"]"},
+       "--set: target.box[0].size: expected 3 values (x, y, z), got 2"},
+      {kObjectsScene,
+       {"target.box[0].size=[\"1 m\", \"-1 m\", \"1 m\"]"},
+       "--set: target.box[0].size: must be > 0 m and <= 1e6 m, got '-1 m'"},
+      {kObjectsScene,
+       {"target.sphere[1].radius=\"1 m\""},
+       "--set: target.sphere[1].center: missing; every target.sphere needs center, radius and "
+       "reflectivity"},
+      {kObjectsScene,
+       {"target.sphere[0].center=[\"0 m\", \"0 m\", \"0.05 m\"]"},
+       "--set: target.sphere[0].center: the lens centre (0, 0, 0) is inside target.sphere[0]"},
+      {kObjectsScene,
+       {"target.box[0].colour=1"},
+       "unknown key 'target.box[0].colour' (valid: target.box[].center, target.box[].size, "
+       "target.box[].reflectivity)"},
+      {kObjectsScene, {"target.box={}"}, "target.box: expected an array of tables"},
+      {table1,
+       {"target.sphere=[{center=[\"0 m\", \"0 m\", \"2 m\"], radius=\"1 m\", reflectivity=1}]"},
+       "--set: target.sphere[0].center: only valid in an array scene"},
   };
   for (const auto& c : cases) {
     std::vector<std::string> args = {"run", c.scene, "--out", temp_dir() + "/array_bad"};
@@ -427,6 +529,23 @@ TEST(Array, BadArrayKeysAreNamed) {
     const CliResult r = run_cli(args);
     EXPECT_EQ(r.exit_code, 2) << c.message;
     EXPECT_NE(r.err.find(c.message), std::string::npos) << r.err;
+  }
+  // In a file: an element without one of its keys, an empty one, a table for the array.
+  const std::string head = "[array]\nrows = 2\ncolumns = 2\n";
+  for (const auto& [text, message] :
+       {std::pair<std::string, std::string>{
+            head + "[[target.box]]\ncenter = [\"0 m\", \"0 m\", \"1 m\"]\nreflectivity = 1\n",
+            "objects.toml:5: target.box[0].size: missing; every target.box needs center, size "
+            "and reflectivity"},
+        {head + "[[target.sphere]]\n[[target.sphere]]\n",
+         "objects.toml:4: target.sphere[0]: an empty table; every target.sphere needs center, "
+         "radius and reflectivity"},
+        {head + "[target.box]\nreflectivity = 1\n",
+         "target.box: expected an array of tables ([[target.box]]), got a table"}}) {
+    const CliResult r =
+        run_cli({"run", write_temp_file("objects.toml", text), "--out", temp_dir() + "/array_bad"});
+    EXPECT_EQ(r.exit_code, 2) << message;
+    EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
   }
   const CliResult pixel =
       run_cli({"run", kArrayScene, "--pixel", "16,0", "--out", temp_dir() + "/p"});
@@ -649,9 +768,102 @@ TEST(ArrayMaps, BadMapsAreNamed) {
       << lone.err;
 }
 
-// ---- the altimeter mode (stimuli/array_altimeter.toml)
+// ---- boxes and spheres (stimuli/array_objects.toml)
 
-const std::string kAltimeterScene = DTOFSIM_SOURCE_DIR "/stimuli/array_altimeter.toml";
+const dtof::phys::ArrayGeometry kPlaneGeometry{16, 16, 60e-6, 6e-3};
+
+// What a pixel of the scene sees, from its file's numbers: the nearest of
+// the wall (z = 2.5 m), the box and the sphere (moved by dz along z).
+struct Seen {
+  enum What { wall, box, sphere } what = wall;
+  double range = 0, reflectivity = 0;
+};
+Seen seen(int row, int col, double sphere_dz) {
+  const Direction d = dtof::phys::line_of_sight(kPlaneGeometry, row, col);
+  Seen s{Seen::wall, 2.5 / d.z, 0.5};
+  const double box = dtof::phys::range_to_box({{-0.09, -0.02, 1.7}, {0.12, 0.2, 0.2}}, d);
+  const double ball = dtof::phys::range_to_sphere({{0.08, 0.05, 2.0 + sphere_dz}, 0.07}, d);
+  if (box > 0 && box < s.range) s = {Seen::box, box, 0.8};
+  if (ball > 0 && ball < s.range) s = {Seen::sphere, ball, 0.3};
+  return s;
+}
+
+// Pixels whose measured range misses what they see (the sphere moved by dz)
+// by more than k standard errors; sigma per object: the median per-pixel
+// stderr of the pixels on it (alike: one range and reflectivity each).
+int object_misses(const std::vector<std::map<std::string, std::string>>& rows, double sphere_dz) {
+  std::map<int, std::vector<double>> stderrs;
+  for (const auto& r : rows)
+    stderrs[seen(row_of(r), col_of(r), 0).what].push_back(
+        std::stod(r.at("matched_filter_distance_stderr_m")));
+  for (auto& [what, v] : stderrs) std::sort(v.begin(), v.end());
+  int misses = 0;
+  for (const auto& r : rows) {
+    const auto& v = stderrs.at(seen(row_of(r), col_of(r), 0).what);
+    const double truth = seen(row_of(r), col_of(r), sphere_dz).range;
+    misses +=
+        std::fabs(std::stod(r.at("matched_filter_distance_m")) - truth) > kSigmas * v[v.size() / 2];
+  }
+  return misses;
+}
+
+// The ideal pixel of the plane fit at the scene's 8 nJ (0.9 to 4.8 echo
+// detections per shot): every pixel measures the nearest hit along its line
+// of sight within 4 standard errors (a false alarm of 6e-5 per pixel, 1.6e-2
+// over the 256); the same data miss a sphere 3 cm nearer (12 standard errors).
+TEST(ArrayObjects, BoxAndSphereAreRecoveredAndAMovedSphereIsNot) {
+  const SceneRun run = run_scene(
+      kObjectsScene, "array_objects",
+      set_args({"coincidence.photons=1", "background.rate=\"0 Hz\"", "emitter.pulse.fwhm=\"10 ps\"",
+                "tdc.dnl_even_odd=0", "acquisition.shots=200", "acquisition.measurements=8",
+                "array.outputs=[\"pixels\"]"}));
+  const auto rows = read_pixels(run.dir);
+  ASSERT_EQ(rows.size(), 256u);
+  std::map<int, int> pixels_on;
+  for (const auto& r : rows) {  // the truth the frame ran, and its reflectivity
+    const Seen s = seen(row_of(r), col_of(r), 0);
+    EXPECT_NEAR(std::stod(r.at("range_m")), s.range, 1e-8 * s.range) << r.at("index");
+    EXPECT_EQ(std::stod(r.at("reflectivity")), s.reflectivity) << r.at("index");
+    ++pixels_on[s.what];
+  }
+  EXPECT_GT(pixels_on[Seen::box], 40);
+  EXPECT_GT(pixels_on[Seen::sphere], 20);
+  EXPECT_EQ(run.summary["frame"]["detecting_pixels"], 256);
+  EXPECT_EQ(object_misses(rows, 0), 0);
+  EXPECT_GE(object_misses(rows, -0.03), pixels_on[Seen::sphere] * 3 / 4);
+}
+
+// ---- per-pixel TDC skew (array.tdc_skew)
+
+// Uncalibrated, a pixel's skew shifts its range by skew c / 2: each pixel of
+// an 8 x 8 tilted plane (the ideal pixel, 100 ps of skew: 1.5 cm) measures
+// its range plus that within 4 standard errors; without the shift about
+// half of them miss (those skewed by more than 0.7 sigma).
+TEST(ArraySkew, RangeShiftsBySkewTimesHalfTheSpeedOfLight) {
+  std::vector<std::string> sets = kIdealPixel;
+  for (const char* s : {"emitter.pulse_energy=\"5 nJ\"", "array.rows=8", "array.columns=8",
+                        "array.tdc_skew=\"100 ps\""})
+    sets.insert(sets.end(), {"--set", s});
+  const SceneRun run = run_scene(kArrayScene, "array_skew", sets);
+  const auto rows = read_pixels(run.dir);
+  ASSERT_EQ(rows.size(), 64u);
+  std::vector<double> stderrs;
+  for (const auto& r : rows) stderrs.push_back(std::stod(r.at("matched_filter_distance_stderr_m")));
+  std::sort(stderrs.begin(), stderrs.end());
+  const double sigma = stderrs[stderrs.size() / 2];
+  EXPECT_LT(sigma, 4e-3);  // fine enough to see a 1.5 cm skew
+  int misses = 0, unshifted_misses = 0;
+  for (const auto& r : rows) {
+    const double error = std::stod(r.at("matched_filter_distance_m")) - std::stod(r.at("range_m"));
+    const double shift = std::stod(r.at("tdc_skew_s")) * 299792458.0 / 2;
+    misses += std::fabs(error - shift) > kSigmas * sigma;
+    unshifted_misses += std::fabs(error) > kSigmas * sigma;
+  }
+  EXPECT_EQ(misses, 0);
+  EXPECT_GE(unshifted_misses, 15);
+}
+
+// ---- the altimeter mode (stimuli/array_altimeter.toml)
 
 // histogram.csv's counts column, code by code.
 std::vector<std::uint64_t> histogram_counts(const std::string& dir) {
@@ -702,6 +914,34 @@ TEST(Altimeter, ChannelIsTheSumOfItsPixels) {
   // The channel is read out: its distance within 1 m of the truth at 300 m.
   EXPECT_NEAR(channel.summary["readout"]["matched_filter"]["distance_m"]["value"].get<double>(),
               range, 1.0);
+}
+
+// array.region: the channel is the sum of the region's pixels alone (rows 1
+// and 2, columns 1 and 2 of 3 x 3), not of another block.
+TEST(Altimeter, RegionIsTheSumOfItsPixels) {
+  const std::vector<std::string> small =
+      set_args({"array.rows=3", "array.columns=3", "array.region=[1, 1, 2, 2]",
+                "target.distance=\"300 m\"", "tdc.bits=12", "emitter.pulse_energy=\"2.5 uJ\"",
+                "acquisition.shots=100", "acquisition.measurements=2"});
+  const SceneRun channel = run_scene(kAltimeterScene, "altimeter_region", small);
+  EXPECT_EQ(channel.summary["altimeter"]["pixels"], 4);
+  const std::vector<std::uint64_t> sum = histogram_counts(channel.dir);
+  ASSERT_EQ(sum.size(), 4096u);
+  std::map<std::string, std::vector<std::uint64_t>> alone;
+  for (const char* p : {"1,1", "1,2", "2,1", "2,2", "0,0"}) {
+    std::vector<std::string> one = small;
+    one.insert(one.end(), {"--pixel", p, "-j", "1"});
+    alone[p] = histogram_counts(run_scene(kAltimeterScene, std::string("region_") + p, one).dir);
+    ASSERT_EQ(alone[p].size(), sum.size());
+  }
+  std::vector<std::uint64_t> region(sum.size()), other(sum.size());
+  for (std::size_t k = 0; k < sum.size(); ++k) {
+    region[k] = alone["1,1"][k] + alone["1,2"][k] + alone["2,1"][k] + alone["2,2"][k];
+    other[k] = alone["1,1"][k] + alone["1,2"][k] + alone["2,1"][k] + alone["0,0"][k];
+  }
+  EXPECT_EQ(sum, region);
+  EXPECT_NE(sum, other);
+  EXPECT_GT(std::accumulate(sum.begin(), sum.end(), std::uint64_t{0}), 50u);  // not empty
 }
 
 }  // namespace

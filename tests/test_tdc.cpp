@@ -124,6 +124,30 @@ TEST(Tdc, QuantiseIdeal) {
   EXPECT_EQ(k.quantise(1e9), 256);
 }
 
+// An offset (an array pixel's skew) delays every measured time by itself:
+// the code of t with offset o is the code of t + o; 0 changes nothing.
+TEST(Tdc, OffsetDelaysTheMeasuredTime) {
+  TdcConfig c;
+  c.jitter_sigma_s = 100e-12;
+  const TdcKernel plain(c);
+  c.offset_s = 1e-9;  // 4 LSB
+  const TdcKernel skewed(c);
+  c.offset_s = -20e-9;
+  const TdcKernel early(c);
+  for (std::uint64_t shot = 0; shot < 50; ++shot) {
+    const StreamKey key{7, 0, 0, shot, dtof::rng::Purpose::tdc_jitter};
+    const double t = 10e-9 + 1e-10 * static_cast<double>(shot);
+    const TdcSample a = plain.convert(t, key), b = skewed.convert(t, key);
+    EXPECT_DOUBLE_EQ(b.measured_s, a.measured_s + 1e-9);
+    EXPECT_EQ(b.trigger_s, a.trigger_s);  // the trigger itself is where it was
+    EXPECT_EQ(b.code, plain.quantise((a.measured_s + 1e-9) / c.lsb_s));
+    EXPECT_NE(b.code, a.code);
+    EXPECT_EQ(early.convert(t, key).kind, Kind::underflow);  // before the start
+  }
+  c.offset_s = std::nan("");
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+}
+
 TEST(Tdc, QuantiseTableOfIdealEdgesIsTheFloor) {
   TdcConfig ideal;
   ideal.bits = 6;

@@ -243,7 +243,9 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
   // Every schema key is resolved, defaults included, but an array scene's.
   for (const std::string& k : schema_keys()) {
     const bool array_only = k.rfind("array.", 0) == 0 || k.rfind("target.tilt_", 0) == 0 ||
-                            k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map";
+                            k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map" ||
+                            k == "target.plane" ||
+                            k.find("[]") != std::string::npos;  // keys of target.box[0], ...
     EXPECT_EQ(s.resolved.count(k), array_only ? 0u : 1u) << k;
   }
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");
@@ -589,6 +591,100 @@ TEST(ArrayScene, PixelDcrFailsAWrongSpreadOrHotFraction) {
   const double n = static_cast<double>(d.n);
   EXPECT_GT(std::fabs(static_cast<double>(d.hot) - 1024 * 0.1), 4 * std::sqrt(1024 * 0.1 * 0.9));
   EXPECT_GT(std::fabs(d.sd - 0.6), 4 * 0.6 / std::sqrt(2 * (n - 1)));
+}
+
+// Per-pixel TDC skew (array.tdc_skew): 1024 pixels, each its own draw of
+// N(0, 100 ps^2) from its stream: mean and sample sd within 4 standard errors.
+struct SkewSample {
+  double mean = 0, sd = 0, n = 0;
+};
+SkewSample pixel_skews(const std::string& extra) {
+  const Scene a = load_scene_text(
+      "[array]\nrows = 32\ncolumns = 32\ntdc_skew = \"100 ps\"\n" + extra, "skew.toml");
+  double sum = 0, sum2 = 0;
+  SkewSample d;
+  for (int r = 0; r < 32; ++r)
+    for (int c = 0; c < 32; ++c) {
+      const double x = pixel_scene(a, r, c).array_pixel.tdc_skew_s;
+      EXPECT_EQ(x, pixel_scene(a, r, c).array_pixel.tdc_skew_s);  // a pure function of the pixel
+      sum += x, sum2 += x * x, ++d.n;
+    }
+  d.mean = sum / d.n;
+  d.sd = std::sqrt((sum2 - d.n * d.mean * d.mean) / (d.n - 1));
+  return d;
+}
+
+TEST(ArrayScene, PixelTdcSkewIsGaussian) {
+  const SkewSample d = pixel_skews("");
+  EXPECT_LT(std::fabs(d.mean), 4 * 100e-12 / std::sqrt(d.n));
+  EXPECT_LT(std::fabs(d.sd - 100e-12), 4 * 100e-12 / std::sqrt(2 * (d.n - 1)));
+  // Another seed, other skews (the stream is the pixel's).
+  EXPECT_NE(pixel_scene(load_scene_text("[array]\nrows = 2\ncolumns = 2\ntdc_skew = \"100 ps\"\n"
+                                        "[acquisition]\nseed = 2\n",
+                                        "skew.toml"),
+                        0, 0)
+                .array_pixel.tdc_skew_s,
+            pixel_scene(load_scene_text("[array]\nrows = 2\ncolumns = 2\ntdc_skew = \"100 ps\"\n",
+                                        "skew.toml"),
+                        0, 0)
+                .array_pixel.tdc_skew_s);
+}
+
+// Negative twin: the same pixels are not a spread of 120 ps, nor centred on
+// 20 ps (6.4 standard errors of the mean away).
+TEST(ArrayScene, PixelTdcSkewFailsAWrongSpreadOrMean) {
+  const SkewSample d = pixel_skews("");
+  EXPECT_GT(std::fabs(d.sd - 120e-12), 4 * 120e-12 / std::sqrt(2 * (d.n - 1)));
+  EXPECT_GT(std::fabs(d.mean - 20e-12), 4 * 100e-12 / std::sqrt(d.n));
+}
+
+// A skew map gives each pixel its entry (plus the Gaussian, here none).
+TEST(ArrayScene, TdcSkewMapIsEachPixelsOffset) {
+  const std::string map = write_temp_file("skew.csv", "# seconds\n1e-10, -2e-10\n0, 3.5e-9\n");
+  const Scene a = load_scene_text(
+      "[array]\nrows = 2\ncolumns = 2\ntdc_skew_map = \"" + map + "\"\n", "map.toml");
+  EXPECT_EQ(pixel_scene(a, 0, 0).array_pixel.tdc_skew_s, 1e-10);
+  EXPECT_EQ(pixel_scene(a, 0, 1).array_pixel.tdc_skew_s, -2e-10);
+  EXPECT_EQ(pixel_scene(a, 1, 1).array_pixel.tdc_skew_s, 3.5e-9);
+}
+
+// Arrays of tables: [[target.box]] elements in order, a --set of the whole
+// array replacing the file's, one of an element's key changing it; and with
+// target.plane = false a pixel that meets no object has no target.
+TEST(ArrayScene, BoxesAndSpheresAreArraysOfTables) {
+  const std::string text =
+      "[array]\nrows = 3\ncolumns = 3\n[target]\nplane = false\n"
+      "[[target.box]]\ncenter = [\"0 m\", \"0 m\", \"2 m\"]\n"
+      "size = [\"0.01 m\", \"0.01 m\", \"0.2 m\"]\nreflectivity = 0.4\n"
+      "[[target.box]]\ncenter = [\"0 m\", \"0 m\", \"5 m\"]\n"
+      "size = [\"9 m\", \"9 m\", \"1 m\"]\nreflectivity = 0.2\n"
+      "[[target.sphere]]\ncenter = [\"0 m\", \"0 m\", \"1 m\"]\nradius = \"1 mm\"\n"
+      "reflectivity = 0.9\n";
+  Scene a = load_scene_text(text, "objects.toml");
+  ASSERT_EQ(a.target.boxes.size(), 2u);
+  ASSERT_EQ(a.target.spheres.size(), 1u);
+  EXPECT_EQ(a.target.boxes[1].shape.center.z, 5.0);
+  EXPECT_EQ(a.target.boxes[1].reflectivity, 0.2);
+  EXPECT_EQ(a.target.spheres[0].shape.radius_m, 1e-3);
+  EXPECT_EQ(a.resolved.at("target.box[1].size"), "[\"9 m\", \"9 m\", \"1 m\"]");
+  // The centre pixel meets the sphere first; a corner pixel only the big box.
+  const Scene centre = pixel_scene(a, 1, 1), corner = pixel_scene(a, 0, 0);
+  EXPECT_NEAR(centre.array_pixel.range_m, 1 - 1e-3, 1e-15);
+  EXPECT_EQ(centre.target.reflectivity, 0.9);
+  EXPECT_EQ(corner.target.reflectivity, 0.2);
+  EXPECT_NEAR(corner.array_pixel.range_m * corner.array_pixel.direction.z, 4.5, 1e-12);
+  // Without the big box a corner pixel sees nothing: no target, no echo.
+  a = load_scene_text(text, "objects.toml",
+                      {{"target.box",
+                        "[{center = [\"0 m\", \"0 m\", \"2 m\"], size = "
+                        "[\"1 mm\", \"1 mm\", \"1 mm\"], reflectivity = 0.5}]"},
+                       {"target.sphere[0].radius", "\"2 mm\""}});
+  ASSERT_EQ(a.target.boxes.size(), 1u);
+  EXPECT_EQ(a.target.spheres[0].shape.radius_m, 2e-3);
+  const Scene none = pixel_scene(a, 0, 0);
+  EXPECT_FALSE(none.array_pixel.target);
+  EXPECT_EQ(none.array_pixel.range_m, 0.0);
+  EXPECT_EQ(none.target.reflectivity, 0.0);
 }
 
 }  // namespace
