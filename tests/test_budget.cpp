@@ -519,6 +519,9 @@ TEST(Array, BadArrayKeysAreNamed) {
        "unknown key 'target.box[0].colour' (valid: target.box[].center, target.box[].size, "
        "target.box[].reflectivity)"},
       {kObjectsScene, {"target.box={}"}, "target.box: expected an array of tables"},
+      {kObjectsScene,
+       {"target.plane=false", "target.tilt_y=\"5 deg\""},
+       "--set: target.tilt_y: target.plane = false: there is no plane to tilt"},
       {table1,
        {"target.sphere=[{center=[\"0 m\", \"0 m\", \"2 m\"], radius=\"1 m\", reflectivity=1}]"},
        "--set: target.sphere[0].center: only valid in an array scene"},

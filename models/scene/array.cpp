@@ -169,6 +169,10 @@ void validate_array(const Scene& s, const Entries& entries) {
   }
   validate_objects(s, entries);
   validate_region(s, entries);
+  for (const char* key : {"target.tilt_x", "target.tilt_y"})
+    if (const auto e = entries.find(key);
+        !s.target.plane && e != entries.end() && !e->second.origin.is_default)
+      fail(e->second.origin, key, "target.plane = false: there is no plane to tilt");
   if (!s.target.plane || !s.target.depth_map_m.empty()) return;  // no plane
   // The range's denominator is linear in the pixel's offsets: the corners bound it.
   const phys::ArrayGeometry g = array_geometry(s);

@@ -76,18 +76,19 @@ void check_elements(const Entries& entries) {
     if (t.size() < 2 || t.compare(t.size() - 2, 2, "[]") != 0) continue;
     const std::string array = t.substr(0, t.size() - 2);
     std::size_t n = 0;
+    const Origin* some = nullptr;  // where an element of it was given
     for (const auto& [name, e] : entries)
-      if (name.rfind(array + "[", 0) == 0) n = std::max(n, element_index(name) + 1);
+      if (name.rfind(array + "[", 0) == 0)
+        n = std::max(n, element_index(name) + 1), some = &e.origin;
     for (std::size_t i = 0; i < n; ++i) {
       const std::string element = fmt::format("{}[{}].", array, i);
-      auto given = entries.lower_bound(element);
-      if (given == entries.end() || given->first.rfind(element, 0) != 0)
-        given = entries.lower_bound(fmt::format("{}[{}].", array, i + 1));  // a later one's origin
+      const auto first = entries.lower_bound(element);
+      const bool given = first != entries.end() && first->first.rfind(element, 0) == 0;
       for (const Key& k : schema()) {
         if (std::string_view(k.name).rfind(t + ".", 0) != 0) continue;
         const std::string name = element + (k.name + t.size() + 1);
         if (!entries.count(name))
-          fail(given->second.origin, name, "missing; " + element_needs(array));
+          fail(given ? first->second.origin : *some, name, "missing; " + element_needs(array));
       }
     }
   }

@@ -251,10 +251,11 @@ bool is_element_key(const Key& k) {
 }
 
 const Key* find_key(std::string_view name) {
-  // Only "[digits]" is an index: "target.box[x]" and "target.box[]" are no keys.
+  // Only "[digits]" is an index (at most 6: elements are made up to it):
+  // "target.box[x]" and "target.box[]" are no keys.
   const auto open = name.find('['), close = name.find(']');
   if (open != std::string_view::npos &&
-      (close == std::string_view::npos || close <= open + 1 ||
+      (close == std::string_view::npos || close <= open + 1 || close > open + 7 ||
        name.substr(open + 1, close - open - 1).find_first_not_of("0123456789") !=
            std::string_view::npos))
     return nullptr;
@@ -345,7 +346,7 @@ std::string unknown(const std::string& name, bool as_table) {
   if (!guess.empty()) return msg + " (did you mean '" + guess + "'?)";
   // No close match: list the keys of its table, or the top-level tables.
   const auto dot = name.rfind('.');
-  const std::string section = dot == std::string::npos ? "" : name.substr(0, dot);
+  const std::string section = dot == std::string::npos ? "" : schema_name(name.substr(0, dot));
   const bool in_table = is_table(section);
   std::vector<std::string> valid;
   for (const std::string& k : in_table ? keys : tables())
