@@ -391,7 +391,8 @@ TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
   const std::vector<std::string> small =
       set_args({"array.rows=3", "array.columns=4", "acquisition.shots=50",
                 "acquisition.measurements=2", "array.dcr_spread=2", "array.hot_fraction=0.3",
-                "array.hot_dcr=\"3 MHz\"", "array.outputs=[\"pixels\", \"histograms\"]"});
+                "array.hot_dcr=\"3 MHz\"", "array.tdc_skew=\"500 ps\"",
+                "array.outputs=[\"pixels\", \"histograms\"]"});
   const SceneRun frame = run_scene(kArrayScene, "array_small", small);
   std::vector<std::string> one = small;
   one.insert(one.end(), {"--pixel", "2,1", "-j", "1"});
@@ -425,6 +426,8 @@ TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
   EXPECT_NEAR(dcr * 8, alone.summary["budget"]["dark_count_rate_hz"].get<double>(), 1e-6 * dcr);
   EXPECT_EQ(std::stod(rows[9].at("detected_fraction")),
             alone.summary["detected_fraction"]["value"].get<double>());
+  // Each its own TDC skew too (the TDC retargeted with it).
+  EXPECT_NE(rows[9].at("tdc_skew_s"), rows[0].at("tdc_skew_s"));
 }
 
 // Each pixel's echo is Eq. 9 at its range times its illumination: the
