@@ -388,11 +388,10 @@ TEST(Array, MirroredGeometryOrWrongTiltFailsThePlaneFit) {
 
 // `run --pixel R,C` is that pixel's part of the frame, bit for bit.
 TEST(Array, PixelAloneEqualsItsPartOfTheFrame) {
-  const std::vector<std::string> small =
-      set_args({"array.rows=3", "array.columns=4", "acquisition.shots=50",
-                "acquisition.measurements=2", "array.dcr_spread=2", "array.hot_fraction=0.3",
-                "array.hot_dcr=\"3 MHz\"", "array.tdc_skew=\"500 ps\"",
-                "array.outputs=[\"pixels\", \"histograms\"]"});
+  const std::vector<std::string> small = set_args(
+      {"array.rows=3", "array.columns=4", "acquisition.shots=50", "acquisition.measurements=2",
+       "array.dcr_spread=2", "array.hot_fraction=0.3", "array.hot_dcr=\"3 MHz\"",
+       "array.tdc_skew=\"500 ps\"", "array.outputs=[\"pixels\", \"histograms\"]"});
   const SceneRun frame = run_scene(kArrayScene, "array_small", small);
   std::vector<std::string> one = small;
   one.insert(one.end(), {"--pixel", "2,1", "-j", "1"});
