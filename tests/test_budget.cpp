@@ -853,6 +853,7 @@ TEST(ArraySkew, RangeShiftsBySkewTimesHalfTheSpeedOfLight) {
   const auto rows = read_pixels(run.dir);
   ASSERT_EQ(rows.size(), 64u);
   std::vector<double> stderrs;
+  stderrs.reserve(rows.size());
   for (const auto& r : rows) stderrs.push_back(std::stod(r.at("matched_filter_distance_stderr_m")));
   std::sort(stderrs.begin(), stderrs.end());
   const double sigma = stderrs[stderrs.size() / 2];

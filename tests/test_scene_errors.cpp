@@ -310,9 +310,7 @@ const std::vector<Case> kCases = {
      "scene.toml:2: unknown key 'target.ddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddddd...' "
      "(1000007 bytes in all) (valid: target.distance, target.reflectivity, target.attenuation, "
      "target.tilt_x, target.tilt_y, target.depth_map, target.depth_map_scale, "
-     "target.reflectivity_map, target.plane, target.box[].center, target.box[].size, "
-     "target.box[].reflectivity, target.sphere[].center, target.sphere[].radius, "
-     "target.sphere[].reflectivity)"},
+     "target.reflectivity_map, target.plane, target.box[], target.sphere[])"},
     {"control_and_bidi_escaped", "[pixel]\nquenching = \"\\u001b[31m\\u202eevil\\u0085\"\n", {},
      "scene.toml:2: pixel.quenching: must be one of 'active', 'passive', got '\\x1b[31m\\u202eevil\\u0085'"},
     {"set_control_escaped", "", {"--set", "target.distance=\x1b]0;x\x07 m"},

@@ -267,7 +267,8 @@ Scene pixel_scene(const Scene& array_scene, int row, int col);
 // The top-level sections of the schema in schema order ("emitter", ..., "acquisition").
 std::vector<std::string> schema_sections();
 
-// The dotted keys of the schema in schema order (the keys of Scene::resolved).
+// The dotted keys of the schema in schema order (the keys of Scene::resolved;
+// an array of tables' "target.box[].center" stands for its target.box[0].center, ...).
 std::vector<std::string> schema_keys();
 
 // One line per key: name, what it takes (unit, range or choices), default.

@@ -349,9 +349,13 @@ std::string unknown(const std::string& name, bool as_table) {
   const std::string section = dot == std::string::npos ? "" : schema_name(name.substr(0, dot));
   const bool in_table = is_table(section);
   std::vector<std::string> valid;
-  for (const std::string& k : in_table ? keys : tables())
-    if (in_table ? k.rfind(section + ".", 0) == 0 : k.find('.') == std::string::npos)
-      valid.push_back(k);
+  for (const std::string& k : in_table ? keys : tables()) {
+    if (!(in_table ? k.rfind(section + ".", 0) == 0 : k.find('.') == std::string::npos)) continue;
+    // An array of tables of the section is one entry: target.box[].
+    const auto brackets = k.find("[]", section.size());
+    const std::string shown = brackets == std::string::npos ? k : k.substr(0, brackets + 2);
+    if (std::find(valid.begin(), valid.end(), shown) == valid.end()) valid.push_back(shown);
+  }
   return msg + fmt::format(" (valid: {})", fmt::join(valid, ", "));
 }
 
