@@ -356,8 +356,8 @@ void finish_args(Args& a, const CLI::App& command) {
 int budget(const Args& a) {
   const scene::Scene s = scene::load_scene(a.scene, a.overrides);
   const phys::Budget b = scene::power_budget(s);
-  if (a.json) std::fputs((budget_json(b).dump(2) + "\n").c_str(), stdout);
-  else std::fputs(budget_text(b).c_str(), stdout);
+  if (a.json) std::fputs((budget_json(s, b).dump(2) + "\n").c_str(), stdout);
+  else std::fputs(budget_text(s, b).c_str(), stdout);
   return 0;
 }
 

@@ -113,9 +113,18 @@ nlohmann::json assessment_json(const readout::Assessment& a) {
   return j;
 }
 
-nlohmann::json budget_json(const phys::Budget& b) {
+SignalPower signal_power(const scene::Scene& s, const phys::Budget& b) {
+  const double peak_density = phys::Envelope(s.emitter.pulse).peak_density();
+  return {b.signal_energy_per_pulse_j * peak_density,
+          b.signal_energy_per_pulse_j / s.emitter.repetition_period_s};
+}
+
+nlohmann::json budget_json(const scene::Scene& s, const phys::Budget& b) {
   nlohmann::json j = nlohmann::json::object();
   for (const auto& [name, x] : b.fields()) j[name] = x;
+  const SignalPower p = signal_power(s, b);
+  j["signal_peak_power_w"] = p.peak_w;
+  j["signal_average_power_w"] = p.average_w;
   return j;
 }
 
@@ -167,7 +176,7 @@ nlohmann::json summary_json(const scene::Scene& s, const RunResult& r, const Pro
                           {"background_per_bin", bound.background_per_bin},
                           {"reason", bound.precision_m ? "" : "no echo above the background"}};
   if (bound.precision_m) j["precision_bound"]["precision_m"] = *bound.precision_m;
-  j["budget"] = budget_json(r.budget);
+  j["budget"] = budget_json(s, r.budget);
   j["scene"] = s.resolved;
   return j;
 }
@@ -189,17 +198,21 @@ std::string histogram_csv(const RunResult& r) {
   return out;
 }
 
-std::string budget_text(const phys::Budget& b) {
+std::string budget_text(const scene::Scene& s, const phys::Budget& b) {
+  const SignalPower p = signal_power(s, b);
   return fmt::format(
       "photon energy            {:.6g} J\n"
       "time of flight           {:.6g} s\n"
       "signal photons / pulse   {:.6g}  (on the SPAD-active area)\n"
       "signal detections/pulse  {:.6g}  (times PDP)\n"
+      "signal power             {:.6g} W peak, {:.6g} W averaged over the repetition period\n"
+      "background power         {:.6g} W  (pixel)\n"
       "background photons       {:.6g} /s  (pixel)\n"
       "background detections    {:.6g} /s  (pixel, before dead time)\n"
       "dark counts              {:.6g} /s  (pixel)\n",
       b.photon_energy_j, b.tof_s, b.signal_photons_per_pulse, b.signal_detections_per_pulse,
-      b.background_photon_rate_hz, b.background_detection_rate_hz, b.dark_count_rate_hz);
+      p.peak_w, p.average_w, b.background_power_w, b.background_photon_rate_hz,
+      b.background_detection_rate_hz, b.dark_count_rate_hz);
 }
 
 std::string readout_text(const RunResult& r) {

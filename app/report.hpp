@@ -9,7 +9,13 @@
 
 namespace dtof::tb {
 
-nlohmann::json budget_json(const phys::Budget& budget);
+// The echo's power on the SPAD-active area (seed Fig. 13, beside the
+// background power): at the envelope's maximum, and over the repetition period.
+struct SignalPower {
+  double peak_w = 0, average_w = 0;
+};
+SignalPower signal_power(const scene::Scene& scene, const phys::Budget& budget);
+nlohmann::json budget_json(const scene::Scene& scene, const phys::Budget& budget);
 nlohmann::json assessment_json(const readout::Assessment& assessment);
 // How the run was started, for summary.json's "provenance"; the scene and the
 // run give the rest (version, scene file and hash, --set's, level).
@@ -28,7 +34,7 @@ std::string duration_text(double seconds);
 nlohmann::json summary_json(const scene::Scene& scene, const RunResult& result,
                             const Provenance& provenance);
 std::string histogram_csv(const RunResult& result);
-std::string budget_text(const phys::Budget& budget);
+std::string budget_text(const scene::Scene& scene, const phys::Budget& budget);
 std::string summary_text(const scene::Scene& scene, const RunResult& result);
 
 }  // namespace dtof::tb

@@ -68,6 +68,15 @@ double Envelope::cdf(double t) const {
   return 0.0;
 }
 
+double Envelope::peak_density() const {
+  switch (shape_) {
+    case PulseShape::gaussian: return 1.0 / (width_ * std::sqrt(2.0 * kPi));
+    case PulseShape::rectangular: return 1.0 / width_;
+    case PulseShape::file: return *std::max_element(p_.begin(), p_.end());
+  }
+  return 0.0;
+}
+
 double Envelope::quantile(double p) const {
   switch (shape_) {
     case PulseShape::gaussian: return -width_ * std::sqrt(2.0) * boost::math::erfc_inv(2.0 * p);

@@ -25,6 +25,7 @@ class Envelope {
   double cdf(double t) const;                // P(T <= t)
   double quantile(double p) const;           // inverse of cdf, p in (0, 1)
   double sigma_s() const { return sigma_; }  // standard deviation of the shape
+  double peak_density() const;               // the density's maximum, 1/s (peak power / energy)
 
  private:
   PulseShape shape_;
