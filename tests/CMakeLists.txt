@@ -1,11 +1,11 @@
 include(GoogleTest)
 
-# dtof_test(NAME SOURCES... [LIBS libraries...] [RUNS_DTOFSIM]): one GoogleTest
+# dtof_test(NAME SOURCES... [LIBS libraries...] [RUNS_DTOFSIM] [LABEL label]): one GoogleTest
 # executable, linked with exactly the libraries it uses; ctest runs every TEST
 # in its own process (SystemC elaborates once per process). RUNS_DTOFSIM: it
 # runs the executable (through tests/cli), which is then built first.
 function(dtof_test name)
-  cmake_parse_arguments(PARSE_ARGV 1 T "RUNS_DTOFSIM" "" "LIBS")
+  cmake_parse_arguments(PARSE_ARGV 1 T "RUNS_DTOFSIM" "LABEL" "LIBS")
   add_executable(${name} ${T_UNPARSED_ARGUMENTS})
   # gtest_main first: libsystemc also defines main().
   target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
@@ -18,7 +18,7 @@ function(dtof_test name)
       target_compile_options(${name} PRIVATE -O0)
     endif()
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS "${T_LABEL}")
 endfunction()
 
 # Test support: spawning programs, reading files, temp files (tests/cli.hpp).
@@ -66,6 +66,7 @@ dtof_test(test_readout_run test_readout_run.cpp RUNS_DTOFSIM)  # issue 4 accepta
 dtof_test(test_stress stress/test_stress.cpp RUNS_DTOFSIM)  # extreme scenes against analytic limits (docs/stress.md)
 dtof_test(test_determinism test_determinism.cpp RUNS_DTOFSIM)
 dtof_test(test_dsipm_figures test_dsipm_figures.cpp RUNS_DTOFSIM)
+dtof_test(test_validation test_validation.cpp RUNS_DTOFSIM LABEL validation)  # issue 13: the seed's figures (docs/validation.md)
 dtof_test(test_outputs test_outputs.cpp LIBS dtof_scene RUNS_DTOFSIM)  # issue 8: warnings, n/a figures, provenance, outputs, docs keys
 dtof_test(test_waveforms test_waveforms.cpp RUNS_DTOFSIM)  # issue 8: traced shots at both levels
 dtof_test(test_compare test_compare.cpp LIBS dtof_app RUNS_DTOFSIM)  # issue 8: dtofsim compare DIR_A DIR_B
