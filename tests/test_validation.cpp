@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cli.hpp"
@@ -289,7 +290,7 @@ TEST(Validation, Fig13PeakPowerCheckTellsTheShapesApart) {
 // against 1/E[K] change it by less than 1.5 %, a third of its stderr.
 struct Fig12Point {
   nlohmann::json s;
-  double n_all = 0, precision_m = 0, precision_binned_m = 0;
+  double n_all, precision_m, precision_binned_m;
 };
 std::vector<Fig12Point> fig12_sweep(double jitter_fwhm_s) {
   const std::string dir = temp_dir() + "/fig12";
@@ -301,17 +302,16 @@ std::vector<Fig12Point> fig12_sweep(double jitter_fwhm_s) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   std::vector<Fig12Point> out;
   for (const char* p : {"0000", "0001"}) {
-    Fig12Point q;
-    q.s = nlohmann::json::parse(read_file(dir + "/points/" + p + "/summary.json"));
-    const nlohmann::json& b = q.s["budget"];
+    auto s = nlohmann::json::parse(read_file(dir + "/points/" + p + "/summary.json"));
+    const nlohmann::json& b = s["budget"];
     const double n = b["signal_detections_per_pulse"].get<double>();
-    q.n_all = n + b["dark_count_rate_hz"].get<double>() * q.s["observation_window_s"].get<double>();
+    const double n_all =
+        n + b["dark_count_rate_hz"].get<double>() * s["observation_window_s"].get<double>();
     const double lsb = 250e-12, k = 1000 * -std::expm1(-n);
     const double var =
         std::pow(250e-12 / kFwhmPerSigma, 2) + std::pow(jitter_fwhm_s / kFwhmPerSigma, 2);
-    q.precision_m = kC / 2 * std::sqrt(var / k);
-    q.precision_binned_m = kC / 2 * std::sqrt((var + lsb * lsb / 12) / k);
-    out.push_back(q);
+    out.push_back({std::move(s), n_all, kC / 2 * std::sqrt(var / k),
+                   kC / 2 * std::sqrt((var + lsb * lsb / 12) / k)});
   }
   return out;
 }
