@@ -344,4 +344,61 @@ TEST(Validation, Fig12CheckRejectsTheWrongModel) {
   }
 }
 
+// ------------------------------------------- 5. Fig. 8: the window-start state
+
+// The first detection's CDF after the window opens, rate lambda, dead time
+// tau: a SPAD running since long before (the exact `stationary` start) is flat
+// on [0, tau] and exponential after; one recharged at the window start
+// (`synchronous`) is exponential from 0.
+double running_spad_cdf(double t, double lambda, double tau) {
+  const double x = lambda * tau;
+  return t <= tau ? lambda * t / (1 + x) : 1 - std::exp(-lambda * (t - tau)) / (1 + x);
+}
+
+Result fig8(const std::string& rate, const std::string& start) {
+  return run("fig8.toml", "f8_" + rate + start,
+             set_args({"background.rate=" + rate, "pixel.start_state=" + start}));
+}
+
+std::vector<double> start_law(const Result& r, bool synchronous) {
+  const double lambda = std::stod(r.summary["scene"]["background.rate"].get<std::string>());
+  std::vector<double> p;
+  for (const Bin& b : r.histogram)
+    p.push_back(synchronous ? std::exp(-lambda * b.lower_s) - std::exp(-lambda * b.upper_s)
+                            : running_spad_cdf(b.upper_s, lambda, 100e-9) -
+                                  running_spad_cdf(b.lower_s, lambda, 100e-9));
+  return p;
+}
+
+// At rate x dead time 1 and 10 (1e7 and 1e8 /s, 100 ns) the exact start gives
+// the running SPAD's law, the synchronous start its own exponential (chi^2),
+// and the seed's offset trick puts x e^x E1(x) of the first detections in
+// [0, tau) (0.5963 and 0.9156 against 0.5 and 0.9091), within 3 stderr.
+TEST(Validation, Fig8FirstDetectionFollowsEachStartsLaw) {
+  for (const char* rate : {"10 MHz", "100 MHz"}) {
+    SCOPED_TRACE(rate);
+    const double x = std::string(rate) == "10 MHz" ? 1 : 10;
+    const Result exact = fig8(rate, "stationary");
+    EXPECT_TRUE(fits(exact, start_law(exact, false)));
+    const Result sync = fig8(rate, "synchronous");
+    EXPECT_TRUE(fits(sync, start_law(sync, true)));
+    const Result offset = fig8(rate, "offset_trick");
+    double early = 0;
+    for (const Bin& b : offset.histogram)
+      if (b.lower_s < 100e-9) early += static_cast<double>(b.count);
+    const double shots = offset.summary["shots"].get<double>(), m = early / shots;
+    EXPECT_TRUE(
+        within_sigmas(m, -x * std::exp(x) * std::expint(-x), std::sqrt(m * (1 - m) / shots)));
+  }
+}
+
+// Twin: the running SPAD's law rejects the synchronous start and the offset trick.
+TEST(Validation, Fig8RunningSpadLawRejectsTheApproximateStarts) {
+  for (const char* start : {"synchronous", "offset_trick"}) {
+    SCOPED_TRACE(start);
+    const Result r = fig8("10 MHz", start);
+    EXPECT_FALSE(fits(r, start_law(r, false)));
+  }
+}
+
 }  // namespace
