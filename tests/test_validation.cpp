@@ -35,8 +35,9 @@ struct Result {
   std::vector<Bin> histogram;
 };
 
-Result run(const std::string& scene, const std::string& tag, const std::vector<std::string>& sets) {
-  const SceneRun r = run_scene(kDir + scene, tag, sets);
+Result run_file(const std::string& path, const std::string& tag,
+                const std::vector<std::string>& sets) {
+  const SceneRun r = run_scene(path, tag, sets);
   Result out{r.summary, {}};
   std::istringstream csv(read_file(r.dir + "/histogram.csv"));
   std::string line;
@@ -47,6 +48,9 @@ Result run(const std::string& scene, const std::string& tag, const std::vector<s
     out.histogram.push_back(b);
   }
   return out;
+}
+Result run(const std::string& scene, const std::string& tag, const std::vector<std::string>& sets) {
+  return run_file(kDir + scene, tag, sets);
 }
 
 double budget(const Result& r, const char* key) { return r.summary["budget"][key].get<double>(); }
@@ -398,6 +402,52 @@ TEST(Validation, Fig8RunningSpadLawRejectsTheApproximateStarts) {
     SCOPED_TRACE(start);
     const Result r = fig8("10 MHz", start);
     EXPECT_FALSE(fits(r, start_law(r, false)));
+  }
+}
+
+// ------------------------------------------------ 8. Figs. 14 and 15: contrast
+
+// Mean counts per code of the echo (within half a jitter FWHM of the time of
+// flight plus the OR-tree latency) over those of as many codes at the window
+// start (where the background piles up), with its Poisson stderr; and the
+// even/odd DNL ratio: even codes over the mean of their odd neighbours (which
+// cancels a linear decay), codes 80-253.
+struct Contrast {
+  double echo_over_start, se, even_odd, even_odd_se;
+};
+Contrast contrast(const Result& r) {
+  const double lsb = 250e-12, half = 1500e-12 / lsb / 2;  // the scene's
+  const double tof = (budget(r, "tof_s") + r.summary["or_tree_latency_s"].get<double>()) / lsb;
+  double echo = 0, start = 0, even = 0, odd = 0;
+  for (std::size_t k = 0; k < r.histogram.size(); ++k) {
+    const auto n = static_cast<double>(r.histogram[k].count);
+    if (std::fabs(static_cast<double>(k) + 0.5 - tof) <= half) echo += n;
+    if (std::fabs(static_cast<double>(k) + 0.5 - half) <= half) start += n;
+    if (k >= 80 && k < 254 && k % 2 == 0)
+      even += n,
+          odd += static_cast<double>(r.histogram[k - 1].count + r.histogram[k + 1].count) / 2;
+  }
+  const double c = echo / start, q = even / odd;
+  return {c, c * std::sqrt(1 / echo + 1 / start), q, q * std::sqrt(1 / even + 1 / odd)};
+}
+
+Result fig15(int photons) {
+  return run_file(
+      DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml", "f15_" + std::to_string(photons),
+      set_args({"coincidence.photons=" + std::to_string(photons), "acquisition.measurements=5"}));
+}
+
+// Without correlation (Fig. 14) the echo stays below the pile-up at the window
+// start; with N = 2 in 2.3 ns (Fig. 15) it rises above it (each by more than 3
+// stderr): the contrast gain of the coincidence. Both show the DNL's even/odd
+// ratio (1 + x) / (1 - x), x = 0.1, within 3 stderr.
+TEST(Validation, Fig15CoincidenceLiftsTheEchoAboveThePileUp) {
+  const Contrast c14 = contrast(fig15(1)), c15 = contrast(fig15(2));
+  EXPECT_LT(c14.echo_over_start, 1 - 3 * c14.se);
+  EXPECT_GT(c15.echo_over_start, 1 + 3 * c15.se);
+  for (const Contrast& c : {c14, c15}) {
+    EXPECT_TRUE(within_sigmas(c.even_odd, 1.1 / 0.9, c.even_odd_se));
+    EXPECT_FALSE(within_sigmas(c.even_odd, 1.0, c.even_odd_se)) << "twin: no DNL";
   }
 }
 
