@@ -4,9 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -141,101 +142,15 @@ TEST(PixelRun, SameSeedSameOutputs) {
   EXPECT_EQ(a["events"], b["events"]);
 }
 
-
-// ------------------------------------------------------- dtofsim spads --
-// The SPADs alone (docs/validation.md, seed Figs. 6 and 8): one SPAD, 100 ns
-// dead time, Poisson light of rate lambda (background only), 1 ns bins.
-
-struct SpadStudyFiles {
-  CliResult cli;
-  std::vector<std::vector<double>> activity, first;  // rows of numbers, header dropped
-};
-
-SpadStudyFiles study(const std::string& tag, const std::string& rate,
-                     const std::string& start_state, int bits = 9, int shots = 20000) {
-  const std::string scene = write_temp_file(
-      "spads_" + tag + ".toml",
-      "[target]\nreflectivity = 0\n[background]\nrate = \"" + rate +
-          "\"\n[pixel]\nspads = 1\ndcr = \"0 Hz\"\ndead_time = \"100 ns\"\nstart_state = \"" +
-          start_state + "\"\n[tdc]\nlsb = \"1 ns\"\nbits = " + std::to_string(bits) + "\n");
-  const std::string dir = temp_dir() + "/spads_" + tag;
-  SpadStudyFiles f;
-  f.cli = run_cli({"spads", scene, "--out", dir, "--shots", std::to_string(shots)});
-  const auto numbers = [](const std::string& path) {
-    std::vector<std::vector<double>> rows;
-    const auto cells = read_csv(path);
-    for (std::size_t i = 1; i < cells.size(); ++i) {
-      rows.emplace_back();
-      for (const std::string& c : cells[i]) rows.back().push_back(std::stod(c));
-    }
-    return rows;
-  };
-  f.activity = numbers(dir + "/activity.csv");
-  f.first = numbers(dir + "/first_detection.csv");
-  return f;
-}
-
-// Switched on at t = 0, a SPAD is active at t < tau iff nothing came in
-// (0, t): exp(-lambda t), averaged over each bin. Every bin of the first dead
-// time within 4.5 standard errors (100 bins: a false alarm about 1 in 1500);
-// the twin, 10 % more light, fails.
-TEST(SpadStudy, SynchronousStartIsActiveUntilTheFirstPhoton) {
-  const SpadStudyFiles f = study("sync", "10 MHz", "synchronous");
-  ASSERT_EQ(f.cli.exit_code, 0) << f.cli.err;
-  ASSERT_EQ(f.activity.size(), 512u);
-  const double lambda = 1e7;
-  const auto expected = [&](double a, double b, double l) {
-    return (std::exp(-l * a) - std::exp(-l * b)) / (l * (b - a));
-  };
-  int twin_failures = 0;
-  for (std::size_t k = 0; k < 100; ++k) {
-    const auto& row = f.activity[k];  // lower_s, upper_s, active_fraction, stderr
-    EXPECT_TRUE(within_sigmas(row[2], expected(row[0], row[1], lambda), row[3], 4.5)) << k;
-    twin_failures += std::abs(row[2] - expected(row[0], row[1], 1.1 * lambda)) > 4.5 * row[3];
-  }
-  EXPECT_GT(twin_failures, 50);
-}
-
-// Settled (lambda tau = 1 settles within a few cycles; the tail is 1.8 us in),
-// the active fraction is 1 / (1 + lambda tau); 10 % more light is refused.
-TEST(SpadStudy, ActiveFractionSettlesToTheSteadyState) {
-  const SpadStudyFiles f = study("settle", "10 MHz", "synchronous", 11);
-  ASSERT_EQ(f.cli.exit_code, 0) << f.cli.err;
-  const auto at = f.cli.out.find("window: ");
-  ASSERT_NE(at, std::string::npos) << f.cli.out;
-  double tail = 0, se = 0;
-  ASSERT_EQ(std::sscanf(f.cli.out.c_str() + at, "window: %lf +- %lf", &tail, &se), 2);
-  EXPECT_TRUE(within_sigmas(tail, 1.0 / (1.0 + 1.0), se, 4));
-  EXPECT_FALSE(within_sigmas(tail, 1.0 / (1.0 + 1.1), se, 4));
-}
-
-// The first detection after the window opens: the exact stationary start and
-// a SPAD left running from shot to shot both follow the stationary
-// distribution (Kolmogorov distance under the 0.1 % critical value
-// 1.95 / sqrt(n)); the synchronous start and the seed's offset trick do not
-// (seed Fig. 8, at lambda tau = 1).
-TEST(SpadStudy, OnlyTheStationaryStartMatchesAFreeRunningSpad) {
-  const auto distance = [](const std::vector<std::vector<double>>& rows, std::size_t column) {
-    double a = 0, b = 0, d = 0;
-    for (const auto& r : rows) d = std::max(d, std::abs((a += r[column]) - (b += r[6])));
-    return d;
-  };
-  const double critical = 1.95 / std::sqrt(20000.0);
-  const SpadStudyFiles exact = study("stationary", "10 MHz", "stationary");
-  ASSERT_EQ(exact.cli.exit_code, 0) << exact.cli.err;
-  EXPECT_LT(distance(exact.first, 2), critical);
-  EXPECT_LT(distance(exact.first, 4), critical);  // the free-running reference
-  for (const char* approximate : {"synchronous", "offset_trick"}) {
-    const SpadStudyFiles f = study(approximate, "10 MHz", approximate);
-    ASSERT_EQ(f.cli.exit_code, 0) << f.cli.err;
-    EXPECT_GT(distance(f.first, 2), 5 * critical) << approximate;
-  }
-}
-
+// dtofsim spads (docs/model.md, "The SPADs alone"); its physics is checked in
+// tests/test_validation.cpp (items 4 and 5).
 TEST(SpadStudy, BadShotsAreRefused) {
-  const SpadStudyFiles f = study("bad", "10 MHz", "stationary", 9, 0);
-  EXPECT_EQ(f.cli.exit_code, 2);
-  EXPECT_NE(f.cli.err.find("--shots"), std::string::npos) << f.cli.err;
+  const CliResult r =
+      run_cli({"spads", kScene, "--out", temp_dir() + "/spads_bad", "--shots", "0"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--shots"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(temp_dir() + "/spads_bad"))
+      << "a refused study writes nothing";
 }
 
 TEST(SpadStudy, DocsListEveryColumn) {

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -448,6 +449,128 @@ TEST(Validation, Fig15CoincidenceLiftsTheEchoAboveThePileUp) {
   for (const Contrast& c : {c14, c15}) {
     EXPECT_TRUE(within_sigmas(c.even_odd, 1.1 / 0.9, c.even_odd_se));
     EXPECT_FALSE(within_sigmas(c.even_odd, 1.0, c.even_odd_se)) << "twin: no DNL";
+  }
+}
+
+// ------------------------------------------- 4. Fig. 6 and 5. Fig. 8, brute force
+// `dtofsim spads` on stimuli/validation/fig6.toml: one SPAD, 100 ns dead time,
+// background only, 1 ns bins over 2048 ns, 20000 windows.
+
+struct SpadStudyFiles {
+  CliResult cli;
+  std::vector<std::vector<double>> activity, first;  // rows of numbers, header dropped
+};
+
+SpadStudyFiles spads(const std::string& tag, const std::vector<std::string>& sets) {
+  const std::string dir = temp_dir() + "/spads_" + tag;
+  std::vector<std::string> args{"spads", kDir + "fig6.toml", "--out", dir, "--shots", "20000"};
+  for (const std::string& s : sets) args.insert(args.end(), {"--set", s});
+  SpadStudyFiles f{run_cli(args), {}, {}};
+  const auto numbers = [](const std::string& path) {
+    std::vector<std::vector<double>> rows;
+    const auto cells = read_csv(path);
+    for (std::size_t i = 1; i < cells.size(); ++i) {
+      rows.emplace_back();
+      for (const std::string& c : cells[i]) rows.back().push_back(std::stod(c));
+    }
+    return rows;
+  };
+  f.activity = numbers(dir + "/activity.csv");
+  f.first = numbers(dir + "/first_detection.csv");
+  return f;
+}
+
+// Switched on at t = 0 with active quenching, a SPAD is active at t iff, for
+// some k, its k-th detection's recharge D_k = k tau + Gamma(k, lambda) (D_0 =
+// 0) has come and the next photon has not: P = sum over k tau <= t of the
+// Poisson probability of k at mean lambda (t - k tau). It oscillates with
+// period about tau + 1 / lambda and settles to 1 / (1 + lambda tau).
+double active_after_switch_on(double t, double lambda, double tau) {
+  double p = 0;
+  for (int k = 0; k * tau <= t; ++k) {
+    const double x = lambda * (t - k * tau);
+    p += x > 0 ? std::exp(k * std::log(x) - x - std::lgamma(k + 1.0)) : (k == 0 ? 1.0 : 0.0);
+  }
+  return p;
+}
+
+// Its mean over [a, b) (Simpson, 8 intervals: smooth inside a 1 ns bin).
+double mean_active(double a, double b, double lambda, double tau) {
+  const int n = 8;
+  const double h = (b - a) / n;
+  double sum = 0;
+  for (int i = 0; i <= n; ++i)
+    sum += (i == 0 || i == n ? 1 : i % 2 ? 4 : 2) * active_after_switch_on(a + i * h, lambda, tau);
+  return sum * h / 3 / (b - a);
+}
+
+// Every bin of the window against the law, at rate x dead time 1 and 10: a
+// window's active share of a bin lies in [0, 1] with mean A, so its variance is
+// at most A (1 - A); within 5 of those standard errors (4096 bins: a false
+// alarm well under 1 %). The twin, a 5 % longer dead time (another period),
+// fails in many bins.
+TEST(Validation, Fig6ActiveFractionFollowsTheSwitchOnLawInEveryBin) {
+  const double tau = 100e-9;
+  struct Rate {
+    const char* text;
+    double hz;
+  };
+  for (const Rate rate : {Rate{"10 MHz", 1e7}, Rate{"100 MHz", 1e8}}) {
+    SCOPED_TRACE(rate.text);
+    const SpadStudyFiles f = spads(std::string("law_") + std::to_string(static_cast<int>(rate.hz)),
+                                   {std::string("background.rate=") + rate.text});
+    ASSERT_EQ(f.cli.exit_code, 0) << f.cli.err;
+    ASSERT_EQ(f.activity.size(), 2048u);
+    int misses = 0, twin_misses = 0;
+    for (const auto& row : f.activity) {  // lower_s, upper_s, active_fraction, stderr, steady
+      const auto off = [&](double tau_model) {
+        const double a = mean_active(row[0], row[1], rate.hz, tau_model);
+        return std::abs(row[2] - a) > 5 * std::sqrt(std::max(a * (1 - a), 1e-12) / 20000);
+      };
+      misses += off(tau);
+      twin_misses += off(1.05 * tau);
+    }
+    EXPECT_EQ(misses, 0);
+    EXPECT_GT(twin_misses, 10);  // 79 and hundreds; the law itself misses about 0.001 by chance
+  }
+}
+
+// Settled (rate x dead time 1: the tail is 1.84 us in, about 9 cycles), the
+// active fraction is 1 / (1 + lambda tau) within 4 of its standard errors;
+// 10 % more light is refused.
+TEST(Validation, Fig6ActiveFractionSettlesToTheSteadyState) {
+  const SpadStudyFiles f = spads("settle", {});
+  ASSERT_EQ(f.cli.exit_code, 0) << f.cli.err;
+  const auto at = f.cli.out.find("window: ");
+  ASSERT_NE(at, std::string::npos) << f.cli.out;
+  double tail = 0, se = 0;
+  ASSERT_EQ(std::sscanf(f.cli.out.c_str() + at, "window: %lf +- %lf", &tail, &se), 2);
+  EXPECT_TRUE(within_sigmas(tail, 1.0 / (1.0 + 1.0), se, 4));
+  EXPECT_FALSE(within_sigmas(tail, 1.0 / (1.0 + 1.1), se, 4));
+  ASSERT_FALSE(f.activity.empty());
+  EXPECT_NEAR(f.activity[0][4], 0.5, 1e-9);  // the steady state it reports
+}
+
+// The first detection after the window opens, against a SPAD left running
+// from shot to shot (the brute-force reference of the seed's "large t"): the
+// exact stationary start and the running SPAD both follow the stationary law
+// (Kolmogorov distance under the 0.1 % critical value 1.95 / sqrt(n)); the
+// synchronous start and the seed's offset trick do not (rate x dead time 1).
+TEST(Validation, Fig8OnlyTheStationaryStartMatchesAFreeRunningSpad) {
+  const auto distance = [](const std::vector<std::vector<double>>& rows, std::size_t column) {
+    double a = 0, b = 0, d = 0;
+    for (const auto& r : rows) d = std::max(d, std::abs((a += r[column]) - (b += r[6])));
+    return d;
+  };
+  const double critical = 1.95 / std::sqrt(20000.0);
+  const SpadStudyFiles exact = spads("stationary", {"pixel.start_state=stationary"});
+  ASSERT_EQ(exact.cli.exit_code, 0) << exact.cli.err;
+  EXPECT_LT(distance(exact.first, 2), critical);
+  EXPECT_LT(distance(exact.first, 4), critical);  // the free-running reference
+  for (const char* approximate : {"synchronous", "offset_trick"}) {
+    const SpadStudyFiles f = spads(approximate, {std::string("pixel.start_state=") + approximate});
+    ASSERT_EQ(f.cli.exit_code, 0) << f.cli.err;
+    EXPECT_GT(distance(f.first, 2), 5 * critical) << approximate;
   }
 }
 
