@@ -78,14 +78,15 @@ TEST(Cli, OptionErrorsAreOneLineWithAPointerToHelp) {
   const std::string run_help = "run 'dtofsim run --help' for the options";
   const std::string top_help = "run 'dtofsim --help' for the commands";
   expect_usage_error({}, "no command given", top_help);
-  expect_usage_error({"simulate"},
-                     "unknown command 'simulate' (valid: budget, run, sweep, spads, elaborate, plot, "
+  expect_usage_error(
+      {"simulate"},
+      "unknown command 'simulate' (valid: budget, run, sweep, spads, elaborate, plot, "
+      "compare, keys, help)",
+      top_help);
+  expect_usage_error({"help", "simulate"},
+                     "help takes one command (valid: budget, run, sweep, spads, elaborate, plot, "
                      "compare, keys, help)",
                      top_help);
-  expect_usage_error(
-      {"help", "simulate"},
-      "help takes one command (valid: budget, run, sweep, spads, elaborate, plot, compare, keys, help)",
-      top_help);
   expect_usage_error({"run"}, "SCENE is required", run_help);
   expect_usage_error(
       {"run", kTable1, "--figur", "x"},
