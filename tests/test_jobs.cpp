@@ -330,6 +330,18 @@ TEST(JobsSignals, ASecondSigintAbortsAtOnceAndLeavesNoWorker) {
 
 const std::string kArray = DTOFSIM_SOURCE_DIR "/stimuli/array_plane.toml";
 
+// A frame's output files by name, summary.json without what a run costs
+// (time, memory, provenance): what must be the same however it ran.
+std::map<std::string, std::string> frame_files(const std::string& dir) {
+  std::map<std::string, std::string> out;
+  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5"})
+    out[f] = read_file(dir + "/" + f);
+  nlohmann::json s = nlohmann::json::parse(read_file(dir + "/summary.json"));
+  for (const char* cost : {"runtime_s", "peak_rss_mb", "provenance"}) s.erase(cost);
+  out["summary.json"] = s.dump(1);
+  return out;
+}
+
 // Every output of an 8 x 6 frame (pixels of their own DCR, some hot), by file
 // name; summary.json without its cost and provenance.
 std::map<std::string, std::string> frame_outputs(const std::string& tag,
@@ -343,13 +355,7 @@ std::map<std::string, std::string> frame_outputs(const std::string& tag,
   args.insert(args.end(), extra.begin(), extra.end());
   const CliResult r = run_cli(args);
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  std::map<std::string, std::string> out;
-  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5"})
-    out[f] = read_file(dir + "/" + f);
-  nlohmann::json s = nlohmann::json::parse(read_file(dir + "/summary.json"));
-  for (const char* cost : {"runtime_s", "peak_rss_mb", "provenance"}) s.erase(cost);
-  out["summary.json"] = s.dump(1);
-  return out;
+  return frame_files(dir);
 }
 
 // -j 1 runs blocks of 4 pixels in the process, -j 2 blocks of 3 and -j 3
@@ -820,13 +826,7 @@ std::map<std::string, std::string> small_frame(const std::vector<std::string>& p
   args.insert(args.end(), extra.begin(), extra.end());
   const CliResult r = run_process(args);
   EXPECT_EQ(r.exit_code, 0) << tag << r.err;
-  std::map<std::string, std::string> out;
-  for (const char* f : {"pixels.csv", "depth.png", "intensity.png", "cloud.ply", "histograms.h5"})
-    out[f] = read_file(dir + "/" + f);
-  nlohmann::json sj = nlohmann::json::parse(read_file(dir + "/summary.json"));
-  for (const char* cost : {"runtime_s", "peak_rss_mb", "provenance"}) sj.erase(cost);
-  out["summary.json"] = sj.dump(1);
-  return out;
+  return frame_files(dir);
 }
 
 TEST(ArrayMpi, RanksGiveTheSameFrameAsLocalWorkers) {
