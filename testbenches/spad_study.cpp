@@ -1,9 +1,12 @@
 #include "spad_study.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 
+#include "physics/bad_input.hpp"
 #include "pixel.hpp"
 #include "pixel/photon_source.hpp"
 #include "pixel/spad.hpp"
@@ -13,6 +16,8 @@ namespace dtof::tb {
 namespace {
 
 constexpr std::size_t kMaxBins = 4096;
+constexpr double kMaxEventsPerWindow = 1e7;  // held at once (80 MB)
+constexpr double kMaxEvents = 1e8;           // in all, and again for the reference: some 10 s each
 
 // Running sums of one quantity per bin over independent samples.
 struct BinSums {
@@ -65,6 +70,19 @@ void for_each_event(pixel::PhotonStream& photons, pixel::SpadKernel& spad, doubl
 SpadStudy study_spads(const scene::Scene& s, std::uint64_t shots) {
   const auto start = std::chrono::steady_clock::now();
   const PixelConfigs c(s, scene::power_budget(s));
+  const double per_window = c.raw_events_per_spad();
+  const double all = per_window * static_cast<double>(shots) * c.spads;
+  if (per_window > kMaxEventsPerWindow)
+    throw BadInput(fmt::format(
+        "{}: one SPAD window offers {:.3g} photons and dark counts, above the 1e7 `spads` holds "
+        "at once; lower the background or the TDC range (tdc.lsb x 2^tdc.bits)",
+        s.source, per_window));
+  if (all > kMaxEvents)
+    throw BadInput(fmt::format(
+        "--shots {}: {} SPAD windows (shots x SPADs) offer {:.3g} photons and dark counts, above "
+        "the 1e8 `spads` simulates one by one (some 10 s); give at most {:.0f} shots",
+        shots, shots * static_cast<std::uint64_t>(c.spads), all,
+        std::floor(kMaxEvents / (per_window * c.spads))));
   const double window = c.window_s;
   // The TDC's codes, or kMaxBins wider bins (2^bits codes: whole codes each).
   const auto bins = std::min<std::size_t>(kMaxBins, static_cast<std::size_t>(c.tdc.codes()));
@@ -136,8 +154,7 @@ SpadStudy study_spads(const scene::Scene& s, std::uint64_t shots) {
   // observed from each repetition period's start after the first. Its own
   // streams (shot numbers no run uses), background and dark counts only.
   const double period = c.sequencer.repetition_period_s;
-  const double max_events = 2e8;  // about a second of work
-  const double fit = std::floor(std::min(1.0 / period, max_events / (lambda * period + 1.0)));
+  const double fit = std::floor(std::min(1.0 / period, kMaxEvents / (lambda * period + 1.0)));
   r.reference_windows = std::min<std::uint64_t>(
       r.windows, fit > 1 ? static_cast<std::uint64_t>(fit) - 1 : std::uint64_t{0});
   pixel::SpadConfig free_config = c.spad;

@@ -26,7 +26,7 @@ struct SpadStudy {
   std::vector<Estimate> first_detection;
   // The same for one SPAD that runs freely (no restart, no echo: background
   // and dark counts only), observed from each repetition period's start:
-  // `reference_windows` of them, at most 1 s of simulated time in all.
+  // `reference_windows` of them, at most 1 s of simulated time and 1e8 events.
   std::vector<Estimate> free_running;
   std::uint64_t reference_windows = 0;
   // The exact stationary first-detection probability per bin (no echo): what
@@ -47,6 +47,9 @@ struct SpadStudy {
 };
 
 // `shots` shots of every SPAD of the scene's pixel (its acquisition.seed).
+// Throws BadInput (naming --shots or the scene) if the photons and dark
+// counts to simulate one by one exceed a bound: 1e7 in one SPAD window (they
+// are held at once), 1e8 in all (some 10 s; the reference takes as many at most).
 SpadStudy study_spads(const scene::Scene& scene, std::uint64_t shots);
 
 }  // namespace dtof::tb

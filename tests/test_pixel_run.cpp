@@ -153,6 +153,26 @@ TEST(SpadStudy, BadShotsAreRefused) {
       << "a refused study writes nothing";
 }
 
+// Every photon is simulated: a window of more than 1e7, or more than 1e8 in
+// all, is refused at once with the bound, nothing written.
+TEST(SpadStudy, UnboundedWorkIsRefused) {
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/validation/fig6.toml";
+  const CliResult window =
+      run_cli({"spads", scene, "--set", "background.rate=1e12 Hz", "--set", "tdc.bits=14", "--set",
+               "emitter.repetition_period=20 us", "--out", temp_dir() + "/spads_w"});
+  EXPECT_EQ(window.exit_code, 2);
+  EXPECT_NE(window.err.find("one SPAD window offers 1.64e+07"), std::string::npos) << window.err;
+  const CliResult all = run_cli({"spads", scene, "--set", "background.rate=1 GHz", "--shots",
+                                 "100000", "--out", temp_dir() + "/spads_a"});
+  EXPECT_EQ(all.exit_code, 2);
+  EXPECT_NE(all.err.find("--shots 100000: 100000 SPAD windows (shots x SPADs) offer 2.05e+08"),
+            std::string::npos)
+      << all.err;
+  EXPECT_NE(all.err.find("give at most 48828 shots"), std::string::npos) << all.err;
+  EXPECT_FALSE(std::filesystem::exists(temp_dir() + "/spads_w"));
+  EXPECT_FALSE(std::filesystem::exists(temp_dir() + "/spads_a"));
+}
+
 TEST(SpadStudy, DocsListEveryColumn) {
   const std::string dir = temp_dir() + "/spads_docs";
   ASSERT_EQ(run_cli({"spads", kScene, "--out", dir, "--shots", "10", "--quiet"}).exit_code, 0);
