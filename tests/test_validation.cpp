@@ -575,3 +575,94 @@ TEST(Validation, Fig8OnlyTheStationaryStartMatchesAFreeRunningSpad) {
 }
 
 }  // namespace
+
+// --------------------------------------- 9. [13]'s background rejection, N = 1 to 4
+// stimuli/validation/dsipm_rejection.toml: the Fig. 15 pixel with 50 ps OR-tree
+// pulses (four edges fit in the 2.3 ns window) and a 4-detection echo.
+
+Result rejection(const std::string& tag, const std::vector<std::string>& sets) {
+  return run("dsipm_rejection.toml", "rej_" + tag, sets);
+}
+
+// Coincidence triggers per second of pure background (no echo; 1 fs OR-tree
+// pulses, so that no edges merge). With active quenching each SPAD is a
+// stationary renewal process of rate rho = r / (1 + r tau); an interval of
+// length u <= tau holds at most one of its detections, with probability rho u.
+// An edge at t fires iff at least N - 1 of the 7 other SPADs fired within
+// min(t, T) before it (the window starts empty at the shot), independently:
+// E[triggers per window] = 8 rho int_0^W P(Binomial(7, rho min(t, T)) >= N - 1) dt.
+// `as_poisson` instead takes the 8 SPADs' edges as Poisson of rate 8 rho (the
+// twin: it forgets that a SPAD cannot fire twice within T).
+double background_trigger_rate(double pixel_rate_hz, int n, bool as_poisson) {
+  const double r = pixel_rate_hz / 8 + 6.8e3, tau = 15e-9, T = 2.3e-9, W = 64e-9;
+  const double rho = r / (1 + r * tau);
+  const auto fires = [&](double u) {                    // P(at least n - 1 others within u)
+    double below = 0, term = std::pow(1 - rho * u, 7);  // binomial (or Poisson) terms k = 0, 1, ...
+    if (as_poisson) term = std::exp(-8 * rho * u);
+    for (int k = 0; k < n - 1; ++k) {
+      below += term;
+      term *= as_poisson ? 8 * rho * u / (k + 1) : (7.0 - k) / (k + 1) * rho * u / (1 - rho * u);
+    }
+    return 1 - below;
+  };
+  const int m = 2000;  // Simpson on [0, T], then constant
+  double s = 0;
+  for (int i = 0; i <= m; ++i) s += (i == 0 || i == m ? 1 : i % 2 ? 4 : 2) * fires(T * i / m);
+  return 8 * rho * (s * T / m / 3 + (W - T) * fires(T)) / W;
+}
+
+Result pure_background(int n) {
+  return rejection("bg" + std::to_string(n),
+                   set_args({"background.rate=100 MHz", "coincidence.photons=" + std::to_string(n),
+                             "target.reflectivity=0", "or_tree.pulse_width=1 fs",
+                             "acquisition.measurements=10"}));
+}
+
+TEST(Validation, RejectionBackgroundTriggersFollowTheBinomialLaw) {
+  for (const int n : {2, 3}) {
+    SCOPED_TRACE(n);
+    const Result r = pure_background(n);
+    ASSERT_NEAR(r.summary["observation_window_s"].get<double>(), 64e-9, 1e-15);
+    const auto& t = r.summary["rates_hz"]["triggers"];
+    EXPECT_TRUE(within_sigmas(value(t), background_trigger_rate(100e6, n, false), stderr_of(t)));
+  }
+}
+
+// Twin: the same triggers refute the superposition taken as Poisson at the
+// SPADs' output rate (12 % more pairs, 50 % more triples at 100 MHz).
+TEST(Validation, RejectionBackgroundTriggersRefutePoissonEdges) {
+  for (const int n : {2, 3}) {
+    SCOPED_TRACE(n);
+    const Result r = pure_background(n);
+    const auto& t = r.summary["rates_hz"]["triggers"];
+    EXPECT_FALSE(within_sigmas(value(t), background_trigger_rate(100e6, n, true), stderr_of(t)));
+  }
+}
+
+// Whether the centroid ([13]'s algorithm) keeps the echo: more than half of the
+// measurements within 3 readout.required_precision (9 cm) of the truth, by 3
+// binomial stderrs at one half.
+::testing::AssertionResult keeps_the_echo(const std::string& rate, int n) {
+  const Result r = rejection(
+      rate + "_" + std::to_string(n),
+      set_args({"background.rate=" + rate + " MHz", "coincidence.photons=" + std::to_string(n)}));
+  const auto& f = r.summary["readout"]["centroid"]["correct_fraction"];
+  const double m = f.at("of").get<double>(), limit = 0.5 + 3 * std::sqrt(0.25 / m);
+  return (value(f) > limit ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "N " << n << " at " << rate << " MHz: correct fraction " << value(f) << " of " << m
+         << " measurements, limit " << limit;
+}
+
+// Up to [13]'s 100 MPh/s/pixel the echo is kept without coincidence (this
+// 4-detection echo outlasts the pile-up); at 200 MPh/s N = 2 keeps it.
+TEST(Validation, RejectionCoincidenceKeepsTheEchoBeyondNOne) {
+  EXPECT_TRUE(keeps_the_echo("100", 1));
+  EXPECT_TRUE(keeps_the_echo("200", 2));
+}
+
+// Twin: at 200 MPh/s N = 1 loses it (the pile-up, 1.6 m early), and N = 2
+// does at 300 MPh/s (the first-edge stamp pulled early by background).
+TEST(Validation, RejectionEachNHasALimit) {
+  EXPECT_FALSE(keeps_the_echo("200", 1));
+  EXPECT_FALSE(keeps_the_echo("300", 2));
+}
