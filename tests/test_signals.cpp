@@ -368,15 +368,23 @@ TEST(Signals, ASignalEndsALongShotWithinASecond) {
       for (const std::string& x :
            with(c.sets, {"acquisition.shots=2", "acquisition.measurements=1"}))
         args.insert(args.end(), {"--set", x});
-      const Process p = spawn(args);
-      std::this_thread::sleep_for(500ms);  // inside the first shot (each takes seconds)
-      const auto sent = Clock::now();
-      kill(p.pid, sig);
-      EXPECT_EQ(wait_for(p.pid, 10s), 128 + sig);
-      EXPECT_LT(std::chrono::duration<double>(Clock::now() - sent).count(), 1.0);
-      EXPECT_NE(read_file(p.err_path).find("interrupted after 0 of 2 shots"), std::string::npos)
-          << read_file(p.err_path);
-      expect_nothing_written(root);
+      // Inside the first shot (each takes seconds): on a loaded machine the
+      // program may still be starting after 0.5 s; then wait longer.
+      bool inside = false;
+      for (auto wait = 500ms; wait <= 4000ms && !inside; wait *= 2) {
+        const Process p = spawn(args);
+        std::this_thread::sleep_for(wait);
+        const auto sent = Clock::now();
+        kill(p.pid, sig);
+        EXPECT_EQ(wait_for(p.pid, 10s), 128 + sig);
+        EXPECT_LT(std::chrono::duration<double>(Clock::now() - sent).count(), 1.0);
+        const std::string err = read_file(p.err_path);
+        expect_nothing_written(root);
+        if (err.find("interrupted before the simulation started") != std::string::npos) continue;
+        inside = true;
+        EXPECT_NE(err.find("interrupted after 0 of 2 shots"), std::string::npos) << err;
+      }
+      EXPECT_TRUE(inside) << "the program had not started simulating after 4 s";
     }
   }
 }
