@@ -435,35 +435,6 @@ int elaborate(const Args& a) {
   return 0;
 }
 
-// ---------------------------------------------------------------- spads
-
-int spads(const Args& a) {
-  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
-  validate(s, Level::shot);
-  struct Forget {
-    ~Forget() { g_leftovers = nullptr; }
-  } forget;
-  OutputSet out;
-  g_leftovers = &out.leftovers();  // a signal before the commit leaves nothing
-  out.directory("--out", a.out_dir);
-  const std::string activity = (fs::path(a.out_dir) / "activity.csv").string(),
-                    first = (fs::path(a.out_dir) / "first_detection.csv").string();
-  out.add("--out", activity);
-  out.add("--out", first);
-  const SpadStudy r = study_spads(s, a.spad_shots);
-  const SignalBlock hold;
-  out.write(activity, activity_csv(r));
-  out.write(first, first_detection_csv(r));
-  out.commit();
-  g_phase = written;
-  if (!a.quiet)
-    std::fputs(fmt::format("{}wrote {}, {}\n",
-                           spad_study_text(r, s.resolved.at("pixel.start_state")), activity, first)
-                   .c_str(),
-               stdout);
-  return 0;
-}
-
 // ---------------------------------------------------------------- run
 
 std::string gtkw_path(const Args& a) {
@@ -508,17 +479,49 @@ struct ProgressLine {
 };
 
 // Files of an earlier run in DIR that this one does not rewrite would
-// contradict it: every output of a pixel's or an array's run, and their plots,
-// but `written`.
+// contradict it: every output of a pixel's or an array's run or of `spads`,
+// and their plots, but `written`.
 void remove_other_outputs(OutputSet& out, const std::string& dir,
                           const std::vector<std::string>& written) {
-  std::vector<std::string> all = {"histogram.csv",   "measurements.csv", "convergence.csv",
-                                  "summary.json",    "histogram.png",    "measurements.png",
-                                  "convergence.png", "depth_map.png",    "intensity_map.png"};
+  std::vector<std::string> all = {"histogram.csv",      "measurements.csv",    "convergence.csv",
+                                  "summary.json",       "histogram.png",       "measurements.png",
+                                  "convergence.png",    "depth_map.png",       "intensity_map.png",
+                                  "activity.csv",       "first_detection.csv", "activity.png",
+                                  "first_detection.png"};  // the last four: `spads`'s
   for (const std::string& f : array_output_names()) all.push_back(f);
   for (const std::string& f : all)
     if (std::find(written.begin(), written.end(), f) == written.end())
       out.obsolete((fs::path(dir) / f).string());
+}
+
+// ---------------------------------------------------------------- spads
+
+int spads(const Args& a) {
+  const scene::Scene s = scene::load_scene(a.scene, a.overrides);
+  validate(s, Level::shot);
+  struct Forget {
+    ~Forget() { g_leftovers = nullptr; }
+  } forget;
+  OutputSet out;
+  g_leftovers = &out.leftovers();  // a signal before the commit leaves nothing
+  out.directory("--out", a.out_dir);
+  const std::string activity = (fs::path(a.out_dir) / "activity.csv").string(),
+                    first = (fs::path(a.out_dir) / "first_detection.csv").string();
+  out.add("--out", activity);
+  out.add("--out", first);
+  const SpadStudy r = study_spads(s, a.spad_shots);
+  const SignalBlock hold;
+  out.write(activity, activity_csv(r));
+  out.write(first, first_detection_csv(r));
+  remove_other_outputs(out, a.out_dir, {"activity.csv", "first_detection.csv"});
+  out.commit();
+  g_phase = written;
+  if (!a.quiet)
+    std::fputs(fmt::format("{}wrote {}, {}\n",
+                           spad_study_text(r, s.resolved.at("pixel.start_state")), activity, first)
+                   .c_str(),
+               stdout);
+  return 0;
 }
 
 int simulate_and_write(const Args& a, const scene::Scene& s, OutputSet& out, RunOptions opt,

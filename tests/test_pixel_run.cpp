@@ -173,6 +173,29 @@ TEST(SpadStudy, UnboundedWorkIsRefused) {
   EXPECT_FALSE(std::filesystem::exists(temp_dir() + "/spads_a"));
 }
 
+// A directory holds one command's outputs: `spads` into a run's directory
+// removes the run's files, and a run into a study's removes the study's (so
+// that `dtofsim plot DIR` draws what is there).
+TEST(SpadStudy, AndRunReplaceEachOthersOutputs) {
+  const std::string dir = temp_dir() + "/spads_then_run";
+  const std::string scene = DTOFSIM_SOURCE_DIR "/stimuli/validation/fig6.toml";
+  ASSERT_EQ(run_cli({"run", kScene, "--out", dir, "--quiet", "--set", "acquisition.shots=10",
+                     "--set", "acquisition.measurements=2"})
+                .exit_code,
+            0);
+  ASSERT_EQ(run_cli({"spads", scene, "--out", dir, "--shots", "10", "--quiet"}).exit_code, 0);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/activity.csv"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/summary.json"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/histogram.csv"));
+  ASSERT_EQ(run_cli({"run", kScene, "--out", dir, "--quiet", "--set", "acquisition.shots=10",
+                     "--set", "acquisition.measurements=2"})
+                .exit_code,
+            0);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/summary.json"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/activity.csv"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/first_detection.csv"));
+}
+
 TEST(SpadStudy, DocsListEveryColumn) {
   const std::string dir = temp_dir() + "/spads_docs";
   ASSERT_EQ(run_cli({"spads", kScene, "--out", dir, "--shots", "10", "--quiet"}).exit_code, 0);
