@@ -867,17 +867,23 @@ std::vector<int> rank1_and_workers(int mpirun_pid) {
   return out;
 }
 
+// Rank 1 of the mpirun `pid` and its workers, once it has one (at most 60 s).
+std::vector<int> rank1_with_a_worker(int pid) {
+  std::vector<int> rank1;
+  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
+       rank1.size() < 2 && std::chrono::steady_clock::now() < deadline;
+       std::this_thread::sleep_for(5ms))
+    rank1 = rank1_and_workers(pid);
+  return rank1;
+}
+
 TEST(Sweep, AKilledWorkerOfRankOneFailsTheMpiSweepNamingRankAndPoint) {
   if (!have_mpi()) GTEST_SKIP() << "built without MPI (DTOFSIM_MPI=OFF) or no mpirun";
   const std::string dir = temp_dir() + "/sweep_mpi_worker";
   std::vector<std::string> args = mpirun(2, dir);
   args.insert(args.end(), {"-j", "1", "--sweep", "target.distance=0.3:1.9:4 m"});
   const Process p = start_process(args);
-  std::vector<int> rank1;
-  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
-       rank1.size() < 2 && std::chrono::steady_clock::now() < deadline;
-       std::this_thread::sleep_for(5ms))
-    rank1 = rank1_and_workers(p.pid);
+  const std::vector<int> rank1 = rank1_with_a_worker(p.pid);
   ASSERT_GE(rank1.size(), 2u) << "rank 1 ran no point";
   kill(rank1[1], SIGKILL);
   const CliResult r = finish_process(p);
@@ -900,11 +906,7 @@ CliResult kill_in_frame(const std::string& dir, bool whole_rank) {
   args.insert(args.end(), {"run", kArray, "-j", "1", "--out", dir});
   args.insert(args.end(), kLongFrame.begin(), kLongFrame.end());
   const Process p = start_process(args);
-  std::vector<int> rank1;
-  for (const auto deadline = std::chrono::steady_clock::now() + 60s;
-       rank1.size() < 2 && std::chrono::steady_clock::now() < deadline;
-       std::this_thread::sleep_for(5ms))
-    rank1 = rank1_and_workers(p.pid);
+  const std::vector<int> rank1 = rank1_with_a_worker(p.pid);
   EXPECT_GE(rank1.size(), 2u) << "rank 1 has no worker";
   if (rank1.size() >= 2) kill(rank1[whole_rank ? 0 : 1], SIGKILL);
   return finish_process(p);
