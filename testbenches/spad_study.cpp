@@ -19,6 +19,14 @@ constexpr std::size_t kMaxBins = 4096;
 constexpr double kMaxEventsPerWindow = 1e7;  // held at once (80 MB)
 constexpr double kMaxEvents = 1e8;           // in all, and again for the reference: some 10 s each
 
+// Mean and standard error of the samples summed in (sum, sum_sq, n).
+Estimate mean_of(double sum, double sum_sq, std::uint64_t n) {
+  if (n < 2) return {n == 1 ? sum : 0.0, 0.0};
+  const auto nd = static_cast<double>(n);
+  const double mean = sum / nd;
+  return {mean, std::sqrt(std::max(0.0, (sum_sq - nd * mean * mean) / (nd - 1)) / nd)};
+}
+
 // Running sums of one quantity per bin over independent samples.
 struct BinSums {
   explicit BinSums(std::size_t bins) : sum(bins), sum_sq(bins) {}
@@ -29,24 +37,11 @@ struct BinSums {
   // Mean and standard error over n samples (bins never added to count as 0).
   std::vector<Estimate> estimates(std::uint64_t n) const {
     std::vector<Estimate> out(sum.size());
-    const auto nd = static_cast<double>(n);
-    for (std::size_t k = 0; k < sum.size() && n > 1; ++k) {
-      const double mean = sum[k] / nd;
-      const double var = std::max(0.0, (sum_sq[k] - nd * mean * mean) / (nd - 1));
-      out[k] = {mean, std::sqrt(var / nd)};
-    }
+    for (std::size_t k = 0; k < sum.size(); ++k) out[k] = mean_of(sum[k], sum_sq[k], n);
     return out;
   }
   std::vector<double> sum, sum_sq;
 };
-
-// Mean and standard error of the samples summed in (sum, sum_sq, n).
-Estimate mean_of(double sum, double sum_sq, std::uint64_t n) {
-  if (n < 2) return {n == 1 ? sum : 0.0, 0.0};
-  const auto nd = static_cast<double>(n);
-  const double mean = sum / nd;
-  return {mean, std::sqrt(std::max(0.0, (sum_sq - nd * mean * mean) / (nd - 1)) / nd)};
-}
 
 // Calls f(t) for every photon and dark count `spad` (started for its window)
 // is offered in (from, to), in time order, without holding them.
