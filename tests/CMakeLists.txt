@@ -1,11 +1,13 @@
 include(GoogleTest)
 
-# dtof_test(NAME SOURCES... [LIBS libraries...] [RUNS_DTOFSIM] [LABEL label]): one GoogleTest
-# executable, linked with exactly the libraries it uses; ctest runs every TEST
-# in its own process (SystemC elaborates once per process). RUNS_DTOFSIM: it
-# runs the executable (through tests/cli), which is then built first.
+# dtof_test(NAME SOURCES... [LIBS libraries...] [RUNS_DTOFSIM] [LABEL label] [COST seconds]):
+# one GoogleTest executable, linked with exactly the libraries it uses; ctest
+# runs every TEST in its own process (SystemC elaborates once per process).
+# RUNS_DTOFSIM: it runs the executable (through tests/cli), which is then built
+# first. COST: ctest -j starts the executable's tests first (one of them is
+# long: starting it last would leave a core idle at the end).
 function(dtof_test name)
-  cmake_parse_arguments(PARSE_ARGV 1 T "RUNS_DTOFSIM" "LABEL" "LIBS")
+  cmake_parse_arguments(PARSE_ARGV 1 T "RUNS_DTOFSIM" "LABEL;COST" "LIBS")
   add_executable(${name} ${T_UNPARSED_ARGUMENTS})
   # gtest_main first: libsystemc also defines main().
   target_link_libraries(${name} PRIVATE GTest::gtest_main ${T_LIBS})
@@ -18,7 +20,14 @@ function(dtof_test name)
     # in every build (half the compile time of -O3); the program keeps its flags.
     target_compile_options(${name} PRIVATE -O0)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS "${T_LABEL}")
+  set(properties TIMEOUT 600)
+  if(T_LABEL)
+    list(APPEND properties LABELS ${T_LABEL})
+  endif()
+  if(T_COST)
+    list(APPEND properties COST ${T_COST})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ${properties})
 endfunction()
 
 # Test support: spawning programs, reading files, temp files (tests/cli.hpp).
@@ -49,7 +58,7 @@ dtof_test(test_monitors test_monitors.cpp LIBS dtof_pixel)  # the shot recorder 
 dtof_test(test_scoreboard test_scoreboard.cpp LIBS dtof_sc_test dtof_testbench)  # shot level vs pin level in one simulation
 
 # Through the executable.
-dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM)
+dtof_test(test_scene_errors test_scene_errors.cpp LIBS dtof_scene RUNS_DTOFSIM COST 60)
 dtof_test(test_budget test_budget.cpp LIBS dtof_physics RUNS_DTOFSIM)  # and the array geometry, arrays through the CLI
 dtof_test(test_pixel_run test_pixel_run.cpp LIBS dtof_pixel RUNS_DTOFSIM)
 dtof_test(test_vcd test_vcd.cpp RUNS_DTOFSIM)
@@ -87,7 +96,7 @@ endforeach()
 add_test(NAME PlotScript.FiguresOfSeedScenes
          COMMAND ${DTOF_PLOT_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_plots.py
                  $<TARGET_FILE:dtofsim> ${PROJECT_SOURCE_DIR})
-set_tests_properties(PlotScript.FiguresOfSeedScenes PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+set_tests_properties(PlotScript.FiguresOfSeedScenes PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 COST 30)
 # Layers one way (models/CMakeLists.txt): no include from a lower layer into a
 # higher one; the twin shows the check refuses a planted upward include.
 add_test(NAME Layers.IncludesRunOneWay

@@ -27,9 +27,6 @@ struct Case {
   std::vector<std::pair<std::string, std::string>> files = {};  // extra files next to the scene
 };
 
-// gtest prints the parameter into test names and failures: the case name suffices.
-void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
-
 const char* kEnvHeader = "time_s,power\n";
 
 // A per-code table of tdc.bits = 8 (256 codes), 0 everywhere but at `code`.
@@ -369,56 +366,54 @@ std::string replace_all(std::string s, const std::string& from, const std::strin
   return s;
 }
 
-class SceneErrors : public ::testing::TestWithParam<Case> {
- protected:
-  // Writes the case's files; returns the scene path.
-  std::string prepare() {
-    const Case& c = GetParam();
-    for (const auto& [name, text] : c.files)
-      write_temp_file(std::string(c.name) + "/" + name, text);
-    const std::string path = temp_dir() + "/" + c.name + "/scene.toml";
-    if (c.scene) write_temp_file(std::string(c.name) + "/scene.toml", c.scene);
-    return path;
-  }
-  // The message start, with the case's dir filled in.
-  std::string expected() const {
-    const Case& c = GetParam();
-    const std::string dir = temp_dir() + "/" + c.name;
-    const std::string e = c.expected;
-    const bool as_is = e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 || e[0] == '/';
-    return replace_all(as_is ? e : "{dir}/" + e, "{dir}", dir);
-  }
-};
+// Writes the case's files; returns the scene path.
+std::string prepare(const Case& c) {
+  for (const auto& [name, text] : c.files) write_temp_file(std::string(c.name) + "/" + name, text);
+  const std::string path = temp_dir() + "/" + c.name + "/scene.toml";
+  if (c.scene) write_temp_file(std::string(c.name) + "/scene.toml", c.scene);
+  return path;
+}
 
-TEST_P(SceneErrors, LoadSceneThrows) {
-  const std::string path = prepare();
-  const std::vector<std::string>& args = GetParam().args;
-  try {
-    std::vector<dtof::scene::Override> overrides;
-    for (std::size_t i = 0; i + 1 < args.size(); i += 2) {
-      ASSERT_EQ(args[i], "--set");
-      overrides.push_back(dtof::scene::parse_override(args[i + 1]));
+// The message start, with the case's dir filled in.
+std::string expected(const Case& c) {
+  const std::string dir = temp_dir() + "/" + c.name;
+  const std::string e = c.expected;
+  const bool as_is = e.rfind("--set", 0) == 0 || e.rfind("{dir}", 0) == 0 || e[0] == '/';
+  return replace_all(as_is ? e : "{dir}/" + e, "{dir}", dir);
+}
+
+// Every case in one process each (not one test per case): a case takes
+// milliseconds, a test process a quarter of a second under ASan.
+TEST(SceneErrors, LoadSceneThrowsForEveryCase) {
+  for (const Case& c : kCases) {
+    SCOPED_TRACE(c.name);
+    const std::string path = prepare(c);
+    try {
+      std::vector<dtof::scene::Override> overrides;
+      for (std::size_t i = 0; i + 1 < c.args.size(); i += 2) {
+        ASSERT_EQ(c.args[i], "--set");
+        overrides.push_back(dtof::scene::parse_override(c.args[i + 1]));
+      }
+      dtof::scene::load_scene(path, overrides);
+      ADD_FAILURE() << "no SceneError; expected: " << expected(c);
+    } catch (const dtof::scene::SceneError& e) {
+      EXPECT_EQ(std::string(e.what()).substr(0, expected(c).size()), expected(c))
+          << "full message: " << e.what();
     }
-    dtof::scene::load_scene(path, overrides);
-    FAIL() << "no SceneError; expected: " << expected();
-  } catch (const dtof::scene::SceneError& e) {
-    EXPECT_EQ(std::string(e.what()).substr(0, expected().size()), expected())
-        << "full message: " << e.what();
   }
 }
 
-TEST_P(SceneErrors, CliExitsWith2) {
-  std::vector<std::string> args{"budget", prepare()};
-  args.insert(args.end(), GetParam().args.begin(), GetParam().args.end());
-  const CliResult r = run_cli(args);
-  EXPECT_EQ(r.exit_code, 2) << r.err;
-  EXPECT_NE(r.err.find("dtofsim: error: " + expected()), std::string::npos) << "stderr: " << r.err;
+TEST(SceneErrors, CliExitsWith2ForEveryCase) {
+  for (const Case& c : kCases) {
+    SCOPED_TRACE(c.name);
+    std::vector<std::string> args{"budget", prepare(c)};
+    args.insert(args.end(), c.args.begin(), c.args.end());
+    const CliResult r = run_cli(args);
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_NE(r.err.find("dtofsim: error: " + expected(c)), std::string::npos)
+        << "stderr: " << r.err;
+  }
 }
-
-INSTANTIATE_TEST_SUITE_P(Cases, SceneErrors, ::testing::ValuesIn(kCases),
-                         [](const ::testing::TestParamInfo<Case>& info) {
-                           return std::string(info.param.name);
-                         });
 
 // `budget --json` and `run` refuse a budget overflow the same way: exit 2, the
 // key named, nothing on stdout and no output written (was null/inf, and an
