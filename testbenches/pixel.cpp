@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "physics/constants.hpp"
 #include "pixel/timegrid.hpp"
@@ -54,6 +55,7 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
   sequencer.spads = spads;
   sequencer.run_key.seed = s.acquisition.seed;
   sequencer.run_key.pixel = s.array_pixel.index;  // an array's pixel: its own streams
+  tdc_shared_by = s.tdc.shared_by;
 }
 
 std::pair<double, std::string> PixelConfigs::settling() const {
@@ -93,32 +95,62 @@ std::uint64_t shot_slices(const PixelConfigs& c) {
 
 }  // namespace
 
-ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, Sequencer& seq,
-                               ShotRecorder& rec)
+ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c,
+                               out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND>& shots)
     : sc_module(name), source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging,
                               c.window_s, shot_slices(c)),
       spad("spad", static_cast<std::size_t>(c.spads),
            [&](const char* n, std::size_t) { return new SpadModule(n, c.spad, c.window_s); }),
-      or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
-  seq.out(source);
-  source.counted(rec);
+      or_tree("or_tree", c.or_tree, c.spads) {
+  shots(source);
   for (int i = 0; i < c.spads; ++i) {
     source.out[i](spad[i]);
     spad[i].out(or_tree);
-    spad[i].counted(rec);
   }
-  or_tree.counted(rec);
   if (c.has_coincidence()) {
     coincidence = std::make_unique<CoincidenceModule>("coincidence", c.coincidence);
     coincidence->keep_counts(false);  // attach_tracer turns them on
     or_tree.out(*coincidence);
-    coincidence->out(tdc);
-    coincidence->counted(rec);
-  } else {
-    or_tree.out(tdc);
-    tdc.counted(rec);
   }
-  tdc.out(rec);
+}
+
+ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, Sequencer& seq,
+                               ShotRecorder& rec)
+    : ShotLevelPixel(name, c, seq.out) {
+  source.counted(rec);
+  for (auto& m : spad) m.counted(rec);
+  or_tree.counted(rec);
+  if (coincidence) coincidence->counted(rec);
+  if (!c.shares_tdc()) {
+    tdc = std::make_unique<TdcModule>("tdc", c.tdc);
+    bind_triggers(*tdc);
+    if (!coincidence) tdc->counted(rec);
+    tdc->out(rec);
+    return;
+  }
+  shared_tdc = std::make_unique<SharedTdcModule>("shared_tdc", c.tdc, c.tdc_shared_by);
+  bind_triggers(shared_tdc->in[0]);
+  if (!coincidence) shared_tdc->counted[0](rec);
+  shared_tdc->out[0](rec);
+  for (int g = 1; g < c.tdc_shared_by; ++g) {
+    neighbour_shots.push_back(
+        std::make_unique<NeighbourShots>(("neighbour_shots_" + std::to_string(g)).c_str(), seq, g));
+    seq.out(*neighbour_shots.back());
+    neighbours.push_back(std::make_unique<ShotLevelPixel>(
+        ("neighbour_" + std::to_string(g)).c_str(), c, *neighbour_shots.back(), *shared_tdc, g));
+  }
+}
+
+ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c,
+                               NeighbourShots& shots, SharedTdcModule& shared, int address)
+    : ShotLevelPixel(name, c, shots.out) {
+  bind_triggers(shared.in[address]);
+}
+
+template <class Sink>
+void ShotLevelPixel::bind_triggers(Sink& sink) {
+  if (coincidence) coincidence->out(sink);
+  else or_tree.out(sink);
 }
 
 void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
@@ -135,17 +167,18 @@ void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
 void ShotLevelPixel::configure(const PixelConfigs& c) {
   source.configure(c.source, c.mean_impinging, shot_slices(c));
   for (auto& m : spad) m.configure(c.spad);
-  tdc.configure(c.tdc);  // its skew
+  tdc->configure(c.tdc);  // its skew (an array's pixels do not share their TDC)
 }
 
 std::uint64_t ShotLevelPixel::events_examined() const {
   std::uint64_t n = 0;
   for (const auto& m : spad) n += m.events_examined();
+  for (const auto& p : neighbours) n += p->events_examined();
   return n;
 }
 
 PinLevelPixel::PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, Sequencer& seq,
-                             ShotRecorder& rec)
+                             shot_if& shots)
     : sc_module(name), photon_line("photon_line", static_cast<std::size_t>(c.spads)),
       spad_out("spad_out", static_cast<std::size_t>(c.spads)),
       source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging, c.window_s),
@@ -153,40 +186,82 @@ PinLevelPixel::PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c
            [&](const char* n, std::size_t i) {
              return new PinSpad(n, static_cast<int>(i), c.spad, c.window_s);
            }),
-      or_tree("or_tree", c.or_tree, c.spads), tdc("tdc", c.tdc) {
+      or_tree("or_tree", c.or_tree, c.spads) {
   source.laser(seq.laser);
-  source.shot(seq);
-  source.counted(rec);
+  source.shot(shots);
   for (std::size_t i = 0; i < spad.size(); ++i) {
     source.photon[i](photon_line[i]);
     spad[i].laser(seq.laser);
-    spad[i].shot(seq);
+    spad[i].shot(shots);
     spad[i].photon(photon_line[i]);
     spad[i].out(spad_out[i]);
-    spad[i].counted(rec);
     or_tree.in[i](spad_out[i]);
   }
   or_tree.laser(seq.laser);
   or_tree.out(or_out);
-  or_tree.counted(rec);
-  tdc.laser(seq.laser);
-  tdc.shot(seq);
-  tdc.code(code);
-  tdc.out(rec);
   if (c.has_coincidence()) {
     coincidence_lines = std::make_unique<CoincidenceLines>();
     coincidence = std::make_unique<PinCoincidence>("coincidence", c.coincidence);
     coincidence->laser(seq.laser);
-    coincidence->counted(rec);
     coincidence->in(or_out);
     coincidence->trigger(coincidence_lines->trigger);
     coincidence->stamp(coincidence_lines->stamp);
     coincidence->count(coincidence_lines->count);
-    tdc.stop(coincidence_lines->trigger);
-    tdc.stamp(coincidence_lines->stamp);
+  }
+}
+
+PinLevelPixel::PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, Sequencer& seq,
+                             ShotRecorder& rec)
+    : PinLevelPixel(name, c, seq, static_cast<shot_if&>(seq)) {
+  source.counted(rec);
+  for (auto& m : spad) m.counted(rec);
+  or_tree.counted(rec);
+  if (coincidence) coincidence->counted(rec);
+  if (!c.shares_tdc()) {
+    tdc = std::make_unique<PinTdc>("tdc", c.tdc);
+    tdc->laser(seq.laser);
+    tdc->shot(seq);
+    tdc->code(code);
+    tdc->out(rec);
+    if (coincidence) {
+      tdc->stop(coincidence_lines->trigger);
+      tdc->stamp(coincidence_lines->stamp);
+    } else {
+      tdc->stop(or_out);
+      tdc->counted(rec);
+    }
+    return;
+  }
+  shared_tdc = std::make_unique<PinSharedTdc>("shared_tdc", c.tdc, c.tdc_shared_by);
+  tdc_address = std::make_unique<line<int>>("tdc_address");
+  shared_tdc->laser(seq.laser);
+  shared_tdc->shot(seq);
+  shared_tdc->code(code);
+  shared_tdc->address(*tdc_address);
+  shared_tdc->out[0](rec);
+  if (!coincidence) shared_tdc->counted[0](rec);
+  feed(*shared_tdc, 0);
+  for (int g = 1; g < c.tdc_shared_by; ++g) {
+    neighbour_shots.push_back(
+        std::make_unique<NeighbourShots>(("neighbour_shots_" + std::to_string(g)).c_str(), seq, g));
+    neighbours.push_back(std::make_unique<PinLevelPixel>(("neighbour_" + std::to_string(g)).c_str(),
+                                                         c, seq, *neighbour_shots.back(),
+                                                         *shared_tdc, g));
+  }
+}
+
+PinLevelPixel::PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, Sequencer& seq,
+                             NeighbourShots& shots, PinSharedTdc& shared, int address)
+    : PinLevelPixel(name, c, seq, static_cast<shot_if&>(shots)) {
+  feed(shared, address);
+}
+
+void PinLevelPixel::feed(PinSharedTdc& shared, int address) {
+  if (coincidence) {
+    shared.stop[address](coincidence_lines->trigger);
+    shared.stamp[address](coincidence_lines->stamp);
   } else {
-    tdc.stop(or_out);
-    tdc.counted(rec);
+    shared.stop[address](or_out);
   }
 }
 
@@ -212,6 +287,7 @@ void PinLevelPixel::attach_tracer(const WaveConfig& w, Sequencer& seq, ShotRecor
 std::uint64_t PinLevelPixel::events_examined() const {
   std::uint64_t n = 0;
   for (const auto& m : spad) n += m.events_examined();
+  for (const auto& p : neighbours) n += p->events_examined();
   return n;
 }
 

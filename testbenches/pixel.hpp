@@ -14,6 +14,7 @@
 #include "physics/envelope.hpp"
 #include "pixel/modules.hpp"
 #include "pixel/pin.hpp"
+#include "pixel/shared_tdc.hpp"
 #include "pixel/trace.hpp"
 #include "scene/scene.hpp"
 
@@ -23,6 +24,7 @@ namespace dtof::tb {
 struct PixelConfigs {
   PixelConfigs(const scene::Scene& s, const phys::Budget& b);
   bool has_coincidence() const { return coincidence.photons > 1; }
+  bool shares_tdc() const { return tdc_shared_by > 1; }
   // How long after the window a shot can still be busy (pulses falling, the
   // OR-tree deciding): the next shot must not start before.
   double settling_s() const { return settling().first + 1e-12; }
@@ -43,6 +45,7 @@ struct PixelConfigs {
 
   phys::Envelope envelope;
   int spads = 1;
+  int tdc_shared_by = 1;  // the pixel and its neighbours of the same light on one TDC
   double window_s = 0, mean_impinging = 0;
   pixel::PhotonSourceConfig source;
   pixel::SpadConfig spad;
@@ -61,9 +64,13 @@ class ShotLevelPixel : public sc_core::sc_module {
  public:
   ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
                  pixel::ShotRecorder& rec);
+  // A neighbour of a pixel whose TDC is shared: its own streams, nothing
+  // recorded, its triggers to input `address` of the shared TDC.
+  ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::NeighbourShots& shots,
+                 pixel::SharedTdcModule& shared, int address);
   // A tracer (a monitor, at the top level) on the blocks' outputs.
   void attach_tracer(const pixel::WaveConfig& w, pixel::ShotRecorder& rec);
-  std::uint64_t events_examined() const;  // the SPAD kernels' work so far
+  std::uint64_t events_examined() const;  // the SPAD kernels' work so far (neighbours too)
   // Retargets it to another pixel of the same architecture (an array's):
   // the photon source's rates and echo, the SPADs' configuration, the TDC's skew.
   void configure(const PixelConfigs& c);
@@ -72,8 +79,18 @@ class ShotLevelPixel : public sc_core::sc_module {
   sc_core::sc_vector<pixel::SpadModule> spad;
   pixel::OrTreeModule or_tree;
   std::unique_ptr<pixel::CoincidenceModule> coincidence;
-  pixel::TdcModule tdc;
+  std::unique_ptr<pixel::TdcModule> tdc;  // its own TDC (none when shared)
+  // tdc.shared_by > 1: the TDC it shares (its input 0) with these neighbours.
+  std::unique_ptr<pixel::SharedTdcModule> shared_tdc;
+  std::vector<std::unique_ptr<pixel::NeighbourShots>> neighbour_shots;
+  std::vector<std::unique_ptr<ShotLevelPixel>> neighbours;
   std::unique_ptr<pixel::Tracer> tracer;
+
+ private:
+  ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c,
+                 pixel::out_port<pixel::ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND>& shots);
+  template <class Sink>
+  void bind_triggers(Sink& sink);
 };
 
 // The pin-level pixel: framed by the sequencer's laser line, the shot read
@@ -82,6 +99,9 @@ class PinLevelPixel : public sc_core::sc_module {
  public:
   PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
                 pixel::ShotRecorder& rec);
+  // A neighbour of a pixel whose TDC is shared (as at shot level).
+  PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
+                pixel::NeighbourShots& shots, pixel::PinSharedTdc& shared, int address);
   void attach_tracer(const pixel::WaveConfig& w, pixel::Sequencer& seq, pixel::ShotRecorder& rec);
   std::uint64_t events_examined() const;  // every photon and dark count fed to the SPADs
 
@@ -103,8 +123,18 @@ class PinLevelPixel : public sc_core::sc_module {
   sc_core::sc_vector<pixel::PinSpad> spad;
   pixel::PinOrTree or_tree;
   std::unique_ptr<pixel::PinCoincidence> coincidence;
-  pixel::PinTdc tdc;
+  std::unique_ptr<pixel::PinTdc> tdc;  // its own TDC (none when shared)
+  // tdc.shared_by > 1: the shared TDC (its input 0), the pixel that stopped it, the neighbours.
+  std::unique_ptr<pixel::PinSharedTdc> shared_tdc;
+  std::unique_ptr<line<int>> tdc_address;
+  std::vector<std::unique_ptr<pixel::NeighbourShots>> neighbour_shots;
+  std::vector<std::unique_ptr<PinLevelPixel>> neighbours;
   std::unique_ptr<pixel::PinTracer> tracer;
+
+ private:
+  PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c, pixel::Sequencer& seq,
+                pixel::shot_if& shots);
+  void feed(pixel::PinSharedTdc& shared, int address);  // its triggers into that input
 };
 
 }  // namespace dtof::tb

@@ -263,6 +263,7 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     if ((array_only(k) || (needed && array_only(*needed))) && !array_given)
       continue;  // a lone pixel's scene is as it always was
     const auto it = entries.find(k.name);
+    if (it == entries.end() && k.opt_in) continue;
     std::string& resolved = scene.resolved[k.name];
     if (it == entries.end()) continue;
     const Origin& o = it->second.origin;

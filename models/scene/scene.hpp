@@ -123,6 +123,7 @@ struct Tdc {
   std::string dnl_file, inl_file;        // resolved paths of per-code tables (code, value in LSB)
   std::vector<double> dnl_lsb, inl_lsb;  // read from those files: one value per code
   Quantization quantization = Quantization::floor;
+  int shared_by = 1;  // pixels of the same light sharing the TDC, first come first served
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
 

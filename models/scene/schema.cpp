@@ -160,6 +160,9 @@ const std::vector<Key>& schema() {
        kTdcLinearity, 1},
       {"tdc.inl_file", Path, N, "", nullptr, [](Scene& s, V v) { s.tdc.inl_file = v.s; },
        kTdcLinearity, 2},
+      // A TDC shared by this many pixels of the same light (docs/model.md).
+      {"tdc.shared_by", Int, N, "[1, 64]", nullptr,
+       [](Scene& s, V v) { s.tdc.shared_by = static_cast<int>(v.i); }, nullptr, 0, nullptr, true},
       {"or_tree.pulse_width", Qty, D::time, "[1 fs, 1 us]", "1 ps",
        [](Scene& s, V v) { s.or_tree.pulse_width_s = v.x; }},
       {"or_tree.min_pulse", Qty, D::time, "[0 s, 1 us]", "0 s",

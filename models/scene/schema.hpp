@@ -50,6 +50,9 @@ struct Key {
   // given at all ("array": the keys of an array scene, absent from a lone
   // pixel's resolved scene).
   const char* needs = nullptr;
+  // An option added after the reference outputs (off by default): left out of
+  // the resolved scene unless given, so a scene without it gives the same outputs.
+  bool opt_in = false;
 };
 
 // The optional table that makes a scene an array.

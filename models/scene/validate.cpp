@@ -79,6 +79,12 @@ void validate(const Scene& scene, const Entries& entries) {
          "the offset trick (seed Section 4.2) is defined for active quenching only");
   check_budget(scene, entries);
   validate_array(scene, entries);
+  // The group of a one-pixel run is its neighbours of the same light; an
+  // array's pixels run one by one, so a group of real neighbours is not modelled.
+  if (scene.tdc.shared_by > 1 && scene.array.enabled)
+    fail(entries.at("tdc.shared_by").origin, "tdc.shared_by",
+         "a shared TDC is modelled in a one-pixel scene only (its neighbours see the same "
+         "light); an array's pixels run independently");
   // N coincident photons need N SPADs.
   if (scene.coincidence.photons > scene.pixel.spads) {
     const Entry& n = entries.at("coincidence.photons");

@@ -1,0 +1,114 @@
+// A TDC shared by a group of pixels (tdc.shared_by), first come first served:
+// in each shot the first trigger of any pixel of the group stops it, and the
+// code goes to that pixel's histogram (the TDC latches the stopping pixel's
+// address); the other pixels' triggers of the shot are lost. It is a
+// first-event TDC: one conversion per shot for the whole group.
+#pragma once
+
+#include <systemc>
+#include <vector>
+
+#include "pixel/modules.hpp"
+#include "pixel/pin.hpp"
+
+namespace dtof::pixel {
+
+// The arbitration: the earliest trigger wins, by the time it is recognised
+// (a coincidence's last edge), the lower address on a tie, whatever order the
+// pixels offer their triggers in; the winner's time stamp stops the TDC.
+class TdcArbiter {
+ public:
+  explicit TdcArbiter(int pixels);
+  void start();  // at the laser fire
+  void offer(int pixel, double at, double stamp);
+  int winner() const { return winner_; }  // -1: no trigger this shot
+  double stop_s() const { return stop_s_; }
+  std::uint64_t offered(int pixel) const { return offered_[static_cast<std::size_t>(pixel)]; }
+  int pixels() const { return static_cast<int>(offered_.size()); }
+
+ private:
+  std::vector<std::uint64_t> offered_;  // triggers per pixel this shot
+  int winner_ = -1;
+  double at_ = kNever, stop_s_ = kNever;
+};
+
+// The sequencer's shots as a neighbour of the group sees them: the same shots
+// on its own random streams (the key's pixel moved by the neighbour's address).
+// Shot level: a transaction in, one out; pin level: read through shot_if.
+class NeighbourShots : public sc_core::sc_module, public sink_if<ShotInfo>, public shot_if {
+ public:
+  out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND> out{"out"};
+  NeighbourShots(sc_core::sc_module_name name, const shot_if& sequencer, int address);
+  void put(const ShotInfo& shot) override;
+  const ShotInfo& current() const override;
+
+ private:
+  const shot_if* sequencer_;
+  std::uint64_t address_;
+  mutable ShotInfo shot_;
+};
+
+class SharedTdcModule;
+
+// One pixel's input of the shared TDC (its address is its index).
+class SharedTdcInput : public sc_core::sc_module,
+                       public sink_if<OrOutput>,
+                       public sink_if<CoincidenceOutput> {
+ public:
+  SharedTdcInput(sc_core::sc_module_name name, SharedTdcModule& tdc, int address)
+      : sc_module(name), tdc_(&tdc), address_(address) {}
+  void put(const OrOutput& in) override;
+  void put(const CoincidenceOutput& in) override;
+
+ private:
+  SharedTdcModule* tdc_;
+  int address_;
+};
+
+// Shot level: every pixel's triggers of a shot in (on `in`), then one
+// conversion; the code leaves on the winner's `out`, and `counted` carries
+// each pixel's OR-tree pulses when there is no coincidence block.
+class SharedTdcModule : public sc_core::sc_module {
+ public:
+  sc_core::sc_vector<SharedTdcInput> in;
+  sc_core::sc_vector<observer_port<TdcOutput>> out;
+  sc_core::sc_vector<observer_port<TriggerCount>> counted;
+  SharedTdcModule(sc_core::sc_module_name name, TdcConfig config, int pixels);
+
+ private:
+  friend class SharedTdcInput;
+  void shot_done(int pixel, const ShotInfo& last_slice, bool counts_triggers);
+  TdcKernel kernel_;
+  TdcArbiter arbiter_;
+  ShotInfo shot_;     // the group's
+  int finished_ = 0;  // pixels whose shot is over
+};
+
+// Pin level: a rising edge of stop[i] is pixel i's trigger, stamped by
+// stamp[i] if bound (coincidence), else by its own time. The arbitration is
+// decided one time step after the first trigger (every trigger of that instant
+// is in, whatever its delta cycle); then `code` and `address` show the result.
+class PinSharedTdc : public sc_core::sc_module {
+ public:
+  using stamp_port =
+      sc_core::sc_port<sc_core::sc_signal_in_if<double>, 1, sc_core::SC_ZERO_OR_MORE_BOUND>;
+  sc_core::sc_in<bool> laser{"laser"};
+  sc_core::sc_vector<sc_core::sc_in<bool>> stop;
+  sc_core::sc_vector<stamp_port> stamp;
+  sc_core::sc_out<int> code{"code"}, address{"address"};
+  sc_core::sc_port<shot_if> shot{"shot"};  // the group's shot (pixel 0's)
+  sc_core::sc_vector<observer_port<TdcOutput>> out;
+  sc_core::sc_vector<observer_port<TriggerCount>> counted;  // without `stamp`
+  PinSharedTdc(sc_core::sc_module_name name, TdcConfig config, int pixels);
+
+ private:
+  void on_laser();
+  void on_stop();
+  void on_decide();
+  TdcKernel kernel_;
+  TdcArbiter arbiter_;
+  sc_core::sc_time t0_;
+  sc_core::sc_event decide_;
+};
+
+}  // namespace dtof::pixel
