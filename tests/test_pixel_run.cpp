@@ -209,3 +209,75 @@ TEST(SpadStudy, DocsListEveryColumn) {
 }
 
 }  // namespace
+
+// A TDC shared by G pixels of the same light (tdc.shared_by), first come first
+// served. Pixel 0's trigger at t is recorded only if none of its G - 1
+// independent neighbours triggered before: with F(t) the probability that a
+// pixel triggers before t (F = q at the window end), pixel 0 records a code
+// before t with probability h(F(t)) = (1 - (1 - F(t))^G) / G. At the window end
+// that is the loss (a recorded fraction h(q) instead of q); before it, the
+// distortion: the recorded codes crowd early, (1 - F)^(G-1) being the chance
+// that pixel 0's trigger at t is still first. F comes from the unshared pixel
+// in an independent run (another seed); without jitter each code is a time
+// interval, so F at code k is the unshared fraction of shots with a code < k.
+struct CodeCounts {
+  std::vector<double> below;  // below[k]: shots with a code < k (k = 0 .. codes)
+  double shots = 0;
+  double fraction_below(std::size_t k) const { return below[k] / shots; }
+};
+
+CodeCounts code_counts(const SceneRun& run) {
+  CodeCounts c;
+  c.shots = run.summary["shots"].get<double>();
+  std::istringstream csv(read_file(run.dir + "/histogram.csv"));
+  std::string line;
+  std::getline(csv, line);  // header
+  c.below.push_back(0);
+  while (std::getline(csv, line))
+    c.below.push_back(c.below.back() + std::stod(line.substr(line.find(',') + 1)));
+  return c;
+}
+
+// Pixel 0's recorded fraction of shots with a code < k against the model for
+// a group of g (distorted: h(F_k); undistorted: the same loss spread like the
+// unshared codes, h(q) F_k / q), within 3 standard errors of the difference
+// (the binomial errors of both runs, the unshared one's through dh/dF).
+::testing::AssertionResult shared_tdc_fraction_is(const CodeCounts& shared, const CodeCounts& alone,
+                                                  std::size_t k, int g, bool distorted = true) {
+  const double f = alone.fraction_below(k), q = alone.fraction_below(alone.below.size() - 1);
+  const auto h = [g](double x) { return -std::expm1(g * std::log1p(-x)) / g; };
+  const double p = shared.fraction_below(k), slope = std::pow(1 - f, g - 1);
+  const double se =
+      std::sqrt(p * (1 - p) / shared.shots + slope * slope * f * (1 - f) / alone.shots);
+  return within_sigmas(p, distorted ? h(f) : h(q) * f / q, se);
+}
+
+// The Fig. 15 pixel under its 90 MHz background: a quarter of the shots trigger
+// (q = 0.27), so four pixels on one TDC lose a third of pixel 0's triggers.
+// The negative twins: the same runs fail for a group of 3 or 5, and for the
+// right loss without the distortion at the unshared median.
+TEST(PixelRun, SharedTdcLosesAndDistortsAsFirstComeFirstServed) {
+  const std::string fig15 = DTOFSIM_SOURCE_DIR "/stimuli/tontini2020_fig15.toml";
+  const CodeCounts shared =
+      code_counts(run_scene(fig15, "shared4",
+                            set_args({"tdc.shared_by=4", "tdc.jitter_fwhm=0 s",
+                                      "acquisition.shots=40000", "acquisition.measurements=1"})));
+  const CodeCounts alone =
+      code_counts(run_scene(fig15, "alone",
+                            set_args({"acquisition.seed=16", "tdc.jitter_fwhm=0 s",
+                                      "acquisition.shots=80000", "acquisition.measurements=1"})));
+  const std::size_t end = alone.below.size() - 1;
+  const double q = alone.fraction_below(end);
+  ASSERT_GT(q, 0.2) << "not the high activity this test is about";
+  std::size_t median = 0;
+  for (double level : {0.25, 0.5, 0.75}) {
+    std::size_t k = 0;
+    while (alone.fraction_below(k) < level * q) ++k;
+    if (level == 0.5) median = k;
+    EXPECT_TRUE(shared_tdc_fraction_is(shared, alone, k, 4)) << "code " << k;
+  }
+  EXPECT_TRUE(shared_tdc_fraction_is(shared, alone, end, 4)) << "the loss";
+  EXPECT_FALSE(shared_tdc_fraction_is(shared, alone, end, 3));
+  EXPECT_FALSE(shared_tdc_fraction_is(shared, alone, end, 5));
+  EXPECT_FALSE(shared_tdc_fraction_is(shared, alone, median, 4, false)) << "undistorted";
+}
