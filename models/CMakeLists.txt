@@ -25,6 +25,7 @@ add_library(dtof_pixel STATIC
   pixel/spad.cpp
   pixel/photon_source.cpp
   pixel/tdc.cpp
+  pixel/tdc_arbiter.cpp
   pixel/shared_tdc.cpp
   pixel/or_tree.cpp
   pixel/coincidence.cpp

@@ -97,7 +97,12 @@ INSTANTIATE_TEST_SUITE_P(
                 "or_tree.pulse_width=50 ps", "coincidence.window=1 ns"}},
         Config{"n1_suppressing_tree",
                {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps", "or_tree.min_gap=1 ns",
-                "background.irradiance=30 W/m^2"}}),
+                "background.irradiance=30 W/m^2"}},
+        // A TDC shared first come first served, with and without a coincidence block.
+        Config{"n1_shared_tdc", with(kOrTree, {"tdc.shared_by=3"})},
+        Config{"n2_last_shared_tdc",
+               with(kOrTree, {"coincidence.photons=2", "coincidence.timestamp=last",
+                              "tdc.shared_by=4", "background.irradiance=20 W/m^2"})}),
     [](const auto& info) { return std::string(info.param.name); });
 
 }  // namespace

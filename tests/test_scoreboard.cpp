@@ -91,20 +91,21 @@ const std::vector<std::string> kSkewed =
 
 INSTANTIATE_TEST_SUITE_P(
     Configs, Scoreboard,
-    ::testing::Values(Config{"n1_background_jitter", with(kOrTree, {})},
-                      Config{"n1_no_background_dnl",
-                             {"background.irradiance=0 W/m^2", "target.distance=0.4 m",
-                              "tdc.jitter_fwhm=0 s", "tdc.dnl_even_odd=0.1"}},
-                      Config{"n2_background_dnl_jitter",
-                             with(kOrTree, {"coincidence.photons=2", "tdc.dnl_even_odd=0.08"})},
-                      Config{"n3_passive_skew", kSkewed},
-                      Config{"n4_last",
-                             with(kOrTree, {"coincidence.photons=4", "coincidence.window=8 ns",
-                                            "coincidence.timestamp=last",
-                                            "background.irradiance=20 W/m^2"})},
-                      Config{"n1_suppressing_tree",
-                             {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps",
-                              "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}}),
+    ::testing::Values(
+        Config{"n1_background_jitter", with(kOrTree, {})},
+        Config{"n1_no_background_dnl",
+               {"background.irradiance=0 W/m^2", "target.distance=0.4 m", "tdc.jitter_fwhm=0 s",
+                "tdc.dnl_even_odd=0.1"}},
+        Config{"n2_background_dnl_jitter",
+               with(kOrTree, {"coincidence.photons=2", "tdc.dnl_even_odd=0.08"})},
+        Config{"n3_passive_skew", kSkewed},
+        Config{"n4_last",
+               with(kOrTree, {"coincidence.photons=4", "coincidence.window=8 ns",
+                              "coincidence.timestamp=last", "background.irradiance=20 W/m^2"})},
+        Config{"n1_suppressing_tree",
+               {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps", "or_tree.min_gap=1 ns",
+                "background.irradiance=30 W/m^2"}},
+        Config{"n2_shared_tdc", with(kOrTree, {"coincidence.photons=2", "tdc.shared_by=3"})}),
     [](const auto& info) { return std::string(info.param.name); });
 
 // Negative twins: one level's block deliberately different.
@@ -117,6 +118,14 @@ TEST(ScoreboardTwin, ASkewOnlyAtPinLevelIsAMismatch) {
 TEST(ScoreboardTwin, ADeadTimeOnlyAtPinLevelIsAMismatch) {
   const Outcome o =
       score(with(kOrTree, {}), [](tb::PixelConfigs& pin) { pin.spad.dead_time_s *= 1.1; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+// A neighbour fewer on the pin level's shared TDC: it loses fewer shots.
+TEST(ScoreboardTwin, ASmallerTdcGroupOnlyAtPinLevelIsAMismatch) {
+  const Outcome o = score(with(kOrTree, {"tdc.shared_by=3"}),
+                          [](tb::PixelConfigs& pin) { pin.tdc_shared_by = 2; });
   EXPECT_EQ(o.shots, 5000u);
   EXPECT_GE(o.first_mismatch, 0);
 }

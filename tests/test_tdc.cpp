@@ -16,6 +16,7 @@
 #include "physics/random.hpp"
 #include "pixel/photon_source.hpp"
 #include "pixel/tdc.hpp"
+#include "pixel/tdc_arbiter.hpp"
 
 namespace {
 
@@ -458,3 +459,30 @@ TEST(Tdc, FirstOfferedTriggerStopsEveryOneCounts) {
 }
 
 }  // namespace
+
+// The shared TDC's arbitration (tdc_arbiter.hpp): the earliest trigger by the
+// time it is recognised wins whatever the order the pixels are offered in
+// (the shot level offers pixel by pixel, the pin level in time order), the
+// lower address on a tie; the winner's stamp (a coincidence's first edge)
+// stops the TDC; start() forgets the shot.
+TEST(TdcArbiter, FirstComeFirstServedInAnyOfferOrder) {
+  dtof::pixel::TdcArbiter a(3);
+  EXPECT_EQ(a.winner(), -1);
+  EXPECT_EQ(a.stop_s(), kNever);
+  a.offer(2, 5e-9, 4e-9);
+  a.offer(1, 7e-9, 1e-9);  // stamps earlier, recognised later: loses
+  a.offer(2, 6e-9, 6e-9);
+  a.offer(0, 5e-9, 4.5e-9);  // the same instant as pixel 2: the lower address
+  EXPECT_EQ(a.winner(), 0);
+  EXPECT_EQ(a.stop_s(), 4.5e-9);
+  EXPECT_EQ(a.offered(0), 1u);
+  EXPECT_EQ(a.offered(1), 1u);
+  EXPECT_EQ(a.offered(2), 2u);
+  a.start();
+  EXPECT_EQ(a.winner(), -1);
+  EXPECT_EQ(a.offered(2), 0u);
+  a.offer(1, 3e-9, 3e-9);
+  EXPECT_EQ(a.winner(), 1);
+  EXPECT_EQ(a.stop_s(), 3e-9);
+  EXPECT_THROW(dtof::pixel::TdcArbiter(0), std::invalid_argument);
+}

@@ -1,29 +1,8 @@
 #include "pixel/shared_tdc.hpp"
 
-#include <algorithm>
-#include <stdexcept>
 #include <utility>
 
 namespace dtof::pixel {
-
-TdcArbiter::TdcArbiter(int pixels) : offered_(static_cast<std::size_t>(pixels), 0) {
-  if (pixels < 1) throw std::invalid_argument("shared tdc: needs at least one pixel");
-}
-
-void TdcArbiter::start() {
-  std::fill(offered_.begin(), offered_.end(), 0);
-  winner_ = -1;
-  at_ = stop_s_ = kNever;
-}
-
-void TdcArbiter::offer(int pixel, double at, double stamp) {
-  ++offered_[static_cast<std::size_t>(pixel)];
-  if (at < at_ || (at == at_ && pixel < winner_)) {
-    winner_ = pixel;
-    at_ = at;
-    stop_s_ = stamp;
-  }
-}
 
 NeighbourShots::NeighbourShots(sc_core::sc_module_name name, const shot_if& sequencer, int address)
     : sc_module(name), sequencer_(&sequencer), address_(static_cast<std::uint64_t>(address)) {}

@@ -1,8 +1,9 @@
-// A TDC shared by a group of pixels (tdc.shared_by), first come first served:
+// SystemC modules of a TDC shared by a group of pixels (tdc.shared_by), first come first served:
 // in each shot the first trigger of any pixel of the group stops it, and the
 // code goes to that pixel's histogram (the TDC latches the stopping pixel's
 // address); the other pixels' triggers of the shot are lost. It is a
-// first-event TDC: one conversion per shot for the whole group.
+// first-event TDC: one conversion per shot for the whole group. The
+// arbitration is the TdcArbiter kernel (tdc_arbiter.hpp), the conversion TdcKernel's.
 #pragma once
 
 #include <systemc>
@@ -10,27 +11,9 @@
 
 #include "pixel/modules.hpp"
 #include "pixel/pin.hpp"
+#include "pixel/tdc_arbiter.hpp"
 
 namespace dtof::pixel {
-
-// The arbitration: the earliest trigger wins, by the time it is recognised
-// (a coincidence's last edge), the lower address on a tie, whatever order the
-// pixels offer their triggers in; the winner's time stamp stops the TDC.
-class TdcArbiter {
- public:
-  explicit TdcArbiter(int pixels);
-  void start();  // at the laser fire
-  void offer(int pixel, double at, double stamp);
-  int winner() const { return winner_; }  // -1: no trigger this shot
-  double stop_s() const { return stop_s_; }
-  std::uint64_t offered(int pixel) const { return offered_[static_cast<std::size_t>(pixel)]; }
-  int pixels() const { return static_cast<int>(offered_.size()); }
-
- private:
-  std::vector<std::uint64_t> offered_;  // triggers per pixel this shot
-  int winner_ = -1;
-  double at_ = kNever, stop_s_ = kNever;
-};
 
 // The sequencer's shots as a neighbour of the group sees them: the same shots
 // on its own random streams (the key's pixel moved by the neighbour's address).
