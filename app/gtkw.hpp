@@ -13,6 +13,7 @@ struct GtkwLayout {
   std::string dumpfile;  // the VCD, relative to the save file
   int spads = 1;
   bool coincidence = false;
+  int neighbours = 0;                  // of a shared TDC (tdc.shared_by - 1)
   double stride_s = 100e-9;            // one traced shot's slot
   double repetition_period_s = 10e-6;  // a shot's real start: its number x this
   std::vector<std::uint64_t> traced;   // the shots in the VCD, in order

@@ -162,6 +162,8 @@ void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
     coincidence->keep_counts(true);
     coincidence->out(*tracer);
   }
+  for (std::size_t g = 0; g < neighbours.size(); ++g)
+    neighbours[g]->bind_triggers(tracer->neighbour[g]);
 }
 
 void ShotLevelPixel::configure(const PixelConfigs& c) {
@@ -266,7 +268,7 @@ void PinLevelPixel::feed(PinSharedTdc& shared, int address) {
 }
 
 void PinLevelPixel::attach_tracer(const WaveConfig& w, Sequencer& seq, ShotRecorder& rec) {
-  const WaveLayout l(w.spads, w.coincidence);
+  const WaveLayout l(w.spads, w.coincidence, w.neighbours);
   PinProbes p;
   p.laser = &seq.laser;
   p.lines.assign(l.signals().size(), nullptr);
@@ -278,6 +280,11 @@ void PinLevelPixel::attach_tracer(const WaveConfig& w, Sequencer& seq, ShotRecor
   if (coincidence_lines) {
     p.lines[WaveLayout::trigger] = &coincidence_lines->trigger;
     p.lines[WaveLayout::count] = &coincidence_lines->count;
+  }
+  for (int g = 1; g <= w.neighbours; ++g) {
+    const PinLevelPixel& n = *neighbours[static_cast<std::size_t>(g - 1)];
+    p.lines[static_cast<std::size_t>(l.neighbour_trigger(g))] =
+        n.coincidence_lines ? &n.coincidence_lines->trigger : &n.or_out;
   }
   tracer = std::make_unique<PinTracer>("tracer", w, p);
   tracer->shot(seq);

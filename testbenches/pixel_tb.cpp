@@ -339,6 +339,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     wave.shots = opt.vcd_shots;
     wave.spads = cfg.spads;
     wave.coincidence = cfg.has_coincidence();
+    wave.neighbours = cfg.tdc_shared_by - 1;
     wave.window_s = cfg.window_s;
     // A shot is busy for the window, the settling after it and (the count's
     // decay) the coincidence window.

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -160,6 +161,41 @@ TEST(Waveforms, PinAndShotLevelDrawTheSameChangesWithPassiveQuenching) {
   }
   EXPECT_TRUE(extended) << "no extended dead time among the traced shots";
   expect_same_changes(shot.vcd, pin.vcd);
+}
+
+// A TDC shared by three pixels (tdc.shared_by): the neighbours' trigger lines
+// are drawn, the same at both levels, and show the arbitration: pixel 0's
+// trigger stops the TDC exactly when no neighbour's came before it.
+TEST(Waveforms, SharedTdcShowsWhoseTriggerCameFirst) {
+  const std::vector<std::string> sets{"--set", "tdc.shared_by=3",
+                                      "--set", "acquisition.shots=80",
+                                      "--set", "acquisition.measurements=1"};
+  auto level = [&](const char* l) {
+    std::vector<std::string> extra{"--level", l};
+    extra.insert(extra.end(), sets.begin(), sets.end());
+    return trace(kFig15, std::string("shared_") + l, "80", extra);
+  };
+  const Traced shot = level("shot"), pin = level("pin");
+  ASSERT_EQ(shot.shot_log, pin.shot_log);
+  expect_same_changes(shot.vcd, pin.vcd);
+  const auto first_rise = [](const Slot& x, const std::string& name) {
+    for (const auto& c : x.changes)
+      if (c.name == name && c.value == "1") return c.t_fs;
+    return std::numeric_limits<long long>::max();
+  };
+  int won = 0, lost = 0;
+  for (const Slot& x : slots(shot.vcd)) {
+    const long long mine = first_rise(x, "pixel.coincidence.trigger");
+    const long long theirs = std::min(first_rise(x, "pixel.neighbour_1.trigger"),
+                                      first_rise(x, "pixel.neighbour_2.trigger"));
+    const bool stopped = x.rises("pixel.tdc.stop") > 0;
+    EXPECT_EQ(stopped, mine <= theirs && x.rises("pixel.coincidence.trigger") > 0)
+        << "shot " << x.shot;
+    won += stopped;
+    lost += !stopped && x.rises("pixel.coincidence.trigger") > 0;
+  }
+  EXPECT_GE(won, 3);
+  EXPECT_GE(lost, 3) << "too few shots where a neighbour came first";
 }
 
 TEST(Waveforms, CoincidenceCountDecaysAfterAnIsolatedEdge) {

@@ -17,7 +17,7 @@ rng::StreamKey spad_key(rng::StreamKey k, int spad) {
 }  // namespace
 
 ShotDrawer::ShotDrawer(const WaveConfig& c)
-    : cfg_(c), vcd_(c.vcd_path, WaveLayout(c.spads, c.coincidence), c.stride_s),
+    : cfg_(c), vcd_(c.vcd_path, WaveLayout(c.spads, c.coincidence, c.neighbours), c.stride_s),
       photons_(*c.envelope, c.photons), spad_(c.spad) {}
 
 void ShotDrawer::begin(std::uint64_t shot) {
@@ -100,7 +100,13 @@ std::vector<std::uint64_t> ShotDrawer::finish() {
 // ------------------------------------------------------------ shot level --
 
 Tracer::Tracer(sc_core::sc_module_name name, const WaveConfig& config)
-    : sc_module(name), draw_(config), laser_width_s_(config.laser_width_s),
+    : sc_module(name),
+      neighbour("neighbour", static_cast<std::size_t>(config.neighbours),
+                [&](const char* n, std::size_t i) {
+                  const WaveLayout l(config.spads, config.coincidence, config.neighbours);
+                  return new NeighbourTrace(n, *this, l.neighbour_trigger(static_cast<int>(i) + 1));
+                }),
+      draw_(config), laser_width_s_(config.laser_width_s),
       detections_(static_cast<std::size_t>(config.spads)) {}
 
 bool Tracer::enter(const ShotInfo& shot) {
@@ -127,6 +133,16 @@ void Tracer::put(const CoincidenceOutput& in) {
   if (!enter(*in.shot)) return;
   for (const auto& [t, n] : *in.counts) draw_.vcd().set(WaveLayout::count, t, n);
   for (const Trigger& tr : *in.triggers) draw_.vcd().strobe(WaveLayout::trigger, tr.at);
+}
+
+void NeighbourTrace::put(const OrOutput& in) {
+  if (!tracer_->enter(*in.shot)) return;
+  for (const Edge& e : *in.edges) tracer_->draw_.vcd().set(line_, e.t, e.rising);
+}
+
+void NeighbourTrace::put(const CoincidenceOutput& in) {
+  if (!tracer_->enter(*in.shot)) return;
+  for (const Trigger& tr : *in.triggers) tracer_->draw_.vcd().strobe(line_, tr.at);
 }
 
 void Tracer::put(const ShotDone& in) {

@@ -27,6 +27,7 @@ struct WaveConfig {
   ShotSelection shots;
   int spads = 1;
   bool coincidence = false;
+  int neighbours = 0;  // of a shared TDC
   double window_s = 64e-9, stride_s = 100e-9;
   double repetition_period_s = 10e-6;  // a shot's real start: its number x this
   double laser_width_s = 250e-12;
@@ -68,6 +69,23 @@ class ShotDrawer {
   bool open_ = false;
 };
 
+class Tracer;
+
+// A neighbour's triggers (shared TDC), drawn on its line of the tracer's VCD.
+class NeighbourTrace : public sc_core::sc_module,
+                       public sink_if<OrOutput>,
+                       public sink_if<CoincidenceOutput> {
+ public:
+  NeighbourTrace(sc_core::sc_module_name name, Tracer& tracer, int line)
+      : sc_module(name), tracer_(&tracer), line_(line) {}
+  void put(const OrOutput& in) override;
+  void put(const CoincidenceOutput& in) override;
+
+ private:
+  Tracer* tracer_;
+  int line_;
+};
+
 class Tracer : public sc_core::sc_module,
                public sink_if<SpadPulses>,
                public sink_if<OrOutput>,
@@ -80,8 +98,10 @@ class Tracer : public sc_core::sc_module,
   void put(const CoincidenceOutput& in) override;
   void put(const ShotDone& in) override;  // the shot is over: draw the rest, write it
   std::vector<std::uint64_t> finish() { return draw_.finish(); }
+  sc_core::sc_vector<NeighbourTrace> neighbour;  // neighbour g + 1's input
 
  private:
+  friend class NeighbourTrace;
   bool enter(const ShotInfo& shot);  // false if not traced; begins the shot once
   ShotDrawer draw_;
   double laser_width_s_;

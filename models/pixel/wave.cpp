@@ -71,7 +71,8 @@ std::string shot_list(const std::vector<std::uint64_t>& shots) {
   return s;
 }
 
-WaveLayout::WaveLayout(int spads, bool coincidence) : spads_(spads), coincidence_(coincidence) {
+WaveLayout::WaveLayout(int spads, bool coincidence, int neighbours)
+    : spads_(spads), coincidence_(coincidence) {
   const std::string top = "Laser and TDC (stop: measured; stop_ideal: un-jittered)";
   signals_ = {{"pixel.shot", WaveKind::integer, top},
               {"pixel.laser", WaveKind::strobe, top},
@@ -91,6 +92,10 @@ WaveLayout::WaveLayout(int spads, bool coincidence) : spads_(spads), coincidence
     signals_.push_back({fmt::format("pixel.spads.dark_{}", i), WaveKind::strobe, g});
     signals_.push_back({fmt::format("pixel.spads.spad_{}", i), WaveKind::bit, g});
   }
+  const std::string n = "Shared TDC: the neighbours' triggers (the first of the group stops it)";
+  for (int i = 1; i <= neighbours; ++i)
+    signals_.push_back({fmt::format("pixel.neighbour_{}.trigger", i),
+                        coincidence ? WaveKind::strobe : WaveKind::bit, n});
 }
 
 double wave_stride_s(double busy_s) {

@@ -51,7 +51,8 @@ struct WaveSignal {
 // The signals of one pixel, in display order (data flow), and their indices.
 class WaveLayout {
  public:
-  WaveLayout(int spads, bool coincidence);
+  // neighbours: of a shared TDC (tdc.shared_by - 1), each drawn with its triggers.
+  WaveLayout(int spads, bool coincidence, int neighbours = 0);
   const std::vector<WaveSignal>& signals() const { return signals_; }
   int spads() const { return spads_; }
   bool coincidence() const { return coincidence_; }
@@ -63,6 +64,9 @@ class WaveLayout {
   int background(int spad) const { return echo(spad) + 1; }
   int dark(int spad) const { return echo(spad) + 2; }
   int spad(int spad) const { return echo(spad) + 3; }
+  // Neighbour g's (1 .. neighbours) trigger line, as the shared TDC sees it:
+  // the OR-tree output, or the coincidence trigger.
+  int neighbour_trigger(int g) const { return first_spad_line() + 4 * spads_ + g - 1; }
 
  private:
   int first_spad_line() const { return coincidence_ ? 9 : 7; }
