@@ -71,17 +71,19 @@ void check_simulable(const scene::Scene& s, const phys::Budget& b, const PixelCo
         fmt::format("{} s cuts the envelope into {:.3g} bins, one draw each per SPAD and shot; at "
                     "most 1e6 (use a wider bin, or 0 s for exact sampling)",
                     c.source.echo.per_bin_s, bins));
+  // A shared TDC's group runs all its pixels in each shot.
+  const double spads = static_cast<double>(c.spads) * c.tdc_shared_by;
   const double events = c.raw_events_per_spad();
   if (level == Level::pin) {
-    if (events * c.spads > kMaxPinEventsPerShot)
+    if (events * spads > kMaxPinEventsPerShot)
       refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(s, b),
              fmt::format("the pin level schedules every photon and dark count: {:.3g} per shot, "
                          "above the 1e7 it can simulate per shot (use --level shot)",
-                         events * c.spads));
+                         events * spads));
     return;
   }
   double work = spad_work_per_shot(c);
-  work = (work + bins) * c.spads;
+  work = (work + bins) * spads;
   if (work > kMaxWorkPerShot)
     refuse(n > lambda * w ? "emitter.pulse_energy" : rate_key(s, b),
            fmt::format("about {:.3g} SPAD events per shot would each cost a step ({}; the "
@@ -363,11 +365,15 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
 
   // A signal must not wait for the end of a long shot.
   std::unique_ptr<ShotWatch> watch;
-  if (opt.stop_flag && shot_pixel) shot_pixel->source.abandon_when(interrupted);
-  if (opt.stop_flag && pin_pixel && shot_events(cfg) > kEventsPerCheck) {
+  if (opt.stop_flag && shot_pixel) {
+    shot_pixel->source.abandon_when(interrupted);
+    for (auto& n : shot_pixel->neighbours) n->source.abandon_when(interrupted);
+  }
+  const double group_events = shot_events(cfg) * cfg.tdc_shared_by;  // a shared TDC's pixels
+  if (opt.stop_flag && pin_pixel && group_events > kEventsPerCheck) {
     watch = std::make_unique<ShotWatch>(
         "shot_watch", cfg.window_s,
-        static_cast<std::uint64_t>(std::ceil(shot_events(cfg) / kEventsPerCheck)), interrupted);
+        static_cast<std::uint64_t>(std::ceil(group_events / kEventsPerCheck)), interrupted);
     watch->laser(sequencer.laser);
   }
 
