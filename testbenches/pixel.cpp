@@ -37,6 +37,9 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
   spad.dcr_hz = s.pixel.dcr_hz;
   spad.stationary_rate_hz = b.spad_event_rate_hz();
   spad.start_state = s.pixel.start_state;
+  for (std::size_t i = 0; i < s.pixel.afterpulse_probability.size(); ++i)
+    spad.traps.push_back({s.pixel.afterpulse_probability[i], s.pixel.afterpulse_lifetime_s[i]});
+  spad.recharge_s = s.pixel.recharge_s;
 
   or_tree.pulse_width_s = s.or_tree.pulse_width_s;
   or_tree.min_pulse_s = s.or_tree.min_pulse_s;
@@ -74,7 +77,9 @@ std::pair<double, std::string> PixelConfigs::settling() const {
 double spad_work_per_shot(const PixelConfigs& c) {
   const double w = c.window_s, lambda = c.spad.stationary_rate_hz, tau = c.spad.dead_time_s;
   double work = std::min(c.raw_events_per_spad(), w / kGridS);
-  const bool paralysed = lambda * tau > std::log(1e30) + std::log1p(lambda * w) + 1;
+  // SpadKernel::cannot_recover's bound (recharge: the dead time's firing events only).
+  const double stuck = pixel::recharge_exponent(lambda, tau, c.spad.recharge_s);
+  const bool paralysed = stuck > std::log(1e30) + std::log1p(lambda * w) + 1;
   if (c.spad.quenching == Quenching::active && tau > 0) work = std::min(work, w / tau + 1);
   else if (c.spad.quenching == Quenching::passive && paralysed) work = std::min(work, 2.0);
   return work;

@@ -43,20 +43,18 @@ struct BinSums {
   std::vector<double> sum, sum_sq;
 };
 
-// Calls f(t) for every photon and dark count `spad` (started for its window)
-// is offered in (from, to), in time order, without holding them.
+// Pushes every event `spad` (started for its window) is offered in (0, to) in
+// time order, photons and its own (dark counts, afterpulses), without holding
+// them: f(t, fired) after each.
 template <class F>
-void for_each_event(pixel::PhotonStream& photons, pixel::SpadKernel& spad, double from, double to,
-                    F f) {
-  double light = photons.next_after(from, to), dark = spad.next_dark_after(from, to);
-  while (std::min(light, dark) != pixel::kNever) {
-    if (light <= dark) {
-      f(light);
-      light = photons.next_after(light, to);
-    } else {
-      f(dark);
-      dark = spad.next_dark_after(dark, to);
-    }
+void for_each_event(pixel::PhotonStream& photons, pixel::SpadKernel& spad, double to, F f) {
+  double light = photons.next_after(0.0, to);
+  for (double t = 0;;) {
+    const double own = spad.next_internal_after(t, to);
+    t = std::min(light, own);
+    if (t == pixel::kNever) return;
+    if (light <= own) light = photons.next_after(t, to);
+    f(t, spad.push(t));
   }
 }
 
@@ -118,9 +116,8 @@ SpadStudy study_spads(const scene::Scene& s, std::uint64_t shots) {
       pixel::SpadKernel spad(c.spad);
       spad.start_window(key);
       photons.reset(key);
-      events.clear();
-      for_each_event(photons, spad, 0.0, window, [&](double t) { events.push_back(t); });
-      const double t = pixel::for_each_dead_time(spad, events, add_dead);
+      events = photons.all_before(window);
+      const double t = pixel::for_each_dead_time(spad, events, window, add_dead);
       double tail_dead = 0;
       for (const std::size_t k : touched) {
         dead_sums.add(k, dead[k]);
@@ -166,11 +163,11 @@ SpadStudy study_spads(const scene::Scene& s, std::uint64_t shots) {
   double free_sum = 0, free_sum_sq = 0;
   std::uint64_t free_detected = 0, observed = 0;
   double observed_from = period;  // window `observed` starts at (observed + 1) periods
-  for_each_event(free_photons, free_spad, 0.0,
-                 period * static_cast<double>(r.reference_windows + 1), [&](double t) {
+  for_each_event(free_photons, free_spad, period * static_cast<double>(r.reference_windows + 1),
+                 [&](double t, bool fired) {
                    // A detection is the first after every window start it follows
                    // that no earlier one followed (a long gap may pass several).
-                   if (!free_spad.push(t)) return;
+                   if (!fired) return;
                    for (; observed < r.reference_windows && t >= observed_from;
                         observed_from = period * static_cast<double>(++observed + 1)) {
                      const double age = t - observed_from;

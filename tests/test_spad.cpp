@@ -106,7 +106,7 @@ TEST(Spad, DeadStretchesCoverTheDeadTimeOnce) {
     SpadKernel spad(SpadConfig{tau, q, 0, 0});
     spad.start_window({});
     Stretches out;
-    *first = dtof::pixel::for_each_dead_time(spad, events,
+    *first = dtof::pixel::for_each_dead_time(spad, events, 1.0,
                                              [&](double a, double b) { out.emplace_back(a, b); });
     return out;
   };
@@ -123,7 +123,7 @@ TEST(Spad, DeadStretchesCoverTheDeadTimeOnce) {
   busy.start_window({});
   ASSERT_GT(busy.dead_until(), 0);
   Stretches out;
-  first = dtof::pixel::for_each_dead_time(busy, std::vector<double>{},
+  first = dtof::pixel::for_each_dead_time(busy, std::vector<double>{}, 1.0,
                                           [&](double a, double b) { out.emplace_back(a, b); });
   EXPECT_EQ(out, (Stretches{{0.0, busy.dead_until()}}));
   EXPECT_EQ(first, dtof::pixel::kNever);

@@ -240,13 +240,16 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
   EXPECT_EQ(s.acquisition.measurements, d.acquisition.measurements);
   EXPECT_EQ(s.acquisition.seed, d.acquisition.seed);
 
-  // Every schema key is resolved, defaults included, but an array scene's.
+  // Every schema key is resolved, defaults included, but an array scene's and
+  // the opt-in non-idealities'.
   for (const std::string& k : schema_keys()) {
     const bool array_only = k.rfind("array.", 0) == 0 || k.rfind("target.tilt_", 0) == 0 ||
                             k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map" ||
                             k == "target.plane" ||
                             k.find("[]") != std::string::npos;  // keys of target.box[0], ...
-    EXPECT_EQ(s.resolved.count(k), array_only ? 0u : 1u) << k;
+    const bool opt_in =
+        k.rfind("pixel.afterpulsing.", 0) == 0 || k.rfind("pixel.recharge.", 0) == 0;
+    EXPECT_EQ(s.resolved.count(k), array_only || opt_in ? 0u : 1u) << k;
   }
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");
   EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "2.5e-10 s");

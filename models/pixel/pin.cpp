@@ -80,8 +80,8 @@ PinSpad::PinSpad(sc_core::sc_module_name name, int index, SpadConfig config, dou
   SC_METHOD(on_photon);
   sensitive << photon;  // a toggle is a photon
   dont_initialize();
-  SC_METHOD(on_dark);
-  sensitive << dark_;
+  SC_METHOD(on_own);
+  sensitive << own_;
   dont_initialize();
   SC_METHOD(on_recharged);
   sensitive << recharged_;
@@ -97,16 +97,9 @@ void PinSpad::on_laser() {
   k.spad = static_cast<std::uint64_t>(index_);
   kernel_.start_window(k);
   detections_ = 0;
-  next_dark_ = kernel_.next_dark_after(0.0, window_s_);
-  dark_.cancel();
-  if (next_dark_ != kNever) dark_.notify(seconds(next_dark_));
-}
-
-void PinSpad::on_dark() {
-  const double t = next_dark_;
-  event(t);
-  next_dark_ = kernel_.next_dark_after(t, window_s_);
-  if (next_dark_ != kNever) notify_at(dark_, t0_ + seconds(next_dark_));
+  next_own_ = kernel_.next_internal_after(0.0, window_s_);
+  own_.cancel();
+  if (next_own_ != kNever) own_.notify(seconds(next_own_));
 }
 
 void PinSpad::event(double t) {
@@ -120,6 +113,13 @@ void PinSpad::event(double t) {
     else out.write(true);
   }
   if (step.recharge != kNever) notify_at(recharged_, t0_ + seconds(step.recharge));
+  // The SPAD's own next event: a dark count, or a release of a trap this event
+  // may just have filled.
+  const double next = kernel_.next_internal_after(t, window_s_);
+  if (next == next_own_) return;
+  next_own_ = next;
+  if (next == kNever) own_.cancel();
+  else notify_at(own_, t0_ + seconds(next));
 }
 
 // ---------------------------------------------------------------- OR-tree --

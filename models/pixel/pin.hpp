@@ -73,7 +73,7 @@ class PinSpad : public sc_core::sc_module {
  private:
   void on_laser();
   void on_photon() { event(now()); }
-  void on_dark();
+  void on_own() { event(next_own_); }  // a dark count or an afterpulse
   void on_recharged() { out.write(false); }
   void on_rise() { out.write(true); }
   void event(double t);
@@ -81,9 +81,9 @@ class PinSpad : public sc_core::sc_module {
   int index_;
   SpadKernel kernel_;
   std::uint64_t detections_ = 0;  // this shot
-  double window_s_, next_dark_ = kNever;
+  double window_s_, next_own_ = kNever;
   sc_core::sc_time t0_;
-  sc_core::sc_event dark_, recharged_, rise_;
+  sc_core::sc_event own_, recharged_, rise_;
 };
 
 class PinOrTree : public sc_core::sc_module {

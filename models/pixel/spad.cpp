@@ -3,20 +3,77 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 #include "pixel/timegrid.hpp"
 
 namespace dtof::pixel {
 
-SpadKernel::SpadKernel(SpadConfig config) : cfg_(config) {
+namespace {
+
+// Warm-up before a window with afterpulsing, in longest trap lifetimes: a trap
+// filled before it is still full at the window start with probability e^-20.
+constexpr double kWarmUpLifetimes = 20;
+// Passive recharge: the stationary age of a dead SPAD, tabulated up to where
+// its density exp(-Lambda(a)) falls to e^-40, in this many cells.
+constexpr std::size_t kAgeCells = 4096;
+constexpr double kAgeCut = 40;
+
+// The draw of an event's key at grid instant t: coincident events share it.
+rng::Rng at_instant(std::uint64_t key, double t) {
+  return rng::Rng(rng::hash_more(key, {static_cast<std::uint64_t>(std::llround(t / kGridS))}));
+}
+
+}  // namespace
+
+SpadKernel::SpadKernel(SpadConfig config) : cfg_(std::move(config)) {
   if (!(cfg_.dead_time_s >= 0)) throw std::invalid_argument("spad: dead_time_s must be >= 0");
   if (!(cfg_.dcr_hz >= 0)) throw std::invalid_argument("spad: dcr_hz must be >= 0");
   if (!(cfg_.stationary_rate_hz >= 0))
     throw std::invalid_argument("spad: stationary_rate_hz must be >= 0");
+  if (!(cfg_.recharge_s >= 0)) throw std::invalid_argument("spad: recharge_s must be >= 0");
+  if (cfg_.recharge_s > 0 && cfg_.quenching != Quenching::passive)
+    throw std::invalid_argument("spad: recharge_s needs passive quenching");
+  double total = 0;
+  for (const TrapConfig& trap : cfg_.traps) {
+    if (!(trap.probability >= 0 && trap.lifetime_s > 0))
+      throw std::invalid_argument("spad: a trap needs probability >= 0 and lifetime_s > 0");
+    total += trap.probability;
+  }
+  if (!(total <= 1)) throw std::invalid_argument("spad: the trap probabilities add up to > 1");
+  const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
+  recover_exponent_ = recharge_exponent(lambda, tau, cfg_.recharge_s);
+  if (cfg_.recharge_s > 0 && lambda > 0 && tau > 0) {
+    // A dead SPAD's age a since its last avalanche has density ~ exp(-Lambda(a))
+    // on [0, tau) (it survives to a without a restart), and it is dead for
+    // E[D] = exp(Lambda(tau)) int_0^tau exp(-Lambda) per output pulse, alive for
+    // 1 / lambda. Tabulated by the trapezoid rule; within a cell the age is drawn
+    // uniformly (density error < Lambda's change over a cell, 1 %).
+    double cut = tau;
+    if (recover_exponent_ > kAgeCut) {
+      double lo = 0;
+      for (int i = 0; i < 100; ++i) {
+        const double mid = 0.5 * (lo + cut);
+        (recharge_exponent(lambda, mid, cfg_.recharge_s) < kAgeCut ? lo : cut) = mid;
+      }
+    }
+    age_step_ = cut / static_cast<double>(kAgeCells);
+    age_cdf_.assign(kAgeCells + 1, 0.0);
+    double prev = 1;
+    for (std::size_t k = 1; k <= kAgeCells; ++k) {
+      const double d = std::exp(
+          -recharge_exponent(lambda, age_step_ * static_cast<double>(k), cfg_.recharge_s));
+      age_cdf_[k] = age_cdf_[k - 1] + 0.5 * age_step_ * (prev + d);
+      prev = d;
+    }
+    const double dead = std::exp(std::min(recover_exponent_, 700.0)) * age_cdf_.back();
+    p_dead_ = lambda * dead / (1.0 + lambda * dead);
+    return;
+  }
   // Renewal intervals tau + Exp(lambda): a random instant falls in a dead time
   // with probability lambda tau / (1 + lambda tau), uniformly within it.
-  const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
-  p_dead_ = lambda * tau / (1.0 + lambda * tau);
+  p_dead_ = cfg_.quenching == Quenching::active ? lambda * tau / (1.0 + lambda * tau)
+                                                : -std::expm1(-lambda * tau);
 }
 
 void SpadKernel::start_window(const rng::StreamKey& shot_key) {
@@ -25,9 +82,13 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   dark_asked_ = kNever;
   const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
   dead_until_ = 0;
+  avalanche_at_ = -kNever;
   forced_ = kNever;
   last_ = 0;
   paralysed_ = false;
+  releases_ = {};
+  if (!cfg_.traps.empty()) trap_key_ = rng::KeyHasher::of(shot, rng::Purpose::afterpulse);
+  if (cfg_.recharge_s > 0) recharge_key_ = rng::KeyHasher::of(shot, rng::Purpose::recharge);
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
   rng::Rng rng(rng::KeyHasher::of(shot, rng::Purpose::spad_state));
   if (cfg_.start_state == StartState::offset_trick) {
@@ -39,16 +100,69 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
     dead_until_ = forced_;
     return;
   }
-  if (!(tau > 0)) return;
+  if (!(tau > 0)) {
+    if (!cfg_.traps.empty()) warm_up(shot);
+    return;
+  }
   if (cfg_.quenching == Quenching::active) {
     // Dead with probability p_dead_ (see the constructor), uniformly within it.
     if (rng.uniform() <= p_dead_) dead_until_ = tau * (1.0 - rng.uniform());
+  } else if (cfg_.recharge_s > 0) {
+    if (rng.uniform() <= p_dead_) dead_until_ = tau - draw_age(rng);
   } else {
     // Paralysable: dead iff the last event (backward recurrence ~ Exp(lambda))
     // came less than tau ago; then dead until that event plus tau.
     const double age = rng.exponential() / lambda;
     if (age < tau) dead_until_ = tau - age;
   }
+  if (dead_until_ > 0) avalanche_at_ = dead_until_ - tau;
+  if (!cfg_.traps.empty()) warm_up(shot);
+}
+
+double SpadKernel::draw_age(rng::Rng& rng) const {
+  const double target = rng.uniform() * age_cdf_.back();
+  const auto k = static_cast<std::size_t>(
+      std::lower_bound(age_cdf_.begin() + 1, age_cdf_.end(), target) - age_cdf_.begin() - 1);
+  const double within = (target - age_cdf_[k]) / (age_cdf_[k + 1] - age_cdf_[k]);
+  return age_step_ * (static_cast<double>(k) + std::clamp(within, 0.0, 1.0));
+}
+
+void SpadKernel::warm_up(std::uint64_t shot) {
+  // Afterpulsing: the traps full at the window start come from the avalanches
+  // before it. Run the free-running SPAD (background and dark counts at the
+  // rate outside the echo, its own releases) for L = 20 longest lifetimes from
+  // the state above, placed at -L, then carry its dead time and pending
+  // releases over. Its draws are keyed apart from the window's.
+  double longest = 0;
+  for (const TrapConfig& trap : cfg_.traps) longest = std::max(longest, trap.lifetime_s);
+  const double span = on_grid(kWarmUpLifetimes * longest + cfg_.dead_time_s);
+  const std::uint64_t trap_key = trap_key_, recharge_key = recharge_key_;
+  trap_key_ = rng::hash_more(trap_key, {1});
+  recharge_key_ = rng::hash_more(recharge_key, {1});
+  // The state drawn above holds at the warm-up's start (its time 0) instead.
+  PoissonStream before;
+  before.reset(cfg_.stationary_rate_hz,
+               rng::KeyHasher::of(shot, rng::Purpose::spad_warm_up));
+  const std::uint64_t examined = events_examined_, afterpulses = afterpulses_;
+  run_events(
+      [&](double x) {
+        const double light =
+            next_on_grid(x, span, [&](double y) { return before.next_after(y, span); });
+        return std::min(light, next_release_after(x, span));
+      },
+      span, nullptr);
+  events_examined_ = examined;  // the window's work and counts only
+  afterpulses_ = afterpulses;
+  dead_until_ -= span;
+  avalanche_at_ -= span;
+  last_ = 0;
+  paralysed_ = false;
+  std::vector<double> pending;
+  for (; !releases_.empty(); releases_.pop()) pending.push_back(on_grid(releases_.top() - span));
+  for (double t : pending)
+    if (t > 0) releases_.push(t);
+  trap_key_ = trap_key;
+  recharge_key_ = recharge_key;
 }
 
 double SpadKernel::next_dark_after(double t, double limit) {
@@ -61,11 +175,49 @@ double SpadKernel::next_dark_after(double t, double limit) {
   return forced_ > t && forced_ < limit && forced_ < dark ? forced_ : dark;
 }
 
+double SpadKernel::next_release_after(double t, double limit) {
+  while (!releases_.empty() && releases_.top() <= t) releases_.pop();
+  return releases_.empty() || releases_.top() >= limit ? kNever : releases_.top();
+}
+
+double SpadKernel::next_internal_after(double t, double limit) {
+  const double dark = next_dark_after(t, limit);
+  return releases_.empty() ? dark : std::min(dark, next_release_after(t, limit));
+}
+
+void SpadKernel::avalanche(double t) {
+  avalanche_at_ = t;
+  dead_until_ = t + cfg_.dead_time_s;
+  if (cfg_.traps.empty()) return;
+  rng::Rng rng = at_instant(trap_key_, t);
+  double u = rng.uniform();
+  for (const TrapConfig& trap : cfg_.traps) {
+    if (u <= trap.probability) {
+      const double release = on_grid(t + trap.lifetime_s * rng.exponential());
+      if (release > t) releases_.push(release);
+      return;
+    }
+    u -= trap.probability;
+  }
+}
+
+bool SpadKernel::fires_while_recharging(double t) const {
+  if (!(t > avalanche_at_)) return false;  // at the avalanche's instant: nothing new
+  if (cfg_.recharge_s == 0) return true;   // paralysable
+  const double p = -std::expm1(-(t - avalanche_at_) / cfg_.recharge_s);
+  return at_instant(recharge_key_, t).uniform() <= p;
+}
+
 bool SpadKernel::push(double t) {
   ++events_examined_;
-  const bool fires = t >= dead_until_;
-  if (fires || cfg_.quenching == Quenching::passive) dead_until_ = t + cfg_.dead_time_s;
-  return fires;
+  const bool released = !releases_.empty() && releases_.top() == t;
+  if (t >= dead_until_) {
+    afterpulses_ += released;
+    avalanche(t);
+    return true;
+  }
+  if (cfg_.quenching == Quenching::passive && fires_while_recharging(t)) avalanche(t);
+  return false;
 }
 
 SpadStep SpadKernel::step(double t) {
@@ -78,9 +230,13 @@ SpadStep SpadKernel::step(double t) {
 
 void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
                            std::vector<double>& out) {
-  auto next_event = [&](double x) {
-    return std::min(photons.next_after(x, to), next_dark_after(x, to));
-  };
+  run_events(
+      [&](double x) { return std::min(photons.next_after(x, to), next_internal_after(x, to)); },
+      window_s, &out);
+}
+
+template <class NextEvent>
+void SpadKernel::run_events(NextEvent next_event, double window_s, std::vector<double>* out) {
   if (cfg_.quenching == Quenching::active) {
     // Nothing that arrives while dead matters: jump straight to the recharge.
     // An event exactly at the recharge fires (push: t >= dead_until), so the
@@ -89,17 +245,19 @@ void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
     for (double t = next_event(recharge()); t != kNever; t = next_event(recharge())) {
       last_ = t;
       ++events_examined_;
-      out.push_back(t);
-      dead_until_ = t + cfg_.dead_time_s;
+      if (out) out->push_back(t);
+      afterpulses_ += !releases_.empty() && releases_.top() == t;
+      avalanche(t);
     }
   } else {
-    // Every event while dead extends the dead time. A paralysed SPAD would cost
-    // one step per photon; stop once it can no longer recover in the window.
+    // Every event while dead may extend the dead time. A paralysed SPAD would
+    // cost one step per photon; stop once it can no longer recover in the window.
     if (paralysed_) return;
     for (double t = next_event(last_); t != kNever; t = next_event(t)) {
       last_ = t;
-      if (push(t)) out.push_back(t);
-      else if (cannot_recover(t, window_s)) {
+      if (push(t)) {
+        if (out) out->push_back(t);
+      } else if (out && cannot_recover(t, window_s)) {
         paralysed_ = true;
         break;
       }
@@ -108,18 +266,35 @@ void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
 }
 
 bool SpadKernel::cannot_recover(double t, double window_s) const {
-  // Recovery needs a photon-free gap of tau. Among the ~lambda (W - t) gaps left,
-  // each is that long with probability exp(-lambda tau) (lambda: the rate outside
-  // the echo, a lower bound of the real rate), so recovery has probability at
-  // most (lambda (W - t) + 1) exp(-lambda tau). Below 1e-30 it cannot change any
-  // result of a run of up to 1e12 shots x 4096 SPADs.
-  const double lambda = cfg_.stationary_rate_hz, tau = cfg_.dead_time_s;
-  const double log_p = std::log1p(lambda * (window_s - t)) - lambda * tau;
+  // Recovery needs a dead time without a firing event (without recharge: a
+  // photon-free gap of tau). Among the ~lambda (W - t) gaps left, each is that
+  // long with probability exp(-Lambda(tau)) (lambda: the rate outside the echo,
+  // a lower bound of the real rate; Lambda(tau) = lambda tau when paralysable),
+  // so recovery has probability at most (lambda (W - t) + 1) exp(-Lambda(tau)).
+  // Below 1e-30 it cannot change any result of a run of up to 1e12 shots x 4096 SPADs.
+  const double lambda = cfg_.stationary_rate_hz;
+  const double log_p = std::log1p(lambda * (window_s - t)) - recover_exponent_;
   return log_p < std::log(1e-30);
 }
 
 double dead_time_output_rate(Quenching q, double lambda, double tau) {
   return q == Quenching::active ? lambda / (1.0 + lambda * tau) : lambda * std::exp(-lambda * tau);
+}
+
+double recharge_exponent(double lambda, double s, double recharge_s) {
+  return lambda * (recharge_s > 0 ? s + recharge_s * std::expm1(-s / recharge_s) : s);
+}
+
+double recharge_output_rate(double lambda, double tau, double recharge_s) {
+  // E[D] by Simpson's rule on exp(Lambda(tau) - Lambda(a)) (<= exp(Lambda(tau))).
+  const int n = 4000;
+  const double h = tau / n, top = recharge_exponent(lambda, tau, recharge_s);
+  double sum = 0;
+  for (int i = 0; i <= n; ++i) {
+    const double w = i == 0 || i == n ? 1 : i % 2 ? 4 : 2;
+    sum += w * std::exp(top - recharge_exponent(lambda, h * i, recharge_s));
+  }
+  return lambda / (1.0 + lambda * sum * h / 3.0);
 }
 
 FirstDetectionDistribution::FirstDetectionDistribution(Quenching q, double lambda, double tau,

@@ -1,9 +1,12 @@
 // SPAD kernel: dead time with active (non-paralysable) or passive (paralysable)
-// quenching, dark counts, and an exact stationary state at the window start.
+// quenching, passive recharge, afterpulsing, dark counts, and the stationary
+// state at the window start.
 #pragma once
 
 #include <algorithm>
 #include <cstdint>
+#include <functional>
+#include <queue>
 #include <vector>
 
 #include "physics/random.hpp"
@@ -21,6 +24,14 @@ enum class StartState {
   synchronous    // recharged at the window start (a gated SPAD)
 };
 
+// One kind of trap (afterpulsing): an avalanche fills a trap of this kind with
+// `probability` (at most one trap per avalanche: the kinds' probabilities add
+// up to at most 1), which releases its carrier after an exponential time of mean
+// `lifetime_s`. A release is an avalanche-capable event like a photon.
+struct TrapConfig {
+  double probability = 0, lifetime_s = 0;
+};
+
 struct SpadConfig {
   double dead_time_s = 0;
   Quenching quenching = Quenching::active;
@@ -29,6 +40,12 @@ struct SpadConfig {
   // the free-running state at the window start.
   double stationary_rate_hz = 0;
   StartState start_state = StartState::stationary;
+  std::vector<TrapConfig> traps{};  // none: no afterpulsing
+  // Passive only: the recharge time constant tau_r. An event at s < dead_time_s
+  // after the last avalanche fires with probability 1 - exp(-s / tau_r),
+  // restarting the dead time without a new output pulse. 0: every such event
+  // does (paralysable); -> infinity: none does (non-paralysable).
+  double recharge_s = 0;
 };
 
 // What one event does to the SPAD's output line, which is high while it is dead.
@@ -46,14 +63,15 @@ class SpadKernel {
   // in at t = 0 from the stationary distribution, and the shot's dark counts.
   void start_window(const rng::StreamKey& shot_key);
 
-  // Pin level: one avalanche-capable event (photon or dark count) at t, in time
-  // order. Returns true if it fires the SPAD.
+  // Pin level: one avalanche-capable event (photon, dark count or afterpulse) at
+  // t, in time order. Returns true if it fires the SPAD (a new output pulse).
+  // Events at one instant act as one: any that follow the first change nothing.
   bool push(double t);
   // push() as the output line sees it (pin level, and the waveforms drawn from it).
   SpadStep step(double t);
 
   // Shot level: every detection in (0, window_s), photons taken from `photons`
-  // and dark counts from the SPAD's own stream, appended to `out`. Photons that
+  // and dark counts and afterpulses from the SPAD itself, appended to `out`. Photons that
   // reach an active-quenched SPAD while it is dead are skipped, not generated.
   void run_window(PhotonStream& photons, double window_s, std::vector<double>& out) {
     run_until(photons, window_s, window_s, out);
@@ -66,9 +84,18 @@ class SpadKernel {
   // The next dark count after t (for pin-level stimulus and traces). The offset
   // trick's first detection is delivered as one too.
   double next_dark_after(double t, double limit);
+  // The SPAD's own next event after t: a dark count or a trap's release (the
+  // pin level schedules it). Releases at or before t are past: lost while dead,
+  // or at the instant of the event just pushed (which acts for both).
+  double next_internal_after(double t, double limit);
 
   // Until when the SPAD is dead (<= 0 means alive at the window start).
   double dead_until() const { return dead_until_; }
+  // Afterpulses (trap releases pushed while alive) among the detections so far.
+  std::uint64_t afterpulses() const { return afterpulses_; }
+  // Stationary probability that the free-running SPAD is dead at an arbitrary
+  // instant (afterpulsing aside).
+  double stationary_dead_probability() const { return p_dead_; }
   // Photons and dark counts the kernel looked at, over its lifetime: the work it
   // did (shot level: skipped photons cost none; pin level: every pushed event).
   std::uint64_t events_examined() const { return events_examined_; }
@@ -82,29 +109,65 @@ class SpadKernel {
   double dark_asked_ = kNever, dark_limit_ = 0, dark_answer_ = kNever;
   rng::KeyHasher keys_;
   double dead_until_ = 0;
-  double forced_ = kNever;  // offset trick: the first detection, placed by hand
-  std::uint64_t events_examined_ = 0;
+  double avalanche_at_ = -kNever;  // the last avalanche (the recharge's origin)
+  double forced_ = kNever;         // offset trick: the first detection, placed by hand
+  std::uint64_t events_examined_ = 0, afterpulses_ = 0;
   double last_ = 0;         // active: the last detection; passive: the last event
   bool paralysed_ = false;  // passive: stopped, it cannot recover in this window
+  // Trap releases to come, earliest first.
+  std::priority_queue<double, std::vector<double>, std::greater<>> releases_;
+  // Keys of the draws made at an event, mixed with its time on the grid: the
+  // trap an avalanche fills, whether an event while recharging fires.
+  std::uint64_t trap_key_ = 0, recharge_key_ = 0;
+  // Passive with recharge: the stationary age since the last avalanche of a dead
+  // SPAD, as a CDF on a uniform grid of step age_step_ (see the constructor).
+  std::vector<double> age_cdf_;
+  double age_step_ = 0;
+  double recover_exponent_ = 0;  // mean firing events in one dead time: -log P(no restart)
+  void avalanche(double t);
+  bool fires_while_recharging(double t) const;
+  double next_release_after(double t, double limit);
+  double draw_age(rng::Rng& rng) const;
+  void warm_up(std::uint64_t shot);
+  template <class NextEvent>
+  void run_events(NextEvent next_event, double window_s, std::vector<double>* out);
   bool cannot_recover(double t, double window_s) const;
 };
 
+// Every event of one SPAD window in (0, limit) through push(), as the pin level
+// sees it: the photons in `photons` (ascending) merged with the SPAD's own
+// (SpadKernel::next_internal_after, which depends on what fired before).
+// Calls f(t, step) with each event's SpadKernel::step.
+template <class F>
+void for_each_event(SpadKernel& spad, const std::vector<double>& photons, double limit, F f) {
+  auto photon = photons.begin();
+  for (double t = 0;;) {
+    const double own = spad.next_internal_after(t, limit);
+    const double light = photon != photons.end() && *photon < limit ? *photon : kNever;
+    t = std::min(light, own);
+    if (t == kNever) return;
+    if (light <= own) ++photon;
+    f(t, spad.step(t));
+  }
+}
+
 // One SPAD over one window, event by event as the pin level sees it: after
-// start_window, every event (photon or dark count) in time order through
-// push(). Calls dead(a, b) for each stretch [a, b) it is dead, in order and
-// without overlap (the state at the window start, each detection, each
-// extension of a passive SPAD's dead time), and returns its first detection
-// (kNever: none). Stretches may end past the window.
-template <class Events, class Dead>
-double for_each_dead_time(SpadKernel& spad, const Events& events, Dead dead) {
+// start_window, every event (the photons, the SPAD's dark counts and
+// afterpulses) in time order through push(). Calls dead(a, b) for each stretch
+// [a, b) it is dead, in order and without overlap (the state at the window
+// start, each detection, each extension of a passive SPAD's dead time), and
+// returns its first detection (kNever: none). Stretches may end past the window.
+template <class Dead>
+double for_each_dead_time(SpadKernel& spad, const std::vector<double>& photons, double limit,
+                          Dead dead) {
   if (spad.dead_until() > 0) dead(0.0, spad.dead_until());
-  double first = kNever;
-  for (double t : events) {
-    const double before = spad.dead_until();
-    if (spad.push(t) && first == kNever) first = t;
+  double first = kNever, before = spad.dead_until();
+  for_each_event(spad, photons, limit, [&](double t, const SpadStep& step) {
+    if (step.fired && first == kNever) first = t;
     // Fired: dead from t; extended while dead (passive): from the old recharge.
     if (spad.dead_until() > before) dead(std::max(t, before), spad.dead_until());
-  }
+    before = spad.dead_until();
+  });
   return first;
 }
 
@@ -127,5 +190,13 @@ class FirstDetectionDistribution {
 
 // Mean output rate of a dead-time process fed with Poisson events of rate lambda.
 double dead_time_output_rate(Quenching q, double lambda, double tau);
+
+// Passive recharge of time constant tau_r: the mean number of firing events in
+// the first s of a dead time, Lambda(s) = lambda (s - tau_r (1 - exp(-s / tau_r))).
+double recharge_exponent(double lambda, double s, double recharge_s);
+// Its mean output rate: 1 / (E[D] + 1 / lambda), E[D] = int_0^tau exp(Lambda(tau) -
+// Lambda(a)) da the mean dead stretch (restarts included). tau_r = 0 gives the
+// paralysable rate, tau_r -> infinity the non-paralysable one.
+double recharge_output_rate(double lambda, double tau, double recharge_s);
 
 }  // namespace dtof::pixel

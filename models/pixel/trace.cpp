@@ -48,27 +48,23 @@ void ShotDrawer::draw_events(const rng::StreamKey& shot_key, int spad, std::vect
 }
 
 std::vector<double> ShotDrawer::draw_spad_line(const rng::StreamKey& shot_key, int spad,
-                                               const std::vector<double>& photons,
-                                               const std::vector<double>& darks) {
-  std::vector<double> events;
-  std::merge(photons.begin(), photons.end(), darks.begin(), darks.end(),
-             std::back_inserter(events));
+                                               const std::vector<double>& photons) {
   spad_.start_window(spad_key(shot_key, spad));  // the state at the window start
   const int line = layout().spad(spad);
   std::vector<double> fired;
   double fall = kNever;  // the pending recharge
-  for (double t : events) {
+  // The photons with the SPAD's dark counts and afterpulses, stepped as PinSpad does.
+  for_each_event(spad_, photons, cfg_.window_s, [&](double t, const SpadStep& step) {
     if (fall <= t) {  // at a tie the recharge comes first, as at pin level
       vcd_.set(line, fall, 0);
       fall = kNever;
     }
-    const SpadStep step = spad_.step(t);
     if (step.fired) {
       vcd_.set(line, t, 1);
       fired.push_back(t);
     }
     if (step.recharge != kNever) fall = step.recharge;
-  }
+  });
   if (fall != kNever) vcd_.set(line, fall, 0);
   return fired;
 }
@@ -134,7 +130,7 @@ void Tracer::put(const ShotDone& in) {
   std::vector<double> photons, darks;
   for (int i = 0; i < static_cast<int>(detections_.size()); ++i) {
     draw_.draw_events(in.shot->key, i, &photons, &darks);
-    if (draw_.draw_spad_line(in.shot->key, i, photons, darks) !=
+    if (draw_.draw_spad_line(in.shot->key, i, photons) !=
         detections_[static_cast<std::size_t>(i)])
       throw std::logic_error(fmt::format(
           "shot-level waveform: SPAD {} of shot {} drawn with other detections than it had", i,

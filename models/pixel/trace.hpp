@@ -49,11 +49,10 @@ class ShotDrawer {
   void draw_events(const rng::StreamKey& shot_key, int spad, std::vector<double>* photons,
                    std::vector<double>* darks);
   // The SPAD's output line as PinSpad drives it: high from a detection to its
-  // recharge (passive quenching: every later event extends the dead time).
-  // Returns the detections.
+  // recharge (passive quenching: a later event that fires extends the dead
+  // time), afterpulses included. Returns the detections.
   std::vector<double> draw_spad_line(const rng::StreamKey& shot_key, int spad,
-                                     const std::vector<double>& photons,
-                                     const std::vector<double>& darks);
+                                     const std::vector<double>& photons);
   void draw_tdc(const TdcSample& sample);
   void end();
   // Closes the VCD; the traced shots, in order.

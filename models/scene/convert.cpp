@@ -127,6 +127,14 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
         bad("must be " + range + ", got " + shown(n));
       return v;
     }
+    case Kind::quantities:
+      if (!n.is_array()) {
+        Key one = k;
+        one.kind = Kind::quantity;
+        v.list.push_back(convert(one, n, o, base).x);
+        return v;
+      }
+      [[fallthrough]];
     case Kind::quantity_list: {
       if (!n.is_array())
         bad("expected an array of quantities such as [\"0 ps\", \"20 ps\"], got " + described(n));
@@ -214,7 +222,8 @@ Value convert(const Key& k, const toml::node& n, const Origin& o, const fs::path
 std::string canonical(const Key& k, const Value& v) {
   switch (k.kind) {
     case Kind::quantity: return phys::format_quantity(v.x, k.dim);
-    case Kind::quantity_list: {
+    case Kind::quantity_list:
+    case Kind::quantities: {
       std::vector<std::string> items;
       for (double x : v.list) items.push_back("\"" + phys::format_quantity(x, k.dim) + "\"");
       return "[" + fmt::format("{}", fmt::join(items, ", ")) + "]";

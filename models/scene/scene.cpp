@@ -212,7 +212,8 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     return k.needs && k.needs == std::string_view(kArrayTable);
   };
   const auto needs_met = [&](const Key& k) {
-    return !k.needs || (array_only(k) ? array_given : entries.count(k.needs) > 0);
+    if (!k.needs || opt_in(k)) return true;
+    return array_only(k) ? array_given : entries.count(k.needs) > 0;
   };
 
   for (const Key& a : schema()) {
@@ -263,6 +264,7 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     if ((array_only(k) || (needed && array_only(*needed))) && !array_given)
       continue;  // a lone pixel's scene is as it always was
     const auto it = entries.find(k.name);
+    if (it == entries.end() && opt_in(k)) continue;  // absent: off
     std::string& resolved = scene.resolved[k.name];
     if (it == entries.end()) continue;
     const Origin& o = it->second.origin;

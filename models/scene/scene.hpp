@@ -101,6 +101,9 @@ struct Pixel {
   double dead_time_s = 15e-9;
   Quenching quenching = Quenching::active;
   StartState start_state = StartState::stationary;
+  // Afterpulsing (one entry per trap kind; none: off) and passive recharge (0: off).
+  std::vector<double> afterpulse_probability, afterpulse_lifetime_s;
+  double recharge_s = 0;
 };
 
 struct OrTree {

@@ -20,7 +20,8 @@ constexpr const char* kBackground =
 
 using D = phys::Dimension;
 constexpr Kind Bool = Kind::boolean;
-constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer,
+constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Qties = Kind::quantities,
+               Int = Kind::integer,
                IntList = Kind::integer_list, Choice = Kind::choice, ChoiceList = Kind::choice_list,
                Path = Kind::path;
 constexpr const char* kArray = kArrayTable;
@@ -147,6 +148,13 @@ const std::vector<Key>& schema() {
        [](Scene& s, V v) { s.pixel.quenching = named(kQuenchings, v.s); }},
       {"pixel.start_state", Choice, N, choice_spec(kStartStates), "stationary",
        [](Scene& s, V v) { s.pixel.start_state = named(kStartStates, v.s); }},
+      // SPAD non-idealities (issue 14), off unless given; paired and checked in validate.
+      {"pixel.afterpulsing.probability", Qties, N, "[0, 1]", nullptr,
+       [](Scene& s, V v) { s.pixel.afterpulse_probability = v.list; }, nullptr, 0, kOptIn},
+      {"pixel.afterpulsing.lifetime", Qties, D::time, "(0 s, 1 s]", nullptr,
+       [](Scene& s, V v) { s.pixel.afterpulse_lifetime_s = v.list; }, nullptr, 0, kOptIn},
+      {"pixel.recharge.time", Qty, D::time, "[0 s, 1 s]", nullptr,
+       [](Scene& s, V v) { s.pixel.recharge_s = v.x; }, nullptr, 0, kOptIn},
       {"tdc.lsb", Qty, D::time, "[1 fs, 1 us]", "250 ps", [](Scene& s, V v) { s.tdc.lsb_s = v.x; }},
       {"tdc.bits", Int, N, "[1, 24]", "8",
        [](Scene& s, V v) { s.tdc.bits = static_cast<int>(v.i); }},
@@ -382,6 +390,9 @@ std::vector<KeyDescription> describe_schema() {
       case Kind::quantity_list:
         takes = fmt::format("array of {} {}", phys::dimension_name(k.dim), k.spec);
         break;
+      case Kind::quantities:
+        takes = fmt::format("{0} {1}, or array of {0} {1}", phys::dimension_name(k.dim), k.spec);
+        break;
       case Kind::integer: takes = std::string("integer ") + k.spec; break;
       case Kind::integer_list: takes = std::string("array of integer ") + k.spec; break;
       case Kind::boolean: takes = "true | false"; break;
@@ -392,7 +403,8 @@ std::vector<KeyDescription> describe_schema() {
       case Kind::path: takes = "file path"; break;
     }
     if (k.group) takes += fmt::format(" ({})", k.group);
-    if (k.needs)
+    if (opt_in(k)) takes += " (off unless given)";
+    else if (k.needs)
       takes += k.needs == std::string_view(kArrayTable) ? std::string(" (only with [array])")
                                                         : fmt::format(" (only with {})", k.needs);
     out.push_back({k.name, takes, k.def ? k.def : "(none)"});

@@ -16,6 +16,7 @@ namespace dtof::scene::detail {
 enum class Kind {
   quantity,
   quantity_list,
+  quantities,  // one quantity or an array of them: a list either way
   integer,
   integer_list,
   boolean,
@@ -26,7 +27,7 @@ enum class Kind {
 
 struct Value {
   double x = 0;                    // quantity, SI
-  std::vector<double> list;        // quantity_list, SI
+  std::vector<double> list;        // quantity_list, quantities, SI
   std::int64_t i = 0;              // integer, boolean (0 or 1)
   std::vector<std::int64_t> ints;  // integer_list
   std::string s;                   // choice name, resolved path
@@ -51,6 +52,12 @@ struct Key {
   // pixel's resolved scene).
   const char* needs = nullptr;
 };
+
+// `needs` of an opt-in key (a non-ideality, off unless given): valid alone, and
+// absent from the resolved scene unless given, so a scene without it resolves
+// (and reports) as it did before the key existed.
+inline constexpr const char* kOptIn = "(opt-in)";
+inline bool opt_in(const Key& k) { return k.needs && std::string_view(k.needs) == kOptIn; }
 
 // The optional table that makes a scene an array.
 inline constexpr const char* kArrayTable = "array";

@@ -50,6 +50,35 @@ void check_budget(const Scene& scene, const Entries& entries) {
   }
 }
 
+// Afterpulsing: probabilities and lifetimes pair up, one trap kind each, and an
+// avalanche fills at most one trap. Recharge: passive quenching only.
+void check_spad(const Scene& scene, const Entries& entries) {
+  const char* p = "pixel.afterpulsing.probability";
+  const char* l = "pixel.afterpulsing.lifetime";
+  const auto given = [&](const char* key) { return entries.count(key) > 0; };
+  if (given(p) != given(l)) {
+    const char* there = given(p) ? p : l;
+    fail(entries.at(there).origin, there,
+         fmt::format("needs {} too (one lifetime per trap kind)", given(p) ? l : p));
+  }
+  const auto& ps = scene.pixel.afterpulse_probability;
+  if (given(p) && ps.size() != scene.pixel.afterpulse_lifetime_s.size())
+    fail(entries.at(l).origin, l,
+         fmt::format("gives {} lifetimes for {} probabilities (one per trap kind)",
+                     scene.pixel.afterpulse_lifetime_s.size(), ps.size()));
+  if (given(p) && ps.empty()) fail(entries.at(p).origin, p, "an empty list: give a trap kind");
+  double total = 0;
+  for (double x : ps) total += x;
+  if (total > 1)
+    fail(entries.at(p).origin, p,
+         fmt::format("the trap kinds' probabilities add up to {:.6g} > 1 (an avalanche fills "
+                     "at most one trap)",
+                     total));
+  if (given("pixel.recharge.time") && scene.pixel.quenching != Quenching::passive)
+    fail(entries.at("pixel.recharge.time").origin, "pixel.recharge.time",
+         "passive recharge needs pixel.quenching = 'passive' (active quenching recharges at once)");
+}
+
 }  // namespace
 
 void validate(const Scene& scene, const Entries& entries) {
@@ -77,6 +106,7 @@ void validate(const Scene& scene, const Entries& entries) {
       scene.pixel.quenching != Quenching::active)
     fail(entries.at("pixel.start_state").origin, "pixel.start_state",
          "the offset trick (seed Section 4.2) is defined for active quenching only");
+  check_spad(scene, entries);
   check_budget(scene, entries);
   validate_array(scene, entries);
   // N coincident photons need N SPADs.
