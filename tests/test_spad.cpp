@@ -13,6 +13,7 @@
 
 namespace {
 
+using dtof::pixel::dead_time_output_rate;
 using dtof::pixel::FirstDetectionDistribution;
 using dtof::pixel::PhotonSourceConfig;
 using dtof::pixel::PhotonStream;
@@ -129,29 +130,42 @@ TEST(Spad, DeadStretchesCoverTheDeadTimeOnce) {
   EXPECT_EQ(first, dtof::pixel::kNever);
 }
 
+// With afterpulsing and passive recharge too: the SPAD's own events (dark
+// counts, trap releases) come from the kernel at both levels.
 TEST(Spad, ShotLevelEqualsPushingEveryEvent) {
+  const double tau = 15e-9, rate = 2e8, window = 200e-9;
+  std::vector<SpadConfig> configs;
   for (Quenching q : {Quenching::active, Quenching::passive}) {
-    const double tau = 15e-9, rate = 2e8, window = 200e-9;
+    configs.push_back(SpadConfig{tau, q, 1e7, rate + 1e7});
+    configs.push_back(configs.back());
+    configs.back().traps = {{0.2, 10e-9}, {0.1, 60e-9}};
+  }
+  configs.push_back(configs.back());
+  configs.back().recharge_s = 5e-9;
+  for (const SpadConfig& c : configs) {
     PhotonSourceConfig src;
     src.background_rate_hz = rate;
+    std::uint64_t afterpulses = 0;
     for (std::uint64_t shot = 0; shot < 200; ++shot) {
       dtof::rng::StreamKey key{7, 0, 0, shot};
       PhotonStream photons(kNoEcho, src);
       photons.reset(key);
-      SpadKernel a(SpadConfig{tau, q, 1e7, rate + 1e7}), b(a.config());
+      SpadKernel a(c), b(c);
       a.start_window(key);
       b.start_window(key);
       std::vector<double> shot_level, pin_level;
       a.run_window(photons, window, shot_level);
-      // Pin level: every photon and dark count in time order.
-      std::vector<double> events = photons.all_before(window);
-      for (double t = b.next_dark_after(0, window); t != dtof::pixel::kNever;
-           t = b.next_dark_after(t, window))
-        events.push_back(t);
-      std::sort(events.begin(), events.end());
-      for (double t : events)
-        if (b.push(t)) pin_level.push_back(t);
+      // Pin level: every photon and the SPAD's own events in time order.
+      dtof::pixel::for_each_event(b, photons.all_before(window), window,
+                                  [&](double t, const auto& step) {
+                                    if (step.fired) pin_level.push_back(t);
+                                  });
       ASSERT_EQ(shot_level, pin_level) << "shot " << shot;
+      ASSERT_EQ(a.afterpulses(), b.afterpulses());
+      afterpulses += a.afterpulses();
+    }
+    if (!c.traps.empty()) {
+      EXPECT_GT(afterpulses, 20u) << "the case must afterpulse";
     }
   }
 }
@@ -293,6 +307,255 @@ TEST(Spad, ForwardRecurrenceDetectsAWrongStartState) {
     for (double x : {1.0, 10.0})
       EXPECT_FALSE(forward_recurrence_fits(q, x, StartState::synchronous))
           << (q == Quenching::active ? "active " : "passive ") << x;
+}
+
+// ------------------------------------------------- afterpulsing, recharge --
+
+namespace afterpulsing {
+
+using dtof::pixel::TrapConfig;
+
+const std::vector<TrapConfig> kTraps{{0.15, 20e-9}, {0.10, 150e-9}};
+constexpr double kDeadTime = 15e-9;
+
+// The interval x = X - tau_dead from a SPAD's first avalanche (a photon; no
+// trap full before it) to its next, under Poisson light of rate lambda, active
+// quenching. Trap kind i is filled with p_i and releases at T ~ Exp(tau_i); a
+// release while dead (T < tau_dead) is lost, so it survives with w_i = p_i
+// exp(-tau_dead / tau_i), and then the next avalanche is min(photon, release):
+//   1 - F(x) = (1 - sum w_i) exp(-lambda x) + sum w_i exp(-(lambda + 1/tau_i) x).
+// `dead_time_losses` false gives the wrong model w_i = p_i (a negative twin).
+double interval_survival(double x, double lambda, const std::vector<TrapConfig>& traps,
+                         bool dead_time_losses = true) {
+  double poisson = 1, out = 0;
+  for (const TrapConfig& t : traps) {
+    const double w = t.probability * (dead_time_losses ? std::exp(-kDeadTime / t.lifetime_s) : 1);
+    poisson -= w;
+    out += w * std::exp(-(lambda + 1 / t.lifetime_s) * x);
+  }
+  return out + poisson * std::exp(-lambda * x);
+}
+
+// Intervals from the first to the second detection of n windows, each
+// recharged at its start (no trap full), in a window long enough (40 / lambda)
+// that cutting it off has probability e^-20.
+std::vector<double> first_intervals(double lambda, int n) {
+  const double window = 40 / lambda;
+  PhotonSourceConfig src;
+  src.background_rate_hz = lambda;
+  PhotonStream photons(kNoEcho, src);
+  SpadConfig c{kDeadTime, Quenching::active, 0, 0, StartState::synchronous};
+  c.traps = kTraps;
+  SpadKernel spad(c);
+  std::vector<double> out, det;
+  for (int shot = 0; shot < n; ++shot) {
+    const dtof::rng::StreamKey key{1414, 0, 0, static_cast<std::uint64_t>(shot)};
+    photons.reset(key);
+    spad.start_window(key);
+    det.clear();
+    spad.run_window(photons, window, det);
+    if (det.size() >= 2) out.push_back(det[1] - det[0] - kDeadTime);
+  }
+  return out;
+}
+
+// Chi-square of the intervals against 1 - survival on 40 bins of equal
+// expected probability, plus the afterpulse excess: the fraction below 100 ns
+// (the traps' range) within 3 standard errors.
+::testing::AssertionResult mixture_fits(const std::vector<double>& x, double lambda,
+                                        const std::vector<TrapConfig>& traps,
+                                        bool dead_time_losses) {
+  const auto cdf = [&](double v) {
+    return 1 - interval_survival(v, lambda, traps, dead_time_losses);
+  };
+  const int bins = 40;
+  std::vector<double> edges{0.0};
+  for (int i = 1; i < bins; ++i) {
+    double lo = 0, hi = 100 / lambda;
+    for (int it = 0; it < 200; ++it)
+      ((cdf(0.5 * (lo + hi)) < double(i) / bins) ? lo : hi) = 0.5 * (lo + hi);
+    edges.push_back(0.5 * (lo + hi));
+  }
+  std::vector<double> observed(bins, 0.0);
+  for (double v : x)
+    observed[static_cast<std::size_t>(std::upper_bound(edges.begin(), edges.end(), v) -
+                                      edges.begin() - 1)] += 1;
+  const double n = static_cast<double>(x.size());
+  double chi2 = 0;
+  for (double o : observed) chi2 += (o - n / bins) * (o - n / bins) / (n / bins);
+  const double p_value =
+      boost::math::cdf(boost::math::complement(boost::math::chi_squared(bins - 1), chi2));
+  const double cut = 100e-9, expected = cdf(cut);
+  const double below =
+      static_cast<double>(std::count_if(x.begin(), x.end(), [&](double v) { return v < cut; })) / n;
+  const double z = (below - expected) / std::sqrt(expected * (1 - expected) / n);
+  const bool ok = p_value > 1e-3 && std::abs(z) < 3;
+  ::testing::Test::RecordProperty(
+      dead_time_losses ? traps.empty() ? "poisson" : "mixture" : "no_loss",
+      "chi2 " + std::to_string(chi2) + ", z " + std::to_string(z));
+  return (ok ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "chi2 " << chi2 << " for " << bins - 1 << " dof, p = " << p_value << "; below 100 ns "
+         << below << " against " << expected << " (z = " << z << ")";
+}
+
+}  // namespace afterpulsing
+
+// Weak light (lambda tau_dead = 0.03): the interval after an avalanche is the
+// Poisson plus trap-decay mixture; the twins (no dead-time loss of the traps,
+// no afterpulsing) fail on the same intervals.
+TEST(Afterpulsing, IntervalMatchesThePoissonPlusTrapMixture) {
+  using namespace afterpulsing;
+  const double lambda = 2e6;
+  const std::vector<double> x = first_intervals(lambda, 100000);
+  ASSERT_GT(x.size(), 99000u);
+  EXPECT_TRUE(mixture_fits(x, lambda, kTraps, true));
+  EXPECT_FALSE(mixture_fits(x, lambda, kTraps, false));
+  EXPECT_FALSE(mixture_fits(x, lambda, {}, true));
+}
+
+// No light: one photon per window starts a chain of afterpulses. An avalanche
+// is followed by one with q = sum p_i exp(-tau_dead / tau_i) (the trap that
+// survives the dead time; at most one is full at a time, so none is lost to
+// another's dead time): afterpulses / avalanches = q, binomial error. The twin
+// q = sum p_i (no dead-time loss) fails.
+TEST(Afterpulsing, FractionIsTheProbabilityAfterDeadTimeLosses) {
+  using namespace afterpulsing;
+  SpadConfig c{kDeadTime, Quenching::active, 0, 0, StartState::synchronous};
+  c.traps = kTraps;
+  SpadKernel spad(c);
+  const std::vector<double> primary{1e-9};
+  double avalanches = 0, afterpulses = 0;
+  for (std::uint64_t shot = 0; shot < 100000; ++shot) {
+    spad.start_window({77, 0, 0, shot});
+    const std::uint64_t before = spad.afterpulses();
+    dtof::pixel::for_each_event(spad, primary, 20e-6,
+                                [&](double, const auto& step) { avalanches += step.fired; });
+    afterpulses += static_cast<double>(spad.afterpulses() - before);
+  }
+  double q = 0, no_loss = 0;
+  for (const TrapConfig& t : kTraps) {
+    q += t.probability * std::exp(-kDeadTime / t.lifetime_s);
+    no_loss += t.probability;
+  }
+  EXPECT_EQ(avalanches - afterpulses, 100000);  // one primary each
+  const double fraction = afterpulses / avalanches, se = std::sqrt(q * (1 - q) / avalanches);
+  RecordProperty("fraction", std::to_string(fraction) + " +- " + std::to_string(se) + ", q " +
+                                 std::to_string(q));
+  EXPECT_LT(std::abs(fraction - q), 3 * se) << fraction << " against " << q;
+  EXPECT_GT(std::abs(fraction - no_loss), 3 * se) << "the twin must fail";
+}
+
+// Passive recharge at lambda tau_dead = 2: the output rate of a long run (50
+// batches give its standard error) equals recharge_output_rate, lies strictly
+// between the paralysable and non-paralysable rates, and reaches each as tau_r
+// goes to 0 or infinity; at intermediate tau_r both limits are the twins that fail.
+TEST(Recharge, OutputRateLiesBetweenTheLimitsAndReachesEach) {
+  const double tau = 15e-9, lambda = 2 / tau, batch = 40e-6;
+  const double paralysable = dead_time_output_rate(Quenching::passive, lambda, tau);
+  const double non_paralysable = dead_time_output_rate(Quenching::active, lambda, tau);
+  EXPECT_NEAR(dtof::pixel::recharge_output_rate(lambda, tau, 0), paralysable, 1e-9 * paralysable);
+  EXPECT_NEAR(dtof::pixel::recharge_output_rate(lambda, tau, 1e9 * tau), non_paralysable,
+              1e-6 * non_paralysable);
+  PhotonSourceConfig src;
+  src.background_rate_hz = lambda;
+  for (const double tau_r : {1e-6 * tau, tau / 3, tau, 3 * tau, 1e6 * tau}) {
+    SpadConfig c{tau, Quenching::passive, 0, lambda, StartState::synchronous};
+    c.recharge_s = tau_r;
+    SpadKernel spad(c);
+    PhotonStream photons(kNoEcho, src);
+    const dtof::rng::StreamKey key{2718, 0, 0, 0};
+    photons.reset(key);
+    spad.start_window(key);
+    const int batches = 50;
+    std::vector<double> det;
+    double sum = 0, sum_sq = 0;
+    for (int j = 1; j <= batches; ++j) {
+      det.clear();
+      spad.run_until(photons, dtof::pixel::on_grid(batch * j), batch * batches, det);
+      const double r = static_cast<double>(det.size()) / batch;
+      sum += r;
+      sum_sq += r * r;
+    }
+    const double rate = sum / batches;
+    const double se = std::sqrt((sum_sq / batches - rate * rate) / (batches - 1));
+    const double exact = dtof::pixel::recharge_output_rate(lambda, tau, tau_r);
+    RecordProperty(
+        "rate_" + std::to_string(tau_r / tau),
+        std::to_string(rate) + " +- " + std::to_string(se) + ", exact " + std::to_string(exact));
+    EXPECT_LT(std::abs(rate - exact), 3 * se)
+        << "tau_r " << tau_r << ": " << rate << " vs " << exact;
+    if (tau_r == 1e-6 * tau) {
+      EXPECT_LT(std::abs(rate - paralysable), 3 * se) << rate;
+    } else if (tau_r == 1e6 * tau) {
+      EXPECT_LT(std::abs(rate - non_paralysable), 3 * se) << rate;
+    } else {
+      EXPECT_GT(rate - paralysable, 3 * se) << "tau_r " << tau_r;
+      EXPECT_GT(non_paralysable - rate, 3 * se) << "tau_r " << tau_r;
+    }
+  }
+}
+
+// The state at the window start with afterpulsing (active) and with recharge
+// (passive): the first detection after it against a SPAD that runs freely,
+// observed from every period's start (a two-sample chi-square on 20 bins and
+// an overflow). A SPAD recharged at each window start fails it.
+::testing::AssertionResult start_matches_free_running(SpadConfig c, double lambda) {
+  const double window = 100e-9, period = 400e-9;
+  const int n = 40000, bins = 20;
+  PhotonSourceConfig src;
+  src.background_rate_hz = lambda;
+  PhotonStream photons(kNoEcho, src);
+  c.stationary_rate_hz = lambda;
+  std::vector<double> a(bins + 1, 0.0), b(bins + 1, 0.0), det;
+  const auto bin = [&](double t) {
+    return t < window ? static_cast<std::size_t>(t / window * bins) : std::size_t(bins);
+  };
+  SpadKernel spad(c);
+  for (int shot = 0; shot < n; ++shot) {
+    const dtof::rng::StreamKey key{555, 0, 0, static_cast<std::uint64_t>(shot)};
+    photons.reset(key);
+    spad.start_window(key);
+    det.clear();
+    spad.run_window(photons, window, det);
+    a[bin(det.empty() ? window : det.front())] += 1;
+  }
+  c.start_state = StartState::synchronous;
+  SpadKernel free(c);
+  const dtof::rng::StreamKey key{555, 0, 0, std::uint64_t{1} << 62};
+  photons.reset(key);
+  free.start_window(key);
+  det.clear();
+  free.run_window(photons, period * (n + 1), det);
+  for (int j = 1; j <= n; ++j) {
+    const auto it = std::upper_bound(det.begin(), det.end(), period * j);
+    b[bin(it == det.end() ? window : *it - period * j)] += 1;
+  }
+  double chi2 = 0;
+  for (int k = 0; k <= bins; ++k)
+    if (a[k] + b[k] > 0) chi2 += (a[k] - b[k]) * (a[k] - b[k]) / (a[k] + b[k]);  // n1 = n2
+  const double p_value =
+      boost::math::cdf(boost::math::complement(boost::math::chi_squared(bins), chi2));
+  ::testing::Test::RecordProperty(
+      c.start_state == StartState::stationary ? "stationary" : "synchronous",
+      "chi2 " + std::to_string(chi2) + ", p " + std::to_string(p_value));
+  return (p_value > 1e-3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "chi2 " << chi2 << " for " << bins << " dof, p = " << p_value;
+}
+
+TEST(Afterpulsing, StartStateMatchesAFreeRunningSpad) {
+  SpadConfig c{15e-9, Quenching::active, 0, 0};
+  c.traps = {{0.3, 40e-9}};
+  EXPECT_TRUE(start_matches_free_running(c, 3e7));
+  c.start_state = StartState::synchronous;
+  EXPECT_FALSE(start_matches_free_running(c, 3e7));
+}
+
+TEST(Recharge, StartStateMatchesAFreeRunningSpad) {
+  SpadConfig c{15e-9, Quenching::passive, 0, 0};
+  c.recharge_s = 10e-9;
+  EXPECT_TRUE(start_matches_free_running(c, 1e8));
+  c.start_state = StartState::synchronous;
+  EXPECT_FALSE(start_matches_free_running(c, 1e8));
 }
 
 }  // namespace

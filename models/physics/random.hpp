@@ -17,7 +17,7 @@ enum class Purpose : std::uint64_t {
   spad_state,
   tdc_jitter,
   photon_count,
-  pixel_dcr,      // an array pixel's dark count rate, drawn once per pixel
+  pixel_dcr,       // an array pixel's dark count rate, drawn once per pixel
   pixel_tdc_skew,  // an array pixel's TDC offset, drawn once per pixel
   // Appended (issue 14, SPAD): keys of the existing purposes stay as they were.
   afterpulse,   // the trap an avalanche fills, and its release time

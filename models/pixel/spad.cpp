@@ -61,8 +61,8 @@ SpadKernel::SpadKernel(SpadConfig config) : cfg_(std::move(config)) {
     age_cdf_.assign(kAgeCells + 1, 0.0);
     double prev = 1;
     for (std::size_t k = 1; k <= kAgeCells; ++k) {
-      const double d = std::exp(
-          -recharge_exponent(lambda, age_step_ * static_cast<double>(k), cfg_.recharge_s));
+      const double d =
+          std::exp(-recharge_exponent(lambda, age_step_ * static_cast<double>(k), cfg_.recharge_s));
       age_cdf_[k] = age_cdf_[k - 1] + 0.5 * age_step_ * (prev + d);
       prev = d;
     }
@@ -141,8 +141,7 @@ void SpadKernel::warm_up(std::uint64_t shot) {
   recharge_key_ = rng::hash_more(recharge_key, {1});
   // The state drawn above holds at the warm-up's start (its time 0) instead.
   PoissonStream before;
-  before.reset(cfg_.stationary_rate_hz,
-               rng::KeyHasher::of(shot, rng::Purpose::spad_warm_up));
+  before.reset(cfg_.stationary_rate_hz, rng::KeyHasher::of(shot, rng::Purpose::spad_warm_up));
   const std::uint64_t examined = events_examined_, afterpulses = afterpulses_;
   run_events(
       [&](double x) {

@@ -130,8 +130,7 @@ void Tracer::put(const ShotDone& in) {
   std::vector<double> photons, darks;
   for (int i = 0; i < static_cast<int>(detections_.size()); ++i) {
     draw_.draw_events(in.shot->key, i, &photons, &darks);
-    if (draw_.draw_spad_line(in.shot->key, i, photons) !=
-        detections_[static_cast<std::size_t>(i)])
+    if (draw_.draw_spad_line(in.shot->key, i, photons) != detections_[static_cast<std::size_t>(i)])
       throw std::logic_error(fmt::format(
           "shot-level waveform: SPAD {} of shot {} drawn with other detections than it had", i,
           in.shot->index));

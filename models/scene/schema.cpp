@@ -21,9 +21,8 @@ constexpr const char* kBackground =
 using D = phys::Dimension;
 constexpr Kind Bool = Kind::boolean;
 constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Qties = Kind::quantities,
-               Int = Kind::integer,
-               IntList = Kind::integer_list, Choice = Kind::choice, ChoiceList = Kind::choice_list,
-               Path = Kind::path;
+               Int = Kind::integer, IntList = Kind::integer_list, Choice = Kind::choice,
+               ChoiceList = Kind::choice_list, Path = Kind::path;
 constexpr const char* kArray = kArrayTable;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
 
