@@ -52,6 +52,12 @@ std::string spad_study_text(const SpadStudy& r, const std::string& start_state) 
       "first detection, given one in the window: mean {:.6g} +- {:.2g} s; distance to the "
       "exact stationary distribution {:.3g} (5 % critical value {:.3g})\n",
       r.mean_first_s.value, r.mean_first_s.stderr, r.distance_to_stationary, critical(r.windows));
+  if (!r.analytic)
+    out +=
+        "afterpulsing or recharge: the stationary columns (and, with afterpulsing, the steady "
+        "active "
+        "fraction) are the plain dead time's law (none is "
+        "known with them); the free-running SPAD below is the reference\n";
   if (r.reference_windows == 0)
     return out + "free-running reference: none (the repetition period leaves no window in 1 s)\n";
   out += fmt::format(

@@ -31,9 +31,14 @@ struct SpadStudy {
   std::uint64_t reference_windows = 0;
   // The exact stationary first-detection probability per bin (no echo): what
   // pixel.start_state = stationary draws from (FirstDetectionDistribution).
+  // With afterpulsing or recharge there is no such law: it is that of the plain
+  // dead time, and `analytic` is false (the free-running SPAD is the reference).
   std::vector<double> stationary;
+  bool analytic = true;
   double outside_echo_rate_hz = 0;  // background + dark counts at one SPAD
-  double steady_active = 0;         // 1 / (1 + rate tau) (active), exp(-rate tau) (passive)
+  // 1 / (1 + rate tau) (active), exp(-rate tau) (passive), the exact law with
+  // recharge (SpadKernel::stationary_dead_probability; afterpulsing aside).
+  double steady_active = 0;
   // The active fraction over the last tenth of the window (at least one bin),
   // per SPAD window: where a synchronous start has settled.
   Estimate tail_active;

@@ -519,6 +519,7 @@ TEST(Recharge, OutputRateLiesBetweenTheLimitsAndReachesEach) {
     spad.run_window(photons, window, det);
     a[bin(det.empty() ? window : det.front())] += 1;
   }
+  const bool stationary = c.start_state == StartState::stationary;
   c.start_state = StartState::synchronous;
   SpadKernel free(c);
   const dtof::rng::StreamKey key{555, 0, 0, std::uint64_t{1} << 62};
@@ -536,7 +537,7 @@ TEST(Recharge, OutputRateLiesBetweenTheLimitsAndReachesEach) {
   const double p_value =
       boost::math::cdf(boost::math::complement(boost::math::chi_squared(bins), chi2));
   ::testing::Test::RecordProperty(
-      c.start_state == StartState::stationary ? "stationary" : "synchronous",
+      stationary ? "stationary" : "synchronous",
       "chi2 " + std::to_string(chi2) + ", p " + std::to_string(p_value));
   return (p_value > 1e-3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
          << "chi2 " << chi2 << " for " << bins << " dof, p = " << p_value;

@@ -20,9 +20,10 @@ constexpr const char* kBackground =
 
 using D = phys::Dimension;
 constexpr Kind Bool = Kind::boolean;
-constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Qties = Kind::quantities,
-               Int = Kind::integer, IntList = Kind::integer_list, Choice = Kind::choice,
-               ChoiceList = Kind::choice_list, Path = Kind::path;
+constexpr Kind Qty = Kind::quantity, QtyList = Kind::quantity_list, Int = Kind::integer,
+               IntList = Kind::integer_list, Choice = Kind::choice, ChoiceList = Kind::choice_list,
+               Path = Kind::path;
+constexpr Kind Qties = Kind::quantities;
 constexpr const char* kArray = kArrayTable;
 constexpr D N = D::dimensionless;  // for keys that are not quantities
 
