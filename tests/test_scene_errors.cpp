@@ -360,6 +360,20 @@ const std::vector<Case> kCases = {
      {{"sp.csv", "nm,am0,global,direct\n400,1,1,1\n"}}},
     {"set_overrides_valid_file_value", "[tdc]\nbits = 8\n", {"--set", "tdc.bits=30"},
      "--set: tdc.bits: must be an integer >= 1 and <= 24, got 30"},
+    // --- SPAD non-idealities (issue 14)
+    {"afterpulsing_without_lifetime", "[pixel.afterpulsing]\nprobability = 0.1\n", {},
+     "scene.toml:2: pixel.afterpulsing.probability: needs pixel.afterpulsing.lifetime too"},
+    {"afterpulsing_lists_differ",
+     "[pixel.afterpulsing]\nprobability = [0.1, 0.2]\nlifetime = \"20 ns\"\n", {},
+     "scene.toml:3: pixel.afterpulsing.lifetime: gives 1 lifetimes for 2 probabilities"},
+    {"afterpulsing_over_one",
+     "[pixel.afterpulsing]\nprobability = [0.6, 0.5]\nlifetime = [\"20 ns\", \"1 us\"]\n", {},
+     "scene.toml:2: pixel.afterpulsing.probability: the trap kinds' probabilities add up to 1.1 > 1"},
+    {"afterpulsing_lifetime_zero",
+     "[pixel.afterpulsing]\nprobability = 0.1\nlifetime = \"0 s\"\n", {},
+     "scene.toml:3: pixel.afterpulsing.lifetime: must be > 0 s and <= 1 s"},
+    {"recharge_with_active_quenching", "[pixel.recharge]\ntime = \"5 ns\"\n", {},
+     "scene.toml:2: pixel.recharge.time: passive recharge needs pixel.quenching = 'passive'"},
 };
 // clang-format on
 
