@@ -99,6 +99,7 @@ SpadStudy study_spads(const scene::Scene& s, std::uint64_t shots) {
   double first_sum = 0, first_sum_sq = 0, tail_sum = 0, tail_sum_sq = 0;
   std::uint64_t detected = 0;
   pixel::PhotonStream photons(c.envelope, c.source);
+  pixel::SpadKernel spad(c.spad);  // start_window resets it for each window
   std::vector<double> events, dead(bins);
   std::vector<std::size_t> touched;
   const auto add_dead = [&](double a, double b) {
@@ -116,7 +117,6 @@ SpadStudy study_spads(const scene::Scene& s, std::uint64_t shots) {
       rng::StreamKey key = c.sequencer.run_key;
       key.shot = shot;
       key.spad = static_cast<std::uint64_t>(j);
-      pixel::SpadKernel spad(c.spad);
       spad.start_window(key);
       photons.reset(key);
       events = photons.all_before(window);

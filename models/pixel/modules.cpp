@@ -99,7 +99,7 @@ void PhotonSourceModule::put(const ShotInfo& shot) {
 }
 
 SpadModule::SpadModule(sc_core::sc_module_name name, SpadConfig config, double window_s)
-    : sc_module(name), kernel_(config), window_s_(window_s) {}
+    : sc_module(name), kernel_(std::move(config)), window_s_(window_s) {}
 
 void SpadModule::put(const SpadPhotons& in) {
   if (in.shot->first_slice) {

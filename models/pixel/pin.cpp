@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 #include "pixel/timegrid.hpp"
 #include "pixel/wave.hpp"
@@ -72,7 +73,7 @@ void PinPhotonSource::on_due() {
 // ------------------------------------------------------------------- SPAD --
 
 PinSpad::PinSpad(sc_core::sc_module_name name, int index, SpadConfig config, double window_s)
-    : sc_module(name), index_(index), kernel_(config), window_s_(window_s) {
+    : sc_module(name), index_(index), kernel_(std::move(config)), window_s_(window_s) {
   SC_HAS_PROCESS(PinSpad);
   SC_METHOD(on_laser);
   sensitive << laser.pos();
