@@ -48,7 +48,7 @@ SpadKernel::SpadKernel(SpadConfig config) : cfg_(std::move(config)) {
     // on [0, tau) (it survives to a without a restart), and it is dead for
     // E[D] = exp(Lambda(tau)) int_0^tau exp(-Lambda) per output pulse, alive for
     // 1 / lambda. Tabulated by the trapezoid rule; within a cell the age is drawn
-    // uniformly (density error < Lambda's change over a cell, 1 %).
+    // uniformly (density error < Lambda's change over a cell, <= 2 %).
     double cut = tau;
     if (recover_exponent_ > kAgeCut) {
       double lo = 0;
