@@ -89,6 +89,10 @@ const std::vector<std::string> kSkewed =
          {"coincidence.photons=3", "coincidence.window=5 ns", "background.irradiance=20 W/m^2",
           "pixel.quenching=passive", "or_tree.skew=[\"0 ps\", \"40 ps\", \"80 ps\", \"120 ps\"]"});
 
+const std::vector<std::string> kAfterpulsing =
+    with(kOrTree, {"coincidence.photons=2", "pixel.quenching=passive", "pixel.recharge.time=5 ns",
+                   "pixel.afterpulsing.probability=0.3", "pixel.afterpulsing.lifetime=20 ns"});
+
 INSTANTIATE_TEST_SUITE_P(
     Configs, Scoreboard,
     ::testing::Values(Config{"n1_background_jitter", with(kOrTree, {})},
@@ -104,12 +108,21 @@ INSTANTIATE_TEST_SUITE_P(
                                             "background.irradiance=20 W/m^2"})},
                       Config{"n1_suppressing_tree",
                              {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps",
-                              "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}}),
+                              "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}},
+                      Config{"n2_passive_recharge_afterpulsing", kAfterpulsing}),
     [](const auto& info) { return std::string(info.param.name); });
 
 // Negative twins: one level's block deliberately different.
 TEST(ScoreboardTwin, ASkewOnlyAtPinLevelIsAMismatch) {
   const Outcome o = score(kSkewed, [](tb::PixelConfigs& pin) { pin.or_tree.skew_s[3] += 20e-12; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+// The afterpulses are real avalanches: traps that fill only at pin level show.
+TEST(ScoreboardTwin, AfterpulsingOnlyAtPinLevelIsAMismatch) {
+  const Outcome o =
+      score(kAfterpulsing, [](tb::PixelConfigs& pin) { pin.spad.traps.front().probability = 0.6; });
   EXPECT_EQ(o.shots, 5000u);
   EXPECT_GE(o.first_mismatch, 0);
 }
