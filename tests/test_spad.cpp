@@ -205,9 +205,12 @@ TEST(Spad, SlicedWindowEqualsOneRun) {
   struct Case {
     Quenching q;
     double tau, rate;
+    bool afterpulsing = false;  // and recharge, if passive: releases pending across slices
   };
-  for (const Case c : {Case{Quenching::active, 15e-9, 2e8}, Case{Quenching::passive, 15e-9, 2e8},
-                       Case{Quenching::active, 0.0, 2e8}, Case{Quenching::active, 15e-9, 1e18}}) {
+  for (const Case c :
+       {Case{Quenching::active, 15e-9, 2e8}, Case{Quenching::passive, 15e-9, 2e8},
+        Case{Quenching::active, 0.0, 2e8}, Case{Quenching::active, 15e-9, 1e18},
+        Case{Quenching::active, 15e-9, 5e7, true}, Case{Quenching::passive, 15e-9, 5e7, true}}) {
     const double window = 200e-9;
     PhotonSourceConfig src;
     src.background_rate_hz = c.rate;
@@ -217,7 +220,12 @@ TEST(Spad, SlicedWindowEqualsOneRun) {
       PhotonStream one(kNoEcho, src), sliced(kNoEcho, src);
       one.reset(key);
       sliced.reset(key);
-      SpadKernel a(SpadConfig{c.tau, c.q, 1e7, c.rate + 1e7}), b(a.config());
+      SpadConfig config{c.tau, c.q, 1e7, c.rate + 1e7};
+      if (c.afterpulsing) {
+        config.traps = {{0.3, 10e-9}, {0.2, 50e-9}};
+        if (c.q == Quenching::passive) config.recharge_s = 5e-9;
+      }
+      SpadKernel a(config), b(config);
       a.start_window(key);
       b.start_window(key);
       std::vector<double> whole, parts;
