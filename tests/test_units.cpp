@@ -247,7 +247,8 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
                             k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map" ||
                             k == "target.plane" ||
                             k.find("[]") != std::string::npos;  // keys of target.box[0], ...
-    const bool opt_in = k == "tdc.shared_by";
+    const bool opt_in = k == "tdc.shared_by" || k.rfind("pixel.afterpulsing.", 0) == 0 ||
+                        k.rfind("pixel.recharge.", 0) == 0;
     EXPECT_EQ(s.resolved.count(k), array_only || opt_in ? 0u : 1u) << k;
   }
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");

@@ -16,6 +16,7 @@ namespace dtof::scene::detail {
 enum class Kind {
   quantity,
   quantity_list,
+  quantities,  // one quantity or an array of them: a list either way
   integer,
   integer_list,
   boolean,
@@ -26,7 +27,7 @@ enum class Kind {
 
 struct Value {
   double x = 0;                    // quantity, SI
-  std::vector<double> list;        // quantity_list, SI
+  std::vector<double> list;        // quantity_list, quantities, SI
   std::int64_t i = 0;              // integer, boolean (0 or 1)
   std::vector<std::int64_t> ints;  // integer_list
   std::string s;                   // choice name, resolved path
