@@ -62,7 +62,7 @@ void put(Writer& w, const pixel::CountStat& c) { w.put(c); }
 
 void put(Writer& w, const ShotTotals& t) {
   for (const auto* c : {&t.photons, &t.or_pulses, &t.or_merged, &t.or_suppressed, &t.or_lost,
-                        &t.triggers, &t.stopped})
+                        &t.triggers, &t.stopped, &t.stops})
     put(w, *c);
   for (const auto& c : t.detections) put(w, c);
   w.put(t.overflows);
@@ -72,7 +72,7 @@ void put(Writer& w, const ShotTotals& t) {
 ShotTotals get_totals(Reader& r, int spads) {
   ShotTotals t(spads);
   for (auto* c : {&t.photons, &t.or_pulses, &t.or_merged, &t.or_suppressed, &t.or_lost, &t.triggers,
-                  &t.stopped})
+                  &t.stopped, &t.stops})
     *c = r.get<pixel::CountStat>();
   for (auto& c : t.detections) c = r.get<pixel::CountStat>();
   t.overflows = r.get<std::uint64_t>();
@@ -122,10 +122,11 @@ void pixel_worker(const scene::Scene& s, RunOptions o, bool keep_times, const Ch
     if (seg.shots++ == 0) seg.first = d.shot->index;
     const pixel::ShotCounts& c = *d.counts;
     seg.totals.add(c);
-    if (c.tdc.kind == pixel::TdcSample::Kind::code) {
-      seg.codes.push_back(c.tdc.code);
-      if (keep_times) seg.times.push_back(c.tdc.measured_s);
-    }
+    c.for_each_stop([&](const pixel::TdcSample& t) {
+      if (t.kind != pixel::TdcSample::Kind::code) return;
+      seg.codes.push_back(t.code);
+      if (keep_times) seg.times.push_back(t.measured_s);
+    });
     seg.examined += examined - examined_before;
     examined_before = examined;
     if (log) seg.log += shot_log_row(d);

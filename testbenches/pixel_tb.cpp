@@ -429,7 +429,7 @@ void finish_run(const scene::Scene& s, const ShotTotals& h, std::vector<std::uin
   r.no_stop = r.shots - stops;
   r.detected_fraction = readout::make_fraction(stops, r.shots, "shots");
   check_triggers(r.shots, r.triggers, r.warnings);
-  r.events = r.spad_detections + r.or_tree_pulses + r.triggers + stops;
+  r.events = r.spad_detections + r.or_tree_pulses + r.triggers + total(h.stops);
 }
 
 }  // namespace dtof::tb

@@ -19,17 +19,27 @@ std::string shot_difference(const ShotCounts& a, const ShotCounts& b) {
   const auto differs = [](const std::string& field, auto x, auto y) {
     return fmt::format("{} {} at shot level, {} at pin level", field, x, y);
   };
-  if (a.tdc.kind != b.tdc.kind)
-    return differs("tdc.kind", kind_name(a.tdc.kind), kind_name(b.tdc.kind));
-  if (a.tdc.code != b.tdc.code) return differs("tdc.code", a.tdc.code, b.tdc.code);
-  if (a.tdc.kind != TdcSample::Kind::no_stop) {
-    if (a.tdc.trigger_s != b.tdc.trigger_s)
-      return differs("tdc.trigger_s", fmt::format("{:.17g}", a.tdc.trigger_s),
-                     fmt::format("{:.17g}", b.tdc.trigger_s));
-    if (a.tdc.measured_s != b.tdc.measured_s)
-      return differs("tdc.measured_s", fmt::format("{:.17g}", a.tdc.measured_s),
-                     fmt::format("{:.17g}", b.tdc.measured_s));
-  }
+  const auto stop_difference = [&](const std::string& name, const TdcSample& x,
+                                   const TdcSample& y) -> std::string {
+    if (x.kind != y.kind) return differs(name + ".kind", kind_name(x.kind), kind_name(y.kind));
+    if (x.code != y.code) return differs(name + ".code", x.code, y.code);
+    if (x.kind == TdcSample::Kind::no_stop) return {};
+    if (x.trigger_s != y.trigger_s)
+      return differs(name + ".trigger_s", fmt::format("{:.17g}", x.trigger_s),
+                     fmt::format("{:.17g}", y.trigger_s));
+    if (x.measured_s != y.measured_s)
+      return differs(name + ".measured_s", fmt::format("{:.17g}", x.measured_s),
+                     fmt::format("{:.17g}", y.measured_s));
+    return {};
+  };
+  if (std::string d = stop_difference("tdc", a.tdc, b.tdc); !d.empty()) return d;
+  if (a.later_stops.size() != b.later_stops.size())
+    return differs("tdc stops", a.later_stops.size() + 1, b.later_stops.size() + 1);
+  for (std::size_t i = 0; i < a.later_stops.size(); ++i)
+    if (std::string d = stop_difference(fmt::format("tdc stop {}", i + 1), a.later_stops[i],
+                                        b.later_stops[i]);
+        !d.empty())
+      return d;
   if (a.photons != b.photons) return differs("photons", a.photons, b.photons);
   if (a.detections.size() != b.detections.size())
     return differs("spads", a.detections.size(), b.detections.size());

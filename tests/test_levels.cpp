@@ -29,14 +29,16 @@ std::string shot_log(const Config& c, const char* level) {
   }
   const CliResult r = run_cli(args);
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  return read_file(dir + "/shots.csv");
+  // The shot log has each shot's first stop; the histogram every stop (multi-event).
+  return read_file(dir + "/shots.csv") + read_file(dir + "/histogram.csv");
 }
 
 class Levels : public ::testing::TestWithParam<Config> {};
 
 TEST_P(Levels, IdenticalTdcResultForEveryShot) {
   const std::string shot = shot_log(GetParam(), "shot"), pin = shot_log(GetParam(), "pin");
-  ASSERT_EQ(std::count(shot.begin(), shot.end(), '\n'), 10001);  // header + 10^4 shots
+  // header + 10^4 shots, header + 256 codes
+  ASSERT_EQ(std::count(shot.begin(), shot.end(), '\n'), 10001 + 257);
   std::size_t codes = 0;
   for (auto p = shot.find(",code,"); p != std::string::npos; p = shot.find(",code,", p + 1))
     ++codes;
@@ -95,6 +97,12 @@ INSTANTIATE_TEST_SUITE_P(
         Config{"n2_no_background_close",
                {"background.irradiance=0 W/m^2", "target.distance=0.3 m", "coincidence.photons=2",
                 "or_tree.pulse_width=50 ps", "coincidence.window=1 ns"}},
+        Config{"multi_dead_time",
+               with(kOrTree, {"tdc.mode=multi", "tdc.max_events=6", "tdc.dead_time=2 ns"})},
+        Config{"multi_n2_gate", with(kOrTree, {"coincidence.photons=2", "tdc.mode=multi",
+                                               "tdc.gate=[\"10 ns\", \"50 ns\"]"})},
+        Config{"last_gate", with(kOrTree, {"tdc.mode=last", "tdc.dead_time=1 ns",
+                                           "tdc.gate=[\"5 ns\", \"40 ns\"]"})},
         Config{"n1_suppressing_tree",
                {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps", "or_tree.min_gap=1 ns",
                 "background.irradiance=30 W/m^2"}}),

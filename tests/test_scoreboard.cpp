@@ -89,6 +89,10 @@ const std::vector<std::string> kSkewed =
          {"coincidence.photons=3", "coincidence.window=5 ns", "background.irradiance=20 W/m^2",
           "pixel.quenching=passive", "or_tree.skew=[\"0 ps\", \"40 ps\", \"80 ps\", \"120 ps\"]"});
 
+// A multi-event TDC with a dead time: several stops per shot.
+const std::vector<std::string> kMulti =
+    with(kOrTree, {"tdc.mode=multi", "tdc.max_events=6", "tdc.dead_time=2 ns"});
+
 INSTANTIATE_TEST_SUITE_P(
     Configs, Scoreboard,
     ::testing::Values(Config{"n1_background_jitter", with(kOrTree, {})},
@@ -104,7 +108,13 @@ INSTANTIATE_TEST_SUITE_P(
                                             "background.irradiance=20 W/m^2"})},
                       Config{"n1_suppressing_tree",
                              {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps",
-                              "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}}),
+                              "or_tree.min_gap=1 ns", "background.irradiance=30 W/m^2"}},
+                      Config{"multi_dead_time", with(kMulti, {})},
+                      Config{"multi_n2_gate",
+                             with(kOrTree, {"coincidence.photons=2", "tdc.mode=multi",
+                                            "tdc.gate=[\"10 ns\", \"50 ns\"]"})},
+                      Config{"last_gate", with(kOrTree, {"tdc.mode=last", "tdc.dead_time=1 ns",
+                                                         "tdc.gate=[\"5 ns\", \"40 ns\"]"})}),
     [](const auto& info) { return std::string(info.param.name); });
 
 // Negative twins: one level's block deliberately different.
@@ -117,6 +127,12 @@ TEST(ScoreboardTwin, ASkewOnlyAtPinLevelIsAMismatch) {
 TEST(ScoreboardTwin, ADeadTimeOnlyAtPinLevelIsAMismatch) {
   const Outcome o =
       score(with(kOrTree, {}), [](tb::PixelConfigs& pin) { pin.spad.dead_time_s *= 1.1; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+TEST(ScoreboardTwin, ATdcDeadTimeOnlyAtPinLevelIsAMismatch) {
+  const Outcome o = score(kMulti, [](tb::PixelConfigs& pin) { pin.tdc.dead_time_s *= 1.5; });
   EXPECT_EQ(o.shots, 5000u);
   EXPECT_GE(o.first_mismatch, 0);
 }

@@ -26,6 +26,7 @@ using dtof::pixel::kNever;
 using dtof::pixel::Quantization;
 using dtof::pixel::TdcConfig;
 using dtof::pixel::TdcKernel;
+using dtof::pixel::TdcMode;
 using dtof::pixel::TdcSample;
 using dtof::rng::Rng;
 using dtof::rng::StreamKey;
@@ -455,6 +456,94 @@ TEST(Tdc, FirstOfferedTriggerStopsEveryOneCounts) {
   EXPECT_EQ(k.offered(), 0u);
   EXPECT_TRUE(k.offer(5e-9));
   EXPECT_EQ(k.stop_s(), 5e-9);
+}
+
+// A multi-event TDC stops on every trigger of the shot, up to max_events, but
+// not on those within its dead time after a stop (nor on an earlier stamp).
+TEST(Tdc, MultiEventStopsOnEachTriggerOutsideItsDeadTime) {
+  TdcConfig c;
+  c.mode = TdcMode::multi;
+  c.max_events = 3;
+  c.dead_time_s = 2e-9;
+  TdcKernel k(c);
+  k.start();
+  EXPECT_TRUE(k.offer(1e-9));
+  EXPECT_FALSE(k.offer(2.9e-9));  // converting
+  EXPECT_TRUE(k.offer(3.1e-9));   // the dead time is over
+  EXPECT_FALSE(k.offer(2e-9));    // an earlier stamp
+  EXPECT_TRUE(k.offer(6e-9));
+  EXPECT_FALSE(k.offer(9e-9));  // max_events reached
+  EXPECT_EQ(k.stops(), (std::vector<double>{1e-9, 3.1e-9, 6e-9}));
+  EXPECT_EQ(k.stop_s(), 6e-9);
+  EXPECT_EQ(k.offered(), 6u);
+  k.start();
+  EXPECT_TRUE(k.stops().empty());
+  EXPECT_EQ(k.stop_s(), kNever);
+}
+
+// Last-hit: each trigger restarts the conversion, the last one (outside the
+// dead time) is the shot's only stop.
+TEST(Tdc, LastHitKeepsTheLastTrigger) {
+  TdcConfig c;
+  c.mode = TdcMode::last;
+  c.dead_time_s = 1e-9;
+  TdcKernel k(c);
+  k.start();
+  EXPECT_TRUE(k.offer(1e-9));
+  EXPECT_TRUE(k.offer(4e-9));
+  EXPECT_FALSE(k.offer(4.5e-9));
+  EXPECT_EQ(k.stops(), std::vector<double>{4e-9});
+  EXPECT_EQ(k.offered(), 3u);
+}
+
+// The gate [start, stop): triggers stamped outside it are counted, never stop.
+TEST(Tdc, GateIgnoresTriggersOutsideIt) {
+  for (TdcMode mode : {TdcMode::first, TdcMode::multi, TdcMode::last}) {
+    TdcConfig c;
+    c.mode = mode;
+    c.max_events = mode == TdcMode::multi ? 10 : 1;
+    c.gate_start_s = 2e-9;
+    c.gate_stop_s = 5e-9;
+    TdcKernel k(c);
+    k.start();
+    EXPECT_FALSE(k.offer(1e-9));
+    EXPECT_TRUE(k.offer(2e-9));
+    EXPECT_EQ(k.offer(4e-9), mode != TdcMode::first);
+    EXPECT_FALSE(k.offer(5e-9));
+    EXPECT_EQ(k.offered(), 4u);
+    EXPECT_EQ(k.stop_s(), mode == TdcMode::first ? 2e-9 : 4e-9);
+  }
+}
+
+TEST(Tdc, ConstructorValidatesTheModeKeys) {
+  TdcConfig c;
+  c.max_events = 2;  // first-event: one stop
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+  c.mode = TdcMode::multi;
+  EXPECT_NO_THROW(TdcKernel{c});
+  c.max_events = 0;
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+  c = TdcConfig{};
+  c.dead_time_s = -1e-9;
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+  c = TdcConfig{};
+  c.gate_start_s = 3e-9;
+  c.gate_stop_s = 3e-9;
+  EXPECT_THROW(TdcKernel{c}, std::invalid_argument);
+}
+
+// Each stop of a shot has its own jitter draw; stop 0 has the first-event TDC's.
+TEST(Tdc, EachStopOfAShotHasItsOwnJitter) {
+  TdcConfig c;
+  c.jitter_sigma_s = 100e-12;
+  c.mode = TdcMode::multi;
+  c.max_events = 4;
+  const TdcKernel k(c);
+  StreamKey key{7, 0, 0, 11};
+  const double t = 10e-9;
+  EXPECT_EQ(k.convert(t, key, 0).measured_s, k.convert(t, key).measured_s);
+  EXPECT_NE(k.convert(t, key, 1).measured_s, k.convert(t, key, 0).measured_s);
+  EXPECT_NE(k.convert(t, key, 2).measured_s, k.convert(t, key, 1).measured_s);
 }
 
 }  // namespace

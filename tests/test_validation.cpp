@@ -241,6 +241,73 @@ TEST(Validation, Fig5PileUpMovesThePeakEarlyByTheLeadingFoot) {
   EXPECT_NEAR(shift[2], 0.8e-9, 0.1e-9) << "as far as the seed's 0.8 ns";
 }
 
+// Multi-event TDC (issue 14) on the Fig. 5 scene at Att = 1e13 (n = 2.0
+// detections per pulse): the first-event histogram is the first-photon law of
+// the pixel, its mean early by pile-up. A multi-event TDC stamps every SPAD's
+// detection; a SPAD stays dead (15 ns) for the rest of the echo, so each of the
+// 8 SPADs gives the first-photon law of its own n / 8: the histogram is 8 times
+// that law, its pile-up that of n / 8. Means over the codes in range, each
+// within 3 standard errors (sd / sqrt(stamps): the SPADs are independent) of
+// its law's, and far from the other's (the twins).
+double histogram_mean(const Result& r, const std::vector<double>& weights, double* sd = nullptr) {
+  double w = 0, m = 0, m2 = 0;
+  for (std::size_t k = 0; k < weights.size(); ++k) {
+    const double t = (r.histogram[k].lower_s + r.histogram[k].upper_s) / 2;
+    w += weights[k], m += weights[k] * t, m2 += weights[k] * t * t;
+  }
+  if (sd) *sd = std::sqrt(std::max(0.0, m2 / w - (m / w) * (m / w)));
+  return m / w;
+}
+std::vector<double> counts_of(const Result& r) {
+  std::vector<double> c;
+  for (const Bin& b : r.histogram) c.push_back(static_cast<double>(b.count));
+  return c;
+}
+::testing::AssertionResult mean_is(const Result& r, const std::vector<double>& law) {
+  double sd = 0;
+  const std::vector<double> c = counts_of(r);
+  const double got = histogram_mean(r, c, &sd), want = histogram_mean(r, law);
+  double stamps = 0;
+  for (double x : c) stamps += x;
+  const double se = sd / std::sqrt(stamps), z = (got - want) / se;
+  return (std::fabs(z) <= 3 ? ::testing::AssertionSuccess() : ::testing::AssertionFailure())
+         << "mean " << got * 1e12 << " ps, law's " << want * 1e12 << " ps (" << z << " se of "
+         << se * 1e12 << " ps)";
+}
+
+TEST(Validation, Fig5MultiEventHistogramRemovesThePixelsPileUp) {
+  const auto sets = [](const char* mode) {
+    return set_args({"target.attenuation=1e13", "acquisition.shots=20000",
+                     std::string("tdc.mode=") + mode});
+  };
+  const Result first = run("fig5.toml", "f5m_first", sets("first"));
+  const Result multi = run("fig5.toml", "f5m_multi", sets("multi"));
+  const Cdf f = envelope_file("fig5_seed_like.csv");
+  const double n = budget(first, "signal_detections_per_pulse");
+  const int spads = 8;
+  const std::vector<double> pixel_law = first_photon(first, f, n);
+  std::vector<double> spad_law = first_photon(multi, f, n / spads);
+  for (double& p : spad_law) p *= spads;
+  const std::vector<double> envelope = first_photon(first, f, 1e-6);  // undistorted: its shape
+  EXPECT_TRUE(mean_is(first, pixel_law));
+  EXPECT_TRUE(mean_is(multi, spad_law));
+  EXPECT_FALSE(mean_is(multi, pixel_law)) << "twin: the multi-event histogram is not first-event";
+  EXPECT_FALSE(mean_is(first, spad_law)) << "twin: nor the first-event one multi-event";
+  EXPECT_TRUE(fits(first, pixel_law));
+  EXPECT_TRUE(fits(multi, spad_law));
+  EXPECT_FALSE(fits(multi, pixel_law)) << "twin";
+  // The pile-up bias of the mean (the law's against the envelope's), from theory.
+  const double truth = histogram_mean(first, envelope);
+  const double bias_first = histogram_mean(first, pixel_law) - truth;
+  const double bias_multi = histogram_mean(multi, spad_law) - truth;
+  EXPECT_LT(bias_first, 0) << "pile-up: early";
+  EXPECT_LT(std::fabs(bias_multi), std::fabs(bias_first) / 5) << "the SPADs' n / 8 alone";
+  const double stops = multi.summary["counts"]["tdc_codes"].get<double>() /
+                       multi.summary["shots"].get<double>();
+  std::printf("n = %.3f; mean bias first-event %.1f ps, multi-event %.1f ps; %.3f stops/shot\n",
+              n, bias_first * 1e12, bias_multi * 1e12, stops);
+}
+
 // ------------------------------------------------- 7. Fig. 13: signal power
 
 // The budget's echo power at the pulse's peak is the energy per pulse times the

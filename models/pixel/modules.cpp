@@ -183,11 +183,23 @@ void TdcModule::put(const CoincidenceOutput& in) {
 }
 
 void TdcModule::stop(const ShotInfo& shot) {
-  put_all(out, TdcOutput{&shot, kernel_.convert(kernel_.stop_s(), shot.key)});
+  const std::vector<double>& stops = kernel_.stops();
+  if (stops.empty()) put_all(out, TdcOutput{&shot, {}});
+  for (std::uint64_t i = 0; i < stops.size(); ++i)
+    put_all(out, TdcOutput{&shot, kernel_.convert(stops[i], shot.key, i), i});
 }
 
 ShotRecorder::ShotRecorder(sc_core::sc_module_name name, int spads) : sc_module(name) {
   counts_.detections.assign(static_cast<std::size_t>(spads), 0);
+}
+
+void ShotRecorder::put(const TdcOutput& in) {
+  if (in.event == 0) {
+    counts_.tdc = in.sample;
+    counts_.later_stops.clear();
+  } else {
+    counts_.later_stops.push_back(in.sample);
+  }
 }
 
 void ShotRecorder::put(const ShotOver& in) {
@@ -198,6 +210,7 @@ void ShotRecorder::put(const ShotOver& in) {
   std::fill(counts_.detections.begin(), counts_.detections.end(), 0);
   counts_.or_tree = {};
   counts_.tdc = {};
+  counts_.later_stops.clear();
 }
 
 void ShotTotals::add(const ShotCounts& c) {
@@ -209,8 +222,13 @@ void ShotTotals::add(const ShotCounts& c) {
   or_lost.add(c.or_tree.merged + c.or_tree.suppressed);
   triggers.add(c.triggers);
   stopped.add(c.tdc.kind == TdcSample::Kind::no_stop ? 0 : 1);
-  overflows += c.tdc.kind == TdcSample::Kind::overflow;
-  underflows += c.tdc.kind == TdcSample::Kind::underflow;
+  std::uint64_t n = 0;
+  c.for_each_stop([&](const TdcSample& s) {
+    ++n;
+    overflows += s.kind == TdcSample::Kind::overflow;
+    underflows += s.kind == TdcSample::Kind::underflow;
+  });
+  stops.add(n);
 }
 
 void ShotTotals::add(const ShotTotals& o) {
@@ -220,7 +238,8 @@ void ShotTotals::add(const ShotTotals& o) {
                       {&or_suppressed, &o.or_suppressed},
                       {&or_lost, &o.or_lost},
                       {&triggers, &o.triggers},
-                      {&stopped, &o.stopped}})
+                      {&stopped, &o.stopped},
+                      {&stops, &o.stops}})
     a->add(*b);
   for (std::size_t i = 0; i < detections.size(); ++i) detections[i].add(o.detections[i]);
   overflows += o.overflows;
@@ -240,16 +259,19 @@ void HistogrammerModule::reset() {
 void HistogrammerModule::put(const ShotDone& in) {
   const ShotCounts& c = *in.counts;
   stats_.add(c);
-  if (c.tdc.kind == TdcSample::Kind::code) ++total_[static_cast<std::size_t>(c.tdc.code)];
-  if (measurements.size() == 0) return;
-  if (measurement_.empty()) {
+  const bool per_measurement = measurements.size() > 0;
+  if (per_measurement && measurement_.empty()) {
     measurement_.assign(total_.size(), 0);
     if (cfg_.keep_times) times_ = readout::TimeSums(total_.size(), cfg_.lsb_s, cfg_.time_shift_s);
   }
-  if (c.tdc.kind == TdcSample::Kind::code) {
-    ++measurement_[static_cast<std::size_t>(c.tdc.code)];
-    if (cfg_.keep_times) times_.add(c.tdc.measured_s);
-  }
+  c.for_each_stop([&](const TdcSample& s) {  // direct histogramming: every stop
+    if (s.kind != TdcSample::Kind::code) return;
+    ++total_[static_cast<std::size_t>(s.code)];
+    if (!per_measurement) return;
+    ++measurement_[static_cast<std::size_t>(s.code)];
+    if (cfg_.keep_times) times_.add(s.measured_s);
+  });
+  if (!per_measurement) return;
   if ((in.shot->index + 1) % cfg_.shots_per_measurement != 0) return;
   put_all(measurements, MeasurementDone{in.shot->measurement, cfg_.shots_per_measurement,
                                         &measurement_, &times_});

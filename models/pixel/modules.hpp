@@ -34,7 +34,15 @@ struct ShotCounts {
   std::vector<std::uint64_t> detections;  // per SPAD
   OrTreeCounts or_tree;
   std::uint64_t triggers = 0;  // coincidences, or without one the OR pulses offered to the TDC
-  TdcSample tdc;
+  TdcSample tdc;  // the shot's stop (multi-event: its first)
+  std::vector<TdcSample> later_stops;  // a multi-event TDC's other stops, in time order
+  // Every stop the shot histograms, in time order.
+  template <class F>
+  void for_each_stop(F&& f) const {
+    if (tdc.kind == TdcSample::Kind::no_stop) return;
+    f(tdc);
+    for (const TdcSample& s : later_stops) f(s);
+  }
 };
 
 struct ShotInfo {
@@ -79,6 +87,7 @@ struct CoincidenceOutput {
 struct TdcOutput {
   const ShotInfo* shot;
   TdcSample sample;
+  std::uint64_t event = 0;  // which stop of the shot (0 replaces the shot's stops: last-hit)
 };
 
 // The sequencer ends a shot (the next one fires, or the run is over).
@@ -276,7 +285,7 @@ class ShotRecorder : public sc_core::sc_module,
   }
   void put(const OrTreeCounts& in) override { counts_.or_tree = in; }
   void put(const TriggerCount& in) override { counts_.triggers = in.triggers; }
-  void put(const TdcOutput& in) override { counts_.tdc = in.sample; }
+  void put(const TdcOutput& in) override;
 
  private:
   ShotCounts counts_;
@@ -292,7 +301,7 @@ struct MeasurementDone {
 
 // The per-shot statistics of a run, stage by stage.
 struct ShotTotals {
-  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped;
+  CountStat photons, or_pulses, or_merged, or_suppressed, or_lost, triggers, stopped, stops;
   std::vector<CountStat> detections;  // per SPAD
   std::uint64_t overflows = 0, underflows = 0;
   explicit ShotTotals(int spads = 0) : detections(static_cast<std::size_t>(spads)) {}

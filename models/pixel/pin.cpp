@@ -275,8 +275,10 @@ void PinTdc::on_stop() {
   if (stamp.size() == 0) put_all(counted, TriggerCount{kernel_.offered()});
   if (!stops) return;
   const ShotInfo& s = shot->current();
-  const TdcSample sample = kernel_.convert(kernel_.stop_s(), s.key);
-  put_all(out, TdcOutput{&s, sample});
+  // Last-hit: the restart is stop 0 again and replaces the shot's earlier one.
+  const std::uint64_t event = kernel_.stops().size() - 1;
+  const TdcSample sample = kernel_.convert(kernel_.stop_s(), s.key, event);
+  put_all(out, TdcOutput{&s, sample, event});
   if (sample.kind == TdcSample::Kind::code) code.write(static_cast<int>(sample.code));
 }
 

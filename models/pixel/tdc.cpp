@@ -12,6 +12,11 @@ TdcKernel::TdcKernel(TdcConfig config) : cfg_(std::move(config)) {
   if (cfg_.bits < 1 || cfg_.bits > 24) throw std::invalid_argument("tdc: bits must be in 1..24");
   if (!(cfg_.jitter_sigma_s >= 0)) throw std::invalid_argument("tdc: jitter_sigma_s must be >= 0");
   if (!std::isfinite(cfg_.offset_s)) throw std::invalid_argument("tdc: offset_s must be finite");
+  if (cfg_.max_events < 1 || (cfg_.mode != TdcMode::multi && cfg_.max_events != 1))
+    throw std::invalid_argument("tdc: max_events must be >= 1, and 1 unless multi-event");
+  if (!(cfg_.dead_time_s >= 0)) throw std::invalid_argument("tdc: dead_time_s must be >= 0");
+  if (!(cfg_.gate_start_s >= 0 && cfg_.gate_stop_s > cfg_.gate_start_s))
+    throw std::invalid_argument("tdc: the gate must have 0 <= gate_start_s < gate_stop_s");
   const auto& e = cfg_.edges_lsb;
   if (!e.empty()) {
     if (static_cast<std::int64_t>(e.size()) != cfg_.codes() + 1)
@@ -64,14 +69,15 @@ std::int64_t TdcKernel::quantise(double t_lsb) const {
   return static_cast<std::int64_t>(std::upper_bound(e.begin(), e.end(), t_lsb) - e.begin()) - 1;
 }
 
-TdcSample TdcKernel::convert(double stop_s, const rng::StreamKey& shot_key) const {
+TdcSample TdcKernel::convert(double stop_s, const rng::StreamKey& shot_key,
+                             std::uint64_t event) const {
   TdcSample s;
   if (!std::isfinite(stop_s)) return s;
   s.trigger_s = s.measured_s = stop_s;
   if (cfg_.jitter_sigma_s > 0) {
     rng::StreamKey k = shot_key;
     k.purpose = rng::Purpose::tdc_jitter;
-    rng::Rng rng(k.hash());
+    rng::Rng rng(k.hash(event));  // event 0: the first-event TDC's draw
     s.measured_s += cfg_.jitter_sigma_s * rng.normal();
   }
   if (cfg_.offset_s != 0) s.measured_s += cfg_.offset_s;  // (+0 would turn -0 into +0)

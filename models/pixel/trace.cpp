@@ -140,7 +140,7 @@ void Tracer::put(const ShotDone& in) {
           "shot-level waveform: SPAD {} of shot {} drawn with other detections than it had", i,
           in.shot->index));
   }
-  draw_.draw_tdc(in.counts->tdc);
+  in.counts->for_each_stop([&](const TdcSample& t) { draw_.draw_tdc(t); });
   draw_.end();
 }
 
@@ -217,7 +217,7 @@ void PinTracer::put(const ShotDone& in) {
           "stream has {} photons (or at other times)",
           i, toggles_[static_cast<std::size_t>(i)].size(), in.shot->index, photons.size()));
   }
-  draw_.draw_tdc(in.counts->tdc);
+  in.counts->for_each_stop([&](const TdcSample& t) { draw_.draw_tdc(t); });
   draw_.end();
 }
 

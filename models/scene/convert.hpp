@@ -79,6 +79,8 @@ inline constexpr Named<Illumination> kIlluminations[] = {{"flat", Illumination::
                                                          {"gaussian", Illumination::gaussian}};
 inline constexpr Named<Quantization> kQuantizations[] = {{"floor", Quantization::floor},
                                                          {"round", Quantization::round}};
+inline constexpr Named<TdcMode> kTdcModes[] = {
+    {"first", TdcMode::first}, {"multi", TdcMode::multi}, {"last", TdcMode::last}};
 
 // The choice spec "a|b" of a table (kept for the life of the program).
 template <class E, std::size_t n>

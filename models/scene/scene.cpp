@@ -269,6 +269,7 @@ Scene load_scene_text(const std::string& text, const std::string& path,
     const Value v = convert(k, *it->second.node, o, o.from_set ? fs::path() : scene_dir);
     k.set(scene, v);
     resolved = canonical(k, v);
+    if (k.off_by_default && o.is_default) scene.resolved.erase(k.name);
   }
   for (const auto& [name, e] : entries) {
     const Key& k = *find_key(name);

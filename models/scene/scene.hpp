@@ -25,6 +25,7 @@ using phys::Illumination;
 using phys::PulseShape;
 using phys::SpotShape;
 using pixel::Quantization;
+using pixel::TdcMode;
 using pixel::Quenching;
 using pixel::StartState;
 using pixel::Timestamp;
@@ -123,6 +124,10 @@ struct Tdc {
   std::string dnl_file, inl_file;        // resolved paths of per-code tables (code, value in LSB)
   std::vector<double> dnl_lsb, inl_lsb;  // read from those files: one value per code
   Quantization quantization = Quantization::floor;
+  TdcMode mode = TdcMode::first;
+  std::uint64_t max_events = 0;  // multi: stops per shot at most, 0 for no limit
+  double dead_time_s = 0;        // multi and last: triggers ignored this long after a stop
+  std::vector<double> gate_s;    // [start, stop) after the laser fire; empty: the whole range
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
 

@@ -50,6 +50,9 @@ struct Key {
   // given at all ("array": the keys of an array scene, absent from a lone
   // pixel's resolved scene).
   const char* needs = nullptr;
+  // An option that is off by default (issue 14's): listed in the resolved
+  // scene only when given, so a scene without it resolves as it always did.
+  bool off_by_default = false;
 };
 
 // The optional table that makes a scene an array.

@@ -50,6 +50,31 @@ void check_budget(const Scene& scene, const Entries& entries) {
   }
 }
 
+// The multi-event and last-hit keys: each only where it has an effect.
+void validate_tdc_mode(const Scene& scene, const Entries& entries) {
+  const auto given = [&](const char* key) { return !entries.at(key).origin.is_default; };
+  const auto refuse = [&](const char* key, const std::string& why) {
+    fail(entries.at(key).origin, key, why);
+  };
+  const TdcMode mode = scene.tdc.mode;
+  if (given("tdc.max_events") && mode != TdcMode::multi)
+    refuse("tdc.max_events", "applies to tdc.mode = \"multi\" only");
+  if (given("tdc.dead_time") && mode == TdcMode::first)
+    refuse("tdc.dead_time", "has no effect with tdc.mode = \"first\" (one stop per shot)");
+  if (scene.readout.pileup_correction && mode != TdcMode::first)
+    refuse("readout.pileup_correction",
+           "Coates' pile-up correction is for first-event histograms, not tdc.mode = \"" +
+               std::string(mode == TdcMode::multi ? "multi" : "last") + "\"");
+  const std::vector<double>& g = scene.tdc.gate_s;
+  if (!given("tdc.gate")) return;
+  if (g.size() != 2) refuse("tdc.gate", fmt::format("needs [start, stop], got {} values", g.size()));
+  if (!(g[0] < g[1])) refuse("tdc.gate", "its start must be before its stop");
+  if (g[1] > scene.tdc.range_s() * (1 + 1e-12))
+    refuse("tdc.gate",
+           fmt::format("its stop must be within the TDC range tdc.lsb * 2^tdc.bits = {}",
+                       phys::format_quantity(scene.tdc.range_s(), phys::Dimension::time)));
+}
+
 }  // namespace
 
 void validate(const Scene& scene, const Entries& entries) {
@@ -77,6 +102,7 @@ void validate(const Scene& scene, const Entries& entries) {
       scene.pixel.quenching != Quenching::active)
     fail(entries.at("pixel.start_state").origin, "pixel.start_state",
          "the offset trick (seed Section 4.2) is defined for active quenching only");
+  validate_tdc_mode(scene, entries);
   check_budget(scene, entries);
   validate_array(scene, entries);
   // N coincident photons need N SPADs.
