@@ -22,7 +22,8 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
   window_s = tdc.range_s();
   tdc.mode = s.tdc.mode;
   if (tdc.mode == TdcMode::multi)
-    tdc.max_events = s.tdc.max_events ? s.tdc.max_events : std::numeric_limits<std::uint64_t>::max();
+    tdc.max_events =
+        s.tdc.max_events ? s.tdc.max_events : std::numeric_limits<std::uint64_t>::max();
   tdc.dead_time_s = s.tdc.dead_time_s;
   if (!s.tdc.gate_s.empty()) tdc.gate_start_s = s.tdc.gate_s[0], tdc.gate_stop_s = s.tdc.gate_s[1];
   if (!s.tdc.dnl_lsb.empty()) tdc.edges_lsb = edges_from_dnl(s.tdc.dnl_lsb);

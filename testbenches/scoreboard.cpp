@@ -36,8 +36,8 @@ std::string shot_difference(const ShotCounts& a, const ShotCounts& b) {
   if (a.later_stops.size() != b.later_stops.size())
     return differs("tdc stops", a.later_stops.size() + 1, b.later_stops.size() + 1);
   for (std::size_t i = 0; i < a.later_stops.size(); ++i)
-    if (std::string d = stop_difference(fmt::format("tdc stop {}", i + 1), a.later_stops[i],
-                                        b.later_stops[i]);
+    if (std::string d =
+            stop_difference(fmt::format("tdc stop {}", i + 1), a.later_stops[i], b.later_stops[i]);
         !d.empty())
       return d;
   if (a.photons != b.photons) return differs("photons", a.photons, b.photons);

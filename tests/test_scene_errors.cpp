@@ -360,6 +360,20 @@ const std::vector<Case> kCases = {
      {{"sp.csv", "nm,am0,global,direct\n400,1,1,1\n"}}},
     {"set_overrides_valid_file_value", "[tdc]\nbits = 8\n", {"--set", "tdc.bits=30"},
      "--set: tdc.bits: must be an integer >= 1 and <= 24, got 30"},
+    // --- multi-event TDC, last-hit, gate (issue 14)
+    {"tdc_max_events_without_multi", "[tdc]\nmax_events = 4\n", {},
+     "scene.toml:2: tdc.max_events: applies to tdc.mode = \"multi\" only"},
+    {"tdc_dead_time_first_event", "", {"--set", "tdc.dead_time=2 ns"},
+     "--set: tdc.dead_time: has no effect with tdc.mode = \"first\" (one stop per shot)"},
+    {"tdc_gate_one_value", "[tdc]\ngate = [\"1 ns\"]\n", {},
+     "scene.toml:2: tdc.gate: needs [start, stop], got 1 values"},
+    {"tdc_gate_reversed", "[tdc]\ngate = [\"5 ns\", \"1 ns\"]\n", {},
+     "scene.toml:2: tdc.gate: its start must be before its stop"},
+    {"tdc_gate_beyond_range", "[tdc]\ngate = [\"1 ns\", \"100 ns\"]\n", {},
+     "scene.toml:2: tdc.gate: its stop must be within the TDC range tdc.lsb * 2^tdc.bits = 6.4e-08 s"},
+    {"pileup_correction_multi_event", "[tdc]\nmode = \"multi\"\n[readout]\npileup_correction = true\n",
+     {}, "scene.toml:4: readout.pileup_correction: Coates' pile-up correction is for first-event "
+     "histograms, not tdc.mode = \"multi\""},
 };
 // clang-format on
 

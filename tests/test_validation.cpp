@@ -248,7 +248,8 @@ TEST(Validation, Fig5PileUpMovesThePeakEarlyByTheLeadingFoot) {
 // 8 SPADs gives the first-photon law of its own n / 8: the histogram is 8 times
 // that law, its pile-up that of n / 8. Means over the codes in range, each
 // within 3 standard errors (sd / sqrt(stamps): the SPADs are independent) of
-// its law's, and far from the other's (the twins).
+// its law's, and far from the other's (the twins). With SPADs that recover at
+// once the multi-event histogram is the envelope itself.
 double histogram_mean(const Result& r, const std::vector<double>& weights, double* sd = nullptr) {
   double w = 0, m = 0, m2 = 0;
   for (std::size_t k = 0; k < weights.size(); ++k) {
@@ -276,9 +277,9 @@ std::vector<double> counts_of(const Result& r) {
 }
 
 TEST(Validation, Fig5MultiEventHistogramRemovesThePixelsPileUp) {
-  const auto sets = [](const char* mode) {
+  const auto sets = [](const char* mode, const char* dead_time = "15 ns") {
     return set_args({"target.attenuation=1e13", "acquisition.shots=20000",
-                     std::string("tdc.mode=") + mode});
+                     std::string("tdc.mode=") + mode, std::string("pixel.dead_time=") + dead_time});
   };
   const Result first = run("fig5.toml", "f5m_first", sets("first"));
   const Result multi = run("fig5.toml", "f5m_multi", sets("multi"));
@@ -288,7 +289,10 @@ TEST(Validation, Fig5MultiEventHistogramRemovesThePixelsPileUp) {
   const std::vector<double> pixel_law = first_photon(first, f, n);
   std::vector<double> spad_law = first_photon(multi, f, n / spads);
   for (double& p : spad_law) p *= spads;
-  const std::vector<double> envelope = first_photon(first, f, 1e-6);  // undistorted: its shape
+  std::vector<double> envelope;  // undistorted: n (F(b - tof) - F(a - tof)) per shot
+  for (const Bin& b : first.histogram)
+    envelope.push_back(
+        n * (f(b.upper_s - budget(first, "tof_s")) - f(b.lower_s - budget(first, "tof_s"))));
   EXPECT_TRUE(mean_is(first, pixel_law));
   EXPECT_TRUE(mean_is(multi, spad_law));
   EXPECT_FALSE(mean_is(multi, pixel_law)) << "twin: the multi-event histogram is not first-event";
@@ -302,10 +306,16 @@ TEST(Validation, Fig5MultiEventHistogramRemovesThePixelsPileUp) {
   const double bias_multi = histogram_mean(multi, spad_law) - truth;
   EXPECT_LT(bias_first, 0) << "pile-up: early";
   EXPECT_LT(std::fabs(bias_multi), std::fabs(bias_first) / 5) << "the SPADs' n / 8 alone";
-  const double stops = multi.summary["counts"]["tdc_codes"].get<double>() /
-                       multi.summary["shots"].get<double>();
-  std::printf("n = %.3f; mean bias first-event %.1f ps, multi-event %.1f ps; %.3f stops/shot\n",
-              n, bias_first * 1e12, bias_multi * 1e12, stops);
+  // SPADs that recover at once (dead time 0) leave nothing of the pile-up: the
+  // multi-event histogram is the envelope (the 1 ps OR-tree pulses merge 0.4 %).
+  const Result ideal = run("fig5.toml", "f5m_ideal", sets("multi", "0 s"));
+  EXPECT_TRUE(mean_is(ideal, envelope));
+  EXPECT_TRUE(fits(ideal, envelope));
+  EXPECT_FALSE(mean_is(ideal, spad_law)) << "twin: the 15 ns SPADs' law";
+  const double stops =
+      multi.summary["counts"]["tdc_codes"].get<double>() / multi.summary["shots"].get<double>();
+  std::printf("n = %.3f; mean bias first-event %.1f ps, multi-event %.1f ps; %.3f stops/shot\n", n,
+              bias_first * 1e12, bias_multi * 1e12, stops);
 }
 
 // ------------------------------------------------- 7. Fig. 13: signal power

@@ -162,6 +162,18 @@ TEST(Waveforms, PinAndShotLevelDrawTheSameChangesWithPassiveQuenching) {
   expect_same_changes(shot.vcd, pin.vcd);
 }
 
+// A multi-event TDC: some traced shot stops it more than once, and both levels
+// draw every stop (pixel.tdc.stop, stop_ideal and code at each).
+TEST(Waveforms, MultiEventTdcDrawsEveryStopAtBothLevels) {
+  const std::vector<std::string> multi{"tdc.mode=multi"};
+  const Traced shot = fig15("shot", "multi", multi), pin = fig15("pin", "multi", multi);
+  ASSERT_EQ(shot.shot_log, pin.shot_log);
+  int several = 0;
+  for (const Slot& x : slots(shot.vcd)) several += x.rises("pixel.tdc.stop_ideal") >= 2;
+  EXPECT_GE(several, 1) << "no traced shot with two stops";
+  expect_same_changes(shot.vcd, pin.vcd);
+}
+
 TEST(Waveforms, CoincidenceCountDecaysAfterAnIsolatedEdge) {
   const auto s = slots(fig15("shot", "decay", {}).vcd);
   // count 0 -> 1 at an edge, back to 0 when it leaves the 2.3 ns window

@@ -34,7 +34,7 @@ struct ShotCounts {
   std::vector<std::uint64_t> detections;  // per SPAD
   OrTreeCounts or_tree;
   std::uint64_t triggers = 0;  // coincidences, or without one the OR pulses offered to the TDC
-  TdcSample tdc;  // the shot's stop (multi-event: its first)
+  TdcSample tdc;               // the shot's stop (multi-event: its first)
   std::vector<TdcSample> later_stops;  // a multi-event TDC's other stops, in time order
   // Every stop the shot histograms, in time order.
   template <class F>

@@ -25,9 +25,9 @@ using phys::Illumination;
 using phys::PulseShape;
 using phys::SpotShape;
 using pixel::Quantization;
-using pixel::TdcMode;
 using pixel::Quenching;
 using pixel::StartState;
+using pixel::TdcMode;
 using pixel::Timestamp;
 enum class SolarColumn { extraterrestrial, global, direct };  // of the ASTM G173 table
 

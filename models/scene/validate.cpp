@@ -67,7 +67,8 @@ void validate_tdc_mode(const Scene& scene, const Entries& entries) {
                std::string(mode == TdcMode::multi ? "multi" : "last") + "\"");
   const std::vector<double>& g = scene.tdc.gate_s;
   if (!given("tdc.gate")) return;
-  if (g.size() != 2) refuse("tdc.gate", fmt::format("needs [start, stop], got {} values", g.size()));
+  if (g.size() != 2)
+    refuse("tdc.gate", fmt::format("needs [start, stop], got {} values", g.size()));
   if (!(g[0] < g[1])) refuse("tdc.gate", "its start must be before its stop");
   if (g[1] > scene.tdc.range_s() * (1 + 1e-12))
     refuse("tdc.gate",
