@@ -240,14 +240,17 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
   EXPECT_EQ(s.acquisition.measurements, d.acquisition.measurements);
   EXPECT_EQ(s.acquisition.seed, d.acquisition.seed);
 
-  // Every schema key is resolved, defaults included, but an array scene's.
+  // Every schema key is resolved, defaults included, but an array scene's and
+  // the options off by default.
   for (const std::string& k : schema_keys()) {
     const bool array_only = k.rfind("array.", 0) == 0 || k.rfind("target.tilt_", 0) == 0 ||
                             k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map" ||
                             k == "target.plane" ||
                             k.find("[]") != std::string::npos;  // keys of target.box[0], ...
-    EXPECT_EQ(s.resolved.count(k), array_only ? 0u : 1u) << k;
+    EXPECT_EQ(s.resolved.count(k), array_only || off_by_default(k) ? 0u : 1u) << k;
   }
+  EXPECT_TRUE(off_by_default("tdc.mode"));
+  EXPECT_FALSE(off_by_default("tdc.lsb"));
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");
   EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "2.5e-10 s");
   EXPECT_EQ(s.resolved.at("emitter.pulse.shape"), "gaussian");
@@ -298,6 +301,10 @@ quenching = "passive"
 lsb = "50 ps"
 bits = 12
 jitter_fwhm = "80 ps"
+mode = "multi"
+max_events = 4
+dead_time = "2 ns"
+gate = ["10 ns", "150 ns"]
 
 [acquisition]
 shots = 1_000_000
@@ -331,6 +338,11 @@ seed = 42
   EXPECT_EQ(s.tdc.lsb_s, 50e-12);
   EXPECT_EQ(s.tdc.bits, 12);
   EXPECT_EQ(s.tdc.jitter_fwhm_s, 80e-12);
+  EXPECT_EQ(s.tdc.mode, dtof::pixel::TdcMode::multi);
+  EXPECT_EQ(s.tdc.max_events, 4u);
+  EXPECT_EQ(s.tdc.dead_time_s, 2e-9);
+  EXPECT_EQ(s.tdc.gate_s, (std::vector<double>{10e-9, 150e-9}));
+  EXPECT_EQ(s.resolved.at("tdc.mode"), "multi");  // given: listed
   EXPECT_EQ(s.acquisition.shots, 1000000u);
   EXPECT_EQ(s.acquisition.measurements, 3u);
   EXPECT_EQ(s.acquisition.seed, 42u);

@@ -422,4 +422,9 @@ std::vector<std::string> schema_keys() {
   return out;
 }
 
+bool off_by_default(const std::string& key) {
+  const Key* k = find_key(key);
+  return k && k->off_by_default;
+}
+
 }  // namespace dtof::scene
