@@ -132,6 +132,11 @@ INSTANTIATE_TEST_SUITE_P(
                            set_args({"acquisition.shots=300", "acquisition.measurements=5",
                                      "tdc.quantization=round"}),
                            false, ""},
+                      // Several stops per shot: every one goes through the segments.
+                      Case{"shot_multi", kTable1,
+                           set_args({"acquisition.shots=300", "acquisition.measurements=5",
+                                     "tdc.mode=multi", "tdc.dead_time=2 ns"}),
+                           false, ""},
                       Case{"shot_target",
                            kTable1,
                            {"--set", "acquisition.shots=200", "--set",
