@@ -36,6 +36,16 @@ void check_setup(const scene::Scene& s, const SetupFacts& f, Warnings& w) {
                       "its 3-sigma point), beyond the TDC range {} (tdc.lsb x 2^tdc.bits): the "
                       "TDC cannot see all of it",
                       seconds(end), seconds(f.tof_s), seconds(f.tdc_range_s)));
+  if (const std::vector<double>& g = s.tdc.gate_s; !g.empty()) {
+    const double start =
+        f.tof_s + f.or_tree.latency_s() + f.envelope->quantile(1 - kThreeSigmaQuantile);
+    if (start < g[0] || echo_end_s(f) > g[1])
+      w.add("echo_outside_tdc_gate",
+            fmt::format("the echo, {} to {} (time of flight + OR-tree latency + the pulse from "
+                        "its -3 to its +3-sigma point), is not all within tdc.gate [{}, {}): the "
+                        "TDC ignores the triggers outside it",
+                        seconds(start), seconds(echo_end_s(f)), seconds(g[0]), seconds(g[1])));
+  }
   if (f.coincidence.photons > 1) {
     const double spacing = pixel::OrTreeKernel(f.or_tree).min_rise_spacing_s();
     if (!pixel::can_fire(f.coincidence, spacing))

@@ -97,6 +97,17 @@ TEST(Warnings, EchoBeyondTdcRangeBothSidesOfTheBoundary) {
   expect_printed_once(beyond);
 }
 
+// The same with tdc.gate: the echo's -3 sigma point at 12.35 ns (Table 1, 1.9 m).
+TEST(Warnings, EchoOutsideTheTdcGateBothSidesOfItsStart) {
+  const auto at = [&](const char* start, const char* tag) {
+    return run(kTable1, tag, {"--set", std::string("tdc.gate=[\"") + start + "\", \"60 ns\"]"});
+  };
+  const RunOut inside = at("12.3 ns", "gate_inside"), outside = at("12.4 ns", "gate_outside");
+  EXPECT_FALSE(has(codes(inside), "echo_outside_tdc_gate")) << inside.cli.err;
+  EXPECT_TRUE(has(codes(outside), "echo_outside_tdc_gate")) << outside.cli.err;
+  expect_printed_once(outside);
+}
+
 // Fig. 15 OR-tree: 1 ns pulses, 200 ps minimum pulse and gap, so rises are at
 // least max(1 ns, 200 ps) + 200 ps = 1.2 ns apart; 3 of them span 2.4 ns.
 TEST(Warnings, CoincidenceThatCannotFireBothSidesOfTheBoundary) {
