@@ -375,6 +375,22 @@ const std::vector<Case> kCases = {
      "scene.toml:3: pixel.afterpulsing.lifetime: must be > 0 s and <= 1 s"},
     {"recharge_with_active_quenching", "[pixel.recharge]\ntime = \"5 ns\"\n", {},
      "scene.toml:2: pixel.recharge.time: passive recharge needs pixel.quenching = 'passive'"},
+    // --- multi-event TDC, last-hit, gate (issue 14)
+    {"tdc_max_events_without_multi", "[tdc]\nmax_events = 4\n", {},
+     "scene.toml:2: tdc.max_events: applies to tdc.mode = \"multi\" only"},
+    {"tdc_dead_time_first_event", "", {"--set", "tdc.dead_time=2 ns"},
+     "--set: tdc.dead_time: has no effect with tdc.mode = \"first\" (one stop per shot)"},
+    {"tdc_gate_one_value", "[tdc]\ngate = [\"1 ns\"]\n", {},
+     "scene.toml:2: tdc.gate: needs [start, stop], got 1 values"},
+    {"tdc_gate_reversed", "[tdc]\ngate = [\"5 ns\", \"1 ns\"]\n", {},
+     "scene.toml:2: tdc.gate: its start must be before its stop"},
+    {"tdc_gate_beyond_range", "[tdc]\ngate = [\"1 ns\", \"100 ns\"]\n", {},
+     "scene.toml:2: tdc.gate: its stop must be within the TDC range tdc.lsb * 2^tdc.bits = 6.4e-08 s"},
+    {"shared_tdc_multi_event", "[tdc]\nmode = \"multi\"\nshared_by = 2\n", {},
+     "scene.toml:3: tdc.shared_by: a shared TDC converts the group's first trigger only"},
+    {"pileup_correction_multi_event", "[tdc]\nmode = \"multi\"\n[readout]\npileup_correction = true\n",
+     {}, "scene.toml:4: readout.pileup_correction: Coates' pile-up correction is for first-event "
+     "histograms, not tdc.mode = \"multi\""},
 };
 // clang-format on
 

@@ -92,6 +92,9 @@ const std::vector<std::string> kSkewed =
 const std::vector<std::string> kAfterpulsing =
     with(kOrTree, {"coincidence.photons=2", "pixel.quenching=passive", "pixel.recharge.time=5 ns",
                    "pixel.afterpulsing.probability=0.3", "pixel.afterpulsing.lifetime=20 ns"});
+// A multi-event TDC with a dead time: several stops per shot.
+const std::vector<std::string> kMulti =
+    with(kOrTree, {"tdc.mode=multi", "tdc.max_events=6", "tdc.dead_time=2 ns"});
 
 INSTANTIATE_TEST_SUITE_P(
     Configs, Scoreboard,
@@ -110,7 +113,12 @@ INSTANTIATE_TEST_SUITE_P(
                {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps", "or_tree.min_gap=1 ns",
                 "background.irradiance=30 W/m^2"}},
         Config{"n2_shared_tdc", with(kOrTree, {"coincidence.photons=2", "tdc.shared_by=3"})},
-        Config{"n2_passive_recharge_afterpulsing", kAfterpulsing}),
+        Config{"n2_passive_recharge_afterpulsing", kAfterpulsing},
+        Config{"multi_dead_time", with(kMulti, {})},
+        Config{"multi_n2_gate", with(kOrTree, {"coincidence.photons=2", "tdc.mode=multi",
+                                               "tdc.gate=[\"10 ns\", \"50 ns\"]"})},
+        Config{"last_gate", with(kOrTree, {"tdc.mode=last", "tdc.dead_time=1 ns",
+                                           "tdc.gate=[\"5 ns\", \"40 ns\"]"})}),
     [](const auto& info) { return std::string(info.param.name); });
 
 // Negative twins: one level's block deliberately different.
@@ -139,6 +147,12 @@ TEST(ScoreboardTwin, ADeadTimeOnlyAtPinLevelIsAMismatch) {
 TEST(ScoreboardTwin, ASmallerTdcGroupOnlyAtPinLevelIsAMismatch) {
   const Outcome o = score(with(kOrTree, {"tdc.shared_by=3"}),
                           [](tb::PixelConfigs& pin) { pin.tdc_shared_by = 2; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+TEST(ScoreboardTwin, ATdcDeadTimeOnlyAtPinLevelIsAMismatch) {
+  const Outcome o = score(kMulti, [](tb::PixelConfigs& pin) { pin.tdc.dead_time_s *= 1.5; });
   EXPECT_EQ(o.shots, 5000u);
   EXPECT_GE(o.first_mismatch, 0);
 }

@@ -247,10 +247,12 @@ TEST(LoadScene, EmptySceneGivesTheDefaults) {
                             k.rfind("target.depth_map", 0) == 0 || k == "target.reflectivity_map" ||
                             k == "target.plane" ||
                             k.find("[]") != std::string::npos;  // keys of target.box[0], ...
-    const bool opt_in = k == "tdc.shared_by" || k.rfind("pixel.afterpulsing.", 0) == 0 ||
-                        k.rfind("pixel.recharge.", 0) == 0;
-    EXPECT_EQ(s.resolved.count(k), array_only || opt_in ? 0u : 1u) << k;
+    EXPECT_EQ(s.resolved.count(k), array_only || is_opt_in(k) ? 0u : 1u) << k;
   }
+  EXPECT_TRUE(is_opt_in("tdc.mode"));
+  EXPECT_TRUE(is_opt_in("tdc.shared_by"));
+  EXPECT_TRUE(is_opt_in("pixel.afterpulsing.probability"));
+  EXPECT_FALSE(is_opt_in("tdc.lsb"));
   EXPECT_EQ(s.resolved.at("target.distance"), "1.9 m");
   EXPECT_EQ(s.resolved.at("emitter.pulse.fwhm"), "2.5e-10 s");
   EXPECT_EQ(s.resolved.at("emitter.pulse.shape"), "gaussian");
@@ -301,6 +303,10 @@ quenching = "passive"
 lsb = "50 ps"
 bits = 12
 jitter_fwhm = "80 ps"
+mode = "multi"
+max_events = 4
+dead_time = "2 ns"
+gate = ["10 ns", "150 ns"]
 
 [acquisition]
 shots = 1_000_000
@@ -334,6 +340,11 @@ seed = 42
   EXPECT_EQ(s.tdc.lsb_s, 50e-12);
   EXPECT_EQ(s.tdc.bits, 12);
   EXPECT_EQ(s.tdc.jitter_fwhm_s, 80e-12);
+  EXPECT_EQ(s.tdc.mode, dtof::pixel::TdcMode::multi);
+  EXPECT_EQ(s.tdc.max_events, 4u);
+  EXPECT_EQ(s.tdc.dead_time_s, 2e-9);
+  EXPECT_EQ(s.tdc.gate_s, (std::vector<double>{10e-9, 150e-9}));
+  EXPECT_EQ(s.resolved.at("tdc.mode"), "multi");  // given: listed
   EXPECT_EQ(s.acquisition.shots, 1000000u);
   EXPECT_EQ(s.acquisition.measurements, 3u);
   EXPECT_EQ(s.acquisition.seed, 42u);

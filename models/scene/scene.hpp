@@ -27,6 +27,7 @@ using phys::SpotShape;
 using pixel::Quantization;
 using pixel::Quenching;
 using pixel::StartState;
+using pixel::TdcMode;
 using pixel::Timestamp;
 enum class SolarColumn { extraterrestrial, global, direct };  // of the ASTM G173 table
 
@@ -127,6 +128,10 @@ struct Tdc {
   std::vector<double> dnl_lsb, inl_lsb;  // read from those files: one value per code
   Quantization quantization = Quantization::floor;
   int shared_by = 1;  // pixels of the same light sharing the TDC, first come first served
+  TdcMode mode = TdcMode::first;
+  std::uint64_t max_events = 0;  // multi: stops per shot at most, 0 for no limit
+  double dead_time_s = 0;        // multi and last: triggers ignored this long after a stop
+  std::vector<double> gate_s;    // [start, stop) after the laser fire; empty: the whole range
   double range_s() const { return lsb_s * static_cast<double>(std::uint64_t{1} << bits); }
 };
 
@@ -274,6 +279,9 @@ std::vector<std::string> schema_sections();
 // The dotted keys of the schema in schema order (the keys of Scene::resolved;
 // an array of tables' "target.box[].center" stands for its target.box[0].center, ...).
 std::vector<std::string> schema_keys();
+// An option off by default: in Scene::resolved only when given (so a scene
+// without it resolves, and reports, as before the option existed).
+bool is_opt_in(const std::string& key);
 
 // One line per key: name, what it takes (unit, range or choices), default.
 struct KeyDescription {

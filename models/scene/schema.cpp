@@ -171,6 +171,15 @@ const std::vector<Key>& schema() {
       // A TDC shared by this many pixels of the same light (docs/model.md).
       {"tdc.shared_by", Int, N, "[1, 64]", nullptr,
        [](Scene& s, V v) { s.tdc.shared_by = static_cast<int>(v.i); }, nullptr, 0, nullptr, true},
+      {"tdc.mode", Choice, N, choice_spec(kTdcModes), "first",
+       [](Scene& s, V v) { s.tdc.mode = named(kTdcModes, v.s); }, nullptr, 0, nullptr, true},
+      {"tdc.max_events", Int, N, "[0, 1000000]", "0",
+       [](Scene& s, V v) { s.tdc.max_events = static_cast<std::uint64_t>(v.i); }, nullptr, 0,
+       nullptr, true},
+      {"tdc.dead_time", Qty, D::time, "[0 s, 1 ms]", "0 s",
+       [](Scene& s, V v) { s.tdc.dead_time_s = v.x; }, nullptr, 0, nullptr, true},
+      {"tdc.gate", QtyList, D::time, "[0 s, 1 s]", "[]",
+       [](Scene& s, V v) { s.tdc.gate_s = v.list; }, nullptr, 0, nullptr, true},
       {"or_tree.pulse_width", Qty, D::time, "[1 fs, 1 us]", "1 ps",
        [](Scene& s, V v) { s.or_tree.pulse_width_s = v.x; }},
       {"or_tree.min_pulse", Qty, D::time, "[0 s, 1 us]", "0 s",
@@ -426,6 +435,11 @@ std::vector<std::string> schema_keys() {
   std::vector<std::string> out;
   for (const Key& k : schema()) out.emplace_back(k.name);
   return out;
+}
+
+bool is_opt_in(const std::string& key) {
+  const Key* k = find_key(key);
+  return k && k->opt_in;
 }
 
 }  // namespace dtof::scene
