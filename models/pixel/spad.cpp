@@ -86,7 +86,7 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   forced_ = kNever;
   last_ = 0;
   paralysed_ = false;
-  releases_ = {};
+  if (!releases_.empty()) releases_ = {};
   if (!cfg_.traps.empty()) trap_key_ = rng::KeyHasher::of(shot, rng::Purpose::afterpulse);
   if (cfg_.recharge_s > 0) recharge_key_ = rng::KeyHasher::of(shot, rng::Purpose::recharge);
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
