@@ -48,6 +48,7 @@ PixelConfigs::PixelConfigs(const scene::Scene& s, const phys::Budget& b)
   for (std::size_t i = 0; i < s.pixel.afterpulse_probability.size(); ++i)
     spad.traps.push_back({s.pixel.afterpulse_probability[i], s.pixel.afterpulse_lifetime_s[i]});
   spad.recharge_s = s.pixel.recharge_s;
+  crosstalk = s.pixel.crosstalk;
 
   or_tree.pulse_width_s = s.or_tree.pulse_width_s;
   or_tree.min_pulse_s = s.or_tree.min_pulse_s;
@@ -111,11 +112,16 @@ ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs&
                                out_port<ShotInfo, sc_core::SC_ZERO_OR_MORE_BOUND>& shots)
     : sc_module(name), source("photon_source", c.envelope, c.source, c.spads, c.mean_impinging,
                               c.window_s, shot_slices(c)),
-      spad("spad", static_cast<std::size_t>(c.spads),
+      spad("spad", static_cast<std::size_t>(c.has_crosstalk() ? 0 : c.spads),
            [&](const char* n, std::size_t) { return new SpadModule(n, c.spad, c.window_s); }),
       or_tree("or_tree", c.or_tree, c.spads) {
   shots(source);
-  for (int i = 0; i < c.spads; ++i) {
+  if (c.has_crosstalk()) {
+    coupled_spads = std::make_unique<CoupledSpadModule>("spads", c.spad, c.crosstalk, c.spads);
+    for (int i = 0; i < c.spads; ++i) source.out[i](*coupled_spads);
+    coupled_spads->out(or_tree);
+  }
+  for (std::size_t i = 0; i < spad.size(); ++i) {
     source.out[i](spad[i]);
     spad[i].out(or_tree);
   }
@@ -131,6 +137,7 @@ ShotLevelPixel::ShotLevelPixel(sc_core::sc_module_name name, const PixelConfigs&
     : ShotLevelPixel(name, c, seq.out) {
   source.counted(rec);
   for (auto& m : spad) m.counted(rec);
+  if (coupled_spads) coupled_spads->counted(rec);
   or_tree.counted(rec);
   if (coincidence) coincidence->counted(rec);
   if (!c.shares_tdc()) {
@@ -168,7 +175,8 @@ void ShotLevelPixel::bind_triggers(Sink& sink) {
 void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
   tracer = std::make_unique<Tracer>("tracer", w);
   rec.out(*tracer);
-  for (int i = 0; i < w.spads; ++i) spad[i].out(*tracer);
+  for (int i = 0; i < w.spads && i < static_cast<int>(spad.size()); ++i) spad[i].out(*tracer);
+  if (coupled_spads) coupled_spads->out(*tracer);  // every SPAD's detections; it draws w.spads
   or_tree.out(*tracer);
   if (coincidence) {
     coincidence->keep_counts(true);
@@ -181,12 +189,14 @@ void ShotLevelPixel::attach_tracer(const WaveConfig& w, ShotRecorder& rec) {
 void ShotLevelPixel::configure(const PixelConfigs& c) {
   source.configure(c.source, c.mean_impinging, shot_slices(c));
   for (auto& m : spad) m.configure(c.spad);
+  if (coupled_spads) coupled_spads->configure(c.spad);
   tdc->configure(c.tdc);  // its skew (an array's pixels do not share their TDC)
 }
 
 std::uint64_t ShotLevelPixel::events_examined() const {
   std::uint64_t n = 0;
   for (const auto& m : spad) n += m.events_examined();
+  if (coupled_spads) n += coupled_spads->events_examined();
   for (const auto& p : neighbours) n += p->events_examined();
   return n;
 }
@@ -210,6 +220,9 @@ PinLevelPixel::PinLevelPixel(sc_core::sc_module_name name, const PixelConfigs& c
     spad[i].photon(photon_line[i]);
     spad[i].out(spad_out[i]);
     or_tree.in[i](spad_out[i]);
+    if (!c.has_crosstalk()) continue;
+    spad[i].enable_crosstalk(c.crosstalk, c.spads);
+    for (auto& other : spad) spad[i].pixel_spads(other);
   }
   or_tree.laser(seq.laser);
   or_tree.out(or_out);

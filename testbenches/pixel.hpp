@@ -25,6 +25,7 @@ struct PixelConfigs {
   PixelConfigs(const scene::Scene& s, const phys::Budget& b);
   bool has_coincidence() const { return coincidence.photons > 1; }
   bool shares_tdc() const { return tdc_shared_by > 1; }
+  bool has_crosstalk() const { return crosstalk.probability > 0; }
   // How long after the window a shot can still be busy (pulses falling, the
   // OR-tree deciding): the next shot must not start before.
   double settling_s() const { return settling().first + 1e-12; }
@@ -49,6 +50,7 @@ struct PixelConfigs {
   double window_s = 0, mean_impinging = 0;
   pixel::PhotonSourceConfig source;
   pixel::SpadConfig spad;
+  pixel::CrosstalkConfig crosstalk;
   pixel::OrTreeConfig or_tree;
   pixel::CoincidenceConfig coincidence;
   pixel::TdcConfig tdc;
@@ -76,7 +78,8 @@ class ShotLevelPixel : public sc_core::sc_module {
   void configure(const PixelConfigs& c);
 
   pixel::PhotonSourceModule source;
-  sc_core::sc_vector<pixel::SpadModule> spad;
+  sc_core::sc_vector<pixel::SpadModule> spad;  // none with crosstalk: coupled_spads instead
+  std::unique_ptr<pixel::CoupledSpadModule> coupled_spads;
   pixel::OrTreeModule or_tree;
   std::unique_ptr<pixel::CoincidenceModule> coincidence;
   std::unique_ptr<pixel::TdcModule> tdc;  // its own TDC (none when shared)

@@ -113,6 +113,17 @@ INSTANTIATE_TEST_SUITE_P(
         Config{"n1_suppressing_tree",
                {"or_tree.pulse_width=200 ps", "or_tree.min_pulse=300 ps", "or_tree.min_gap=1 ns",
                 "background.irradiance=30 W/m^2"}},
+        // Crosstalk couples the SPADs: advanced together at shot level.
+        Config{"n2_crosstalk_row",
+               with(kOrTree, {"coincidence.photons=2", "pixel.crosstalk.probability=0.3",
+                              "background.irradiance=20 W/m^2"})},
+        Config{"n3_crosstalk_grid_chained_passive_afterpulsing",
+               with(kOrTree,
+                    {"coincidence.photons=3", "coincidence.window=5 ns",
+                     "pixel.crosstalk.probability=0.25", "pixel.crosstalk.layout=grid",
+                     "pixel.crosstalk.chained=true", "pixel.crosstalk.delay=150 ps",
+                     "pixel.quenching=passive", "pixel.recharge.time=5 ns",
+                     "pixel.afterpulsing.probability=0.2", "pixel.afterpulsing.lifetime=20 ns"})},
         // A TDC shared first come first served, with and without a coincidence block.
         Config{"n1_shared_tdc", with(kOrTree, {"tdc.shared_by=3"})},
         Config{"n2_last_shared_tdc",

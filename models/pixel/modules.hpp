@@ -18,6 +18,7 @@
 
 #include "physics/envelope.hpp"
 #include "pixel/coincidence.hpp"
+#include "pixel/crosstalk.hpp"
 #include "pixel/or_tree.hpp"
 #include "pixel/photon_source.hpp"
 #include "pixel/spad.hpp"
@@ -217,6 +218,27 @@ class SpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
   double window_s_;
   std::uint64_t detections_ = 0;  // over the slices so far
   std::vector<double> times_;
+};
+
+// With crosstalk the SPADs of a pixel are coupled: one block advances them
+// together (CoupledSpads) and sends each SPAD's detections on, as SpadModule does.
+class CoupledSpadModule : public sc_core::sc_module, public sink_if<SpadPhotons> {
+ public:
+  out_port<SpadPulses> out{"out"};
+  observer_port<DetectionCount> counted{"counted"};
+  CoupledSpadModule(sc_core::sc_module_name name, const SpadConfig& spad,
+                    const CrosstalkConfig& crosstalk, int spads);
+  void put(const SpadPhotons& in) override;  // the SPADs' photons, one put each per slice
+  std::uint64_t events_examined() const;
+  void configure(const SpadConfig& spad);  // a new pixel
+
+ private:
+  CrosstalkConfig crosstalk_;
+  CoupledSpads kernel_;
+  std::vector<PhotonStream*> photons_;
+  int received_ = 0;
+  std::vector<std::uint64_t> detections_;  // per SPAD, over the slices so far
+  std::vector<std::vector<double>> times_;
 };
 
 class OrTreeModule : public sc_core::sc_module, public sink_if<SpadPulses> {

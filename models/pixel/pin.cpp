@@ -97,6 +97,7 @@ void PinSpad::on_laser() {
   rng::StreamKey k = shot->current().key;
   k.spad = static_cast<std::uint64_t>(index_);
   kernel_.start_window(k);
+  if (crosstalk_) crosstalk_->start_window(k);
   detections_ = 0;
   next_own_ = kernel_.next_internal_after(0.0, window_s_);
   own_.cancel();
@@ -114,6 +115,9 @@ void PinSpad::event(double t) {
     else out.write(true);
   }
   if (step.recharge != kNever) notify_at(recharged_, t0_ + seconds(step.recharge));
+  if (step.fired && crosstalk_)
+    crosstalk_->avalanche(index_, t, kernel_.induced_at(t),
+                          [&](int j, double at) { pixel_spads[j]->induce(at); });
   // The SPAD's own next event: a dark count, or a release of a trap this event
   // may just have filled.
   const double next = kernel_.next_internal_after(t, window_s_);
@@ -121,6 +125,14 @@ void PinSpad::event(double t) {
   next_own_ = next;
   if (next == kNever) own_.cancel();
   else notify_at(own_, t0_ + seconds(next));
+}
+
+void PinSpad::induce(double t) {
+  if (!(t < window_s_)) return;  // after the window, as at shot level
+  kernel_.inject(t);
+  if (t >= next_own_) return;  // delivered after the pending own event
+  next_own_ = t;
+  notify_at(own_, t0_ + seconds(t));
 }
 
 // ---------------------------------------------------------------- OR-tree --

@@ -7,6 +7,7 @@
 // the laser fires. Counts leave on `counted` ports, as at shot level.
 #pragma once
 
+#include <memory>
 #include <queue>
 #include <systemc>
 #include <vector>
@@ -60,13 +61,25 @@ class PinPhotonSource : public sc_core::sc_module {
   LineScheduler lines_;
 };
 
-class PinSpad : public sc_core::sc_module {
+// Crosstalk reaching a SPAD: an induced event at t (s after the laser, in the future).
+struct crosstalk_if : virtual sc_core::sc_interface {
+  virtual void induce(double t) = 0;
+};
+
+class PinSpad : public sc_core::sc_module, public crosstalk_if {
  public:
   sc_core::sc_in<bool> laser{"laser"}, photon{"photon"};
   sc_core::sc_out<bool> out{"out"};  // high while the SPAD is dead
   sc_core::sc_port<shot_if> shot{"shot"};
   observer_port<DetectionCount> counted{"counted"};
+  // With crosstalk: every SPAD of the pixel, in index order (itself included).
+  sc_core::sc_port<crosstalk_if, 0, sc_core::SC_ZERO_OR_MORE_BOUND> pixel_spads{"pixel_spads"};
   PinSpad(sc_core::sc_module_name name, int index, SpadConfig config, double window_s);
+  // Its avalanches induce events in its neighbours, decided by this kernel.
+  void enable_crosstalk(const CrosstalkConfig& config, int spads) {
+    crosstalk_ = std::make_unique<CrosstalkKernel>(config, spads);
+  }
+  void induce(double t) override;
   // Every photon and dark count it was fed (one activation each).
   std::uint64_t events_examined() const { return kernel_.events_examined(); }
 
@@ -80,6 +93,7 @@ class PinSpad : public sc_core::sc_module {
   double now() const { return (sc_core::sc_time_stamp() - t0_).to_seconds(); }
   int index_;
   SpadKernel kernel_;
+  std::unique_ptr<CrosstalkKernel> crosstalk_;
   std::uint64_t detections_ = 0;  // this shot
   double window_s_, next_own_ = kNever;
   sc_core::sc_time t0_;

@@ -87,6 +87,7 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   last_ = 0;
   paralysed_ = false;
   if (!releases_.empty()) releases_ = {};
+  if (!induced_.empty()) induced_ = {};
   if (!cfg_.traps.empty()) trap_key_ = rng::KeyHasher::of(shot, rng::Purpose::afterpulse);
   if (cfg_.recharge_s > 0) recharge_key_ = rng::KeyHasher::of(shot, rng::Purpose::recharge);
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
@@ -179,9 +180,15 @@ double SpadKernel::next_release_after(double t, double limit) {
   return releases_.empty() || releases_.top() >= limit ? kNever : releases_.top();
 }
 
+double SpadKernel::next_induced_after(double t, double limit) {
+  while (!induced_.empty() && induced_.top() <= t) induced_.pop();
+  return induced_.empty() || induced_.top() >= limit ? kNever : induced_.top();
+}
+
 double SpadKernel::next_internal_after(double t, double limit) {
-  const double dark = next_dark_after(t, limit);
-  return releases_.empty() ? dark : std::min(dark, next_release_after(t, limit));
+  double own = next_dark_after(t, limit);
+  if (!releases_.empty()) own = std::min(own, next_release_after(t, limit));
+  return induced_.empty() ? own : std::min(own, next_induced_after(t, limit));
 }
 
 void SpadKernel::avalanche(double t) {

@@ -88,6 +88,11 @@ class SpadKernel {
   // pin level schedules it). Releases at or before t are past: lost while dead,
   // or at the instant of the event just pushed (which acts for both).
   double next_internal_after(double t, double limit);
+  // Crosstalk: an avalanche-capable event at t induced by a neighbour (after
+  // start_window, before the SPAD has passed t); next_internal_after delivers it.
+  void inject(double t) { induced_.push(t); }
+  // The event at t (just pushed) was an induced one.
+  bool induced_at(double t) const { return !induced_.empty() && induced_.top() == t; }
 
   // Until when the SPAD is dead (<= 0 means alive at the window start).
   double dead_until() const { return dead_until_; }
@@ -116,6 +121,7 @@ class SpadKernel {
   bool paralysed_ = false;  // passive: stopped, it cannot recover in this window
   // Trap releases to come, earliest first.
   std::priority_queue<double, std::vector<double>, std::greater<>> releases_;
+  std::priority_queue<double, std::vector<double>, std::greater<>> induced_;  // crosstalk to come
   // Keys of the draws made at an event, mixed with its time on the grid: the
   // trap an avalanche fills, whether an event while recharging fires.
   std::uint64_t trap_key_ = 0, recharge_key_ = 0;
@@ -127,6 +133,7 @@ class SpadKernel {
   void avalanche(double t);
   bool fires_while_recharging(double t) const;
   double next_release_after(double t, double limit);
+  double next_induced_after(double t, double limit);
   double draw_age(rng::Rng& rng) const;
   void warm_up(std::uint64_t shot);
   template <class NextEvent>

@@ -115,7 +115,7 @@ bool Tracer::enter(const ShotInfo& shot) {
 }
 
 void Tracer::put(const SpadPulses& in) {
-  if (!enter(*in.shot)) return;
+  if (!enter(*in.shot) || in.spad >= static_cast<int>(detections_.size())) return;
   auto& d = detections_[static_cast<std::size_t>(in.spad)];
   d.insert(d.end(), in.times->begin(), in.times->end());  // slices come in time order
 }

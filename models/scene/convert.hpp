@@ -70,6 +70,8 @@ inline constexpr Named<SolarColumn> kSolarColumns[] = {
     {"direct", SolarColumn::direct}};
 inline constexpr Named<Quenching> kQuenchings[] = {{"active", Quenching::active},
                                                    {"passive", Quenching::passive}};
+inline constexpr Named<CrosstalkLayout> kCrosstalkLayouts[] = {{"row", CrosstalkLayout::row},
+                                                               {"grid", CrosstalkLayout::grid}};
 inline constexpr Named<StartState> kStartStates[] = {{"stationary", StartState::stationary},
                                                      {"offset_trick", StartState::offset_trick},
                                                      {"synchronous", StartState::synchronous}};

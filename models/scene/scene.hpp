@@ -13,6 +13,7 @@
 #include "physics/envelope.hpp"
 #include "physics/geometry.hpp"
 #include "pixel/coincidence.hpp"
+#include "pixel/crosstalk.hpp"
 #include "pixel/spad.hpp"
 #include "pixel/tdc.hpp"
 
@@ -24,6 +25,7 @@ using phys::BackgroundKind;
 using phys::Illumination;
 using phys::PulseShape;
 using phys::SpotShape;
+using pixel::CrosstalkLayout;
 using pixel::Quantization;
 using pixel::Quenching;
 using pixel::StartState;
@@ -105,6 +107,7 @@ struct Pixel {
   // Afterpulsing (one entry per trap kind; none: off) and passive recharge (0: off).
   std::vector<double> afterpulse_probability, afterpulse_lifetime_s;
   double recharge_s = 0;
+  pixel::CrosstalkConfig crosstalk;  // probability 0 (the default): off, nothing elaborated
 };
 
 struct OrTree {
