@@ -5,9 +5,13 @@
 #include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <cmath>
+#include <queue>
+#include <random>
+#include <tuple>
 #include <utility>
 #include <vector>
 
+#include "pixel/crosstalk.hpp"
 #include "pixel/spad.hpp"
 #include "pixel/timegrid.hpp"
 
@@ -568,3 +572,167 @@ TEST(Recharge, StartStateMatchesAFreeRunningSpad) {
 }
 
 }  // namespace
+
+// ----------------------------------------------------------- crosstalk --
+
+namespace crosstalk_test {
+
+using dtof::pixel::CoupledSpads;
+using dtof::pixel::CrosstalkConfig;
+using dtof::pixel::CrosstalkLayout;
+
+constexpr int kSpads = 8;
+constexpr double kWindow = 1e-6, kDead = 15e-9, kRate = 20e6, kBurstGap = 100e-12;
+
+// Per shot: detections, and bursts of >= 2 and >= 3 detections (gaps <= 100 ps,
+// any SPADs): 2- and 3-fold coincidences, almost all from crosstalk here
+// (accidental ones ~ detections x rate x 100 ps ~ 0.2 per shot).
+struct Counts {
+  double detections = 0, twofold = 0, threefold = 0;
+};
+Counts count(const std::vector<std::vector<double>>& fired) {
+  std::vector<double> all;
+  for (const auto& f : fired) all.insert(all.end(), f.begin(), f.end());
+  std::sort(all.begin(), all.end());
+  Counts c;
+  c.detections = static_cast<double>(all.size());
+  for (std::size_t i = 0; i < all.size();) {
+    std::size_t j = i + 1;
+    while (j < all.size() && all[j] - all[j - 1] <= kBurstGap) ++j;
+    c.twofold += j - i >= 2;
+    c.threefold += j - i >= 3;
+    i = j;
+  }
+  return c;
+}
+
+// The same model, brute force: every SPAD's Poisson events and the induced
+// ones in one time-ordered queue, an avalanche inducing in each neighbour
+// (written out here, not taken from the kernel) with probability p.
+std::vector<std::vector<double>> brute_force(const CrosstalkConfig& x, std::mt19937_64& gen) {
+  const int cols = x.layout == CrosstalkLayout::row ? kSpads : 3;  // ceil(sqrt(8))
+  auto neighbours = [&](int i) {
+    std::vector<int> n;
+    if (i % cols > 0) n.push_back(i - 1);
+    if (i % cols < cols - 1 && i + 1 < kSpads) n.push_back(i + 1);
+    if (i >= cols) n.push_back(i - cols);
+    if (i + cols < kSpads) n.push_back(i + cols);
+    return n;
+  };
+  std::uniform_real_distribution<double> u(0, 1);
+  std::exponential_distribution<double> gap(kRate);
+  using Event = std::tuple<double, int, bool>;  // time, SPAD, induced
+  std::priority_queue<Event, std::vector<Event>, std::greater<>> q;
+  for (int i = 0; i < kSpads; ++i)
+    for (double t = gap(gen); t < kWindow; t += gap(gen)) q.emplace(t, i, false);
+  std::vector<std::vector<double>> fired(kSpads);
+  std::vector<double> dead_until(kSpads, 0);
+  for (; !q.empty(); q.pop()) {
+    const auto [t, i, induced] = q.top();
+    if (t < dead_until[i]) continue;
+    dead_until[i] = t + kDead;
+    fired[i].push_back(t);
+    if (induced && !x.chained) continue;
+    for (int j : neighbours(i))
+      if (u(gen) < x.probability && t + x.delay_s < kWindow) q.emplace(t + x.delay_s, j, true);
+  }
+  return fired;
+}
+
+struct Mean {
+  double sum = 0, sum2 = 0, n = 0;
+  void add(double x) { sum += x, sum2 += x * x, ++n; }
+  double mean() const { return sum / n; }
+  double variance_of_mean() const { return (sum2 / n - mean() * mean()) / (n - 1); }
+};
+struct Stats {
+  Mean detections, twofold, threefold;
+  void add(const Counts& c) {
+    detections.add(c.detections), twofold.add(c.twofold), threefold.add(c.threefold);
+  }
+};
+
+constexpr int kShots = 1000;
+
+Stats kernel_stats(const CrosstalkConfig& x) {
+  SpadConfig spad;
+  spad.dead_time_s = kDead;
+  spad.dcr_hz = kRate;  // no stationary rate: alive at the window start, as brute_force
+  CoupledSpads pixel(spad, x, kSpads);
+  PhotonSourceConfig none;
+  std::vector<PhotonStream> streams(kSpads, PhotonStream(kNoEcho, none));
+  std::vector<PhotonStream*> photons;
+  for (auto& s : streams) photons.push_back(&s);
+  Stats stats;
+  for (int shot = 0; shot < kShots; ++shot) {
+    const dtof::rng::StreamKey key{21, 0, 0, static_cast<std::uint64_t>(shot)};
+    for (int i = 0; i < kSpads; ++i) {
+      dtof::rng::StreamKey k = key;
+      k.spad = static_cast<std::uint64_t>(i);
+      streams[static_cast<std::size_t>(i)].reset(k);
+    }
+    pixel.start_window(key);
+    std::vector<std::vector<double>> fired(kSpads);
+    pixel.run_until(photons, kWindow, fired);
+    stats.add(count(fired));
+  }
+  return stats;
+}
+
+Stats brute_stats(const CrosstalkConfig& x) {
+  std::mt19937_64 gen(12345);
+  Stats stats;
+  for (int shot = 0; shot < kShots; ++shot) stats.add(count(brute_force(x, gen)));
+  return stats;
+}
+
+// Largest |difference| / its standard error over the three statistics.
+double worst_sigma(const Stats& a, const Stats& b) {
+  double worst = 0;
+  for (auto [x, y] : {std::pair{&a.detections, &b.detections},
+                      {&a.twofold, &b.twofold},
+                      {&a.threefold, &b.threefold}})
+    worst = std::max(worst, std::fabs(x->mean() - y->mean()) /
+                                std::sqrt(x->variance_of_mean() + y->variance_of_mean()));
+  return worst;
+}
+
+CrosstalkConfig config(CrosstalkLayout layout, bool chained) {
+  CrosstalkConfig x;
+  x.probability = 0.2;
+  x.delay_s = 20e-12;
+  x.layout = layout;
+  x.chained = chained;
+  return x;
+}
+
+}  // namespace crosstalk_test
+
+// Detections and 2- and 3-fold coincidences of a pixel with crosstalk match the
+// brute-force reference within 4 standard errors, for each layout, chained or
+// not; the excess over no crosstalk is large (tens of standard errors).
+TEST(Crosstalk, CoincidenceExcessMatchesBruteForce) {
+  using namespace crosstalk_test;
+  for (auto layout : {CrosstalkLayout::row, CrosstalkLayout::grid})
+    for (bool chained : {false, true}) {
+      const CrosstalkConfig x = config(layout, chained);
+      const Stats k = kernel_stats(x), b = brute_stats(x);
+      SCOPED_TRACE(::testing::Message()
+                   << "grid " << (layout == CrosstalkLayout::grid) << " chained " << chained
+                   << ": 2-fold " << k.twofold.mean() << " vs " << b.twofold.mean() << ", 3-fold "
+                   << k.threefold.mean() << " vs " << b.threefold.mean());
+      EXPECT_LT(worst_sigma(k, b), 4.0);
+      CrosstalkConfig none = x;
+      none.probability = 0;
+      EXPECT_GT(worst_sigma(k, brute_stats(none)), 20.0);
+    }
+}
+
+// Negative twin: the reference with the wrong layout, or with chaining
+// switched, is far from the kernel: the test can tell them apart.
+TEST(Crosstalk, BruteForceOfAnotherModelDiffers) {
+  using namespace crosstalk_test;
+  const Stats k = kernel_stats(config(CrosstalkLayout::row, false));
+  EXPECT_GT(worst_sigma(k, brute_stats(config(CrosstalkLayout::grid, false))), 8.0);
+  EXPECT_GT(worst_sigma(k, brute_stats(config(CrosstalkLayout::row, true))), 8.0);
+}
