@@ -340,6 +340,7 @@ RunResult run_pixel(const scene::Scene& s, const RunOptions& opt) {
     wave.vcd_path = opt.vcd_path;
     wave.shots = opt.vcd_shots;
     wave.spads = cfg.spads;
+    wave.crosstalk = cfg.crosstalk;
     wave.coincidence = cfg.has_coincidence();
     wave.neighbours = cfg.tdc_shared_by - 1;
     wave.window_s = cfg.window_s;

@@ -48,8 +48,10 @@ void ShotDrawer::draw_events(const rng::StreamKey& shot_key, int spad, std::vect
 }
 
 std::vector<double> ShotDrawer::draw_spad_line(const rng::StreamKey& shot_key, int spad,
-                                               const std::vector<double>& photons) {
+                                               const std::vector<double>& photons,
+                                               const std::vector<double>& induced) {
   spad_.start_window(spad_key(shot_key, spad));  // the state at the window start
+  for (double t : induced) spad_.inject(t);
   const int line = layout().spad(spad);
   std::vector<double> fired;
   double fall = kNever;  // the pending recharge
@@ -103,7 +105,10 @@ Tracer::Tracer(sc_core::sc_module_name name, const WaveConfig& config)
                   return new NeighbourTrace(n, *this, l.neighbour_trigger(static_cast<int>(i) + 1));
                 }),
       draw_(config), laser_width_s_(config.laser_width_s),
-      detections_(static_cast<std::size_t>(config.spads)) {}
+      detections_(static_cast<std::size_t>(config.spads)) {
+  if (config.crosstalk.probability > 0)
+    crosstalk_ = std::make_unique<CrosstalkKernel>(config.crosstalk, config.spads);
+}
 
 bool Tracer::enter(const ShotInfo& shot) {
   if (draw_.drawing(shot.index)) return true;
@@ -144,9 +149,26 @@ void NeighbourTrace::put(const CoincidenceOutput& in) {
 void Tracer::put(const ShotDone& in) {
   if (!enter(*in.shot)) return;
   std::vector<double> photons, darks;
+  // Crosstalk: what each SPAD's detections induced in the others, in time
+  // order (a detection on an induced event is itself induced), as CoupledSpads.
+  std::vector<std::vector<double>> induced(detections_.size());
+  if (crosstalk_) {
+    std::vector<std::pair<double, int>> all;
+    for (std::size_t i = 0; i < detections_.size(); ++i)
+      for (double t : detections_[i]) all.emplace_back(t, static_cast<int>(i));
+    std::sort(all.begin(), all.end());
+    crosstalk_->start_window(in.shot->key);
+    for (const auto& [t, i] : all) {
+      const auto& mine = induced[static_cast<std::size_t>(i)];
+      crosstalk_->avalanche(
+          i, t, std::binary_search(mine.begin(), mine.end(), t),
+          [&](int j, double at) { induced[static_cast<std::size_t>(j)].push_back(at); });
+    }
+  }
   for (int i = 0; i < static_cast<int>(detections_.size()); ++i) {
     draw_.draw_events(in.shot->key, i, &photons, &darks);
-    if (draw_.draw_spad_line(in.shot->key, i, photons) != detections_[static_cast<std::size_t>(i)])
+    if (draw_.draw_spad_line(in.shot->key, i, photons, induced[static_cast<std::size_t>(i)]) !=
+        detections_[static_cast<std::size_t>(i)])
       throw std::logic_error(fmt::format(
           "shot-level waveform: SPAD {} of shot {} drawn with other detections than it had", i,
           in.shot->index));

@@ -35,6 +35,7 @@ struct WaveConfig {
   const phys::Envelope* envelope = nullptr;
   PhotonSourceConfig photons;  // per SPAD
   SpadConfig spad;
+  CrosstalkConfig crosstalk;  // probability 0: none
 };
 
 class ShotDrawer {
@@ -52,8 +53,10 @@ class ShotDrawer {
   // The SPAD's output line as PinSpad drives it: high from a detection to its
   // recharge (passive quenching: a later event that fires extends the dead
   // time), afterpulses included. Returns the detections.
+  // `induced`: the crosstalk its neighbours induced in it (ascending).
   std::vector<double> draw_spad_line(const rng::StreamKey& shot_key, int spad,
-                                     const std::vector<double>& photons);
+                                     const std::vector<double>& photons,
+                                     const std::vector<double>& induced = {});
   void draw_tdc(const TdcSample& sample);
   void end();
   // Closes the VCD; the traced shots, in order.
@@ -105,6 +108,7 @@ class Tracer : public sc_core::sc_module,
   ShotDrawer draw_;
   double laser_width_s_;
   std::vector<std::vector<double>> detections_;  // per SPAD, from the SPAD modules
+  std::unique_ptr<CrosstalkKernel> crosstalk_;   // with crosstalk: all SPADs are traced
 };
 
 // The pin signals PinTracer watches: the laser (it frames the shots), each
