@@ -662,6 +662,7 @@ Stats kernel_stats(const CrosstalkConfig& x) {
   PhotonSourceConfig none;
   std::vector<PhotonStream> streams(kSpads, PhotonStream(kNoEcho, none));
   std::vector<PhotonStream*> photons;
+  photons.reserve(streams.size());
   for (auto& s : streams) photons.push_back(&s);
   Stats stats;
   for (int shot = 0; shot < kShots; ++shot) {
