@@ -24,6 +24,7 @@ target_link_libraries(dtof_readout PUBLIC dtof_physics)
 add_library(dtof_pixel STATIC
   pixel/spad.cpp
   pixel/crosstalk.cpp
+  pixel/coupled_spads.cpp
   pixel/photon_source.cpp
   pixel/tdc.cpp
   pixel/tdc_arbiter.cpp

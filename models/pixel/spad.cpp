@@ -185,9 +185,13 @@ double SpadKernel::next_induced_after(double t, double limit) {
   return induced_.empty() || induced_.top() >= limit ? kNever : induced_.top();
 }
 
+double SpadKernel::next_own_after(double t, double limit) {
+  const double dark = next_dark_after(t, limit);
+  return releases_.empty() ? dark : std::min(dark, next_release_after(t, limit));
+}
+
 double SpadKernel::next_internal_after(double t, double limit) {
-  double own = next_dark_after(t, limit);
-  if (!releases_.empty()) own = std::min(own, next_release_after(t, limit));
+  const double own = next_own_after(t, limit);
   return induced_.empty() ? own : std::min(own, next_induced_after(t, limit));
 }
 
@@ -236,9 +240,8 @@ SpadStep SpadKernel::step(double t) {
 
 void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
                            std::vector<double>& out) {
-  run_events(
-      [&](double x) { return std::min(photons.next_after(x, to), next_internal_after(x, to)); },
-      window_s, &out);
+  run_events([&](double x) { return std::min(photons.next_after(x, to), next_own_after(x, to)); },
+             window_s, &out);
 }
 
 template <class NextEvent>

@@ -79,6 +79,7 @@ class SpadKernel {
   // The same in consecutive slices: the detections before `to` (on the 1 fs
   // grid, or window_s for the last slice) not yet delivered since start_window.
   // Slicing changes nothing but how many detections are held at once.
+  // No crosstalk here: the coupled SPADs of a pixel run in CoupledSpads.
   void run_until(PhotonStream& photons, double to, double window_s, std::vector<double>& out);
 
   // The next dark count after t (for pin-level stimulus and traces). The offset
@@ -134,6 +135,7 @@ class SpadKernel {
   bool fires_while_recharging(double t) const;
   double next_release_after(double t, double limit);
   double next_induced_after(double t, double limit);
+  double next_own_after(double t, double limit);  // dark counts and releases
   double draw_age(rng::Rng& rng) const;
   void warm_up(std::uint64_t shot);
   template <class NextEvent>
