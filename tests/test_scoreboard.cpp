@@ -92,6 +92,10 @@ const std::vector<std::string> kSkewed =
 const std::vector<std::string> kAfterpulsing =
     with(kOrTree, {"coincidence.photons=2", "pixel.quenching=passive", "pixel.recharge.time=5 ns",
                    "pixel.afterpulsing.probability=0.3", "pixel.afterpulsing.lifetime=20 ns"});
+const std::vector<std::string> kCrosstalk =
+    with(kOrTree, {"coincidence.photons=2", "background.irradiance=20 W/m^2",
+                   "pixel.crosstalk.probability=0.3", "pixel.crosstalk.layout=grid",
+                   "pixel.crosstalk.delay=700 ps"});
 // A multi-event TDC with a dead time: several stops per shot.
 const std::vector<std::string> kMulti =
     with(kOrTree, {"tdc.mode=multi", "tdc.max_events=6", "tdc.dead_time=2 ns"});
@@ -114,7 +118,7 @@ INSTANTIATE_TEST_SUITE_P(
                 "background.irradiance=30 W/m^2"}},
         Config{"n2_shared_tdc", with(kOrTree, {"coincidence.photons=2", "tdc.shared_by=3"})},
         Config{"n2_passive_recharge_afterpulsing", kAfterpulsing},
-        Config{"multi_dead_time", with(kMulti, {})},
+        Config{"n2_crosstalk_grid", kCrosstalk}, Config{"multi_dead_time", with(kMulti, {})},
         Config{"multi_n2_gate", with(kOrTree, {"coincidence.photons=2", "tdc.mode=multi",
                                                "tdc.gate=[\"10 ns\", \"50 ns\"]"})},
         Config{"last_gate", with(kOrTree, {"tdc.mode=last", "tdc.dead_time=1 ns",
@@ -132,6 +136,13 @@ TEST(ScoreboardTwin, ASkewOnlyAtPinLevelIsAMismatch) {
 TEST(ScoreboardTwin, AfterpulsingOnlyAtPinLevelIsAMismatch) {
   const Outcome o =
       score(kAfterpulsing, [](tb::PixelConfigs& pin) { pin.spad.traps.front().probability = 0.6; });
+  EXPECT_EQ(o.shots, 5000u);
+  EXPECT_GE(o.first_mismatch, 0);
+}
+
+// Crosstalk decided alike at both levels: chained only at pin level shows.
+TEST(ScoreboardTwin, ChainedCrosstalkOnlyAtPinLevelIsAMismatch) {
+  const Outcome o = score(kCrosstalk, [](tb::PixelConfigs& pin) { pin.crosstalk.chained = true; });
   EXPECT_EQ(o.shots, 5000u);
   EXPECT_GE(o.first_mismatch, 0);
 }
