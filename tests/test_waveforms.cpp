@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <sstream>
@@ -160,6 +161,28 @@ TEST(Waveforms, PinAndShotLevelDrawTheSameChangesWithPassiveQuenching) {
     }
   }
   EXPECT_TRUE(extended) << "no extended dead time among the traced shots";
+  expect_same_changes(shot.vcd, pin.vcd);
+}
+
+// Crosstalk: induced avalanches are ordinary SPAD pulses, a neighbour's (row
+// layout) rising exactly the delay after its source, the same at both levels.
+TEST(Waveforms, CrosstalkDrawsInducedPulsesAtBothLevels) {
+  const std::vector<std::string> xt{"pixel.crosstalk.probability=0.3",
+                                    "pixel.crosstalk.delay=1500 ps",
+                                    "pixel.crosstalk.chained=true"};
+  const Traced shot = fig15("shot", "crosstalk", xt), pin = fig15("pin", "crosstalk", xt);
+  ASSERT_EQ(shot.shot_log, pin.shot_log);
+  int induced = 0;
+  for (const Slot& x : slots(pin.vcd)) {
+    std::vector<std::pair<long long, int>> rises;  // (time, SPAD)
+    const std::string prefix = "pixel.spads.spad_";
+    for (const auto& c : x.changes)
+      if (c.name.rfind(prefix, 0) == 0 && c.value == "1")
+        rises.emplace_back(c.t_fs, std::stoi(c.name.substr(prefix.size())));
+    for (const auto& [t, i] : rises)
+      for (const auto& [u, j] : rises) induced += u - t == 1500000 && std::abs(i - j) == 1;
+  }
+  EXPECT_GE(induced, 3) << "too few induced pulses among the traced shots";
   expect_same_changes(shot.vcd, pin.vcd);
 }
 
