@@ -87,6 +87,7 @@ void SpadKernel::start_window(const rng::StreamKey& shot_key) {
   last_ = 0;
   paralysed_ = false;
   if (!releases_.empty()) releases_ = {};
+  if (!induced_.empty()) induced_ = {};
   if (!cfg_.traps.empty()) trap_key_ = rng::KeyHasher::of(shot, rng::Purpose::afterpulse);
   if (cfg_.recharge_s > 0) recharge_key_ = rng::KeyHasher::of(shot, rng::Purpose::recharge);
   if (cfg_.start_state == StartState::synchronous || !(lambda > 0)) return;
@@ -179,9 +180,19 @@ double SpadKernel::next_release_after(double t, double limit) {
   return releases_.empty() || releases_.top() >= limit ? kNever : releases_.top();
 }
 
-double SpadKernel::next_internal_after(double t, double limit) {
+double SpadKernel::next_induced_after(double t, double limit) {
+  while (!induced_.empty() && induced_.top() <= t) induced_.pop();
+  return induced_.empty() || induced_.top() >= limit ? kNever : induced_.top();
+}
+
+double SpadKernel::next_own_after(double t, double limit) {
   const double dark = next_dark_after(t, limit);
   return releases_.empty() ? dark : std::min(dark, next_release_after(t, limit));
+}
+
+double SpadKernel::next_internal_after(double t, double limit) {
+  const double own = next_own_after(t, limit);
+  return induced_.empty() ? own : std::min(own, next_induced_after(t, limit));
 }
 
 void SpadKernel::avalanche(double t) {
@@ -229,9 +240,8 @@ SpadStep SpadKernel::step(double t) {
 
 void SpadKernel::run_until(PhotonStream& photons, double to, double window_s,
                            std::vector<double>& out) {
-  run_events(
-      [&](double x) { return std::min(photons.next_after(x, to), next_internal_after(x, to)); },
-      window_s, &out);
+  run_events([&](double x) { return std::min(photons.next_after(x, to), next_own_after(x, to)); },
+             window_s, &out);
 }
 
 template <class NextEvent>
